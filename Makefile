@@ -1,0 +1,26 @@
+# Two entry points for a newcomer: `make demo` (the main job) and `make test`.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.jaxcilia-installed
+DEMO_DIR ?= demo_out
+JOBS ?= 2
+
+.PHONY: install demo test bench
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test,bench]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/jaxcilia demo -o $(DEMO_DIR) --force
+
+test: $(STAMP)
+	$(PY) -m pytest -n $(JOBS) --dist loadfile -q
+
+bench: $(STAMP)
+	for b in benchmarks/*.py; do $(PY) $$b || exit 1; done

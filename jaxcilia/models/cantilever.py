@@ -1,0 +1,87 @@
+"""Static cantilever mechanics: tip stiffness and shape (eqs 1a, 1b, 4a, 4b; SI eq 11).
+
+Units: EI in pN·µm², lengths in µm, forces in pN, rotary stiffness J in pN·µm/rad,
+stiffness k in pN/µm, k_BT in pN·µm, MSD in µm².
+"""
+
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _x64  # noqa: F401
+
+
+def k_classical(EI_pN_um2, length_um):
+    """Tip stiffness of a clamped homogeneous cantilever, k = 3EI/L³ (eq 1a), pN/µm."""
+    return 3.0 * EI_pN_um2 / length_um**3
+
+
+def k_rotary(EI_pN_um2, length_um, J_pN_um_per_rad):
+    """Tip stiffness with a linear rotary spring J at the base (eq 1b), pN/µm.
+
+    k = 3EI·J/(3EI·L + J·L³): the series combination of 3EI/L³ and J/L². J = ∞ gives (1a).
+    """
+    compliance = length_um**3 / (3.0 * EI_pN_um2) + length_um**2 / J_pN_um_per_rad
+    return 1.0 / compliance
+
+
+def base_angle_rad(force_pN, length_um, J_pN_um_per_rad, alpha_pN_um_per_rad2=0.0):
+    """Base rotation θ of a nonlinear rotary spring Jθ + αθ² = F·L (SI eqs 10, 11), rad.
+
+    The root θ = 2FL / (J + √(J² + 4αFL)) is the paper's (√(J² + 4αFL) − J)/(2α) written
+    so that α → 0 (θ → FL/J) and J → ∞ (θ → 0) are exact. The paper's SI eq 11 writes
+    4F_Tα without the lever arm L; with it, α → 0 recovers (1b) as the SPEC requires.
+    """
+    torque = force_pN * length_um
+    root = jnp.sqrt(J_pN_um_per_rad**2 + 4.0 * alpha_pN_um_per_rad2 * torque)
+    return 2.0 * torque / (J_pN_um_per_rad + root)
+
+
+def deflection(s_um, force_pN, EI_pN_um2, length_um, J_pN_um_per_rad=jnp.inf, alpha_pN_um_per_rad2=0.0):
+    """Static shape Y(s) under a tip load F, µm (eq 1a; SI eq 11 with a rotary base).
+
+    Y(s) = F s²(3L − s)/(6EI) + θ s, with θ from `base_angle_rad` (0 when clamped).
+    """
+    theta = base_angle_rad(force_pN, length_um, J_pN_um_per_rad, alpha_pN_um_per_rad2)
+    return force_pN * s_um**2 * (3.0 * length_um - s_um) / (6.0 * EI_pN_um2) + theta * s_um
+
+
+def tip_deflection(force_pN, EI_pN_um2, length_um, J_pN_um_per_rad=jnp.inf, alpha_pN_um_per_rad2=0.0):
+    """Tip displacement Y(L) under a tip load F (SI eq 11), µm."""
+    return deflection(length_um, force_pN, EI_pN_um2, length_um, J_pN_um_per_rad, alpha_pN_um_per_rad2)
+
+
+def EI_eff_classical(msd_inf_um2, length_um, kbt_pN_um):
+    """Effective bending modulus from a plateau, EI_eff = (2k_BT/MSD∞)·L³/3 (eq 4a), pN·µm²."""
+    return 2.0 * kbt_pN_um / msd_inf_um2 * length_um**3 / 3.0
+
+
+def EI_eff_rotary(msd_inf_um2, length_um, kbt_pN_um, J_pN_um_per_rad):
+    """Effective bending modulus with a rotary base J, the exact inverse of (1b) (eq 4b), pN·µm².
+
+    EI_eff = 2k_BT·J·L³ / (3(MSD∞·J − 2k_BT·L²)). The paper prints 2k_BT·L in the
+    denominator, which is dimensionally inconsistent with (1b); L² is the inverse of (1b).
+    Non-positive when MSD∞ ≤ 2k_BT·L²/J (the base alone is softer than measured).
+    """
+    return (
+        2.0 * kbt_pN_um * J_pN_um_per_rad * length_um**3
+        / (3.0 * (msd_inf_um2 * J_pN_um_per_rad - 2.0 * kbt_pN_um * length_um**2))
+    )
+
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(64)
+
+
+def k_variable_EI(EI_of_s, length_um):
+    """Tip stiffness of a clamped cantilever with bending modulus EI(s), pN/µm.
+
+    From (EI(s) Y″)″ = w(s) with a tip load, M(s) = F(L − s), so
+    k = 1 / ∫₀ᴸ (L − s)²/EI(s) ds (SPEC §3, replacing the paper's garbled SI expression);
+    64-point Gauss–Legendre quadrature (exact for polynomial 1/EI up to degree 125).
+
+    Arguments:
+        EI_of_s: callable s_um → EI in pN·µm² (vectorised over s).
+        length_um: L, µm.
+    """
+    s = 0.5 * length_um * (jnp.asarray(_GL_NODES) + 1.0)
+    w = 0.5 * length_um * jnp.asarray(_GL_WEIGHTS)
+    return 1.0 / jnp.sum(w * (length_um - s) ** 2 / EI_of_s(s))
