@@ -1,0 +1,9 @@
+"""Errors the user can act on. The CLI turns an `InputError` into one line and exit 2."""
+
+
+class InputError(ValueError):
+    """Bad user input: the message names the file, row or field that is wrong."""
+
+
+class NotConvergedError(RuntimeError):
+    """A fit or sampler finished without meeting its convergence checks."""
