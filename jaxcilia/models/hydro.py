@@ -1,0 +1,90 @@
+"""Hydrodynamics and dynamics of a cantilever in a viscous fluid (eqs 14–16, SI).
+
+Viscosity η in pN·s/µm², density ρ in pN·s²/µm⁴, radius a and length L in µm, linear mass
+density µ in pN·s²/µm², EI in pN·µm², angular frequency ω in rad/s.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _x64  # noqa: F401
+
+
+def reynolds_number(omega_rad_per_s, radius_um, density_pN_s2_per_um4, viscosity_pN_s_per_um2):
+    """Oscillatory Reynolds number Re = ω a² ρ/η (eq 14), dimensionless."""
+    return omega_rad_per_s * radius_um**2 * density_pN_s2_per_um4 / viscosity_pN_s_per_um2
+
+
+def oseen_lamb_delta(reynolds):
+    """Δ = [1/2 − γ_E − ln(Re/4)]⁻¹ (eq 15), γ_E Euler's constant."""
+    return 1.0 / (0.5 - np.euler_gamma - jnp.log(reynolds / 4.0))
+
+
+def oseen_lamb_xi(reynolds):
+    """Oseen–Lamb drag coefficient of a cylinder, Ξ(Re) = (4π/Re)[Δ − 0.87Δ³] (eq 15)."""
+    delta = oseen_lamb_delta(reynolds)
+    return 4.0 * jnp.pi / reynolds * (delta - 0.87 * delta**3)
+
+
+def added_mass_factor(omega_rad_per_s, radius_um, density_pN_s2_per_um4, viscosity_pN_s_per_um2, mass_per_length_pN_s2_per_um2):
+    """α_h = 1 + πρa²Ξ(Re)/(4µ) (SI, after eq 16): the fluid's loading on the beam's inertia."""
+    re = reynolds_number(omega_rad_per_s, radius_um, density_pN_s2_per_um4, viscosity_pN_s_per_um2)
+    return 1.0 + jnp.pi * density_pN_s2_per_um4 * radius_um**2 * oseen_lamb_xi(re) / (4.0 * mass_per_length_pN_s2_per_um2)
+
+
+def cantilever_roots(n_modes: int):
+    """First `n_modes` roots C_n of cos C·cosh C = −1 (clamped–free beam), by Newton's method.
+
+    1.8751, 4.6941, 7.8548, 10.9955, … Starts from (n − ½)π and iterates on
+    f(C) = cos C + 1/cosh C, which has the same roots and no overflow.
+    """
+    c = (jnp.arange(1, n_modes + 1, dtype=jnp.float64) - 0.5) * jnp.pi
+
+    def f(x):
+        return jnp.cos(x) + 1.0 / jnp.cosh(x)
+
+    fprime = jax.vmap(jax.grad(f))
+
+    def step(x, _):
+        return x - f(x) / fprime(x), None
+
+    c, _ = jax.lax.scan(step, c, None, length=30)
+    return c
+
+
+def omega_1(EI_pN_um2, mass_per_length_pN_s2_per_um2, length_um):
+    """Lowest bending eigenfrequency in vacuum, ω₁ = C₁²√(EI/(µL⁴)) ≈ 3.516√(EI/(µL⁴)), rad/s."""
+    c1 = cantilever_roots(1)[0]
+    return c1**2 * jnp.sqrt(EI_pN_um2 / (mass_per_length_pN_s2_per_um2 * length_um**4))
+
+
+def fluid_damping_rate(viscosity_pN_s_per_um2, mass_per_length_pN_s2_per_um2, added_mass):
+    """Γ' = 3πη/(µα_h) (SI, after eq 16), 1/s."""
+    return 3.0 * jnp.pi * viscosity_pN_s_per_um2 / (mass_per_length_pN_s2_per_um2 * added_mass)
+
+
+def cantilever_psd_fluid(omega_rad_per_s, EI_pN_um2, length_um, radius_um, mass_per_length_pN_s2_per_um2, viscosity_pN_s_per_um2, density_pN_s2_per_um4, kbt_pN_um):
+    """First-mode tip PSD of a cantilever in a viscous fluid (eq 16, corrected), µm²·s/rad.
+
+    PSD(ω) = 2DΓ'²/((ω_c² − ω²)² + ω²Γ'²), ω_c² = ω₁²/α_h, Γ' = 3πη/(µα_h),
+    γ = mΓ' = 3πLη/α_h with m = µL, D = k_BT/γ; α_h and Γ' depend on ω through Re.
+    The SPEC fixes the paper's doubly squared denominator (PSD = |Y|², one squared bracket).
+    Same normalisation as `stochastic.psd_trapped`.
+    """
+    w = jnp.asarray(omega_rad_per_s)
+    alpha = added_mass_factor(w, radius_um, density_pN_s2_per_um4, viscosity_pN_s_per_um2, mass_per_length_pN_s2_per_um2)
+    gamma_rate = fluid_damping_rate(viscosity_pN_s_per_um2, mass_per_length_pN_s2_per_um2, alpha)
+    wc2 = omega_1(EI_pN_um2, mass_per_length_pN_s2_per_um2, length_um) ** 2 / alpha
+    drag = mass_per_length_pN_s2_per_um2 * length_um * gamma_rate
+    diffusion = kbt_pN_um / drag
+    return 2.0 * diffusion * gamma_rate**2 / ((wc2 - w**2) ** 2 + (w * gamma_rate) ** 2)
+
+
+def rft_drag_per_length(viscosity_pN_s_per_um2, length_um, radius_um):
+    """Perpendicular drag per length of a slender rod, ζ⊥ = 4πη/(ln(L/a) + 1/2), pN·s/µm².
+
+    Resistive-force theory at leading slender-body order (Cox, J. Fluid Mech. 44, 1970);
+    our choice for γ₀ = γ/L when the tree does not fix it.
+    """
+    return 4.0 * jnp.pi * viscosity_pN_s_per_um2 / (jnp.log(length_um / radius_um) + 0.5)
