@@ -1,6 +1,5 @@
 """Every notebook in notebooks/ runs top to bottom without error (nbclient, fresh kernel)."""
 
-import os
 import pathlib
 
 import nbformat
