@@ -61,4 +61,4 @@ def water_density_pN_s2_per_um4(temperature_K):
         + 105.56302e-9 * t**4
         - 280.54253e-12 * t**5
     )
-    return num / (1.0 + 16.897850e-3 * t) * KG_PER_M3_TO_PN_S2_PER_UM4
+    return num / (1.0 + 16.879850e-3 * t) * KG_PER_M3_TO_PN_S2_PER_UM4
