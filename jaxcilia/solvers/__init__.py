@@ -1,0 +1,15 @@
+"""Stochastic forward models: the trapped-tip Langevin SDE (eqs 2, 7), the stochastic
+Euler–Bernoulli beam (eq 8), a QPD detector model, exact Lyapunov MSD(τ) and gradient fits."""
+
+from ._detector import Detector, ideal_quadrants, low_pass, quadrant_voltages, quantise
+from ._langevin import force_noise_intensity, simulate_tip, solve_tip_sde, tip_msd, tip_observable, tip_system
+from ._linear import (
+    AbstractLinearSDE,
+    DenseLinearSDE,
+    ModalLinearSDE,
+    autocovariance,
+    msd,
+    simulate,
+    sqrt_psd,
+    transition,
+)

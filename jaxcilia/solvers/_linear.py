@@ -1,0 +1,164 @@
+"""Linear SDEs dX = A·X dt + dW, ⟨dW dWᵀ⟩ = Q_c dt: exact covariance, MSD and sampling.
+
+Every linear stochastic model in jaxcilia (the trapped tip of eqs 2 and 7, the discretised
+beam of eq 8) is an Ornstein–Uhlenbeck process. For a stable drift A:
+
+- the stationary covariance Σ solves the Lyapunov equation AΣ + ΣAᵀ + Q_c = 0;
+- over an interval Δ the exact update is X(t+Δ) = Φ X(t) + η with Φ = e^{AΔ} and
+  η ~ N(0, Σ − ΦΣΦᵀ), for any Δ however stiff A is (no step-size restriction);
+- the stationary autocovariance is C(τ) = e^{Aτ}Σ, so an observable y = cᵀX has
+  MSD(τ) = 2cᵀ(Σ − e^{Aτ}Σ)c (per axis).
+
+All of it is differentiable in the parameters that build A and Q_c.
+"""
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .. import _x64  # noqa: F401
+
+
+class AbstractLinearSDE(eqx.Module):
+    """A stable linear SDE; subclasses give Σ and e^{At} (shapes (n, n))."""
+
+    @abc.abstractmethod
+    def stationary_covariance(self) -> jax.Array:
+        """Σ, the solution of AΣ + ΣAᵀ + Q_c = 0."""
+
+    @abc.abstractmethod
+    def propagator(self, t_s) -> jax.Array:
+        """e^{A t} for a scalar time t ≥ 0 (s)."""
+
+
+class DenseLinearSDE(AbstractLinearSDE):
+    """Small dense system: Lyapunov by a Kronecker solve, propagator by `expm`.
+
+    Fields:
+        drift: A, (n, n), 1/s.
+        noise_covariance: Q_c, (n, n), state units² per s.
+        scale: a diagonal state scaling d (n,) used internally (X = d·X̃) so that the
+            Kronecker system is well conditioned when rates differ by many decades.
+    """
+
+    drift: jax.Array
+    noise_covariance: jax.Array
+    scale: jax.Array
+
+    def stationary_covariance(self):
+        d = self.scale
+        a = self.drift * d[None, :] / d[:, None]
+        q = self.noise_covariance / jnp.outer(d, d)
+        n = a.shape[0]
+        eye = jnp.eye(n, dtype=a.dtype)
+        kron = jnp.kron(eye, a) + jnp.kron(a, eye)
+        sigma = jnp.linalg.solve(kron, -q.reshape(-1)).reshape(n, n)
+        sigma = 0.5 * (sigma + sigma.T)
+        return sigma * jnp.outer(d, d)
+
+    def propagator(self, t_s):
+        d = self.scale
+        a = self.drift * d[None, :] / d[:, None]
+        return jax.scipy.linalg.expm(a * t_s, max_squarings=64) * d[:, None] / d[None, :]
+
+
+class ModalLinearSDE(AbstractLinearSDE):
+    """A system already diagonal in its state: A = −diag(λ), any noise covariance.
+
+    Then Σ_ij = R_ij/(λ_i + λ_j) in closed form (the Lyapunov equation is diagonal) and
+    e^{At} = diag(e^{−λt}); the beam of eq 8 is written in this (modal) form.
+
+    Fields:
+        rates: λ > 0, (n,), 1/s.
+        noise_covariance: R, (n, n), state units² per s.
+    """
+
+    rates: jax.Array
+    noise_covariance: jax.Array
+
+    def stationary_covariance(self):
+        return self.noise_covariance / (self.rates[:, None] + self.rates[None, :])
+
+    def propagator(self, t_s):
+        return jnp.diag(jnp.exp(-self.rates * t_s))
+
+
+def transition(system: AbstractLinearSDE, dt_s):
+    """Exact one-interval update: (Φ = e^{AΔ}, Q_Δ = Σ − ΦΣΦᵀ), the noise covariance of η."""
+    sigma = system.stationary_covariance()
+    phi = system.propagator(dt_s)
+    q = sigma - phi @ sigma @ phi.T
+    return phi, 0.5 * (q + q.T)
+
+
+def sqrt_psd(matrix):
+    """A square root S with S Sᵀ = `matrix` for a symmetric positive semi-definite matrix.
+
+    By eigendecomposition, clipping round-off negative eigenvalues to 0 (a Cholesky
+    factor fails on the near-singular Q_Δ of very stiff modes).
+    """
+    w, v = jnp.linalg.eigh(matrix)
+    return v * jnp.sqrt(jnp.clip(w, 0.0, None))[None, :]
+
+
+def autocovariance(system: AbstractLinearSDE, lags_s, observable):
+    """Stationary C(τ) = cᵀe^{Aτ}Σc of y = cᵀX at each lag τ (s), shape of `lags_s`."""
+    sigma_c = system.stationary_covariance() @ observable
+    lags = jnp.asarray(lags_s, dtype=jnp.float64)
+    flat = jax.vmap(lambda t: observable @ system.propagator(t) @ sigma_c)(lags.reshape(-1))
+    return flat.reshape(lags.shape)
+
+
+def msd(system: AbstractLinearSDE, lags_s, observable):
+    """Exact stationary MSD(τ) = 2(C(0) − C(τ)) of y = cᵀX, per axis, at each lag (s)."""
+    c0 = observable @ system.stationary_covariance() @ observable
+    return 2.0 * (c0 - autocovariance(system, lags_s, observable))
+
+
+def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int, observable, *, chunk: int = 2048, progress=None):
+    """Sample y = cᵀX at t = 0, Δ, …, (n_samples − 1)Δ for `n_paths` independent paths.
+
+    Starts in the stationary distribution N(0, Σ) (no burn-in) and applies the exact
+    update of `transition` once per sample interval, so the result is exact for any
+    stiffness. The Brownian increments are drawn `chunk` intervals at a time from
+    `fold_in(key, chunk_index)` and discarded: memory is O(chunk·n_paths·n), not
+    O(n_samples·n); only the output (n_paths, n_samples) is kept.
+
+    Arguments:
+        system: the linear SDE.
+        key: a JAX PRNG key; the same key gives the same paths.
+        n_samples: number of output samples per path.
+        dt_s: sample interval Δ, s (1/sample rate).
+        n_paths: number of independent paths.
+        observable: c, (n,).
+        chunk: intervals per compiled block.
+        progress: optional callable(n_done) called after each block (for progress bars).
+
+    Returns:
+        (n_paths, n_samples) array of y, in the units of cᵀX.
+    """
+    phi, q = transition(system, dt_s)
+    noise = sqrt_psd(q)
+    start_key, loop_key = jax.random.split(key)
+    n = phi.shape[0]
+    state = jax.random.normal(start_key, (n_paths, n), jnp.float64) @ sqrt_psd(system.stationary_covariance()).T
+    blocks = []
+    for index in range(-(-n_samples // chunk)):
+        state, ys = _advance(state, jax.random.fold_in(loop_key, index), phi, noise, observable, chunk)
+        blocks.append(ys)
+        if progress is not None:
+            progress(min((index + 1) * chunk, n_samples))
+    return jnp.concatenate(blocks, axis=0)[:n_samples].T
+
+
+@eqx.filter_jit
+def _advance(state, key, phi, noise, observable, chunk):
+    """`chunk` exact updates; returns the last state and y before each update (chunk, n_paths)."""
+    xi = jax.random.normal(key, (chunk,) + state.shape, jnp.float64)
+
+    def step(x, e):
+        return x @ phi.T + e @ noise.T, x @ observable
+
+    return jax.lax.scan(step, state, xi)
