@@ -25,7 +25,8 @@ def _f64(x):
     return jnp.asarray(x, dtype=jnp.float64)
 
 
-_POSITIVE = "positive"  # > 0, finite or +inf
+_POSITIVE = "positive and finite"  # 0 < x < inf
+_POSITIVE_OR_INF = "positive (+inf allowed)"  # 0 < x <= inf
 _NONNEG = "nonnegative"  # >= 0
 _FINITE = "finite"
 
@@ -34,20 +35,18 @@ def _constraints(module) -> dict[str, str]:
     return type(module).CONSTRAINTS
 
 
-def _violation(kind: str, value) -> bool:
-    if kind == _POSITIVE:
-        return bool(jnp.any(jnp.isnan(value) | (value <= 0)))
-    if kind == _NONNEG:
-        return bool(jnp.any(jnp.isnan(value) | (value < 0) | jnp.isinf(value)))
-    return bool(jnp.any(~jnp.isfinite(value)))
-
-
 def _predicate(kind: str, value):
     if kind == _POSITIVE:
+        return jnp.any(~jnp.isfinite(value) | (value <= 0))
+    if kind == _POSITIVE_OR_INF:
         return jnp.any(jnp.isnan(value) | (value <= 0))
     if kind == _NONNEG:
-        return jnp.any(jnp.isnan(value) | (value < 0) | jnp.isinf(value))
+        return jnp.any(~jnp.isfinite(value) | (value < 0))
     return jnp.any(~jnp.isfinite(value))
+
+
+def _violation(kind: str, value) -> bool:
+    return bool(_predicate(kind, value))
 
 
 class _Checked(eqx.Module):
@@ -82,10 +81,25 @@ def check(tree):
     Raises (at run time, also inside `jax.jit`) an error naming the offending field.
     The returned tree must be used in place of the argument, or the checks vanish.
     """
-    return jax.tree_util.tree_map(
+    tree = jax.tree_util.tree_map(
         lambda m: _checked_module(m) if isinstance(m, _Checked) else m,
         tree,
         is_leaf=lambda m: isinstance(m, _Checked),
+    )
+    return jax.tree_util.tree_map(
+        lambda m: _checked_drag(m) if isinstance(m, Cilium) else m,
+        tree,
+        is_leaf=lambda m: isinstance(m, Cilium),
+    )
+
+
+def _checked_drag(c):
+    g = c.drag_per_length_pN_s_per_um2
+    if g is None:
+        return c
+    message = "Cilium.drag_per_length_pN_s_per_um2 must be " + _POSITIVE
+    return eqx.tree_at(
+        lambda m: m.drag_per_length_pN_s_per_um2, c, eqx.error_if(g, _predicate(_POSITIVE, g), message)
     )
 
 
@@ -239,7 +253,7 @@ class BasalBody(_Checked):
     )
 
     CONSTRAINTS = {
-        "J_pN_um_per_rad": _POSITIVE,
+        "J_pN_um_per_rad": _POSITIVE_OR_INF,
         "alpha_pN_um_per_rad2": _FINITE,
         "damping_pN_um_s_per_rad": _NONNEG,
         "inertia_pN_um_s2": _NONNEG,
@@ -274,7 +288,7 @@ class Cilium(eqx.Module):
     def __check_init__(self):
         g = self.drag_per_length_pN_s_per_um2
         if g is not None and not isinstance(g, jax.core.Tracer) and _violation(_POSITIVE, g):
-            raise ValueError(f"Cilium.drag_per_length_pN_s_per_um2 must be positive, got {g!r}")
+            raise ValueError(f"Cilium.drag_per_length_pN_s_per_um2 must be {_POSITIVE}, got {g!r}")
 
     @property
     def kbt_pN_um(self):
