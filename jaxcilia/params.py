@@ -231,10 +231,11 @@ class BasalBody(_Checked):
     """The basal end: rotary spring, damping, inertia and active noise (eqs 1b, 7, 10, 11).
 
     Fields:
-        J_pN_um_per_rad: linear rotary stiffness J, pN·µm/rad. Default +inf (clamped; the
-            paper sets J = ∞ since axonemal bending dominates).
-        alpha_pN_um_per_rad2: nonlinear coefficient α of F(θ) = Jθ + αθ², pN·µm/rad²
-            (SI eq 11). Default 0.
+        J_pN_um_per_rad: linear rotary stiffness J (torque per angle), pN·µm/rad. The
+            paper's J is J/L (its eq 10 multiplies the spring law by L). Default +inf
+            (clamped; the paper sets J = ∞ since axonemal bending dominates).
+        alpha_pN_um_per_rad2: nonlinear coefficient α of the base torque Jθ + αθ² = F·L,
+            pN·µm/rad² (SI eqs 10, 11; the paper's α is α/L). Default 0.
         damping_pN_um_s_per_rad: linear torsional damper c, pN·µm·s/rad (SI eq 10). Default 0.
         inertia_pN_um_s2: rotational inertia I_m, pN·µm·s² (SI eq 10). Default 0.
         theta_bb_um4_per_pN: active basal-body noise θ_bb = MSD_bb/γ₀, µm⁴/pN (eq 7).

@@ -18,7 +18,10 @@ def k_classical(EI_pN_um2, length_um):
 def k_rotary(EI_pN_um2, length_um, J_pN_um_per_rad):
     """Tip stiffness with a linear rotary spring J at the base (eq 1b), pN/µm.
 
-    k = 3EI·J/(3EI·L + J·L³): the series combination of 3EI/L³ and J/L². J = ∞ gives (1a).
+    1/k = L³/(3EI) + L²/J: the series combination of 3EI/L³ and J/L². J = ∞ gives (1a).
+    J is a torque stiffness here; the paper's J is the coefficient of a force law whose
+    torque is L·F(θ) (its eq 10), so J_paper = J/L and its printed
+    3EI·J_paper/(3EI·L + J_paper·L³) is this same k.
     """
     compliance = length_um**3 / (3.0 * EI_pN_um2) + length_um**2 / J_pN_um_per_rad
     return 1.0 / compliance
@@ -27,9 +30,9 @@ def k_rotary(EI_pN_um2, length_um, J_pN_um_per_rad):
 def base_angle_rad(force_pN, length_um, J_pN_um_per_rad, alpha_pN_um_per_rad2=0.0):
     """Base rotation θ of a nonlinear rotary spring Jθ + αθ² = F·L (SI eqs 10, 11), rad.
 
-    The root θ = 2FL / (J + √(J² + 4αFL)) is the paper's (√(J² + 4αFL) − J)/(2α) written
-    so that α → 0 (θ → FL/J) and J → ∞ (θ → 0) are exact. The paper's SI eq 11 writes
-    4F_Tα without the lever arm L; with it, α → 0 recovers (1b) as the SPEC requires.
+    The root θ = 2FL / (J + √(J² + 4αFL)) is the paper's (√(J² + 4F_Tα) − J)/(2α) written
+    so that α → 0 (θ → FL/J) and J → ∞ (θ → 0) are exact. The lever L appears because J and
+    α are torque coefficients here: the paper's are J/L and α/L (see `k_rotary`).
     """
     torque = force_pN * length_um
     root = jnp.sqrt(J_pN_um_per_rad**2 + 4.0 * alpha_pN_um_per_rad2 * torque)
@@ -58,14 +61,12 @@ def EI_eff_classical(msd_inf_um2, length_um, kbt_pN_um):
 def EI_eff_rotary(msd_inf_um2, length_um, kbt_pN_um, J_pN_um_per_rad):
     """Effective bending modulus with a rotary base J, the exact inverse of (1b) (eq 4b), pN·µm².
 
-    EI_eff = 2k_BT·J·L³ / (3(MSD∞·J − 2k_BT·L²)). The paper prints 2k_BT·L in the
-    denominator, which is dimensionally inconsistent with (1b); L² is the inverse of (1b).
-    Non-positive when MSD∞ ≤ 2k_BT·L²/J (the base alone is softer than measured).
+    EI_eff = (L³/3) / (MSD∞/(2k_BT) − L²/J) = 2k_BT·J·L³ / (3(MSD∞·J − 2k_BT·L²)); J = ∞
+    gives (4a). With the paper's J_paper = J/L (see `k_rotary`) this is its printed
+    2k_BT·J_paper·L³ / (3(MSD∞·J_paper − 2k_BT·L)). Non-positive when MSD∞ ≤ 2k_BT·L²/J
+    (the base alone is softer than measured).
     """
-    return (
-        2.0 * kbt_pN_um * J_pN_um_per_rad * length_um**3
-        / (3.0 * (msd_inf_um2 * J_pN_um_per_rad - 2.0 * kbt_pN_um * length_um**2))
-    )
+    return length_um**3 / (3.0 * (msd_inf_um2 / (2.0 * kbt_pN_um) - length_um**2 / J_pN_um_per_rad))
 
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(64)
