@@ -4,7 +4,6 @@ Viscosity η in pN·s/µm², density ρ in pN·s²/µm⁴, radius a and length L
 density µ in pN·s²/µm², EI in pN·µm², angular frequency ω in rad/s.
 """
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -36,21 +35,15 @@ def added_mass_factor(omega_rad_per_s, radius_um, density_pN_s2_per_um4, viscosi
 def cantilever_roots(n_modes: int):
     """First `n_modes` roots C_n of cos C·cosh C = −1 (clamped–free beam), by Newton's method.
 
-    1.8751, 4.6941, 7.8548, 10.9955, … Starts from (n − ½)π and iterates on
-    f(C) = cos C + 1/cosh C, which has the same roots and no overflow.
+    1.8751, 4.6941, 7.8548, 10.9955, … Starts from (n − ½)π and iterates, in NumPy (the
+    roots are constants, also under jit), on f(C) = cos C + sech C, which has the same
+    roots, with f′(C) = −sin C − tanh C·sech C; sech C = 2e^{−C}/(1 + e^{−2C}) never overflows.
     """
-    c = (jnp.arange(1, n_modes + 1, dtype=jnp.float64) - 0.5) * jnp.pi
-
-    def f(x):
-        return jnp.cos(x) + 1.0 / jnp.cosh(x)
-
-    fprime = jax.vmap(jax.grad(f))
-
-    def step(x, _):
-        return x - f(x) / fprime(x), None
-
-    c, _ = jax.lax.scan(step, c, None, length=30)
-    return c
+    c = (np.arange(1, n_modes + 1, dtype=np.float64) - 0.5) * np.pi
+    for _ in range(30):
+        sech = 2.0 * np.exp(-c) / (1.0 + np.exp(-2.0 * c))
+        c = c - (np.cos(c) + sech) / (-np.sin(c) - np.tanh(c) * sech)
+    return jnp.asarray(c)
 
 
 def omega_1(EI_pN_um2, mass_per_length_pN_s2_per_um2, length_um):
