@@ -1,0 +1,136 @@
+"""The cohort table (INTERFACES.md): read, validate and index it for the fits.
+
+One row per cilium: `cilium_id`, `treatment`, `length_um`, `msd_inf_um2`, optionally
+`msd_inf_se_um2`, `session`, `trace_file`. Every problem raises `InputError` naming the
+source, the line (header = line 1) and the field.
+"""
+
+import dataclasses
+import math
+import os
+import pathlib
+
+import numpy as np
+import pandas as pd
+
+from ..errors import InputError
+
+REQUIRED = ("cilium_id", "treatment", "length_um", "msd_inf_um2")
+OPTIONAL = ("msd_inf_se_um2", "session", "trace_file")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Cohort:
+    """A validated cohort, groups ordered with the reference first.
+
+    Fields:
+        table: the rows (a copy), columns as in INTERFACES.md.
+        groups: group labels, `groups[0]` the reference.
+        group_index: (N,) int, row → index into `groups`.
+        length_um: (N,) measured lengths, µm.
+        msd_inf_um2: (N,) measured plateaus per axis, µm².
+        msd_inf_se_um2: (N,) their standard errors, µm², or None when the column is absent.
+        sessions: session labels (empty when the column is absent).
+        session_index: (N,) int, or None.
+    """
+
+    table: pd.DataFrame
+    groups: tuple[str, ...]
+    group_index: np.ndarray
+    length_um: np.ndarray
+    msd_inf_um2: np.ndarray
+    msd_inf_se_um2: np.ndarray | None
+    sessions: tuple[str, ...]
+    session_index: np.ndarray | None
+
+    @property
+    def reference(self) -> str:
+        return self.groups[0]
+
+    @property
+    def cilium_ids(self) -> tuple[str, ...]:
+        return tuple(self.table["cilium_id"])
+
+
+def _positive(where: str, field: str, value) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: {field} must be a positive number, got {value!r}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise InputError(f"{where}: {field} must be a positive number, got {value!r}")
+    return x
+
+
+def _label(where: str, field: str, value) -> str:
+    text = "" if value is None or (isinstance(value, float) and math.isnan(value)) else str(value).strip()
+    if not text:
+        raise InputError(f"{where}: {field} is empty")
+    return text
+
+
+def read_cohort(source, reference: str = "untreated", name: str | None = None) -> Cohort:
+    """Validate a cohort table and order its groups with `reference` first.
+
+    Arguments:
+        source: a path to `cohort.csv` or a `pandas.DataFrame` with the INTERFACES.md columns.
+        reference: the group the contrasts are taken against; must be present.
+        name: how to name the source in messages (default: the path, or "cohort").
+
+    Raises:
+        InputError: missing file/column, a bad value (naming its line and field), a repeated
+            `cilium_id`, or an absent reference group.
+    """
+    if isinstance(source, pd.DataFrame):
+        raw, name = source.copy(), name or "cohort"
+    else:
+        path = pathlib.Path(os.fspath(source))
+        name = name or str(path)
+        if not path.is_file():
+            raise InputError(f"{name}: no such cohort file")
+        try:
+            raw = pd.read_csv(path, dtype=str, keep_default_na=False)
+        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+            raise InputError(f"{name}: not a readable CSV table ({err})") from None
+    missing = [c for c in REQUIRED if c not in raw.columns]
+    if missing:
+        raise InputError(f"{name}: missing column(s) {', '.join(missing)}")
+    if len(raw) == 0:
+        raise InputError(f"{name}: no rows")
+    rows = []
+    has_se = "msd_inf_se_um2" in raw.columns
+    for i, rec in enumerate(raw.to_dict("records")):
+        where = f"{name} line {i + 2}"
+        row = {
+            "cilium_id": _label(where, "cilium_id", rec["cilium_id"]),
+            "treatment": _label(where, "treatment", rec["treatment"]),
+            "length_um": _positive(where, "length_um", rec["length_um"]),
+            "msd_inf_um2": _positive(where, "msd_inf_um2", rec["msd_inf_um2"]),
+        }
+        if has_se:
+            row["msd_inf_se_um2"] = _positive(where, "msd_inf_se_um2", rec["msd_inf_se_um2"])
+        if "session" in raw.columns:
+            row["session"] = _label(where, "session", rec["session"])
+        if "trace_file" in raw.columns:
+            row["trace_file"] = "" if rec["trace_file"] is None else str(rec["trace_file"])
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    dup = table["cilium_id"][table["cilium_id"].duplicated()]
+    if len(dup):
+        line = int(dup.index[0]) + 2
+        raise InputError(f"{name} line {line}: cilium_id {dup.iloc[0]!r} is repeated")
+    present = list(dict.fromkeys(table["treatment"]))
+    if reference not in present:
+        raise InputError(f"{name}: reference group {reference!r} not in treatment column (have {', '.join(present)})")
+    groups = (reference, *[g for g in present if g != reference])
+    sessions = tuple(dict.fromkeys(table["session"])) if "session" in table else ()
+    return Cohort(
+        table=table,
+        groups=groups,
+        group_index=np.array([groups.index(g) for g in table["treatment"]], dtype=np.int64),
+        length_um=table["length_um"].to_numpy(np.float64),
+        msd_inf_um2=table["msd_inf_um2"].to_numpy(np.float64),
+        msd_inf_se_um2=table["msd_inf_se_um2"].to_numpy(np.float64) if has_se else None,
+        sessions=sessions,
+        session_index=np.array([sessions.index(s) for s in table["session"]], dtype=np.int64) if sessions else None,
+    )

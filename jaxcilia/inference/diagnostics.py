@@ -1,0 +1,120 @@
+"""Diagnostics that gate a posterior: convergence, identification and predictive checks.
+
+Convergence (Vehtari et al. 2021; Betancourt 2016): rank-normalised split R̂ < 1.01, bulk and
+tail ESS ≥ 100 per chain, no divergent transitions, E-BFMI ≥ 0.3 in every chain. Any failure
+makes the fit NOT CONVERGED (CLI exit 3).
+
+Identification: the contraction 1 − var_post/var_prior of each log parameter (prior variance
+from prior draws). ≥ 0.5 "identified", 0.1–0.5 "weakly identified", < 0.1 "not identified:
+the posterior is the prior".
+
+Predictive checks: the fraction of observations inside the central 90 % prior and posterior
+predictive intervals (a sensible prior covers nearly all data; a well-calibrated posterior
+about 90 %).
+"""
+
+import dataclasses
+
+import arviz as az
+import numpy as np
+import pandas as pd
+
+R_HAT_MAX = 1.01
+ESS_PER_CHAIN_MIN = 100
+BFMI_MIN = 0.3
+IDENTIFIED = 0.5
+WEAK = 0.1
+PREDICTIVE_LEVEL = 0.9
+
+
+@dataclasses.dataclass(frozen=True)
+class Check:
+    """One gate: `value` compared with `threshold`; `passed` and a sentence for the report."""
+
+    name: str
+    value: float
+    threshold: float
+    passed: bool
+    text: str
+
+
+def _sampled(idata) -> list[str]:
+    return [v for v in idata.posterior.data_vars if idata.posterior[v].dtype.kind == "f"]
+
+
+def convergence_checks(idata) -> list[Check]:
+    """R̂, bulk/tail ESS, divergences and E-BFMI of every posterior variable."""
+    names = _sampled(idata)
+    n_chains = idata.posterior.sizes["chain"]
+    rhat = az.rhat(idata, var_names=names, method="rank")
+    bulk = az.ess(idata, var_names=names, method="bulk")
+    tail = az.ess(idata, var_names=names, method="tail")
+
+    def worst(ds, fn):
+        values = {v: float(fn(ds[v].values)) for v in ds.data_vars if np.all(np.isfinite(ds[v].values))}
+        key = (max if fn is np.max else min)(values, key=values.get)
+        return key, values[key]
+
+    rv, r = worst(rhat, np.max)
+    bv, b = worst(bulk, np.min)
+    tv, t = worst(tail, np.min)
+    divergences = int(idata.sample_stats["diverging"].values.sum())
+    bfmi = float(np.min(az.bfmi(idata)))
+    ess_min = ESS_PER_CHAIN_MIN * n_chains
+    return [
+        Check("r_hat", r, R_HAT_MAX, r < R_HAT_MAX, f"max rank R̂ = {r:.4f} ({rv}); needs < {R_HAT_MAX}"),
+        Check("ess_bulk", b, ess_min, b >= ess_min, f"min bulk ESS = {b:.0f} ({bv}); needs ≥ {ess_min}"),
+        Check("ess_tail", t, ess_min, t >= ess_min, f"min tail ESS = {t:.0f} ({tv}); needs ≥ {ess_min}"),
+        Check("divergences", divergences, 0, divergences == 0, f"{divergences} divergent transitions; needs 0"),
+        Check("e_bfmi", bfmi, BFMI_MIN, bfmi >= BFMI_MIN, f"min E-BFMI = {bfmi:.2f}; needs ≥ {BFMI_MIN}"),
+    ]
+
+
+def verdict(contraction: float) -> str:
+    """Plain words for a contraction value (see the module docstring)."""
+    if contraction >= IDENTIFIED:
+        return "identified"
+    if contraction >= WEAK:
+        return "weakly identified"
+    return "not identified: the posterior is the prior"
+
+
+def contraction_table(idata, names: list[str]) -> pd.DataFrame:
+    """Prior-vs-posterior contraction of log(name) for each `name`, per group where it has one."""
+    rows = []
+    for name in names:
+        post = np.log(idata.posterior[name])
+        prior = np.log(idata.prior[name])
+        groups = post.coords["group"].values if "group" in post.dims else [None]
+        for g in groups:
+            p = post.sel(group=g) if g is not None else post
+            q = prior.sel(group=g) if g is not None else prior
+            sd_post, sd_prior = float(p.std()), float(q.std())
+            c = 1.0 - sd_post**2 / sd_prior**2
+            rows.append(
+                dict(group=g if g is not None else "all", parameter=name, prior_sd_log=sd_prior,
+                     posterior_sd_log=sd_post, contraction=c, verdict=verdict(c))
+            )
+    return pd.DataFrame(rows)
+
+
+def _coverage(draws: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    lo, hi = np.quantile(draws, [(1 - PREDICTIVE_LEVEL) / 2, (1 + PREDICTIVE_LEVEL) / 2], axis=0)
+    return (observed >= lo) & (observed <= hi)
+
+
+def predictive_checks(idata, obs_name: str = "msd_inf_um2") -> pd.DataFrame:
+    """Per group, the fraction of observations inside the 90 % prior / posterior predictive intervals."""
+    observed = idata.observed_data[obs_name].values
+    group_index = idata.constant_data["group_index"].values
+    groups = idata.posterior.coords["group"].values
+    flat = lambda da: da.values.reshape(-1, observed.size)
+    prior = _coverage(flat(idata.prior_predictive[obs_name]), observed)
+    post = _coverage(flat(idata.posterior_predictive[obs_name]), observed)
+    rows = [
+        dict(group=g, n=int(np.sum(group_index == i)), prior_coverage=float(prior[group_index == i].mean()),
+             posterior_coverage=float(post[group_index == i].mean()))
+        for i, g in enumerate(groups)
+    ]
+    rows.append(dict(group="all", n=observed.size, prior_coverage=float(prior.mean()), posterior_coverage=float(post.mean())))
+    return pd.DataFrame(rows)

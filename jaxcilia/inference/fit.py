@@ -1,0 +1,384 @@
+"""`fit`: per-treatment posteriors, least squares and model comparison of a cohort.
+
+`fit(cohort)` runs the paper's least-squares protocol (`lsq`), samples the numpyro model
+(`model.cohort_model`) with NUTS, adds prior and posterior predictive draws and pointwise
+log-likelihoods, and — unless `compare=False` — samples the other three variants for a
+PSIS-LOO comparison. The returned `Fit` holds everything needed to write and re-render the
+outputs of INTERFACES.md; `Fit.load(dir)` reads them back.
+"""
+
+import dataclasses
+import datetime
+import functools
+import io
+import json
+import pathlib
+import platform
+from importlib import metadata
+
+import arviz as az
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+from numpyro.infer import MCMC, NUTS, Predictive, init_to_median
+
+from .. import params as P
+from .._io import atomic_dir
+from ..errors import InputError
+from . import diagnostics, lsq, population
+from .cohort import Cohort, read_cohort
+from .model import ModelSettings, cohort_model
+
+SUMMARY_COLUMNS = ("group", "parameter", "mean", "sd", "q05", "q50", "q95", "r_hat", "ess_bulk")
+PACKAGES = ("jaxcilia", "jax", "jaxlib", "numpyro", "arviz", "optimistix", "equinox", "numpy", "pandas", "matplotlib")
+_BASE_PARTS = {
+    "geometry": P.Geometry,
+    "shell": P.ShellMaterial,
+    "basal_body": P.BasalBody,
+    "trap": P.Trap,
+    "fluid": P.Fluid,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class SamplerSettings:
+    """NUTS settings: `chains` ≥ 1 (≥ 4 recommended), `warmup`/`samples` per chain, `seed`,
+    `chain_method` ("sequential" — measured fastest on 2 CPU cores — or "vectorized"),
+    `target_accept` (NUTS step-size target), `progress_bar`."""
+
+    chains: int = 4
+    warmup: int = 1000
+    samples: int = 1000
+    seed: int = 0
+    chain_method: str = "sequential"
+    target_accept: float = 0.95
+    progress_bar: bool = True
+
+
+def versions() -> dict[str, str]:
+    """Installed versions of the packages a result depends on, plus Python."""
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def base_to_dict(base: P.Cilium) -> dict:
+    """A JSON-able copy of the parameter tree's scalar settings (inverse: `base_from_dict`)."""
+    out = {
+        part: {f.name: (getattr(getattr(base, part), f.name) if f.name == "n_shells" else float(getattr(getattr(base, part), f.name)))
+               for f in dataclasses.fields(cls)}
+        for part, cls in _BASE_PARTS.items()
+    }
+    g = base.drag_per_length_pN_s_per_um2
+    out["drag_per_length_pN_s_per_um2"] = None if g is None else float(g)
+    return out
+
+
+def base_from_dict(d: dict) -> P.Cilium:
+    """Rebuild the `Cilium` written by `base_to_dict`."""
+    parts = {part: cls(**d[part]) for part, cls in _BASE_PARTS.items()}
+    return P.Cilium(**parts, drag_per_length_pN_s_per_um2=d["drag_per_length_pN_s_per_um2"])
+
+
+def _model_inputs(cohort: Cohort, settings: ModelSettings) -> dict:
+    kw = dict(length_obs_um=jnp.asarray(cohort.length_um), group_index=jnp.asarray(cohort.group_index))
+    if settings.msd_error == "se":
+        kw["msd_rel_se"] = jnp.asarray(cohort.msd_inf_se_um2 / cohort.msd_inf_um2)
+    if settings.session_effect:
+        kw["session_index"] = jnp.asarray(cohort.session_index)
+    return kw
+
+
+def _dims(variant: population.Variant, settings: ModelSettings) -> dict:
+    dims = {"length_z": ["cilium"], "length_true_um": ["cilium"], "msd_inf_um2": ["cilium"], "session_z": ["session"]}
+    for name in variant.parameters:
+        dims[name] = dims[f"log_{name}"] = dims[f"z_{name}"] = ["group"]
+    return dims
+
+
+def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings, base: P.Cilium):
+    """NUTS on `cohort_model` → ArviZ InferenceData with prior, predictive and log-likelihood groups."""
+    variant = population.get_variant(settings.variant)
+    model = functools.partial(
+        cohort_model, settings=settings, base=base, n_groups=len(cohort.groups), n_sessions=len(cohort.sessions)
+    )
+    inputs = _model_inputs(cohort, settings)
+    k_run, k_prior, k_post = jax.random.split(jax.random.PRNGKey(sampler.seed), 3)
+    mcmc = MCMC(
+        NUTS(model, target_accept_prob=sampler.target_accept, init_strategy=init_to_median),
+        num_warmup=sampler.warmup,
+        num_samples=sampler.samples,
+        num_chains=sampler.chains,
+        chain_method=sampler.chain_method,
+        progress_bar=sampler.progress_bar,
+    )
+    mcmc.run(
+        k_run, **inputs, msd_obs_um2=jnp.asarray(cohort.msd_inf_um2),
+        extra_fields=("potential_energy", "energy", "diverging", "num_steps", "accept_prob"),
+    )
+    prior = Predictive(model, num_samples=sampler.chains * sampler.samples)(k_prior, **inputs)
+    post = Predictive(model, posterior_samples=mcmc.get_samples())(k_post, **inputs)
+    coords = {"group": list(cohort.groups), "cilium": list(cohort.cilium_ids), "session": list(cohort.sessions)}
+    constant = {"length_obs_um": cohort.length_um, "group_index": cohort.group_index}
+    if cohort.msd_inf_se_um2 is not None:
+        constant["msd_inf_se_um2"] = cohort.msd_inf_se_um2
+    idata = az.from_numpyro(
+        mcmc,
+        prior={k: np.asarray(v) for k, v in prior.items()},
+        posterior_predictive={"msd_inf_um2": np.asarray(post["msd_inf_um2"]).reshape(sampler.chains, sampler.samples, -1)},
+        constant_data=constant,
+        coords={k: v for k, v in coords.items() if v},
+        dims=_dims(variant, settings),
+    )
+    return idata
+
+
+def _stats(da, rhat, ess) -> dict:
+    x = da.values.reshape(-1)
+    q05, q50, q95 = np.quantile(x, [0.05, 0.5, 0.95])
+    return dict(mean=float(x.mean()), sd=float(x.std(ddof=1)), q05=q05, q50=q50, q95=q95, r_hat=float(rhat), ess_bulk=float(ess))
+
+
+def _row(group: str, parameter: str, da) -> dict:
+    ds = da.to_dataset(name="x")
+    return dict(group=group, parameter=parameter,
+                **_stats(da, az.rhat(ds, method="rank")["x"].values, az.ess(ds, method="bulk")["x"].values))
+
+
+def summarize(idata, variant: population.Variant, reference: str) -> pd.DataFrame:
+    """The `summary.csv` table: k_T (group `all`), per-group parameters, `ratio_vs_<ref>:<p>` contrasts,
+    and any learnt noise or random-effect scales (group `all`)."""
+    post = idata.posterior
+    rows = [_row("all", "k_T_pN_per_um", post["k_T_pN_per_um"])]
+    groups = list(post.coords["group"].values)
+    for name in variant.parameters:
+        rows += [_row(g, name, post[name].sel(group=g)) for g in groups]
+    for name in variant.parameters:
+        rows += [
+            _row(g, f"ratio_vs_{reference}:{name}", post[name].sel(group=g) / post[name].sel(group=reference))
+            for g in groups if g != reference
+        ]
+    for extra in ("msd_sigma_log", "session_sd_log_k_T"):
+        if extra in post:
+            rows.append(_row("all", extra, post[extra]))
+    return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+
+
+def contrast_probabilities(idata, variant: population.Variant, reference: str) -> pd.DataFrame:
+    """P(ratio > 1) of each group's parameter over the reference group's."""
+    post = idata.posterior
+    rows = []
+    for name in variant.parameters:
+        for g in post.coords["group"].values:
+            if g != reference:
+                ratio = post[name].sel(group=g) / post[name].sel(group=reference)
+                rows.append(dict(group=g, parameter=name, p_ratio_gt_1=float((ratio > 1).mean())))
+    return pd.DataFrame(rows)
+
+
+class Fit:
+    """The result of `fit`: posterior, least squares, diagnostics and model comparison.
+
+    Attributes:
+        idata: ArviZ InferenceData (posterior, prior, predictive, log-likelihood, data).
+        cohort: the validated `Cohort`.
+        settings: `ModelSettings`; sampler: `SamplerSettings`; base: the `Cilium` tree used.
+        lsq: the `lsq.csv` table; comparison: PSIS-LOO table of the variants (or None).
+        others: {variant: {"converged": bool, "checks": [...]}} for the comparison fits.
+    """
+
+    def __init__(self, idata, cohort, settings, sampler, base, lsq_table, comparison=None, others=None, info=None):
+        self.idata = idata
+        self.cohort = cohort
+        self.settings = settings
+        self.sampler = sampler
+        self.base = base
+        self.lsq = lsq_table
+        self.comparison = comparison
+        self.others = others or {}
+        self.info = info or {"versions": versions(), "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}
+
+    @property
+    def variant(self) -> population.Variant:
+        return population.get_variant(self.settings.variant)
+
+    @property
+    def reference(self) -> str:
+        return self.cohort.reference
+
+    @functools.cached_property
+    def checks(self) -> list[diagnostics.Check]:
+        """Convergence gates (`diagnostics.convergence_checks`)."""
+        return diagnostics.convergence_checks(self.idata)
+
+    @property
+    def converged(self) -> bool:
+        return all(c.passed for c in self.checks)
+
+    def summary(self) -> pd.DataFrame:
+        """The `summary.csv` table as a DataFrame."""
+        return summarize(self.idata, self.variant, self.reference)
+
+    def contraction(self) -> pd.DataFrame:
+        """Prior-vs-posterior contraction of every physical parameter."""
+        return diagnostics.contraction_table(self.idata, ["k_T_pN_per_um", *self.variant.parameters])
+
+    def predictive(self) -> pd.DataFrame:
+        """Prior and posterior predictive coverage per group."""
+        return diagnostics.predictive_checks(self.idata)
+
+    def contrasts(self) -> pd.DataFrame:
+        """P(ratio > 1) per group and parameter against the reference."""
+        return contrast_probabilities(self.idata, self.variant, self.reference)
+
+    def report(self, path, force: bool = False) -> pathlib.Path:
+        """Write the self-contained HTML report to `path` (refuses to overwrite unless `force`)."""
+        from ..report import write_report
+
+        return write_report(self, path, force=force)
+
+    def save(self, directory, force: bool = False) -> pathlib.Path:
+        """Write `report.html`, `summary.csv`, `posterior.nc`, `lsq.csv` and `figures/` atomically."""
+        from ..report import figures, write_report
+
+        with atomic_dir(directory, force) as tmp:
+            self.summary().to_csv(tmp / "summary.csv", index=False)
+            self.lsq.to_csv(tmp / "lsq.csv", index=False)
+            self._attach_attrs().to_netcdf(str(tmp / "posterior.nc"), engine="h5netcdf")
+            figs = figures.all_figures(self)
+            try:
+                (tmp / "figures").mkdir()
+                for name, fig in figs.items():
+                    fig.savefig(tmp / "figures" / f"{name}.png", dpi=110, bbox_inches="tight")
+                write_report(self, tmp / "report.html", force=True, figs=figs)
+            finally:
+                figures.close(figs)
+        return pathlib.Path(directory)
+
+    def _attach_attrs(self):
+        meta = {
+            "settings": dataclasses.asdict(self.settings),
+            "sampler": dataclasses.asdict(self.sampler),
+            "base": base_to_dict(self.base),
+            "cohort_csv": self.cohort.table.to_csv(index=False),
+            "reference": self.reference,
+            "comparison": None if self.comparison is None else self.comparison.to_json(orient="split"),
+            "others": self.others,
+            "info": self.info,
+        }
+        self.idata.posterior.attrs["jaxcilia"] = json.dumps(meta)
+        return self.idata
+
+    @classmethod
+    def load(cls, directory) -> "Fit":
+        """Read a `Fit` back from the directory `save` wrote (needs posterior.nc and lsq.csv)."""
+        directory = pathlib.Path(directory)
+        nc, lsq_csv = directory / "posterior.nc", directory / "lsq.csv"
+        for p in (nc, lsq_csv):
+            if not p.is_file():
+                raise InputError(f"{p}: missing; is {directory} a `jaxcilia fit` output directory?")
+        try:
+            idata = az.from_netcdf(str(nc), engine="h5netcdf")
+            meta = json.loads(idata.posterior.attrs["jaxcilia"])
+        except (OSError, KeyError, ValueError) as err:
+            raise InputError(f"{nc}: not a jaxcilia posterior ({err})") from None
+        cohort = read_cohort(pd.read_csv(io.StringIO(meta["cohort_csv"]), dtype=str, keep_default_na=False),
+                             reference=meta["reference"], name=str(nc))
+        comparison = None if meta["comparison"] is None else pd.read_json(io.StringIO(meta["comparison"]), orient="split")
+        return cls(
+            idata, cohort, ModelSettings(**meta["settings"]), SamplerSettings(**meta["sampler"]),
+            base_from_dict(meta["base"]), pd.read_csv(lsq_csv), comparison, meta["others"], meta["info"],
+        )
+
+
+def _validate(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings):
+    if settings.variant not in population.VARIANTS:
+        raise InputError(f"--model {settings.variant!r}: choose one of {', '.join(population.VARIANTS)}")
+    if settings.msd_error == "se" and cohort.msd_inf_se_um2 is None:
+        raise InputError("--msd-error se: the cohort has no msd_inf_se_um2 column")
+    if isinstance(settings.msd_error, str) and settings.msd_error not in ("se", "learn"):
+        raise InputError(f"--msd-error {settings.msd_error!r}: a positive number, 'learn' or 'se'")
+    if not isinstance(settings.msd_error, str) and not settings.msd_error > 0:
+        raise InputError(f"--msd-error {settings.msd_error!r}: must be positive")
+    if settings.session_effect and not cohort.sessions:
+        raise InputError("--session-effect: the cohort has no session column")
+    if not settings.length_sigma_um > 0:
+        raise InputError(f"--length-sigma-um {settings.length_sigma_um!r}: must be positive")
+    for field in ("chains", "warmup", "samples"):
+        if getattr(sampler, field) < 1:
+            raise InputError(f"--{field} must be at least 1, got {getattr(sampler, field)}")
+    if sampler.chain_method not in ("sequential", "vectorized", "parallel"):
+        raise InputError(f"chain_method {sampler.chain_method!r}: sequential, vectorized or parallel")
+
+
+def compare_variants(idatas: dict) -> pd.DataFrame:
+    """PSIS-LOO comparison (`arviz.compare`, stacking weights) of fitted variants, best first."""
+    table = az.compare(idatas, ic="loo")
+    worst_k = {name: float(np.max(az.loo(d, pointwise=True).pareto_k.values)) for name, d in idatas.items()}
+    table["max_pareto_k"] = [worst_k[n] for n in table.index]
+    return table
+
+
+def fit(
+    cohort,
+    model: str = population.DEFAULT_VARIANT,
+    *,
+    reference: str = "untreated",
+    chains: int = 4,
+    warmup: int = 1000,
+    samples: int = 1000,
+    seed: int = 0,
+    msd_error: float | str = 0.1,
+    length_sigma_um: float = 0.3,
+    session_effect: bool = False,
+    pooling: bool = False,
+    compare: bool = True,
+    base: P.Cilium | None = None,
+    chain_method: str = "sequential",
+    target_accept: float = 0.95,
+    progress_bar: bool = True,
+) -> Fit:
+    """Fit the population model to a cohort, per treatment group.
+
+    Arguments:
+        cohort: `cohort.csv` path, a DataFrame with its columns, or a `Cohort`.
+        model: `classical`, `generalized`, `shell` or `shell-bb` (default).
+        reference: the group the contrasts are taken against.
+        chains, warmup, samples, seed: NUTS settings (per chain).
+        msd_error: σ of log MSD∞ (default 0.1 = 10 %), "learn" or "se" (per-row msd_inf_se_um2).
+        length_sigma_um: σ of the length measurement, µm.
+        session_effect: a per-session trap-stiffness random effect (needs a `session` column).
+        pooling: partial pooling of per-group log parameters.
+        compare: also fit the other three variants for the PSIS-LOO comparison.
+        base: the `Cilium` tree with the fixed physics (E_z, µ_z, n shells, temperature).
+        chain_method, target_accept, progress_bar: sampler details.
+
+    Returns:
+        a `Fit`; `Fit.converged` is False when the convergence gates fail.
+
+    Raises:
+        InputError: bad cohort rows or incompatible settings.
+    """
+    cohort = cohort if isinstance(cohort, Cohort) else read_cohort(cohort, reference)
+    settings = ModelSettings(model, msd_error, length_sigma_um, session_effect, pooling)
+    sampler = SamplerSettings(chains, warmup, samples, seed, chain_method, target_accept, progress_bar)
+    _validate(cohort, settings, sampler)
+    base = P.Cilium() if base is None else base
+    variant = population.get_variant(model)
+    lsq_table = lsq.to_frame(lsq.paper_protocol(variant, base, cohort))
+    idata = sample_posterior(cohort, settings, sampler, base)
+    comparison, others = None, {}
+    if compare:
+        idatas = {model: idata}
+        for name in population.VARIANTS:
+            if name != model:
+                idatas[name] = sample_posterior(cohort, dataclasses.replace(settings, variant=name), sampler, base)
+                checks = diagnostics.convergence_checks(idatas[name])
+                others[name] = {"converged": all(c.passed for c in checks), "checks": [c.text for c in checks]}
+        comparison = compare_variants(idatas)
+    return Fit(idata, cohort, settings, sampler, base, lsq_table, comparison, others)

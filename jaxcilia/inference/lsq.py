@@ -1,0 +1,136 @@
+"""Least squares, the paper's way (SPEC §1.4, §6): Levenberg–Marquardt on log parameters.
+
+Residuals are log MSD∞_model − log MSD∞_obs (the multiplicative error of the Bayesian model),
+with the measured lengths taken as exact. Stages, for the shell variants:
+
+1. `reference`: the reference group alone, free k_T and θ_bb, G/E_z fixed at 4.28e-6;
+2. `per-group`: each other group alone, free G/E_z and θ_bb, k_T fixed from stage 1;
+3. `joint`: all groups at once, k_T shared, the same parameters free.
+
+Other variants free all their per-group parameters (there is no literature value to fix).
+Standard errors come from the Jacobian J at the optimum, cov = s²(JᵀJ)⁻¹ with
+s² = RSS/(n − p). A parameter whose direction lies in the near-null space of J (singular
+values below 1e-5 of the largest) is not identifiable: its se is +inf. A stage is `converged`
+when the solver reports success, `identifiable` when every free parameter is.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+import pandas as pd
+
+from ..params import Cilium
+from .cohort import Cohort
+from .model import PRIORS
+from .population import Variant, msd_inf
+
+MAX_CONDITION = 1e10
+COLUMNS = (
+    "stage", "group", "parameter", "estimate", "se", "se_log", "fixed", "converged", "identifiable", "rss", "n_obs",
+)
+Slot = tuple[str, str]  # (group or "all", parameter name)
+K_T: Slot = ("all", "k_T_pN_per_um")
+
+
+@dataclasses.dataclass(frozen=True)
+class StageResult:
+    """One least-squares stage: estimates and log-scale standard errors of its free slots."""
+
+    stage: str
+    free: dict[Slot, tuple[float, float]]  # slot → (estimate, se_log)
+    fixed: dict[Slot, float]
+    converged: bool
+    identifiable: bool
+    rss: float
+    n_obs: int
+
+
+def _layout(variant: Variant, groups) -> list[Slot]:
+    """Order of the full log-parameter vector: k_T, then each parameter for each group."""
+    return [K_T, *[(g, n) for n in variant.parameters for g in groups]]
+
+
+def _residual_fn(variant: Variant, base: Cilium, n_groups: int):
+    """Residuals on all rows; args = (z_fixed, free mask, length, msd, group index, row weight)."""
+
+    def residuals(z, args):
+        z_fixed, free, length, msd, group_index, weight = args
+        zf = jnp.where(free, z, z_fixed)
+        logs = zf[1:].reshape(len(variant.parameters), n_groups)
+        per_group = {n: jnp.exp(logs[j])[group_index] for j, n in enumerate(variant.parameters)}
+        model = msd_inf(variant, base, length, jnp.exp(zf[0]), per_group)
+        return (jnp.log(model) - jnp.log(msd)) * weight
+
+    return residuals
+
+
+def _null_loading(jac: np.ndarray) -> np.ndarray:
+    """Per parameter, the squared weight of the near-null right singular vectors of J."""
+    _, s, vt = np.linalg.svd(jac, full_matrices=False)
+    null = s**2 < s.max() ** 2 / MAX_CONDITION if s.size else np.zeros(0, bool)
+    return np.sum(vt[null] ** 2, axis=0)
+
+
+def fit_stage(stage: str, fn, layout: list[Slot], cohort: Cohort, groups, free_slots, fixed, max_steps: int = 400):
+    """Fit `free_slots` on the rows of `groups`, holding `fixed` ({slot: value}) constant.
+
+    `fn` and `layout` come from `_residual_fn` and `_layout` (one compilation for every stage).
+    """
+    rows = np.isin(np.asarray(cohort.groups)[cohort.group_index], groups).astype(np.float64)
+    z_fixed = np.array([np.log(fixed[s]) if s in fixed else PRIORS[s[1]].loc for s in layout])
+    free = np.array([s in free_slots for s in layout])
+    args = tuple(
+        jnp.asarray(a)
+        for a in (z_fixed, free, cohort.length_um, cohort.msd_inf_um2, cohort.group_index, rows)
+    )
+    solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
+    sol = optx.least_squares(fn, solver, jnp.asarray(z_fixed), args, max_steps=max_steps, throw=False)
+    z = np.asarray(sol.value)
+    r = np.asarray(fn(sol.value, args))
+    idx = [layout.index(s) for s in free_slots]
+    jac = np.asarray(jax.jacfwd(fn)(sol.value, args))[:, idx]
+    n, p = int(rows.sum()), len(idx)
+    rss = float(r @ r)
+    cov = rss / max(n - p, 1) * np.linalg.pinv(jac.T @ jac, rcond=1.0 / MAX_CONDITION)
+    loading = _null_loading(jac)
+    se_log = np.where(loading < 0.01, np.sqrt(np.clip(np.diag(cov), 0.0, None)), np.inf)
+    return StageResult(
+        stage=stage,
+        free={slot: (float(np.exp(z[i])), float(se_log[k])) for k, (slot, i) in enumerate(zip(free_slots, idx))},
+        fixed=dict(fixed),
+        converged=bool(sol.result == optx.RESULTS.successful) and bool(np.all(np.isfinite(r))),
+        identifiable=bool(np.all(np.isfinite(se_log))),
+        rss=rss,
+        n_obs=n,
+    )
+
+
+def paper_protocol(variant: Variant, base: Cilium, cohort: Cohort) -> list[StageResult]:
+    """The reference, per-group and joint stages described in the module docstring."""
+    ref, others = cohort.reference, cohort.groups[1:]
+    ref_fixed = {(ref, n): v for n, v in variant.reference_fixed.items()}
+    ref_free = [(ref, n) for n in variant.parameters if n not in variant.reference_fixed]
+    fn, layout = _residual_fn(variant, base, len(cohort.groups)), _layout(variant, cohort.groups)
+    first = fit_stage("reference", fn, layout, cohort, [ref], [K_T, *ref_free], ref_fixed)
+    stages = [first]
+    k_T = {K_T: first.free[K_T][0]}
+    for g in others:
+        stages.append(fit_stage("per-group", fn, layout, cohort, [g], [(g, n) for n in variant.parameters], k_T))
+    joint_free = [K_T, *ref_free, *[(g, n) for g in others for n in variant.parameters]]
+    stages.append(fit_stage("joint", fn, layout, cohort, list(cohort.groups), joint_free, ref_fixed))
+    return stages
+
+
+def to_frame(stages: list[StageResult]) -> pd.DataFrame:
+    """The `lsq.csv` table: one row per (stage, group, parameter); se = estimate·se_log (delta method)."""
+    rows = []
+    for s in stages:
+        common = dict(stage=s.stage, converged=s.converged, identifiable=s.identifiable, rss=s.rss, n_obs=s.n_obs)
+        for (group, name), (value, se_log) in s.free.items():
+            rows.append(dict(group=group, parameter=name, estimate=value, se=value * se_log, se_log=se_log, fixed=False, **common))
+        for (group, name), value in s.fixed.items():
+            rows.append(dict(group=group, parameter=name, estimate=value, se=np.nan, se_log=np.nan, fixed=True, **common))
+    return pd.DataFrame(rows, columns=list(COLUMNS))
