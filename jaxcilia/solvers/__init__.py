@@ -13,3 +13,15 @@ from ._linear import (
     sqrt_psd,
     transition,
 )
+from ._beam import (
+    BeamMatrices,
+    BeamModes,
+    beam_matrices,
+    beam_modes,
+    beam_msd,
+    beam_system,
+    is_clamped,
+    simulate_beam,
+    tip_variance,
+)
+from ._fit import MSDFit, fit_msd_curve, msd_curves, with_explicit_drag

@@ -9,6 +9,7 @@ Each axis (x, y) is an independent copy (one trap stiffness in the tree).
 """
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -54,6 +55,9 @@ def tip_system(c: Cilium, mass_pN_s2_per_um=0.0, basal_body: bool = True) -> _li
     # Stationary x and v scale as √(1/k) and √(1/m): rescaling makes Σ̃ ≈ O(1).
     scale = jnp.stack([jnp.ones(()), jnp.sqrt(k / m)])
     return _linear.DenseLinearSDE(drift=drift, noise_covariance=q, scale=scale)
+
+
+_jit_tip_system = eqx.filter_jit(tip_system)
 
 
 def tip_observable(mass_pN_s2_per_um=0.0):
@@ -110,7 +114,7 @@ def simulate_tip(
         per-axis MSD plateau is `models.cilium.msd_inf(c)` (eq 7) with basal-body
         noise, 2k_BT/k_eff without.
     """
-    system = tip_system(c, mass_pN_s2_per_um, basal_body)
+    system = _jit_tip_system(c, mass_pN_s2_per_um, basal_body)
     paths = _linear.simulate(
         system,
         key,

@@ -117,13 +117,13 @@ def msd(system: AbstractLinearSDE, lags_s, observable):
     return 2.0 * (c0 - autocovariance(system, lags_s, observable))
 
 
-def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int, observable, *, chunk: int = 2048, progress=None):
+def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int, observable, *, progress=None, forcing=None):
     """Sample y = cᵀX at t = 0, Δ, …, (n_samples − 1)Δ for `n_paths` independent paths.
 
     Starts in the stationary distribution N(0, Σ) (no burn-in) and applies the exact
     update of `transition` once per sample interval, so the result is exact for any
-    stiffness. The Brownian increments are drawn `chunk` intervals at a time from
-    `fold_in(key, chunk_index)` and discarded: memory is O(chunk·n_paths·n), not
+    stiffness. The Brownian increments are drawn in blocks of intervals from
+    `fold_in(key, block_index)` and discarded: memory is O(block·n_paths·n), not
     O(n_samples·n); only the output (n_paths, n_samples) is kept.
 
     Arguments:
@@ -133,32 +133,59 @@ def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int,
         dt_s: sample interval Δ, s (1/sample rate).
         n_paths: number of independent paths.
         observable: c, (n,).
-        chunk: intervals per compiled block.
         progress: optional callable(n_done) called after each block (for progress bars).
+        forcing: optional callable X → increment added to each update (an explicit,
+            exponential-Euler term for a weak nonlinearity); `None` for the linear SDE.
 
     Returns:
         (n_paths, n_samples) array of y, in the units of cᵀX.
     """
-    phi, q = transition(system, dt_s)
-    noise = sqrt_psd(q)
-    start_key, loop_key = jax.random.split(key)
+    phi, noise, start = _prepare(system, dt_s)
     n = phi.shape[0]
-    state = jax.random.normal(start_key, (n_paths, n), jnp.float64) @ sqrt_psd(system.stationary_covariance()).T
+    per_step = n_paths * n
+    chunk = max(1, _BLOCK // per_step)
+    draws = -(-chunk * per_step // _BLOCK)
+    start_key, loop_key = jax.random.split(key)
+    state = _normal_block(start_key, draws)[: per_step].reshape(n_paths, n) @ start.T
     blocks = []
     for index in range(-(-n_samples // chunk)):
-        state, ys = _advance(state, jax.random.fold_in(loop_key, index), phi, noise, observable, chunk)
+        xi = _normal_block(jax.random.fold_in(loop_key, index), draws)
+        state, ys = _advance(state, xi, phi, noise, observable, forcing, chunk)
         blocks.append(ys)
         if progress is not None:
             progress(min((index + 1) * chunk, n_samples))
     return jnp.concatenate(blocks, axis=0)[:n_samples].T
 
 
+_BLOCK = 2**20
+"""Standard normals per draw: one fixed shape, so the generator compiles once per process."""
+
+
+@jax.jit
+def _normals(key):
+    return jax.random.normal(key, (_BLOCK,), jnp.float64)
+
+
+def _normal_block(key, draws: int):
+    if draws == 1:
+        return _normals(key)
+    return jnp.concatenate([_normals(jax.random.fold_in(key, j)) for j in range(draws)])
+
+
 @eqx.filter_jit
-def _advance(state, key, phi, noise, observable, chunk):
-    """`chunk` exact updates; returns the last state and y before each update (chunk, n_paths)."""
-    xi = jax.random.normal(key, (chunk,) + state.shape, jnp.float64)
+def _prepare(system, dt_s):
+    """Φ, the factor of Q_Δ and the factor of Σ (for a stationary start)."""
+    phi, q = transition(system, dt_s)
+    return phi, sqrt_psd(q), sqrt_psd(system.stationary_covariance())
+
+
+@eqx.filter_jit
+def _advance(state, normals, phi, noise, observable, forcing, chunk):
+    """`chunk` updates; returns the last state and y before each update (chunk, n_paths)."""
+    xi = normals[: chunk * state.size].reshape((chunk,) + state.shape)
 
     def step(x, e):
-        return x @ phi.T + e @ noise.T, x @ observable
+        new = x @ phi.T + e @ noise.T
+        return (new if forcing is None else new + forcing(x)), x @ observable
 
     return jax.lax.scan(step, state, xi)
