@@ -1,0 +1,72 @@
+"""Dissipative particle dynamics on jax-md (Groot & Warren 1997; SPEC §5).
+
+jax-md's force functions see positions only, so DPD is a new integrator in jax-md's style:
+pure `init_fn` / `apply_fn` over an equinox state, reusing `jax_md.space` (periodic
+displacement/shift) and dense neighbour lists (`jax_md.partition` format).
+
+Units: any consistent set; the validations use Groot–Warren reduced units (k_BT = 1, r_c = 1,
+m = 1). The cilium builder (issue 7) maps them to pN, µm, s.
+
+Building blocks
+---------------
+- `PairTable(a, gamma, kT, r_cut)`: per-type (T, T) tables a_ij, γ_ij; σ_ij² = 2γ_ij k_BT.
+- `dpd_pair_forces(...)`: conservative + dissipative + random forces, the random θ_ij = θ_ji from
+  a counter-based hash of (seed, step, i, j), so F_ij = −F_ji bit for bit.
+- Bonded / external energy terms, each `term(R, displacement_fn) -> energy`, composed by listing
+  them in `DPDSystem.bonded` (their force is −∇ of the sum, by autodiff): `HarmonicBonds`,
+  `CosineAngles` (K = `bending_stiffness(l_p, b, kT)`, exact ⟨cos θ⟩ = `mean_cos_bending`),
+  `Dihedrals` / `TriangleAreas` (triangulated networks), `Tethers` (traps, pins),
+  `HarmonicWall`. A fixed layer is particles with `inv_mass = 0`.
+- `RigidSphere` (beads from `sphere_of_beads`): beads that move as one body with its own
+  Langevin thermostat at its own temperature (BAOAB), e.g. a basal body.
+- `DPDSystem(table, box, species, inv_mass, dt, lam, bonded, body, dtype)`: everything static.
+
+Simulating
+----------
+    system = DPDSystem(PairTable(25.0, 4.5), box=L, species=s, inv_mass=jnp.ones(N), dt=0.04)
+    init_fn, apply_fn = dpd(system)            # the pure functions
+    state = init_fn(key, R, idx)               # DPDState: position, velocity, force, virial, ...
+    state = apply_fn(state, idx)               # one modified velocity-Verlet step (λ = system.lam)
+
+`idx` is a dense (N, M) neighbour array valid for `predict_positions(system, state)`.
+`Simulation` manages it (Verlet skin, rebuild only when a particle has moved skin/2,
+overflow handled outside jit; "host" k-d-tree rebuilds on CPU, `jax_md.partition` on GPU):
+
+    sim = Simulation.start(system, key, R, skin=0.3)
+    rows = sim.run(10_000, thermo_every=100, trajectory="traj.xyz", progress=True)
+    sim.save("ckpt.npz"); sim = Simulation.load("ckpt.npz", system)   # bit-identical resume
+    sim.write_log("thermo.csv")
+
+Observables: `kinetic_temperature`, `pressure` (full pair virial), `momentum`, `thermo`,
+`radial_distribution`; trajectories are extended XYZ (`TrajectoryWriter`, `read_extxyz`).
+`system.dtype = jnp.float32` runs positions/velocities/forces in float32 with float64
+virial, energy and thermo sums (see benchmarks/dpd.py for the measured trade-off).
+"""
+
+from ._bonded import (
+    CosineAngles,
+    Dihedrals,
+    HarmonicBonds,
+    HarmonicWall,
+    Tethers,
+    TriangleAreas,
+    bending_stiffness,
+    dihedral_angle,
+    mean_cos_bending,
+    triangle_area,
+)
+from ._integrator import DPDState, DPDSystem, dpd, force_fn, predict_positions
+from ._observables import kinetic_temperature, momentum, pressure, radial_distribution, thermo
+from ._pair import PairResult, PairTable, dpd_pair_forces
+from ._rigid import BodyState, RigidSphere, sphere_of_beads
+from ._run import Simulation, host_neighbor_idx
+from ._traj import TrajectoryWriter, extxyz_frame, read_extxyz
+
+__all__ = [
+    "BodyState", "CosineAngles", "DPDState", "DPDSystem", "Dihedrals", "HarmonicBonds",
+    "HarmonicWall", "PairResult", "PairTable", "RigidSphere", "Simulation", "Tethers",
+    "TrajectoryWriter", "TriangleAreas", "bending_stiffness", "dihedral_angle", "dpd",
+    "dpd_pair_forces", "extxyz_frame", "force_fn", "host_neighbor_idx", "kinetic_temperature",
+    "mean_cos_bending", "momentum", "predict_positions", "pressure", "radial_distribution",
+    "read_extxyz", "sphere_of_beads", "thermo", "triangle_area",
+]
