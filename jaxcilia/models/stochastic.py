@@ -36,26 +36,49 @@ def _phi(x):
     return jnp.where(small, 1.0 - x / 2.0 + x**2 / 6.0, -jnp.expm1(-x_safe) / x_safe)
 
 
+def _cosh_sqrt_and_sinhc_sqrt(z):
+    """cosh √z and sinh √z/√z as power series in z (|z| < 0.1: 7 terms, error < 1e-18)."""
+    cosh, sinhc, term = 1.0, 1.0, 1.0
+    for n in range(1, 7):
+        term = term * z / ((2 * n - 1) * (2 * n))
+        cosh = cosh + term
+        sinhc = sinhc + term / (2 * n + 1)
+    return cosh, sinhc
+
+
 def msd_trapped(t_s, k_pN_per_um, gamma_pN_s_per_um, mass_pN_s2_per_um, kbt_pN_um):
     """MSD of a trapped object with inertia (eq 3), µm².
 
     MSD(t) = (2k_BT/k)(1 − e^{−Γt/2}(cosh Ωt + (Γ/2Ω) sinh Ωt)), Ω² = Γ²/4 − ω₀² (SPEC
     fixes the paper's sign). Evaluated through the two relaxation rates
     λ∓ = (γ ∓ √(γ² − 4mk))/(2m) as e^{−λ₋t}(1 + λ₋t·φ((λ₊ − λ₋)t)), φ(x) = (1 − e^{−x})/x,
-    in complex arithmetic: finite and exact when overdamped, critically damped (Ω = 0),
-    underdamped (imaginary Ω) and at m = 0, where it is eq 13.
+    in complex arithmetic, and for |Ωt|² < 0.1 by the power series of cosh Ωt and
+    sinh(Ωt)/Ωt in (Ωt)²: finite and exact, values and gradients, when overdamped,
+    critically damped (Ω = 0), underdamped (imaginary Ω) and at m = 0, where it is eq 13
+    (with the one-sided derivative in m).
     """
     t = jnp.asarray(t_s, dtype=jnp.float64)
     m = jnp.asarray(mass_pN_s2_per_um, dtype=jnp.float64)
     k = jnp.asarray(k_pN_per_um, dtype=jnp.float64)
     g = jnp.asarray(gamma_pN_s_per_um, dtype=jnp.float64)
-    c = lambda x: x.astype(jnp.complex128)
-    root = jnp.sqrt(c(g**2 - 4.0 * m * k))
-    slow = c(2.0 * k) / (c(g) + root)
     has_mass = m > 0
-    gap_t = jnp.where(has_mass, root * c(t / jnp.where(has_mass, m, 1.0)), c(jnp.asarray(jnp.inf)))
-    decay = jnp.exp(-slow * c(t)) * (1.0 + slow * c(t) * _phi(gap_t))
-    return 2.0 * kbt_pN_um / k * (1.0 - jnp.real(decay))
+    m_safe = jnp.where(has_mass, m, 1.0)
+    disc = g**2 - 4.0 * m * k
+    omega_t_sq = disc * (t / (2.0 * m_safe)) ** 2
+    series = has_mass & (jnp.abs(omega_t_sq) < 0.1)
+
+    c = lambda x: x.astype(jnp.complex128)
+    root = jnp.sqrt(c(jnp.where(series, g**2, disc)))
+    slow = c(2.0 * k) / (c(g) + root)
+    t_phi = jnp.where(has_mass, c(t) * _phi(root * c(t / m_safe)), c(m) / root)
+    by_rates = jnp.real(jnp.exp(-slow * c(t)) * (1.0 + slow * t_phi))
+
+    cosh, sinhc = _cosh_sqrt_and_sinhc_sqrt(jnp.where(series, omega_t_sq, 0.0))
+    half_gamma_t = jnp.where(series, g * t / (2.0 * m_safe), 0.0)
+    by_series = jnp.exp(-half_gamma_t) * (cosh + half_gamma_t * sinhc)
+
+    decay = jnp.where(series, by_series, by_rates)
+    return 2.0 * kbt_pN_um / k * (1.0 - decay)
 
 
 def msd_overdamped(t_s, k_pN_per_um, gamma_pN_s_per_um, kbt_pN_um):
