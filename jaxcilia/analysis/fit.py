@@ -1,0 +1,266 @@
+"""MSD∞ from one axis of a trace: fits to eq 13 / eq 3, honest error bars, equipartition.
+
+Per axis (the paper's MSD∞ = 2k_BT/k is 1-D):
+
+1. **Lag window.** τ_c is first guessed as the lag where the MSD reaches (1 − 1/e) of the
+   equipartition plateau 2⟨x²⟩. The fit uses ~`n_lags` log-spaced lags from 1 sample to
+   `window_tau` × τ_c (default 10, where e^{−10} leaves the plateau exact to 5e-5).
+2. **Fit.** MSD(τ) = eq 13 `msd_overdamped` (parameters MSD∞ and τ = γ/k) or eq 3
+   `msd_trapped` (adds the momentum time m/γ), unweighted least squares (linear in the
+   data, so no weight–noise correlation biases MSD∞; Levenberg–Marquardt, optimistix). A fit that does not report success is flagged and
+   its numbers are NaN.
+3. **Uncertainty, two ways.** MSD points at neighbouring lags are strongly correlated, so
+   the least-squares covariance is not used. (a) *Block bootstrap* (default): the trace is
+   cut into ≥ 20 blocks of ~10 × the largest lag; each block's MSD is computed from windows
+   inside it, blocks are resampled with replacement and the mean MSD curve is refitted;
+   se = the spread of the refitted MSD∞. (b) *Independent subsets* (the paper's method):
+   `n_subsets` contiguous pieces are fitted separately; se = sd/√n (n − 1 degrees of freedom).
+4. **Equipartition.** 2⟨(x − x̄)²⟩, se from batch means over the same blocks.
+"""
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _x64  # noqa: F401
+from ..errors import InputError
+from ..models.stochastic import msd_overdamped, msd_trapped
+from ._solve import least_squares
+from .msd import log_lags, msd_batch
+
+MODELS = ("overdamped", "inertial")
+SE_METHODS = ("bootstrap", "subsets")
+MIN_BLOCKS = 20
+
+
+@dataclasses.dataclass(frozen=True)
+class FitOptions:
+    """Settings of the MSD∞ fit (module docstring).
+
+    Attributes:
+        model: "overdamped" (eq 13) or "inertial" (eq 3).
+        se_method: which uncertainty becomes `msd_inf_se_um2`: "bootstrap" or "subsets".
+        window_tau: the largest fitted lag in units of the τ_c guess.
+        n_lags: about how many log-spaced lags are fitted.
+        n_subsets: pieces for the subsets method.
+        n_boot: bootstrap replicates.
+        block_factor: bootstrap block length in units of the largest fitted lag.
+        seed: seed of the bootstrap resampling.
+    """
+
+    model: str = "overdamped"
+    se_method: str = "bootstrap"
+    window_tau: float = 10.0
+    n_lags: int = 40
+    n_subsets: int = 10
+    n_boot: int = 200
+    block_factor: float = 10.0
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.model not in MODELS:
+            raise InputError(f"option model: {self.model!r} is not one of {', '.join(MODELS)}")
+        if self.se_method not in SE_METHODS:
+            raise InputError(f"option se_method: {self.se_method!r} is not one of {', '.join(SE_METHODS)}")
+        if self.n_subsets < 2 or self.n_boot < 2 or self.window_tau <= 0 or self.n_lags < 3:
+            raise InputError("options: need n_subsets ≥ 2, n_boot ≥ 2, window_tau > 0, n_lags ≥ 3")
+
+
+@dataclasses.dataclass(frozen=True)
+class AxisFit:
+    """MSD∞ of one axis. Lengths µm, times s; NaN where `status` is not "ok".
+
+    Attributes:
+        msd_inf_um2, msd_inf_se_um2: plateau and its standard error (`se_method`).
+        tau_s, tau_se_s: relaxation time γ/k and its se (same method).
+        momentum_time_s: m/γ (inertial model only, else NaN).
+        msd_inf_bootstrap_se_um2, msd_inf_subsets_um2, msd_inf_subsets_se_um2: both methods.
+        msd_inf_equipartition_um2, msd_inf_equipartition_se_um2: 2·variance and its se.
+        converged: the full fit succeeded; bootstrap_converged, subsets_converged: fractions.
+        status: "ok", or why the numbers are withheld.
+        n_steps, rms_rel_residual: fit diagnostics (rms residual / largest fitted MSD point).
+        lags_s, msd_um2: the fitted MSD points; theta: fitted log-parameters (for plots).
+        n_blocks, block_s: bootstrap blocks.
+    """
+
+    msd_inf_um2: float
+    msd_inf_se_um2: float
+    tau_s: float
+    tau_se_s: float
+    momentum_time_s: float
+    msd_inf_bootstrap_se_um2: float
+    msd_inf_subsets_um2: float
+    msd_inf_subsets_se_um2: float
+    msd_inf_equipartition_um2: float
+    msd_inf_equipartition_se_um2: float
+    converged: bool
+    bootstrap_converged: float
+    subsets_converged: float
+    status: str
+    n_steps: int
+    rms_rel_residual: float
+    lags_s: np.ndarray
+    msd_um2: np.ndarray
+    theta: np.ndarray
+    n_blocks: int
+    block_s: float
+
+
+def model_msd(theta, t_s, model: str):
+    """MSD(t) in µm² at log-parameters θ = (ln MSD∞/µm², ln τ/s[, ln (m/γ)/s]).
+
+    MSD∞ = 2k_BT/k fixes k for any k_BT (which cancels), τ = γ/k fixes γ; eq 13 or eq 3.
+    """
+    kbt = 1.0
+    k = 2.0 * kbt / jnp.exp(theta[0])
+    gamma = k * jnp.exp(theta[1])
+    if model == "overdamped":
+        return msd_overdamped(t_s, k, gamma, kbt)
+    return msd_trapped(t_s, k, gamma, gamma * jnp.exp(theta[2]), kbt)
+
+
+def _residuals(theta, args, model):
+    t_s, msd_um2, weight, scale = args
+    return weight * (model_msd(theta, t_s, model) - msd_um2) / scale
+
+
+@functools.partial(jax.jit, static_argnames=("model",))
+def _fit_many(t_s, msd_um2, weight, theta0, model: str):
+    """Fit each row of msd_um2 (B, n) at lags t_s (n,) with 0/1 weights; θ, success, steps, rms."""
+
+    def one(y, th0):
+        fn = functools.partial(_residuals, model=model)
+        args = (t_s, y, weight, jnp.max(jnp.abs(y)))
+        theta, ok, steps = least_squares(fn, th0, args)
+        res = fn(theta, args)
+        return theta, ok, steps, jnp.sqrt(jnp.sum(res**2) / jnp.sum(weight))
+
+    return jax.vmap(one)(msd_um2, theta0)
+
+
+def _initial_theta(t_s, msd_um2, model: str, dt_s: float):
+    """Plateau from the largest lags, τ from the (1 − 1/e) crossing, m/γ ≪ dt."""
+    plateau = np.median(msd_um2[..., -max(msd_um2.shape[-1] // 4, 1) :], axis=-1)
+    above = msd_um2 >= (1.0 - math.exp(-1.0)) * plateau[..., None]
+    first = np.argmax(above, axis=-1)
+    tau = np.where(above.any(axis=-1), t_s[first], t_s[-1] / 10)
+    cols = [np.log(plateau), np.log(tau)]
+    if model == "inertial":
+        cols.append(np.full_like(plateau, math.log(0.01 * dt_s)))
+    return np.stack(cols, axis=-1)
+
+
+def _fit(t_s, curves, weight, model: str, dt_s: float):
+    curves = np.atleast_2d(curves)
+    theta0 = _initial_theta(t_s[weight > 0], curves[:, weight > 0], model, dt_s)
+    theta, ok, steps, rms = _fit_many(
+        jnp.asarray(t_s), jnp.asarray(curves), jnp.asarray(weight), jnp.asarray(theta0), model
+    )
+    return np.asarray(theta), np.asarray(ok), np.asarray(steps), np.asarray(rms)
+
+
+def _nan_fit(status, x_eq, se_eq, lags_s=np.zeros(0), msd_um2=np.zeros(0)) -> AxisFit:
+    nan = float("nan")
+    return AxisFit(
+        nan, nan, nan, nan, nan, nan, nan, nan, x_eq, se_eq, False, 0.0, 0.0, status, 0, nan,
+        lags_s, msd_um2, np.full(2, nan), 0, nan,
+    )
+
+
+def fit_window(x_um, dt_s: float, options: FitOptions = FitOptions(), where: str = "trace"):
+    """The fitted lags (samples) and block length for one axis; see the module docstring.
+
+    Returns (lags, weight, block_samples, full MSD at all lags). `lags` always has
+    `n_lags` entries (so fits of any trace share one compiled program): the distinct
+    log-spaced lags, then repeats of the last with weight 0. `lags` is None when the MSD
+    never reaches (1 − 1/e) of 2⟨x²⟩ within N/10 lags (no plateau).
+    Raises `InputError` naming `where` when the trace is shorter than the window needs.
+    """
+    x = np.asarray(x_um, dtype=np.float64)
+    n = x.shape[0]
+    curve = msd_batch([x])[0]
+    plateau = 2.0 * np.mean((x - x.mean()) ** 2)
+    search = curve[1 : max(n // 10, 2)]
+    hit = np.flatnonzero(search >= (1.0 - math.exp(-1.0)) * plateau)
+    if plateau <= 0 or hit.size == 0:
+        return None, None, 0, curve
+    lag_max = max(int(math.ceil(options.window_tau * (hit[0] + 1))), 8)
+    need = 2 * MIN_BLOCKS * lag_max
+    if n < need:
+        raise InputError(
+            f"{where}: field n_samples: {n} samples, but the fit window (lags ≤ {lag_max} samples = "
+            f"{options.window_tau:g} × τ guess) needs at least {need}"
+        )
+    block = int(min(options.block_factor * lag_max, n // MIN_BLOCKS))
+    distinct = log_lags(lag_max + 1, options.n_lags)
+    lags = np.concatenate([distinct, np.full(options.n_lags - distinct.size, distinct[-1])])
+    weight = (np.arange(options.n_lags) < distinct.size).astype(np.float64)
+    return lags, weight, block, curve
+
+
+def fit_axis(x_um, dt_s: float, options: FitOptions = FitOptions(), where: str = "trace") -> AxisFit:
+    """MSD∞ ± se of one axis of a trace sampled every `dt_s` seconds (module docstring)."""
+    x = np.asarray(x_um, dtype=np.float64)
+    lags, weight, block, curve = fit_window(x, dt_s, options, where)
+    n = x.shape[0]
+    centred = x - x.mean()
+    x_eq = 2.0 * float(np.mean(centred**2))
+    if lags is None:
+        return _nan_fit("not_converged: no MSD plateau within N/10 lags", x_eq, float("nan"))
+    n_blocks = n // block
+    blocks = centred[: n_blocks * block].reshape(n_blocks, block)
+    se_eq = 2.0 * float(np.std(np.mean(blocks**2, axis=1), ddof=1) / math.sqrt(n_blocks))
+    t_s = lags * dt_s
+    obs = curve[lags]
+    theta, ok, steps, rms = _fit(t_s, obs, weight, options.model, dt_s)
+    if not ok[0]:
+        return _nan_fit(f"not_converged: {options.model} fit failed", x_eq, se_eq, t_s[weight > 0], obs[weight > 0])
+
+    block_curves = np.stack(msd_batch(list(blocks), max_lag=int(lags[-1])))[:, lags]
+    rng = np.random.default_rng(options.seed)
+    picks = rng.integers(n_blocks, size=(options.n_boot, n_blocks))
+    boot_theta, boot_ok, *_ = _fit(t_s, block_curves[picks].mean(axis=1), weight, options.model, dt_s)
+
+    size = n // options.n_subsets
+    pieces = centred[: size * options.n_subsets].reshape(options.n_subsets, size)
+    sub_curves = np.stack(msd_batch(list(pieces), max_lag=int(lags[-1])))[:, lags]
+    sub_theta, sub_ok, *_ = _fit(t_s, sub_curves, weight, options.model, dt_s)
+
+    boot_a, boot_tau = np.exp(boot_theta[boot_ok, 0]), np.exp(boot_theta[boot_ok, 1])
+    sub_a, sub_tau = np.exp(sub_theta[sub_ok, 0]), np.exp(sub_theta[sub_ok, 1])
+    spread = lambda v, scale: float(np.std(v, ddof=1) * scale) if v.size > 1 else float("nan")
+    boot_se, boot_tau_se = spread(boot_a, 1.0), spread(boot_tau, 1.0)
+    sub_se, sub_tau_se = (spread(v, 1.0 / math.sqrt(max(v.size, 1))) for v in (sub_a, sub_tau))
+    status = "ok"
+    if boot_ok.mean() < 0.95 or sub_ok.mean() < 0.9:
+        status = f"not_converged: {boot_ok.mean():.0%} of bootstrap, {sub_ok.mean():.0%} of subset fits succeeded"
+    use_boot = options.se_method == "bootstrap"
+    good = status == "ok"
+    nan = float("nan")
+    return AxisFit(
+        msd_inf_um2=float(np.exp(theta[0, 0])) if good else nan,
+        msd_inf_se_um2=(boot_se if use_boot else sub_se) if good else nan,
+        tau_s=float(np.exp(theta[0, 1])) if good else nan,
+        tau_se_s=(boot_tau_se if use_boot else sub_tau_se) if good else nan,
+        momentum_time_s=float(np.exp(theta[0, 2])) if good and options.model == "inertial" else nan,
+        msd_inf_bootstrap_se_um2=boot_se,
+        msd_inf_subsets_um2=float(np.mean(sub_a)) if sub_a.size else nan,
+        msd_inf_subsets_se_um2=sub_se,
+        msd_inf_equipartition_um2=x_eq,
+        msd_inf_equipartition_se_um2=se_eq,
+        converged=bool(ok[0]),
+        bootstrap_converged=float(boot_ok.mean()),
+        subsets_converged=float(sub_ok.mean()),
+        status=status,
+        n_steps=int(steps[0]),
+        rms_rel_residual=float(rms[0]),
+        lags_s=t_s[weight > 0],
+        msd_um2=obs[weight > 0],
+        theta=theta[0],
+        n_blocks=n_blocks,
+        block_s=block * dt_s,
+    )

@@ -1,0 +1,158 @@
+"""Exact mean-squared displacement at every lag, O(N log N) (paper, "Calculation of trapped object MSD").
+
+MSD(τ) = 1/(N − τ) Σ_{t=0}^{N−1−τ} |r(t + τ) − r(t)|² for τ = 0 … N − 1 samples, over all
+overlapping windows. Expanding the square gives squared-sum terms (two cumulative sums) and
+the autocorrelation Σ_t r(t)·r(t + τ), computed by zero-padded FFT of size M ≥ 2N − 1 so the
+circular correlation equals the linear one. For a sum over axes, pairs of axes are packed
+as one complex signal z = x + iy: Re Σ z*(t) z(t+τ) is the summed autocorrelation, so one
+complex FFT and one real inverse replace two real pairs. Positions are centred first (the
+MSD does not depend on the mean), which keeps the cancellation error at ~1e-13 relative.
+"""
+
+import functools
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _x64  # noqa: F401
+
+_LADDER = (8, 9, 10, 12, 15)
+"""FFT sizes used for batches: 2^k × {1, 9/8, 5/4, 3/2, 15/8}; at most 25 % above the minimum."""
+
+_CHUNK_ELEMENTS = 2**24
+"""Batches are processed in vmapped chunks of about this many padded samples × axes."""
+
+
+def fft_size(n_samples: int) -> int:
+    """Smallest 2^a·3^b·5^c ≥ 2n − 1: the exact FFT length for one trace of n samples."""
+    import scipy.fft
+
+    return int(scipy.fft.next_fast_len(max(2 * int(n_samples) - 1, 1), real=True))
+
+
+def bucket_fft_size(n_samples: int) -> int:
+    """FFT length from the coarse ladder 2^k·{1, 9/8, 5/4, 3/2, 15/8} ≥ 2n − 1.
+
+    Traces whose lengths share a bucket share one compiled program.
+    """
+    need = max(2 * int(n_samples) - 1, 8)
+    k = max(int(np.floor(np.log2(need))) - 3, 0)
+    while True:
+        for m in _LADDER:
+            if m << k >= need:
+                return m << k
+        k += 1
+
+
+def _autocorrelation(r, fft_n: int, per_axis: bool):
+    """Σ_t r(t)·r(t + τ) for τ = 0 … L − 1 of zero-padded r (L, d): (L, d) or summed (L,)."""
+    length, d = r.shape
+    if per_axis or d == 1:
+        spectrum = jnp.fft.rfft(r, n=fft_n, axis=0)
+        acf = jnp.fft.irfft(spectrum.real**2 + spectrum.imag**2, n=fft_n, axis=0)[:length]
+        return acf if per_axis else acf[:, 0]
+    if d % 2:
+        r = jnp.concatenate([r, jnp.zeros((length, 1), r.dtype)], axis=1)
+    z = jax.lax.complex(r[:, 0::2], r[:, 1::2])
+    spectrum = jnp.fft.fft(z, n=fft_n, axis=0)
+    power = jnp.sum(spectrum.real**2 + spectrum.imag**2, axis=1)
+    half = fft_n // 2 + 1
+    mirrored = jnp.concatenate([power[:1], power[::-1][: half - 1]])
+    return jnp.fft.irfft(0.5 * (power[:half] + mirrored), n=fft_n)[:length]
+
+
+@functools.partial(jax.jit, static_argnames=("fft_n", "per_axis"))
+def _msd_padded(r, n_valid, fft_n: int, per_axis: bool):
+    """MSD of the first `n_valid` rows of r (L, d); lags ≥ n_valid are NaN."""
+    length = r.shape[0]
+    valid = (jnp.arange(length) < n_valid)[:, None]
+    mean = jnp.sum(jnp.where(valid, r, 0.0), axis=0) / n_valid
+    r = jnp.where(valid, r - mean, 0.0)
+    squares = r**2 if per_axis else jnp.sum(r**2, axis=1, keepdims=True)
+    cum = jnp.concatenate([jnp.zeros((1, squares.shape[1])), jnp.cumsum(squares, axis=0)])
+    lag = jnp.arange(length)
+    head = cum[jnp.clip(n_valid - lag, 0, length)]
+    tail = cum[n_valid] - cum[lag]
+    acf = _autocorrelation(r, fft_n, per_axis)
+    acf = acf if per_axis else acf[:, None]
+    windows = (n_valid - lag)[:, None]
+    out = jnp.where(windows > 0, (head + tail - 2.0 * acf) / jnp.maximum(windows, 1), jnp.nan)
+    out = out.at[0].set(0.0)
+    return out if per_axis else out[:, 0]
+
+
+def _as_trajectory(r) -> tuple[jax.Array, bool]:
+    r = jnp.asarray(r, dtype=jnp.float64)
+    if r.ndim not in (1, 2) or r.shape[0] < 1:
+        raise ValueError(f"msd needs r of shape (N,) or (N, d) with N ≥ 1, got {r.shape}")
+    return (r[:, None], True) if r.ndim == 1 else (r, False)
+
+
+def msd(r, *, per_axis: bool = False) -> jax.Array:
+    """Exact MSD at every lag τ = 0 … N − 1 samples, µm² when r is in µm.
+
+    Arguments:
+        r: trajectory of shape (N,) or (N, d).
+        per_axis: for (N, d) input, return each axis' 1-D MSD, shape (N, d), instead of
+            the sum over axes |Δr|², shape (N,). The paper's MSD∞ is per axis.
+
+    Returns:
+        MSD(τ) with lag τ in samples (multiply by dt for seconds); MSD(0) = 0.
+        Equal to the direct O(N²) sum to ~1e-12 relative.
+    """
+    r, one_d = _as_trajectory(r)
+    return _msd_padded(r, jnp.asarray(r.shape[0]), fft_size(r.shape[0]), per_axis and not one_d)
+
+
+def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | None = None) -> list[np.ndarray]:
+    """`msd` of many trajectories of possibly different lengths, batched.
+
+    Trajectories are grouped by `bucket_fft_size` of their length, zero-padded to the
+    bucket and vmapped in chunks of a power-of-two count, so each bucket compiles once
+    per chunk size however many distinct lengths it holds. All must have the same trailing shape.
+
+    Arguments:
+        trajectories: arrays of shape (N_i,) or (N_i, d).
+        per_axis: as in `msd`.
+        max_lag: keep lags 0 … max_lag (samples) only; default all N_i.
+
+    Returns:
+        one NumPy array per trajectory, in input order, of length min(N_i, max_lag + 1).
+    """
+    arrays = [np.asarray(t, dtype=np.float64) for t in trajectories]
+    if not arrays:
+        return []
+    shapes = {a.shape[1:] for a in arrays}
+    if len(shapes) != 1 or arrays[0].ndim not in (1, 2) or min(a.shape[0] for a in arrays) < 1:
+        raise ValueError(f"msd_batch needs trajectories of one shape (N_i,) or (N_i, d), got {sorted(shapes)}")
+    one_d = arrays[0].ndim == 1
+    d = 1 if one_d else arrays[0].shape[1]
+    groups: dict[int, list[int]] = {}
+    for i, a in enumerate(arrays):
+        groups.setdefault(bucket_fft_size(a.shape[0]), []).append(i)
+    results: list[np.ndarray | None] = [None] * len(arrays)
+    run = jax.vmap(_msd_padded, in_axes=(0, 0, None, None))
+    for fft_n, members in groups.items():
+        length = (fft_n + 1) // 2
+        chunk = min(max(1, _CHUNK_ELEMENTS // (fft_n * d)), 1 << (len(members) - 1).bit_length())
+        for start in range(0, len(members), chunk):
+            idx = members[start : start + chunk]
+            block = np.zeros((chunk, length, d))
+            n_valid = np.full(chunk, length)
+            for j, i in enumerate(idx):
+                n = arrays[i].shape[0]
+                block[j, :n] = arrays[i].reshape(n, d)
+                n_valid[j] = n
+            out = np.asarray(run(jnp.asarray(block), jnp.asarray(n_valid), fft_n, per_axis and not one_d))
+            for j, i in enumerate(idx):
+                keep = arrays[i].shape[0] if max_lag is None else min(arrays[i].shape[0], max_lag + 1)
+                results[i] = out[j, :keep]
+    return results
+
+
+def log_lags(n_samples: int, num: int, min_lag: int = 1) -> np.ndarray:
+    """About `num` distinct integer lags, log-spaced from `min_lag` to n − 1 samples."""
+    lags = np.unique(np.round(np.geomspace(min_lag, max(n_samples - 1, min_lag), num)).astype(np.int64))
+    return lags[lags < n_samples]

@@ -1,0 +1,205 @@
+"""PSD cross-check: blocked periodogram, aliased + diode-filtered Lorentzian (eq 12), Whittle fit.
+
+The continuous one-sided overdamped PSD is `lorentzian_psd_hz` = D/(π²(f_c² + f²)) (eq 12,
+m = 0). Sampling at f_s folds every image f + n·f_s onto [0, f_s/2] (Berg-Sørensen &
+Flyvbjerg, Rev. Sci. Instrum. 75, 594, 2004), and the QPD diode acts as a low-pass
+H²(f) = α² + (1 − α²)/(1 + f²/f_d²). Both are summed in closed form with
+
+    Σ_n 1/(a² + (f + n f_s)²) = (π/(a f_s))·(1 − c²)/(1 + c² − 2c cos(2πf/f_s)),  c = e^{−2πa/f_s},
+
+after splitting the filtered Lorentzian into partial fractions over f_c and f_d.
+The fit maximises the Whittle (Gamma) likelihood of the segment-averaged periodogram;
+standard errors come from its Fisher information (periodogram ordinates are independent).
+"""
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from .. import _x64  # noqa: F401
+from ..models.stochastic import msd_inf_passive
+from ._solve import least_squares
+
+
+def _image_sum(f_hz, a_hz, fs_hz):
+    """Σ_n 1/(a² + (f + n f_s)²) over all integers n, Hz⁻² (stable for a/f_s large or small)."""
+    c = jnp.exp(-2.0 * jnp.pi * a_hz / fs_hz)
+    return (jnp.pi / (a_hz * fs_hz)) * (1.0 - c**2) / (1.0 + c**2 - 2.0 * c * jnp.cos(2.0 * jnp.pi * f_hz / fs_hz))
+
+
+def aliased_psd_hz(f_hz, corner_hz, diffusion_um2_per_s, sample_rate_hz, f_diode_hz=jnp.inf, alpha_diode=1.0):
+    """One-sided PSD of the sampled, diode-filtered overdamped trap, µm²/Hz, 0 ≤ f ≤ f_s/2.
+
+    Σ_n `lorentzian_psd_hz`(f + n f_s)·H²(f + n f_s) with H² the diode filter (module
+    docstring). f_d = ∞ or α = 1 is no filter; f_d must differ from f_c.
+    """
+    fc, fd = corner_hz, f_diode_hz
+    lowpass = (1.0 - alpha_diode**2) / (1.0 - (fc / fd) ** 2)
+    images = _image_sum(f_hz, fc, sample_rate_hz)
+    filtered = jnp.where(jnp.isinf(fd), 0.0, _image_sum(f_hz, jnp.where(jnp.isinf(fd), 1.0, fd), sample_rate_hz))
+    return diffusion_um2_per_s / jnp.pi**2 * (alpha_diode**2 * images + lowpass * (images - filtered))
+
+
+def periodogram(x_um, sample_rate_hz: float, n_segments: int = 8):
+    """Segment-averaged one-sided periodogram, rectangular windows, no overlap.
+
+    Returns (f_hz, psd_um2_per_hz, n_segments) at the bins 0 < f < f_s/2 of segments of
+    N // n_segments samples; ⟨psd⟩ → the aliased PSD, each value ~ Gamma(n_segments).
+    """
+    x = np.asarray(x_um, dtype=np.float64)
+    length = x.shape[0] // n_segments
+    segs = x[: length * n_segments].reshape(n_segments, length)
+    spectrum = np.fft.rfft(segs - segs.mean(axis=1, keepdims=True), axis=1)[:, 1 : (length + 1) // 2]
+    power = 2.0 / (sample_rate_hz * length) * np.mean(spectrum.real**2 + spectrum.imag**2, axis=0)
+    f_hz = np.arange(1, power.size + 1) * sample_rate_hz / length
+    return f_hz, power, n_segments
+
+
+@dataclasses.dataclass(frozen=True)
+class PSDFit:
+    """Lorentzian fit of one axis. Frequencies Hz, D µm²/s, k pN/µm, MSD∞ µm².
+
+    `k_pN_per_um` = 2π f_c k_BT/D and `msd_inf_um2` = D/(π f_c) (= 2k_BT/k); `*_se` from the
+    Fisher information; `converged` is the optimiser's verdict (numbers NaN otherwise).
+    """
+
+    corner_hz: float
+    corner_se_hz: float
+    diffusion_um2_per_s: float
+    diffusion_se_um2_per_s: float
+    k_pN_per_um: float
+    k_se_pN_per_um: float
+    msd_inf_um2: float
+    msd_inf_se_um2: float
+    converged: bool
+    f_min_hz: float
+    f_max_hz: float
+
+
+def _model(theta, f_hz, fs_hz, f_diode_hz, alpha_diode):
+    return aliased_psd_hz(f_hz, jnp.exp(theta[0]), jnp.exp(theta[1]), fs_hz, f_diode_hz, alpha_diode)
+
+
+@jax.jit
+def _whittle_fit(f_hz, power, mask, n_avg, fs_hz, f_diode_hz, alpha_diode, theta0):
+    """Minimise Σ n (P/S + ln S) over masked bins; θ, success, Fisher covariance of θ."""
+
+    def nll(theta, _):
+        s = _model(theta, f_hz, fs_hz, f_diode_hz, alpha_diode)
+        return jnp.sum(mask * (power / s + jnp.log(s))) / jnp.sum(mask)
+
+    sol = optx.minimise(nll, optx.BFGS(rtol=1e-10, atol=1e-12), theta0, max_steps=500, throw=False)
+    jac = jax.jacfwd(lambda th: jnp.log(_model(th, f_hz, fs_hz, f_diode_hz, alpha_diode)))(sol.value)
+    fisher = n_avg * (jac * mask[:, None]).T @ jac
+    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
+    return sol.value, ok, jnp.linalg.inv(fisher)
+
+
+def fit_psd(
+    x_um,
+    sample_rate_hz: float,
+    kbt_pN_um: float,
+    *,
+    n_segments: int = 8,
+    f_min_hz: float | None = None,
+    f_max_hz: float | None = None,
+    f_diode_hz: float = math.inf,
+    alpha_diode: float = 1.0,
+) -> tuple[PSDFit, tuple]:
+    """Fit the aliased (and optionally diode-filtered) Lorentzian to one axis.
+
+    Arguments:
+        x_um: positions, µm. sample_rate_hz: Hz. kbt_pN_um: k_BT, pN·µm.
+        n_segments: periodogram segments (more: smoother, coarser in f).
+        f_min_hz, f_max_hz: fitted band; default from the 2nd bin to 0.9·f_s/2.
+        f_diode_hz, alpha_diode: fixed diode low-pass (∞, 1: none).
+
+    Returns:
+        (PSDFit, (f_hz, psd_um2_per_hz, mask)) — the periodogram is kept for plots.
+    """
+    f_hz, power, n_avg = periodogram(x_um, sample_rate_hz, n_segments)
+    lo = f_hz[1] if f_min_hz is None else f_min_hz
+    hi = 0.45 * sample_rate_hz if f_max_hz is None else f_max_hz
+    mask = ((f_hz >= lo) & (f_hz <= hi)).astype(np.float64)
+    plateau = np.mean(power[: max(3, power.size // 100)])
+    half = np.flatnonzero(power < plateau / 2)
+    fc0 = f_hz[half[0]] if half.size else f_hz[-1] / 10
+    d0 = plateau * math.pi**2 * fc0**2
+    theta, ok, cov = _whittle_fit(
+        jnp.asarray(f_hz), jnp.asarray(power), jnp.asarray(mask), float(n_avg), float(sample_rate_hz),
+        float(f_diode_hz), float(alpha_diode), jnp.log(jnp.asarray([fc0, d0])),
+    )
+    theta, cov, ok = np.asarray(theta), np.asarray(cov), bool(ok)
+    fc, d = np.exp(theta)
+    k = 2.0 * math.pi * fc * kbt_pN_um / d
+    msd_inf = float(msd_inf_passive(k, kbt_pN_um))
+    # k ∝ f_c/D and MSD∞ ∝ D/f_c: both have relative variance var(ln f_c − ln D).
+    rel = math.sqrt(max(cov[0, 0] + cov[1, 1] - 2.0 * cov[0, 1], 0.0))
+    nan = float("nan")
+    vals = (
+        (fc, fc * math.sqrt(cov[0, 0]), d, d * math.sqrt(cov[1, 1]), k, k * rel, msd_inf, msd_inf * rel)
+        if ok
+        else (nan,) * 8
+    )
+    return PSDFit(*map(float, vals), ok, float(lo), float(hi)), (f_hz, power, mask)
+
+
+@functools.partial(np.vectorize, excluded={"x"})
+def _avar_at(m, x):
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    means = (c[m:] - c[:-m]) / m
+    return 0.5 * np.mean((means[m:] - means[:-m]) ** 2)
+
+
+def allan_variance(x_um, m_samples):
+    """Overlapping Allan variance ½⟨(x̄_{t+m} − x̄_t)²⟩ of m-sample means, µm², per m."""
+    x = np.asarray(x_um, dtype=np.float64)
+    return _avar_at(np.asarray(m_samples, dtype=np.int64), x=x - x.mean())
+
+
+def allan_variance_ou(m_samples, dt_s, k_pN_per_um, gamma_pN_s_per_um, kbt_pN_um):
+    """Allan variance of an overdamped trapped object sampled every dt, µm² (exact, discrete).
+
+    With σ² = k_BT/k and c = e^{−k dt/γ}: Var(x̄_m) = (σ²/m²)[m(1+c)/(1−c) − 2c(1−c^m)/(1−c)²],
+    Cov(x̄_m, next x̄_m) = (σ²/m²)c(1−c^m)²/(1−c)²; AVAR = Var − Cov. As dt → 0 with
+    τ = m·dt fixed it is Czerwinski et al.'s (Opt. Express 17, 13255, 2009)
+    (2k_BTγ/(k²τ))[1 + 2(γ/kτ)e^{−kτ/γ} − (γ/2kτ)e^{−2kτ/γ} − 3γ/(2kτ)].
+    """
+    m = jnp.asarray(m_samples, dtype=jnp.float64)
+    var = kbt_pN_um / k_pN_per_um
+    c = jnp.exp(-k_pN_per_um * dt_s / gamma_pN_s_per_um)
+    cm = c**m
+    one = (1.0 - c) ** 2
+    return var / m**2 * (m * (1.0 + c) / (1.0 - c) - 2.0 * c * (1.0 - cm) / one - c * (1.0 - cm) ** 2 / one)
+
+
+@jax.jit
+def _allan_fit(m, avar, dt_s, theta0):
+    def residuals(theta, _):
+        k = 1.0 / jnp.exp(theta[0])
+        return jnp.log(allan_variance_ou(m, dt_s, k, k * jnp.exp(theta[1]), 1.0)) - jnp.log(avar)
+
+    theta, ok, _ = least_squares(residuals, theta0, None)
+    return theta, ok
+
+
+def fit_allan(x_um, dt_s: float, kbt_pN_um: float, n_points: int = 32):
+    """k (pN/µm) and corner frequency k/(2πγ) (Hz) from the Allan variance; NaN if unconverged.
+
+    Fits ln AVAR at log-spaced m from 1 to N/10 samples (parameters ln σ², ln γ/k).
+    Returns (k_pN_per_um, corner_hz, m_samples, avar_um2).
+    """
+    x = np.asarray(x_um, dtype=np.float64)
+    m = np.unique(np.round(np.geomspace(1, max(x.shape[0] // 10, 2), n_points)).astype(np.int64))
+    avar = allan_variance(x, m)
+    var0 = np.var(x)
+    theta, ok = _allan_fit(jnp.asarray(m), jnp.asarray(avar), dt_s, jnp.log(jnp.asarray([var0, 10 * dt_s])))
+    if not bool(ok):
+        return float("nan"), float("nan"), m, avar
+    var, tau = np.exp(np.asarray(theta))
+    return float(kbt_pN_um / var), float(1.0 / (2.0 * math.pi * tau)), m, avar
