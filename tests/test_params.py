@@ -56,6 +56,11 @@ def test_default_fluid_is_water_at_the_default_temperature():
         assert float(getattr(default, name)) == pytest.approx(float(getattr(water, name)), rel=1e-14)
 
 
+def test_mass_per_length_is_rho_pi_a_squared():
+    g = params.Geometry(radius_um=0.12, density_pN_s2_per_um4=1.1e-9)
+    assert float(g.mass_per_length_pN_s2_per_um2) == pytest.approx(1.1e-9 * math.pi * 0.12**2, rel=1e-15)
+
+
 def test_every_leaf_is_float64():
     leaves = jax.tree_util.tree_leaves(params.Cilium(drag_per_length_pN_s_per_um2=2e-3))
     assert leaves and all(leaf.dtype == jnp.float64 for leaf in leaves)
