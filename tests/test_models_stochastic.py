@@ -203,6 +203,15 @@ def test_msd_gradients_match_finite_differences(regime):
         assert g * x == pytest.approx(fd * x, rel=1e-6, abs=1e-9 * scale)
 
 
+@pytest.mark.parametrize("regime", GRAD_CASES)
+def test_msd_gradients_vanish_at_zero_lag(regime):
+    # MSD(0) = 0 for every parameter value, so every derivative is 0 there (also at m = 0)
+    k, gamma, m = REGIMES[regime]
+    for mass in (m, 0.0):
+        grads = jax.grad(lambda p: msd_jit(0.0, p[0], p[1], p[2], KBT))(jnp.array([k, gamma, mass]))
+        np.testing.assert_array_equal(np.asarray(grads), 0.0)
+
+
 def test_msd_gradients_at_zero_mass():
     k, gamma, t = 1.0, 1.0, 0.5
     f = jax.jit(lambda k_, g_, m_: msd_jit(t, k_, g_, m_, KBT))

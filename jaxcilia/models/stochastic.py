@@ -70,7 +70,7 @@ def msd_trapped(t_s, k_pN_per_um, gamma_pN_s_per_um, mass_pN_s2_per_um, kbt_pN_u
     c = lambda x: x.astype(jnp.complex128)
     root = jnp.sqrt(c(jnp.where(series, g**2, disc)))
     slow = c(2.0 * k) / (c(g) + root)
-    t_phi = jnp.where(has_mass, c(t) * _phi(root * c(t / m_safe)), c(m) / root)
+    t_phi = jnp.where(has_mass, c(t) * _phi(root * c(t / m_safe)), c(jnp.where(t > 0, m, 0.0)) / root)
     by_rates = jnp.real(jnp.exp(-slow * c(t)) * (1.0 + slow * t_phi))
 
     cosh, sinhc = _cosh_sqrt_and_sinhc_sqrt(jnp.where(series, omega_t_sq, 0.0))
