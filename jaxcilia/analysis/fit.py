@@ -11,7 +11,7 @@ Per axis (the paper's MSD∞ = 2k_BT/k is 1-D):
    its numbers are NaN.
 3. **Uncertainty, two ways.** MSD points at neighbouring lags are strongly correlated, so
    the least-squares covariance is not used. (a) *Block bootstrap* (default): the trace is
-   cut into ≥ 20 blocks of ~10 × the largest lag; each block's MSD is computed from windows
+   cut into ≥ 20 blocks of ≳ 10 × the largest lag (rounded up to an FFT bucket); each block's MSD is computed from windows
    inside it, blocks are resampled with replacement and the mean MSD curve is refitted;
    se = the spread of the refitted MSD∞. (b) *Independent subsets* (the paper's method):
    `n_subsets` contiguous pieces are fitted separately; se = sd/√n (n − 1 degrees of freedom).
@@ -30,7 +30,7 @@ from .. import _x64  # noqa: F401
 from ..errors import InputError
 from ..models.stochastic import msd_overdamped, msd_trapped
 from ._solve import least_squares
-from .msd import log_lags, msd_batch
+from .msd import bucket_fft_size, log_lags, msd_batch
 
 MODELS = ("overdamped", "inertial")
 SE_METHODS = ("bootstrap", "subsets")
@@ -195,7 +195,8 @@ def fit_window(x_um, dt_s: float, options: FitOptions = FitOptions(), where: str
             f"{where}: field n_samples: {n} samples, but the fit window (lags ≤ {lag_max} samples = "
             f"{options.window_tau:g} × τ guess) needs at least {need}"
         )
-    block = int(min(options.block_factor * lag_max, n // MIN_BLOCKS))
+    target = int(options.block_factor * lag_max)
+    block = min((bucket_fft_size(target) + 1) // 2, n // MIN_BLOCKS)
     distinct = log_lags(lag_max + 1, options.n_lags)
     lags = np.concatenate([distinct, np.full(options.n_lags - distinct.size, distinct[-1])])
     weight = (np.arange(options.n_lags) < distinct.size).astype(np.float64)
@@ -216,19 +217,18 @@ def fit_axis(x_um, dt_s: float, options: FitOptions = FitOptions(), where: str =
     se_eq = 2.0 * float(np.std(np.mean(blocks**2, axis=1), ddof=1) / math.sqrt(n_blocks))
     t_s = lags * dt_s
     obs = curve[lags]
-    theta, ok, steps, rms = _fit(t_s, obs, weight, options.model, dt_s)
-    if not ok[0]:
-        return _nan_fit(f"not_converged: {options.model} fit failed", x_eq, se_eq, t_s[weight > 0], obs[weight > 0])
-
     block_curves = np.stack(msd_batch(list(blocks), max_lag=int(lags[-1])))[:, lags]
-    rng = np.random.default_rng(options.seed)
-    picks = rng.integers(n_blocks, size=(options.n_boot, n_blocks))
-    boot_theta, boot_ok, *_ = _fit(t_s, block_curves[picks].mean(axis=1), weight, options.model, dt_s)
-
+    picks = np.random.default_rng(options.seed).integers(n_blocks, size=(options.n_boot, n_blocks))
     size = n // options.n_subsets
     pieces = centred[: size * options.n_subsets].reshape(options.n_subsets, size)
     sub_curves = np.stack(msd_batch(list(pieces), max_lag=int(lags[-1])))[:, lags]
-    sub_theta, sub_ok, *_ = _fit(t_s, sub_curves, weight, options.model, dt_s)
+    curves = np.concatenate([obs[None], sub_curves, block_curves[picks].mean(axis=1)])
+    all_theta, all_ok, steps, rms = _fit(t_s, curves, weight, options.model, dt_s)
+    theta, ok = all_theta[:1], all_ok[:1]
+    sub_theta, sub_ok = all_theta[1 : 1 + options.n_subsets], all_ok[1 : 1 + options.n_subsets]
+    boot_theta, boot_ok = all_theta[1 + options.n_subsets :], all_ok[1 + options.n_subsets :]
+    if not ok[0]:
+        return _nan_fit(f"not_converged: {options.model} fit failed", x_eq, se_eq, t_s[weight > 0], obs[weight > 0])
 
     boot_a, boot_tau = np.exp(boot_theta[boot_ok, 0]), np.exp(boot_theta[boot_ok, 1])
     sub_a, sub_tau = np.exp(sub_theta[sub_ok, 0]), np.exp(sub_theta[sub_ok, 1])

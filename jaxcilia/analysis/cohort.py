@@ -1,0 +1,253 @@
+"""Traces → cohort table (INTERFACES.md): one row per cilium with MSD∞ ± se and cross-checks.
+
+`analyze_traces` is the Python face of `jaxcilia analyze`. Each axis is fitted separately
+(`fit.fit_axis`); the row's `msd_inf_um2` is the mean of the x and y plateaus (or one axis
+with `axis="x"|"y"`), `msd_inf_se_um2` = ½√(se_x² + se_y²) (axes independent), and
+`k_eff_pN_per_um` = 2k_BT/MSD∞ (the plateau of eq 3/13). Cross-check columns (per-axis
+means): `msd_inf_subsets_*` (paper's method), `msd_inf_equipartition_*`, `psd_*` (aliased
+Lorentzian) and `allan_*`. A row whose fits did not converge keeps `status` ≠ "ok" and NaN
+in its MSD∞ columns: it is flagged, never reported as a result.
+"""
+
+import dataclasses
+import math
+import os
+import pathlib
+from collections.abc import Iterable
+
+import numpy as np
+
+from .. import units
+from ..errors import InputError
+from .fit import AxisFit, FitOptions, fit_axis
+from .io import Trace, read_manifest, read_trace
+from .psd import PSDFit, fit_allan, fit_psd
+from .qpd import detrend
+
+AXES = ("x", "y")
+COHORT_COLUMNS = (
+    "cilium_id",
+    "treatment",
+    "length_um",
+    "msd_inf_um2",
+    "msd_inf_se_um2",
+    "session",
+    "trace_file",
+    "k_eff_pN_per_um",
+    "tau_s",
+    "method",
+    "status",
+    "axis",
+    "msd_inf_x_um2",
+    "msd_inf_se_x_um2",
+    "msd_inf_y_um2",
+    "msd_inf_se_y_um2",
+    "tau_x_s",
+    "tau_y_s",
+    "msd_inf_bootstrap_se_um2",
+    "msd_inf_subsets_um2",
+    "msd_inf_subsets_se_um2",
+    "msd_inf_equipartition_um2",
+    "msd_inf_equipartition_se_um2",
+    "psd_corner_hz",
+    "psd_k_pN_per_um",
+    "psd_msd_inf_um2",
+    "psd_msd_inf_se_um2",
+    "allan_corner_hz",
+    "allan_k_pN_per_um",
+    "fit_lag_max_s",
+    "n_blocks",
+    "rms_rel_residual",
+    "n_samples",
+    "sample_rate_hz",
+    "duration_s",
+    "temperature_c",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class PSDOptions:
+    """PSD cross-check settings: `enabled`, `n_segments`, fixed diode filter (∞, 1: none)."""
+
+    enabled: bool = True
+    n_segments: int = 8
+    f_diode_hz: float = math.inf
+    alpha_diode: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TraceAnalysis:
+    """Everything computed for one trace: per-axis fits, PSD/Allan results and the cohort row."""
+
+    trace: Trace
+    fits: dict[str, AxisFit]
+    psd: dict[str, tuple[PSDFit, tuple]]
+    allan: dict[str, tuple]
+    row: dict
+
+
+def _mean(values) -> float:
+    values = [float(v) for v in values]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def _combined_se(ses) -> float:
+    ses = np.asarray([float(s) for s in ses])
+    return float(np.sqrt(np.sum(ses**2)) / ses.size)
+
+
+def analyze_trace(
+    trace: Trace,
+    *,
+    axis: str | None = None,
+    options: FitOptions = FitOptions(),
+    psd_options: PSDOptions = PSDOptions(),
+    detrend_degree: int | None = None,
+) -> TraceAnalysis:
+    """Fit MSD∞ on both axes of one trace (see the module docstring).
+
+    Arguments:
+        trace: from `read_trace`.
+        axis: None (mean of x and y), "x" or "y": which axis the row's MSD∞ reports.
+        options: the MSD fit (`FitOptions`). psd_options: the PSD/Allan cross-checks.
+        detrend_degree: subtract a polynomial drift of this degree first (None: none).
+
+    Raises:
+        InputError: the trace is too short for the fit window (names the file).
+    """
+    if axis not in (None, *AXES):
+        raise InputError(f"option axis: {axis!r} is not x or y")
+    xy = trace.xy_um if detrend_degree is None else detrend(trace.xy_um, detrend_degree)
+    kbt = float(units.kbt_pN_um(units.celsius_to_kelvin(trace.temperature_c)))
+    fits, psd, allan = {}, {}, {}
+    for j, name in enumerate(AXES):
+        where = f"{trace.path} (axis {name})"
+        fits[name] = fit_axis(xy[:, j], trace.dt_s, options, where)
+        if psd_options.enabled:
+            psd[name] = fit_psd(
+                xy[:, j], trace.sample_rate_hz, kbt, n_segments=psd_options.n_segments,
+                f_diode_hz=psd_options.f_diode_hz, alpha_diode=psd_options.alpha_diode,
+            )
+            allan[name] = fit_allan(xy[:, j], trace.dt_s, kbt)
+    used = AXES if axis is None else (axis,)
+    chosen = [fits[a] for a in used]
+    bad = [f"{a}: {fits[a].status}" for a in used if fits[a].status != "ok"]
+    msd_inf = _mean(f.msd_inf_um2 for f in chosen)
+    nan = float("nan")
+    row = {
+        "cilium_id": trace.cilium_id,
+        "treatment": trace.treatment,
+        "length_um": trace.length_um,
+        "msd_inf_um2": msd_inf,
+        "msd_inf_se_um2": _combined_se(f.msd_inf_se_um2 for f in chosen),
+        "session": trace.session,
+        "trace_file": trace.path,
+        "k_eff_pN_per_um": 2.0 * kbt / msd_inf if not bad else nan,
+        "tau_s": _mean(f.tau_s for f in chosen),
+        "method": f"{'eq13' if options.model == 'overdamped' else 'eq3'}-{options.model}/{options.se_method}",
+        "status": "; ".join(bad) if bad else "ok",
+        "axis": axis or "mean",
+        **{f"msd_inf_{a}_um2": fits[a].msd_inf_um2 for a in AXES},
+        **{f"msd_inf_se_{a}_um2": fits[a].msd_inf_se_um2 for a in AXES},
+        **{f"tau_{a}_s": fits[a].tau_s for a in AXES},
+        "msd_inf_bootstrap_se_um2": _combined_se(f.msd_inf_bootstrap_se_um2 for f in chosen),
+        "msd_inf_subsets_um2": _mean(f.msd_inf_subsets_um2 for f in chosen),
+        "msd_inf_subsets_se_um2": _combined_se(f.msd_inf_subsets_se_um2 for f in chosen),
+        "msd_inf_equipartition_um2": _mean(f.msd_inf_equipartition_um2 for f in chosen),
+        "msd_inf_equipartition_se_um2": _combined_se(f.msd_inf_equipartition_se_um2 for f in chosen),
+        "psd_corner_hz": _mean(psd[a][0].corner_hz for a in used) if psd else nan,
+        "psd_k_pN_per_um": _mean(psd[a][0].k_pN_per_um for a in used) if psd else nan,
+        "psd_msd_inf_um2": _mean(psd[a][0].msd_inf_um2 for a in used) if psd else nan,
+        "psd_msd_inf_se_um2": _combined_se(psd[a][0].msd_inf_se_um2 for a in used) if psd else nan,
+        "allan_corner_hz": _mean(allan[a][1] for a in used) if allan else nan,
+        "allan_k_pN_per_um": _mean(allan[a][0] for a in used) if allan else nan,
+        "fit_lag_max_s": max((float(f.lags_s[-1]) for f in chosen if f.lags_s.size), default=nan),
+        "n_blocks": min(f.n_blocks for f in chosen),
+        "rms_rel_residual": max(f.rms_rel_residual for f in chosen),
+        "n_samples": trace.n_samples,
+        "sample_rate_hz": trace.sample_rate_hz,
+        "duration_s": trace.n_samples * trace.dt_s,
+        "temperature_c": trace.temperature_c,
+    }
+    return TraceAnalysis(trace, fits, psd, allan, row)
+
+
+def _is_manifest(path) -> bool:
+    path = pathlib.Path(path)
+    if path.suffix.lower() != ".csv" or not path.is_file():
+        return False
+    with open(path) as fh:
+        header = fh.readline()
+    return "trace_file" in [c.strip() for c in header.split(",")]
+
+
+def _sources(sources, manifest) -> list[tuple[str, dict | None]]:
+    if manifest is None and isinstance(sources, (str, os.PathLike)) and _is_manifest(sources):
+        sources, manifest = None, sources
+    items: list[tuple[str, dict | None]] = []
+    if manifest is not None:
+        items += [(row["trace_file"], row) for row in read_manifest(manifest)]
+    if sources is not None:
+        if isinstance(sources, (str, os.PathLike)):
+            sources = [sources]
+        items += [(str(p), None) for p in sources]
+    if not items:
+        raise InputError("no traces given: pass trace files or a manifest")
+    return items
+
+
+def _require_cohort_fields(trace: Trace):
+    for field in ("treatment", "length_um"):
+        if getattr(trace, field) is None:
+            raise InputError(
+                f"{trace.path}: field {field}: missing (a cohort row needs it; set it in the file or a manifest)"
+            )
+
+
+def analyze_traces(
+    sources: str | os.PathLike | Iterable | None = None,
+    *,
+    manifest: str | os.PathLike | None = None,
+    axis: str | None = None,
+    options: FitOptions = FitOptions(),
+    psd_options: PSDOptions = PSDOptions(),
+    detrend_degree: int | None = None,
+    progress: bool = False,
+    keep: list | None = None,
+):
+    """Trace files (or a manifest) → cohort `pandas.DataFrame`, one row per trace.
+
+    Arguments:
+        sources: trace paths, or one manifest CSV path (recognised by its `trace_file`
+            column); `manifest` may be given instead or as well.
+        axis, options, psd_options, detrend_degree: as in `analyze_trace`.
+        progress: show a progress bar on stderr.
+        keep: if a list, each `TraceAnalysis` is appended to it (for plots).
+
+    Returns:
+        a DataFrame with `COHORT_COLUMNS` (INTERFACES.md's cohort columns first).
+
+    Raises:
+        InputError: naming the file and field (traces are read one at a time, so memory
+            stays bounded; nothing is returned on error) for an
+            unreadable trace, NaN/inf samples, zero quadrant sum, missing metadata
+            (`sample_rate_hz`, `treatment`, `length_um`), a repeated `cilium_id` or a
+            trace too short for its fit window.
+    """
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    items = _sources(sources, manifest)
+    rows, seen = [], {}
+    for path, row in tqdm(items, desc="analyze", unit="trace", disable=not progress):
+        trace = read_trace(path, row)
+        _require_cohort_fields(trace)
+        if trace.cilium_id in seen:
+            raise InputError(f"{trace.path}: field cilium_id: {trace.cilium_id!r} already used by {seen[trace.cilium_id]}")
+        seen[trace.cilium_id] = trace.path
+        result = analyze_trace(trace, axis=axis, options=options, psd_options=psd_options, detrend_degree=detrend_degree)
+        rows.append(result.row)
+        if keep is not None:
+            keep.append(result)
+    return pd.DataFrame(rows, columns=list(COHORT_COLUMNS))
+
