@@ -56,22 +56,21 @@ def ideal_quadrants(xy_um, detector: Detector):
     return 0.25 * detector.sum_volts * q
 
 
+@jax.jit
 def low_pass(signal, sample_rate_hz, bandwidth_hz):
     """First-order low-pass along axis 0: v_n = a v_{n−1} + (1 − a) u_n, a = e^{−2πf_3dB/f_s}.
 
     The exact response of τ dv/dt = u − v to an input held over each sample interval
-    (τ = 1/(2πf_3dB)); v_0 = u_0. f_3dB = ∞ returns the input. A linear recurrence,
-    evaluated by `jax.lax.associative_scan` (log-depth, no Python loop).
+    (τ = 1/(2πf_3dB)); v_0 = u_0. f_3dB = ∞ returns the input.
     """
     u = jnp.asarray(signal, dtype=jnp.float64)
     a = jnp.exp(-2.0 * jnp.pi * bandwidth_hz / sample_rate_hz)
-    coeff = jnp.full(u.shape[:1] + (1,) * (u.ndim - 1), a).at[0].set(0.0)
-    drive = ((1.0 - a) * u).at[0].set(u[0])
 
-    def combine(left, right):
-        return left[0] * right[0], right[0] * left[1] + right[1]
+    def step(v, x):
+        v = a * v + (1.0 - a) * x
+        return v, v
 
-    return jax.lax.associative_scan(combine, (jnp.broadcast_to(coeff, u.shape), drive))[1]
+    return jax.lax.scan(step, u[0], u)[1]
 
 
 def quantise(volts, detector: Detector):
@@ -83,6 +82,7 @@ def quantise(volts, detector: Detector):
     return levels * step
 
 
+@eqx.filter_jit
 def quadrant_voltages(key, xy_um, detector: Detector, sample_rate_hz):
     """Four quadrant voltages (N, 4), V, columns Q1..Q4, from tip positions (N, 2), µm.
 
