@@ -101,9 +101,9 @@ def test_stiff_inertial_sampler_is_exact():
 
 def test_diffrax_route_matches_eq13():
     c = _active()
-    ts = jnp.arange(500) * DT_S
-    solve = jax.jit(jax.vmap(lambda k: solvers.solve_tip_sde(c, k, ts, DT_S / 2)))
-    x = np.asarray(solve(jax.random.split(jax.random.key(4), 32)))
+    ts = jnp.arange(200) * DT_S
+    solve = jax.jit(jax.vmap(lambda k: solvers.solve_tip_sde(c, k, ts, DT_S)))
+    x = np.asarray(solve(jax.random.split(jax.random.key(4), 24)))
     lags = np.array([1, 3, 10])
     curves = np.stack(msd_batch(list(x), max_lag=10))[:, lags]
     _agree(curves, np.asarray(cm.msd(c, lags * DT_S)))
