@@ -8,7 +8,7 @@ STEP_TOL = 1e-6
 """Converged when the remaining Gauss–Newton step is below this in every (log-)parameter."""
 
 
-def least_squares(fn, theta0, args, *, rtol: float = 1e-8, max_steps: int = 400):
+def least_squares(fn, theta0, args, *, rtol: float = 1e-8, max_steps: int = 100):
     """Minimise ½‖fn(θ, args)‖² by Levenberg–Marquardt (optimistix).
 
     Returns (θ, converged, steps). Converged means θ is finite and either the solver

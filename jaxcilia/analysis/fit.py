@@ -78,7 +78,9 @@ class AxisFit:
         msd_inf_um2, msd_inf_se_um2: plateau and its standard error (`se_method`).
         tau_s, tau_se_s: relaxation time γ/k and its se (same method).
         momentum_time_s: m/γ (inertial model only, else NaN).
-        msd_inf_bootstrap_se_um2, msd_inf_subsets_um2, msd_inf_subsets_se_um2: both methods.
+        msd_inf_bootstrap_se_um2, msd_inf_subsets_se_um2: the two error bars of MSD∞.
+        msd_inf_subsets_um2: the mean of the pieces' fits (each piece is N/n_subsets long, so
+            it carries their small-sample fit bias, ~0.3 % at 1600 samples and τ = 4 dt).
         msd_inf_equipartition_um2, msd_inf_equipartition_se_um2: 2·variance and its se.
         converged: the full fit succeeded; bootstrap_converged, subsets_converged: fractions.
         status: "ok", or why the numbers are withheld.

@@ -68,7 +68,7 @@ def _msd_padded(r, n_valid, fft_n: int, per_axis: bool):
     """MSD of the first `n_valid` rows of r (L, d); lags ≥ n_valid are NaN."""
     length = r.shape[0]
     valid = (jnp.arange(length) < n_valid)[:, None]
-    mean = jnp.sum(jnp.where(valid, r, 0.0), axis=0) / n_valid
+    mean = jnp.sum(jnp.where(valid, r, 0.0), axis=0) / n_valid.astype(r.dtype)
     r = jnp.where(valid, r - mean, 0.0)
     squares = r**2 if per_axis else jnp.sum(r**2, axis=1, keepdims=True)
     cum = jnp.concatenate([jnp.zeros((1, squares.shape[1])), jnp.cumsum(squares, axis=0)])
@@ -78,7 +78,7 @@ def _msd_padded(r, n_valid, fft_n: int, per_axis: bool):
     acf = _autocorrelation(r, fft_n, per_axis)
     acf = acf if per_axis else acf[:, None]
     windows = (n_valid - lag)[:, None]
-    out = jnp.where(windows > 0, (head + tail - 2.0 * acf) / jnp.maximum(windows, 1), jnp.nan)
+    out = jnp.where(windows > 0, (head + tail - 2.0 * acf) / jnp.maximum(windows, 1).astype(r.dtype), jnp.nan)
     out = out.at[0].set(0.0)
     return out if per_axis else out[:, 0]
 
