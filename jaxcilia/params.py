@@ -106,6 +106,9 @@ def _checked_drag(c):
 class Fluid(_Checked):
     """The bath around the cilium.
 
+    The three fields are independent: changing `temperature_K` alone keeps the 39 °C
+    viscosity and density. `Fluid.water(temperature_c)` sets all three consistently.
+
     Fields:
         temperature_K: bath temperature, K. Default 39 °C (the paper's experiments).
         viscosity_pN_s_per_um2: dynamic viscosity η, pN·s/µm² (= Pa·s). Default water at
@@ -323,7 +326,11 @@ def to_unconstrained(tree, paths: Sequence[str | Path]) -> jax.Array:
 
 
 def from_unconstrained(tree, paths: Sequence[str | Path], z: jax.Array):
-    """Inverse of `to_unconstrained`: a copy of `tree` with the leaves at `paths` set to exp(z)."""
+    """Inverse of `to_unconstrained`: a copy of `tree` with the leaves at `paths` set to exp(z).
+
+    Each path must name an existing array leaf (not a `None` field such as a drag left to
+    resistive-force theory: set it first).
+    """
     parsed = [_parse(p) for p in paths]
     return eqx.tree_at(
         lambda t: [_get(t, p) for p in parsed],

@@ -7,6 +7,7 @@ angular frequency ω in rad/s. MSD and variances are per axis (1-D), µm².
 import jax.numpy as jnp
 
 from .. import _x64  # noqa: F401
+from .shell import k_eff as _k_eff
 
 
 def psd_trapped(omega_rad_per_s, k_pN_per_um, gamma_pN_s_per_um, mass_pN_s2_per_um, kbt_pN_um):
@@ -97,5 +98,5 @@ def msd_inf_active(k_cilium_pN_per_um, k_T_pN_per_um, length_um, theta_bb_um4_pe
     MSD∞ = 2k_BT/k_eff + k_cil²·MSD_bb/(k_eff·γ) with γ = γ₀L and θ_bb = MSD_bb/γ₀:
     MSD∞ = 2k_BT/k_eff + k_cil²·θ_bb/(k_eff·L), k_eff = k_cil + k_T.
     """
-    k_eff = k_cilium_pN_per_um + k_T_pN_per_um
+    k_eff = _k_eff(k_cilium_pN_per_um, k_T_pN_per_um)
     return 2.0 * kbt_pN_um / k_eff + k_cilium_pN_per_um**2 * theta_bb_um4_per_pN / (k_eff * length_um)

@@ -1,0 +1,77 @@
+"""Scale-out through JAX's own sharding: one mesh axis over every device, no scheduler.
+
+Batched work in jaxcilia (many traces, many solver trajectories, parameter sweeps) has a
+leading batch axis. `shard_batch` places that axis across all devices of a 1-D
+`jax.sharding.Mesh`; `jax.jit` then partitions the computation (GSPMD), so the same
+program runs on one CPU, several GPUs, or several hosts, and gives the same numbers.
+
+Several hosts: start one process per host with the usual environment
+(`JAX_COORDINATOR_ADDRESS=host0:1234 JAX_NUM_PROCESSES=N JAX_PROCESS_ID=i`) and call
+`initialize_distributed()` before any other JAX call; `jax.devices()` then lists every
+host's devices and the mesh spans them all.
+
+Testing on one CPU: `XLA_FLAGS=--xla_force_host_platform_device_count=2` gives two host
+devices.
+"""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+BATCH_AXIS = "batch"
+
+
+def initialize_distributed() -> bool:
+    """Call `jax.distributed.initialize()` when `JAX_COORDINATOR_ADDRESS` is set.
+
+    Returns whether it did. Arguments come from the environment, as JAX documents
+    (`JAX_COORDINATOR_ADDRESS`, `JAX_NUM_PROCESSES`, `JAX_PROCESS_ID`), or from a cluster
+    JAX detects itself (Slurm, Open MPI).
+    """
+    if not os.environ.get("JAX_COORDINATOR_ADDRESS"):
+        return False
+    jax.distributed.initialize()
+    return True
+
+
+def batch_mesh(devices=None) -> Mesh:
+    """A 1-D mesh named `"batch"` over `devices` (default: all devices of all processes)."""
+    devices = jax.devices() if devices is None else list(devices)
+    return Mesh(np.asarray(devices), (BATCH_AXIS,))
+
+
+def padded_size(n: int, mesh: Mesh) -> int:
+    """Smallest multiple of the mesh size that is ≥ n."""
+    size = mesh.devices.size
+    return -(-n // size) * size
+
+
+def shard_batch(x, mesh: Mesh | None = None):
+    """Put the leading axis of every array in pytree `x` across the mesh's devices.
+
+    The leading axis must be a multiple of the mesh size (see `padded_size`). Other axes
+    are replicated. A one-device mesh is a plain `device_put`.
+    """
+    mesh = batch_mesh() if mesh is None else mesh
+    spec = NamedSharding(mesh, PartitionSpec(BATCH_AXIS))
+
+    def put(a):
+        a = jnp.asarray(a)
+        if a.ndim == 0:
+            return jax.device_put(a, NamedSharding(mesh, PartitionSpec()))
+        if a.shape[0] % mesh.devices.size:
+            raise ValueError(
+                f"leading axis {a.shape[0]} is not a multiple of the {mesh.devices.size} devices; pad it"
+            )
+        return jax.device_put(a, spec)
+
+    return jax.tree_util.tree_map(put, x)
+
+
+def replicate(x, mesh: Mesh | None = None):
+    """Put every array in pytree `x` on all of the mesh's devices, unsharded."""
+    mesh = batch_mesh() if mesh is None else mesh
+    return jax.device_put(x, NamedSharding(mesh, PartitionSpec()))
