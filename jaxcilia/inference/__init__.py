@@ -2,7 +2,7 @@
 posteriors, diagnostics and PSIS-LOO model comparison (SPEC §1.4–5)."""
 
 from .cohort import Cohort, read_cohort
-from .fit import Fit, fit
+from .fitting import Fit, fit
 from .model import PRIORS, ModelSettings, cohort_model
 from .population import VARIANTS, Variant, get_variant, msd_inf
 

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
-from numpyro.infer import MCMC, NUTS, Predictive, init_to_median
+from numpyro.infer import MCMC, NUTS, Predictive, init_to_uniform
 
 from .. import params as P
 from .._io import atomic_dir
@@ -95,7 +95,7 @@ def _model_inputs(cohort: Cohort, settings: ModelSettings) -> dict:
 
 
 def _dims(variant: population.Variant, settings: ModelSettings) -> dict:
-    dims = {"length_z": ["cilium"], "length_true_um": ["cilium"], "msd_inf_um2": ["cilium"], "session_z": ["session"]}
+    dims = {"z_length": ["cilium"], "length_true_um": ["cilium"], "msd_inf_um2": ["cilium"], "z_session": ["session"]}
     for name in variant.parameters:
         dims[name] = dims[f"log_{name}"] = dims[f"z_{name}"] = ["group"]
     return dims
@@ -110,7 +110,7 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     inputs = _model_inputs(cohort, settings)
     k_run, k_prior, k_post = jax.random.split(jax.random.PRNGKey(sampler.seed), 3)
     mcmc = MCMC(
-        NUTS(model, target_accept_prob=sampler.target_accept, init_strategy=init_to_median),
+        NUTS(model, target_accept_prob=sampler.target_accept, init_strategy=init_to_uniform),
         num_warmup=sampler.warmup,
         num_samples=sampler.samples,
         num_chains=sampler.chains,
@@ -243,22 +243,27 @@ class Fit:
         return write_report(self, path, force=force)
 
     def save(self, directory, force: bool = False) -> pathlib.Path:
-        """Write `report.html`, `summary.csv`, `posterior.nc`, `lsq.csv` and `figures/` atomically."""
+        """Write `report.html`, `summary.csv`, `posterior.nc`, `lsq.csv` and `figures/` atomically
+        to `directory` (refused if it exists, unless `force`)."""
+        with atomic_dir(directory, force) as tmp:
+            self.write_outputs(tmp)
+        return pathlib.Path(directory)
+
+    def write_outputs(self, directory: pathlib.Path):
+        """Write the output files into the existing (temporary) `directory`; see `save`."""
         from ..report import figures, write_report
 
-        with atomic_dir(directory, force) as tmp:
-            self.summary().to_csv(tmp / "summary.csv", index=False)
-            self.lsq.to_csv(tmp / "lsq.csv", index=False)
-            self._attach_attrs().to_netcdf(str(tmp / "posterior.nc"), engine="h5netcdf")
-            figs = figures.all_figures(self)
-            try:
-                (tmp / "figures").mkdir()
-                for name, fig in figs.items():
-                    fig.savefig(tmp / "figures" / f"{name}.png", dpi=110, bbox_inches="tight")
-                write_report(self, tmp / "report.html", force=True, figs=figs)
-            finally:
-                figures.close(figs)
-        return pathlib.Path(directory)
+        self.summary().to_csv(directory / "summary.csv", index=False)
+        self.lsq.to_csv(directory / "lsq.csv", index=False)
+        self._attach_attrs().to_netcdf(str(directory / "posterior.nc"), engine="h5netcdf")
+        figs = figures.all_figures(self)
+        try:
+            (directory / "figures").mkdir()
+            for name, fig in figs.items():
+                fig.savefig(directory / "figures" / f"{name}.png", dpi=110, bbox_inches="tight")
+            write_report(self, directory / "report.html", force=True, figs=figs)
+        finally:
+            figures.close(figs)
 
     def _attach_attrs(self):
         meta = {

@@ -7,8 +7,12 @@ Generative story, per cilium i in group g(i):
 - each per-group parameter x of the variant (θ_bb, G/E_z, EI, J) has a log-normal prior
   (`PRIORS`); with `pooling` the group logs share a normal population instead,
   log x_g = µ_x + τ_x·z_g.
-- the true length is latent (errors in variables): L_i = L_obs,i + σ_L·u_i with u_i ~ N(0, 1)
-  truncated to L_i > 0.1 µm — a flat population prior on L and a N(L, σ_L) measurement.
+- the true length is latent (errors in variables): L_i = L_obs,i·exp((σ_L/L_obs,i)·u_i),
+  u_i ~ N(0, 1) — a measurement error of sd σ_L (to first order in σ_L/L) that keeps L > 0.
+
+Every latent is sampled standardised (non-centred, `z_*` ~ N(0, 1)) and mapped to its scale
+by a `deterministic` site, which suits NUTS and makes a uniform initialisation in (−2, 2)
+a draw within two prior sds of the prior median.
 - log MSD∞_obs,i ~ N(log MSD∞(L_i; k_T, x_g(i)), σ_i): multiplicative (log-normal) error,
   σ_i fixed (default 10 %), learnt (`msd_sigma_log`), or from the per-row standard error,
   σ_i = se_i/MSD∞_i.
@@ -17,8 +21,10 @@ The physics is `population.msd_inf`; this module only states distributions.
 """
 
 import dataclasses
+import functools
 import math
 
+import jax
 import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
@@ -26,7 +32,6 @@ import numpyro.distributions as dist
 from ..params import Cilium
 from . import population
 
-MIN_LENGTH_UM = 0.1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,17 +88,29 @@ class ModelSettings:
     pooling: bool = False
 
 
+@functools.partial(jax.jit, static_argnums=0)
+def _mean_msd_um2(variant_name: str, base: Cilium, length_um, k_T_pN_per_um, params):
+    """`population.msd_inf`, jitted so that numpyro's eager model runs compile it once."""
+    return population.msd_inf(population.get_variant(variant_name), base, length_um, k_T_pN_per_um, params)
+
+
+def _log_normal(name: str, prior: LogNormalPrior):
+    """Non-centred log-normal site: z ~ N(0, 1), log x = log median + σ·z; returns log x."""
+    z = numpyro.sample(f"z_{name}", dist.Normal(0.0, 1.0))
+    return numpyro.deterministic(f"log_{name}", prior.loc + prior.sigma_log * z)
+
+
 def _group_parameter(name: str, n_groups: int, pooling: bool):
     prior = PRIORS[name]
     if pooling:
-        mu = numpyro.sample(f"mu_log_{name}", dist.Normal(prior.loc, prior.sigma_log))
+        mu = _log_normal(f"mu_{name}", prior)
         tau = numpyro.sample(f"tau_log_{name}", dist.HalfNormal(POOLING_TAU_SCALE))
         with numpyro.plate("group", n_groups):
             z = numpyro.sample(f"z_{name}", dist.Normal(0.0, 1.0))
         log_x = numpyro.deterministic(f"log_{name}", mu + tau * z)
     else:
         with numpyro.plate("group", n_groups):
-            log_x = numpyro.sample(f"log_{name}", dist.Normal(prior.loc, prior.sigma_log))
+            log_x = _log_normal(name, prior)
     return numpyro.deterministic(name, jnp.exp(log_x))
 
 
@@ -123,29 +140,25 @@ def cohort_model(
         n_sessions: number of sessions.
     """
     variant = population.get_variant(settings.variant)
-    k_prior = PRIORS["k_T_pN_per_um"]
-    log_k_T = numpyro.sample("log_k_T_pN_per_um", dist.Normal(k_prior.loc, k_prior.sigma_log))
-    k_T = numpyro.deterministic("k_T_pN_per_um", jnp.exp(log_k_T))
+    k_T = numpyro.deterministic("k_T_pN_per_um", jnp.exp(_log_normal("k_T_pN_per_um", PRIORS["k_T_pN_per_um"])))
     per_group = {name: _group_parameter(name, n_groups, settings.pooling) for name in variant.parameters}
     if settings.session_effect:
         tau_s = numpyro.sample("session_sd_log_k_T", dist.HalfNormal(SESSION_TAU_SCALE))
         with numpyro.plate("session", n_sessions):
-            eta = numpyro.sample("session_z", dist.Normal(0.0, 1.0))
+            eta = numpyro.sample("z_session", dist.Normal(0.0, 1.0))
         k_T_row = k_T * jnp.exp(tau_s * eta[session_index])
     else:
         k_T_row = k_T
     if settings.msd_error == "learn":
-        sigma = numpyro.sample("msd_sigma_log", dist.LogNormal(MSD_SIGMA_PRIOR.loc, MSD_SIGMA_PRIOR.sigma_log))
+        sigma = numpyro.deterministic("msd_sigma_log", jnp.exp(_log_normal("msd_sigma_log", MSD_SIGMA_PRIOR)))
     elif settings.msd_error == "se":
         sigma = msd_rel_se
     else:
         sigma = float(settings.msd_error)
     sigma_L = settings.length_sigma_um
     with numpyro.plate("cilium", length_obs_um.shape[0]):
-        u = numpyro.sample(
-            "length_z", dist.TruncatedNormal(0.0, 1.0, low=(MIN_LENGTH_UM - length_obs_um) / sigma_L)
-        )
-        length = numpyro.deterministic("length_true_um", length_obs_um + sigma_L * u)
+        u = numpyro.sample("z_length", dist.Normal(0.0, 1.0))
+        length = numpyro.deterministic("length_true_um", length_obs_um * jnp.exp(sigma_L / length_obs_um * u))
         rows = {name: value[group_index] for name, value in per_group.items()}
-        mean = population.msd_inf(variant, base, length, k_T_row, rows)
+        mean = _mean_msd_um2(variant.name, base, length, k_T_row, rows)
         numpyro.sample("msd_inf_um2", dist.LogNormal(jnp.log(mean), sigma), obs=msd_obs_um2)

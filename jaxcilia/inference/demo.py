@@ -1,0 +1,32 @@
+"""The demo: the bundled synthetic raw traces → cohort (`jaxcilia.analysis`) → fit → report."""
+
+import pathlib
+
+from .._io import atomic_dir
+from ..errors import InputError
+from .fitting import fit
+
+TRACE_SUFFIXES = (".h5", ".hdf5", ".npz", ".tdms")
+
+
+def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare=True, force=False, progress=True):
+    """Analyse every trace file in `data`, fit the cohort, and write everything to `output`.
+
+    Writes `cohort.csv` (the analysis table) beside the `fit` outputs (INTERFACES.md).
+    Returns the `Fit`.
+    """
+    from ..analysis import analyze_traces
+
+    data = pathlib.Path(data)
+    traces = sorted(p for p in data.glob("*") if p.suffix.lower() in TRACE_SUFFIXES)
+    if not traces:
+        raise InputError(f"{data}: no trace files ({', '.join(TRACE_SUFFIXES)}); run scripts/make_bundled_data.py")
+    with atomic_dir(output, force) as tmp:
+        print(f"analysing {len(traces)} raw QPD traces in {data} (synthetic, see data/README.md)")
+        cohort = analyze_traces(traces, progress=progress)
+        cohort.to_csv(tmp / "cohort.csv", index=False)
+        print(f"fitting {len(cohort)} cilia in {cohort['treatment'].nunique()} groups")
+        result = fit(cohort, warmup=warmup, samples=samples, chains=chains, seed=seed, compare=compare,
+                     progress_bar=progress)
+        result.write_outputs(tmp)
+    return result

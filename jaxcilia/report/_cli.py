@@ -1,0 +1,23 @@
+"""`jaxcilia report DIR`: re-render a report from a saved posterior."""
+
+import pathlib
+
+import typer
+
+
+def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
+    @app.command("report")
+    def report_command(
+        directory: pathlib.Path = typer.Argument(..., help="a `jaxcilia fit` output directory (posterior.nc, lsq.csv)"),
+        output: pathlib.Path = typer.Option(None, "-o", "--output", help="HTML file to write (default DIR/report.html)"),
+        force: bool = typer.Option(False, "--force", help="overwrite an existing report"),
+    ):
+        """Re-render report.html from DIR/posterior.nc and DIR/lsq.csv (exit 3 if that fit had not converged)."""
+        from ..inference.fitting import Fit
+
+        fit = Fit.load(directory)
+        path = fit.report(output or directory / "report.html", force=force)
+        print(f"wrote {path}")
+        if not fit.converged:
+            print("NOT CONVERGED: see the report's Diagnostics")
+            raise typer.Exit(3)
