@@ -8,7 +8,7 @@ import pytest
 
 import jaxcilia as jc
 from jaxcilia import solvers
-from jaxcilia.analysis.msd import msd_batch
+from jaxcilia.analysis import msd_batch
 from jaxcilia.models import cilium as cm
 
 RATE_HZ = 1e4

@@ -14,7 +14,7 @@ import jaxcilia as jc
 from jaxcilia import solvers
 from jaxcilia.analysis import fit as analysis_fit
 from jaxcilia.analysis import io, qpd
-from jaxcilia.analysis.msd import msd_batch
+from jaxcilia.analysis import msd_batch
 from jaxcilia.models import cilium as cm
 
 RATE_HZ = 1e4

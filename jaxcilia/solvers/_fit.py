@@ -23,7 +23,7 @@ import numpy as np
 import optimistix as optx
 
 from .. import _x64  # noqa: F401
-from ..analysis.msd import msd_batch
+from ..analysis import msd_batch
 from ..models import cilium as cm
 from ..params import Cilium, from_unconstrained, to_unconstrained
 
@@ -129,17 +129,16 @@ def fit_msd_curve(
     lags = jnp.asarray(lags_s, dtype=jnp.float64)
     data = jnp.asarray(msd_um2, dtype=jnp.float64)
     sigma = jnp.asarray(sigma_um2, dtype=jnp.float64)
-
-    def residuals(z, _):
-        return (model(from_unconstrained(c0, paths, z), lags) - data) / sigma
-
-    z0 = to_unconstrained(c0, paths)
-    sol = _solve(residuals, z0, max_steps, rtol, atol)
-    z = sol.value
-    jac = np.asarray(jax.jacfwd(residuals)(z, None))
-    r = np.asarray(residuals(z, None))
-    converged = bool(sol.result == optx.RESULTS.successful) and bool(np.all(np.isfinite(jac))) and bool(np.all(np.isfinite(r)))
-    status = "ok" if converged else f"not_converged: {optx.RESULTS[sol.result]}" if sol.result != optx.RESULTS.successful else "not_converged: non-finite residuals or Jacobian"
+    z, result, n_steps, jac, r = _fit_core(model, c0, paths, lags, data, sigma, max_steps, rtol, atol)
+    jac, r = np.asarray(jac), np.asarray(r)
+    finite = bool(np.all(np.isfinite(jac))) and bool(np.all(np.isfinite(r)))
+    converged = bool(result == optx.RESULTS.successful) and finite
+    if converged:
+        status = "ok"
+    elif result != optx.RESULTS.successful:
+        status = f"not_converged: {optx.RESULTS[result]}"
+    else:
+        status = "not_converged: non-finite residuals or Jacobian"
     cov_log = _parameter_covariance(jac, np.asarray(sigma), None if data_covariance is None else np.asarray(data_covariance))
     tree = from_unconstrained(c0, paths, z)
     values = np.exp(np.asarray(z))
@@ -151,15 +150,22 @@ def fit_msd_curve(
         log_covariance=cov_log,
         converged=converged,
         status=status,
-        n_steps=int(sol.stats["num_steps"]),
+        n_steps=int(n_steps),
         chi2=float(r @ r),
         n_points=int(r.size),
     )
 
 
-def _solve(residuals, z0, max_steps, rtol, atol):
+@eqx.filter_jit
+def _fit_core(model, c0, paths, lags, data, sigma, max_steps, rtol, atol):
+    """Levenberg–Marquardt in log space; returns z*, result, steps, Jacobian and residuals at z*."""
+
+    def residuals(z, _):
+        return (model(from_unconstrained(c0, paths, z), lags) - data) / sigma
+
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    return optx.least_squares(residuals, solver, z0, max_steps=max_steps, throw=False)
+    sol = optx.least_squares(residuals, solver, to_unconstrained(c0, paths), max_steps=max_steps, throw=False)
+    return sol.value, sol.result, sol.stats["num_steps"], jax.jacfwd(residuals)(sol.value, None), residuals(sol.value, None)
 
 
 def _parameter_covariance(jac, sigma, data_covariance):

@@ -34,7 +34,7 @@ class AbstractLinearSDE(eqx.Module):
 
 
 class DenseLinearSDE(AbstractLinearSDE):
-    """Small dense system: Lyapunov by a Kronecker solve, propagator by `expm`.
+    """Small dense system: Lyapunov by a Kronecker solve, propagator by `expm` (exp when 1 × 1).
 
     Fields:
         drift: A, (n, n), 1/s.
@@ -59,6 +59,8 @@ class DenseLinearSDE(AbstractLinearSDE):
         return sigma * jnp.outer(d, d)
 
     def propagator(self, t_s):
+        if self.drift.shape == (1, 1):
+            return jnp.exp(self.drift * t_s)
         d = self.scale
         a = self.drift * d[None, :] / d[:, None]
         return jax.scipy.linalg.expm(a * t_s, max_squarings=64) * d[:, None] / d[None, :]
