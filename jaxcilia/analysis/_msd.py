@@ -6,7 +6,8 @@ the autocorrelation Σ_t r(t)·r(t + τ), computed by zero-padded FFT of size M 
 circular correlation equals the linear one. For a sum over axes, pairs of axes are packed
 as one complex signal z = x + iy: Re Σ z*(t) z(t+τ) is the summed autocorrelation, so one
 complex FFT and one real inverse replace two real pairs. Positions are centred first (the
-MSD does not depend on the mean), which keeps the cancellation error at ~1e-13 relative.
+MSD does not depend on the mean), which keeps the cancellation error at ~1e-13 of the
+largest MSD value.
 """
 
 import functools
@@ -100,7 +101,7 @@ def msd(r, *, per_axis: bool = False) -> jax.Array:
 
     Returns:
         MSD(τ) with lag τ in samples (multiply by dt for seconds); MSD(0) = 0.
-        Equal to the direct O(N²) sum to ~1e-12 relative.
+        Equal to the direct O(N²) sum to ~1e-13 of the largest MSD value at every lag.
     """
     r, one_d = _as_trajectory(r)
     return _msd_padded(r, jnp.asarray(r.shape[0]), fft_size(r.shape[0]), per_axis and not one_d)

@@ -30,7 +30,7 @@ from .. import _x64  # noqa: F401
 from ..errors import InputError
 from ..models.stochastic import msd_overdamped, msd_trapped
 from ._solve import least_squares
-from .msd import bucket_fft_size, log_lags, msd_batch
+from ._msd import bucket_fft_size, log_lags, msd_batch
 
 MODELS = ("overdamped", "inertial")
 SE_METHODS = ("bootstrap", "subsets")

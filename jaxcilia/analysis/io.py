@@ -198,7 +198,7 @@ def _pick(where: str, available: list[str], channels, joiner) -> dict:
 def _read_csv(path: pathlib.Path, channels):
     import pandas as pd
 
-    table = pd.read_csv(path, dtype=np.float64, engine="c")
+    table = pd.read_csv(path, dtype=np.float64, engine="c", float_precision="round_trip")
     table.columns = [str(c).strip() for c in table.columns]
     chosen = _pick(str(path), list(table.columns), channels, lambda n: n)
     return {k: table[cols].to_numpy(np.float64) for k, cols in chosen.items()}, {}
