@@ -1,0 +1,81 @@
+"""Property-based tests (hypothesis): the exact MSD and the parameter-tree validation (issue 8)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import jaxcilia as jc
+from jaxcilia.analysis import msd
+
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+coords = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False, width=64)
+trajectories = st.integers(1, 48).flatmap(
+    lambda n: st.integers(1, 3).flatmap(lambda d: arrays(np.float64, (n, d), elements=coords))
+)
+
+
+def direct_msd(r):
+    n = r.shape[0]
+    return np.array([np.mean(np.sum((r[lag:] - r[: n - lag]) ** 2, axis=1)) for lag in range(n)])
+
+
+def _close(a, b, scale):
+    np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-11 * max(scale, 1.0))
+
+
+@SETTINGS
+@given(trajectories)
+def test_msd_equals_direct_formula(r):
+    _close(np.asarray(msd(r)), direct_msd(r), np.max(r**2))
+
+
+@SETTINGS
+@given(trajectories, st.floats(-1e3, 1e3, allow_nan=False, width=64))
+def test_msd_shift_invariant(r, shift):
+    _close(np.asarray(msd(r + shift)), np.asarray(msd(r)), np.max(r**2))
+
+
+@SETTINGS
+@given(trajectories, st.floats(1e-3, 1e3, width=64))
+def test_msd_scales_quadratically(r, a):
+    _close(np.asarray(msd(a * r)), a**2 * np.asarray(msd(r)), a**2 * np.max(r**2))
+
+
+@SETTINGS
+@given(trajectories)
+def test_msd_time_reversal_and_per_axis_sum(r):
+    full = np.asarray(msd(r))
+    _close(np.asarray(msd(r[::-1])), full, np.max(r**2))
+    _close(np.asarray(msd(r, per_axis=True)).sum(axis=1), full, np.max(r**2))
+
+
+FIELDS = [
+    (jc.Geometry, "length_um"),
+    (jc.Geometry, "radius_um"),
+    (jc.ShellMaterial, "E_z_pN_per_um2"),
+    (jc.ShellMaterial, "G_over_Ez"),
+    (jc.ShellMaterial, "wall_thickness_um"),
+    (jc.Trap, "k_T_pN_per_um"),
+    (jc.Fluid, "viscosity_pN_s_per_um2"),
+    (jc.Fluid, "temperature_K"),
+    (jc.BasalBody, "J_pN_um_per_rad"),
+]
+STRICTLY_POSITIVE = {f for _, f in FIELDS} - {"k_T_pN_per_um"}
+
+
+@pytest.mark.parametrize("cls, field", FIELDS, ids=[f for _, f in FIELDS])
+@settings(max_examples=25, deadline=None)
+@given(value=st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=False, width=64))
+def test_validation_accepts_exactly_the_physical_values(cls, field, value):
+    lower_ok = value > 0 if field in STRICTLY_POSITIVE else value >= 0
+    physical = lower_ok and (math.isfinite(value) or (field == "J_pN_um_per_rad" and value > 0))
+    if physical:
+        assert float(getattr(cls(**{field: value}), field)) == value
+    else:
+        with pytest.raises(ValueError, match=f"{cls.__name__}.{field}"):
+            cls(**{field: value})
