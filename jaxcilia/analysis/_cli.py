@@ -77,4 +77,5 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         for _, row in flagged.iterrows():
             print(f"jaxcilia: warning: {row['trace_file']}: {row['status']}", file=sys.stderr)
         if len(flagged):
-            raise typer.Exit(EXIT_NOT_CONVERGED)
+            # SystemExit, not typer.Exit: click returns (not raises) Exit codes when not standalone.
+            raise SystemExit(EXIT_NOT_CONVERGED)

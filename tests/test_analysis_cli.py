@@ -1,0 +1,111 @@
+"""`jaxcilia analyze` end to end through `jaxcilia.cli.main`: cohort, plots, exit codes, refusals."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from jaxcilia.analysis import analyze_traces, write_manifest, write_trace
+from jaxcilia.cli import main
+from test_analysis_calibration import KBT, ou_traces
+
+DT_S = 1e-4
+K_PN_PER_UM = 15.5
+N_SAMPLES = 2**13
+
+
+def _qpd_from_xy(xy_um, beta_um):
+    """Quadrant volts whose sum-normalised differences are xy/β (sum 4 V, Q1..Q4 order)."""
+    sx, sy = xy_um[:, 0] / beta_um, xy_um[:, 1] / beta_um
+    # x = (Q1+Q4−Q2−Q3)/4, y = (Q1+Q2−Q3−Q4)/4 with ΣQ = 4 and Q1+Q3 = Q2+Q4.
+    return np.stack([1 + sx + sy, 1 + sy - sx, 1 - sx - sy, 1 + sx - sy], axis=1)
+
+
+@pytest.fixture(scope="module")
+def traces():
+    return ou_traces(3, N_SAMPLES, DT_S, K_PN_PER_UM, K_PN_PER_UM * 3e-4, KBT, seed=11, n_axes=2)
+
+
+@pytest.fixture
+def manifest(tmp_path, traces):
+    rows = []
+    for i, xy in enumerate(traces):
+        name = f"tip{i}.{['h5', 'csv', 'tdms'][i]}"
+        write_trace(tmp_path / name, qpd=_qpd_from_xy(xy, 0.25), metadata={"sample_rate_hz": 1 / DT_S, "qpd_sensitivity_um": 0.25})
+        rows.append(dict(trace_file=name, cilium_id=f"c{i}", treatment="untreated", length_um=3.0 + i,
+                         sample_rate_hz=1 / DT_S, qpd_sensitivity_um=0.25))
+    return write_manifest(tmp_path / "manifest.csv", rows)
+
+
+def test_analyze_manifest_writes_cohort_and_plots(tmp_path, manifest, traces):
+    out, plots = tmp_path / "cohort.csv", tmp_path / "figs"
+    assert main(["analyze", "--manifest", str(manifest), "-o", str(out), "--plots", str(plots)]) == 0
+    cohort = pd.read_csv(out)
+    assert list(cohort.columns[:7]) == ["cilium_id", "treatment", "length_um", "msd_inf_um2", "msd_inf_se_um2", "session", "trace_file"]
+    assert list(cohort["cilium_id"]) == ["c0", "c1", "c2"] and (cohort["status"] == "ok").all()
+    truth = 2 * KBT / K_PN_PER_UM
+    assert np.all(np.abs(cohort["msd_inf_um2"] - truth) < 4 * cohort["msd_inf_se_um2"])
+    np.testing.assert_allclose(cohort["k_eff_pN_per_um"], 2 * KBT / cohort["msd_inf_um2"], rtol=1e-12)
+    assert sorted(p.name for p in plots.iterdir()) == ["c0.png", "c1.png", "c2.png"]
+    # The Python API gives the same rows as the command line.
+    again = analyze_traces(manifest)
+    np.testing.assert_allclose(again["msd_inf_um2"], cohort["msd_inf_um2"], rtol=1e-12)
+    # Existing outputs are refused without --force, replaced with it.
+    assert main(["analyze", "--manifest", str(manifest), "-o", str(out)]) == 2
+    assert main(["analyze", "--manifest", str(manifest), "-o", str(out), "--axis", "x", "--force"]) == 0
+    x_only = pd.read_csv(out)
+    np.testing.assert_allclose(x_only["msd_inf_um2"], cohort["msd_inf_x_um2"], rtol=1e-12)
+
+
+def _npz(tmp_path, name, **arrays):
+    meta = dict(sample_rate_hz=1 / DT_S, treatment="untreated", length_um=4.0)
+    meta.update(arrays.pop("meta", {}))
+    np.savez(tmp_path / name, **arrays, **{k: v for k, v in meta.items() if v is not None})
+    return str(tmp_path / name)
+
+
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("nan", "nan.npz: field xy_um: 1 non-finite"),
+        ("zero_sum", "zero_sum.npz: field qpd: quadrant sum is zero"),
+        ("short", "short.npz (axis x): field n_samples"),
+        ("no_length", "no_length.npz: field length_um: missing"),
+        ("junk", "junk.npz: unreadable"),
+    ],
+)
+def test_bad_input_exits_2_names_file_and_writes_nothing(tmp_path, traces, capsys, case, message):
+    good = _npz(tmp_path, "good.npz", xy_um=traces[0])
+    xy = traces[1].copy()
+    if case == "nan":
+        xy[100, 0] = np.nan
+        bad = _npz(tmp_path, "nan.npz", xy_um=xy)
+    elif case == "zero_sum":
+        q = _qpd_from_xy(xy, 0.25)
+        q[7] = 0.0
+        bad = _npz(tmp_path, "zero_sum.npz", qpd=q, meta={"qpd_sensitivity_um": 0.25})
+    elif case == "short":
+        bad = _npz(tmp_path, "short.npz", xy_um=xy[:500])
+    elif case == "no_length":
+        bad = _npz(tmp_path, "no_length.npz", xy_um=xy, meta={"length_um": None})
+    else:
+        (tmp_path / "junk.npz").write_bytes(b"\x00garbage")
+        bad = str(tmp_path / "junk.npz")
+    out = tmp_path / "cohort.csv"
+    assert main(["analyze", good, bad, "-o", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.glob(".cohort.csv.*"))
+
+
+def test_unconverged_rows_are_flagged_with_exit_3(tmp_path, traces):
+    # A drifting tip: MSD ∝ τ² never levels off within N/10 lags.
+    drift = np.arange(N_SAMPLES)[:, None] * np.array([[1e-5, -2e-5]]) + traces[1]
+    paths = [_npz(tmp_path, "ok.npz", xy_um=traces[2]), _npz(tmp_path, "drift.npz", xy_um=drift)]
+    out = tmp_path / "cohort.csv"
+    assert main(["analyze", *paths, "-o", str(out)]) == 3
+    cohort = pd.read_csv(out)
+    assert list(cohort["status"] == "ok") == [True, False]
+    assert np.isnan(cohort.loc[1, "msd_inf_um2"]) and np.isnan(cohort.loc[1, "k_eff_pN_per_um"])
+
+
+def test_no_traces_is_an_error(tmp_path):
+    assert main(["analyze", "-o", str(tmp_path / "c.csv")]) == 2
