@@ -14,6 +14,7 @@ import io
 import json
 import pathlib
 import platform
+import warnings
 from importlib import metadata
 
 import arviz as az
@@ -323,8 +324,10 @@ def _validate(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings)
 
 def compare_variants(idatas: dict) -> pd.DataFrame:
     """PSIS-LOO comparison (`arviz.compare`, stacking weights) of fitted variants, best first."""
-    table = az.compare(idatas, ic="loo")
-    worst_k = {name: float(np.max(az.loo(d, pointwise=True).pareto_k.values)) for name, d in idatas.items()}
+    with warnings.catch_warnings():  # high Pareto k is reported in the table, not warned about
+        warnings.simplefilter("ignore", UserWarning)
+        table = az.compare(idatas, ic="loo")
+        worst_k = {name: float(np.max(az.loo(d, pointwise=True).pareto_k.values)) for name, d in idatas.items()}
     table["max_pareto_k"] = [worst_k[n] for n in table.index]
     return table
 

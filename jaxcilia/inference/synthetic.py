@@ -34,7 +34,8 @@ def simulate_cohort(
     """A cohort table (INTERFACES.md columns) drawn from the population model.
 
     True lengths are uniform on `length_range_um`; the measured length adds N(0, σ_L); the
-    measured MSD∞ is the model's (eq 7) times exp(N(0, σ)). `msd_inf_se_um2` is σ·MSD∞.
+    measured MSD∞ is the model's (eq 7) times exp(N(0, σ)). `msd_inf_se_um2` is σ·MSD∞ (the
+    column is left out when σ = 0).
     """
     base = Cilium() if base is None else base
     v = population.get_variant(variant)
@@ -54,4 +55,5 @@ def simulate_cohort(
                 }
             )
         )
-    return pd.concat(frames, ignore_index=True)
+    table = pd.concat(frames, ignore_index=True)
+    return table if msd_sigma_log > 0 else table.drop(columns="msd_inf_se_um2")
