@@ -156,7 +156,7 @@ def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int,
         blocks.append(ys)
         if progress is not None:
             progress(min((index + 1) * chunk, n_samples))
-    return jnp.concatenate(blocks, axis=0)[:n_samples].T
+    return jnp.concatenate(blocks, axis=1)[:, :n_samples]
 
 
 _BLOCK = 2**20
@@ -183,11 +183,12 @@ def _prepare(system, dt_s):
 
 @eqx.filter_jit
 def _advance(state, normals, phi, noise, observable, forcing, chunk):
-    """`chunk` updates; returns the last state and y before each update (chunk, n_paths)."""
+    """`chunk` updates; returns the last state and y before each update (n_paths, chunk)."""
     xi = normals[: chunk * state.size].reshape((chunk,) + state.shape)
 
     def step(x, e):
         new = x @ phi.T + e @ noise.T
         return (new if forcing is None else new + forcing(x)), x @ observable
 
-    return jax.lax.scan(step, state, xi)
+    state, ys = jax.lax.scan(step, state, xi)
+    return state, ys.T
