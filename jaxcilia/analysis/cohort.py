@@ -235,7 +235,7 @@ def analyze_traces(
             trace too short for its fit window.
     """
     import pandas as pd
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     items = _sources(sources, manifest)
     rows, seen = [], {}

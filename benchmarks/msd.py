@@ -1,0 +1,90 @@
+"""Exact MSD at every lag of a 600,000 × 2 float64 trace: jaxcilia vs tidynamics vs the FFT floor.
+
+Prints medians over interleaved repeats (so machine load hits every contender alike):
+
+- `jaxcilia.analysis.msd(r)` (sum over axes, what `jc.msd` returns) and `per_axis=True`;
+- `tidynamics.msd(r)`;
+- the floor: one NumPy rfft/irfft pair over both columns at the same padded FFT size.
+
+Then traces/s for a batch of 64 such traces through `msd_batch`. Targets (issue 3): summed
+MSD ≤ 0.12 × tidynamics and ≤ 1.5 × the floor. Usage: python benchmarks/msd.py [--repeats N].
+"""
+
+import argparse
+import os
+import statistics
+import time
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import tidynamics  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+
+from jaxcilia.analysis import _msd, msd, msd_batch  # noqa: E402
+
+N_SAMPLES, N_AXES, BATCH = 600_000, 2, 64
+
+
+def _timed(fn):
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--repeats", type=int, default=9)
+    parser.add_argument("--batch", type=int, default=BATCH)
+    args = parser.parse_args()
+
+    rng = np.random.default_rng(0)
+    r = rng.standard_normal((N_SAMPLES, N_AXES)).cumsum(axis=0) * 1e-3
+    r_dev = jax.device_put(r)
+    size = _msd.fft_size(N_SAMPLES)
+
+    def floor():
+        spectrum = np.fft.rfft(r, n=size, axis=0)
+        return np.fft.irfft(spectrum.real**2 + spectrum.imag**2, n=size, axis=0)
+
+    contenders = {
+        "jaxcilia msd (sum over axes)": lambda: msd(r_dev).block_until_ready(),
+        "jaxcilia msd per_axis": lambda: msd(r_dev, per_axis=True).block_until_ready(),
+        "tidynamics.msd": lambda: tidynamics.msd(r),
+        "numpy rfft/irfft floor": floor,
+    }
+    for fn in contenders.values():
+        fn()
+    times = {name: [] for name in contenders}
+    for _ in range(args.repeats):
+        for name, fn in contenders.items():
+            times[name].append(_timed(fn))
+    median = {name: statistics.median(ts) for name, ts in times.items()}
+
+    ours = np.asarray(msd(r_dev))
+    theirs = tidynamics.msd(r)
+    agreement = np.max(np.abs(ours - theirs)) / np.max(np.abs(theirs))
+
+    print(f"MSD of a {N_SAMPLES:,} × {N_AXES} float64 trace, all lags, FFT size {size:,}, "
+          f"median of {args.repeats} ({jax.devices()[0].platform}, {os.cpu_count()} CPUs)")
+    for name, t in median.items():
+        print(f"  {name:32s} {t * 1e3:9.1f} ms")
+    summed, per_axis = median["jaxcilia msd (sum over axes)"], median["jaxcilia msd per_axis"]
+    tidy, fl = median["tidynamics.msd"], median["numpy rfft/irfft floor"]
+    print(f"  ratio summed / tidynamics        {summed / tidy:9.3f}   (target ≤ 0.12)")
+    print(f"  ratio summed / floor             {summed / fl:9.3f}   (target ≤ 1.5)")
+    print(f"  ratio per_axis / tidynamics      {per_axis / tidy:9.3f}")
+    print(f"  ratio per_axis / floor           {per_axis / fl:9.3f}")
+    print(f"  max |jaxcilia − tidynamics| / max MSD = {agreement:.2e}")
+
+    batch = [r + 1e-3 * i for i in range(args.batch)]
+    msd_batch(batch[:1])
+    elapsed = _timed(lambda: msd_batch(batch))
+    print(f"  batch of {args.batch}: {args.batch / elapsed:.1f} traces/s with msd_batch "
+          f"(FFT size {_msd.bucket_fft_size(N_SAMPLES):,}); tidynamics ≈ {1 / tidy:.1f} traces/s")
+
+
+if __name__ == "__main__":
+    main()
