@@ -70,3 +70,45 @@ def test_allan_variance_estimator_on_white_noise():
     m = np.array([1, 4, 16])
     avar = allan_variance(x, m)
     assert np.all(np.abs(avar * m - 1.0) < 5 * np.sqrt(3 * m / x.size))
+
+
+def _filtered_ou(n_traces, n_samples, f_diode_hz, seed):
+    """Exact discretisation of the trap x and its first-order diode output y (α = 0):
+    dx = −x/τ dt + √(2D) dW, dy = ω_d (x − y) dt, stepped with e^{A dt} and the Van Loan
+    covariance; started from the stationary (Lyapunov) covariance."""
+    from scipy import linalg
+
+    w_d = 2 * math.pi * f_diode_hz
+    a = np.array([[-K / GAMMA, 0.0], [w_d, -w_d]])
+    b = np.array([[math.sqrt(2 * D)], [0.0]])
+    dt = 1 / FS
+    block = linalg.expm(np.block([[a, b @ b.T], [np.zeros((2, 2)), -a.T]]) * dt)
+    phi = block[:2, :2]
+    q = block[:2, 2:] @ phi.T
+    stationary = linalg.solve_continuous_lyapunov(a, -b @ b.T)
+    rng = np.random.default_rng(seed)
+    state = rng.standard_normal((n_traces, 2)) @ np.linalg.cholesky(stationary).T
+    chol = np.linalg.cholesky(q).T
+    out = np.empty((n_traces, n_samples))
+    for i in range(n_samples):
+        out[:, i] = state[:, 1]
+        state = state @ phi.T + rng.standard_normal((n_traces, 2)) @ chol
+    return out
+
+
+def test_diode_correction_removes_the_filter_bias():
+    from jaxcilia.analysis import fit_psd
+
+    fd = 1500.0
+    traces = _filtered_ou(200, 2**14, fd, seed=4)
+    fits = [fit_psd(y, FS, KBT, f_diode_hz=fd, alpha_diode=0.0)[0] for y in traces]
+    k = np.array([f.k_pN_per_um for f in fits])
+    se = np.array([f.k_se_pN_per_um for f in fits])
+    assert abs(k.mean() - K) < 3 * k.std(ddof=1) / math.sqrt(k.size)
+    # sd of the estimates vs the mean Fisher se; the sd of a 200-sample sd is 5 %.
+    assert abs(k.std(ddof=1) / se.mean() - 1) < 0.15
+    ignored = np.array([fit_psd(y, FS, KBT)[0].k_pN_per_um for y in traces[:20]])
+    assert abs(ignored.mean() - K) > 10 * k.std(ddof=1) / math.sqrt(20)
+    fitted = fit_psd(traces[:8].reshape(-1), FS, KBT, n_segments=64, f_diode_hz=3000.0, alpha_diode=0.3, fit_diode=True)[0]
+    assert fitted.converged and abs(fitted.k_pN_per_um - K) < 4 * fitted.k_se_pN_per_um
+    assert fitted.alpha_diode < 0.2 and abs(fitted.f_diode_hz - fd) < 0.25 * fd

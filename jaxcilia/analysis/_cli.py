@@ -43,6 +43,9 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         ] = None,
         f_diode_hz: Annotated[float, typer.Option(help="QPD diode low-pass corner for the PSD fit, Hz.")] = math.inf,
         alpha_diode: Annotated[float, typer.Option(help="Unfiltered fraction α of the diode response.")] = 1.0,
+        fit_diode: Annotated[
+            bool, typer.Option("--fit-diode", help="Fit f_diode and α in the PSD (start: the values above).")
+        ] = False,
         seed: Annotated[int, typer.Option(help="Seed of the bootstrap resampling.")] = 0,
         force: Annotated[bool, typer.Option("--force", help="Overwrite existing outputs.")] = False,
     ):
@@ -60,7 +63,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         if not traces and manifest is None:
             raise InputError("analyze: give trace files or --manifest")
         options = FitOptions(model=model, se_method=se_method, window_tau=window_tau, seed=seed)
-        psd = PSDOptions(f_diode_hz=f_diode_hz, alpha_diode=alpha_diode)
+        psd = PSDOptions(f_diode_hz=f_diode_hz, alpha_diode=alpha_diode, fit_diode=fit_diode)
         kept = [] if plots is not None else None
         table = analyze_traces(
             traces or None, manifest=manifest, axis=axis, options=options, psd_options=psd,

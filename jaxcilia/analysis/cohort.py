@@ -67,12 +67,14 @@ COHORT_COLUMNS = (
 
 @dataclasses.dataclass(frozen=True)
 class PSDOptions:
-    """PSD cross-check settings: `enabled`, `n_segments`, fixed diode filter (∞, 1: none)."""
+    """PSD cross-check settings: `enabled`, `n_segments`, the diode filter (∞, 1: none) and
+    whether to fit it (`fit_diode`, starting from the given values)."""
 
     enabled: bool = True
     n_segments: int = 8
     f_diode_hz: float = math.inf
     alpha_diode: float = 1.0
+    fit_diode: bool = False
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -127,6 +129,7 @@ def analyze_trace(
             psd[name] = fit_psd(
                 xy[:, j], trace.sample_rate_hz, kbt, n_segments=psd_options.n_segments,
                 f_diode_hz=psd_options.f_diode_hz, alpha_diode=psd_options.alpha_diode,
+                fit_diode=psd_options.fit_diode,
             )
             allan[name] = fit_allan(xy[:, j], trace.dt_s, kbt)
     used = AXES if axis is None else (axis,)

@@ -30,7 +30,10 @@ def trace_figure(result: TraceAnalysis, model: str = "overdamped"):
             ax_psd.loglog(f_hz, power, ".", ms=1, color=color, alpha=0.4)
             if psd.converged:
                 sel = mask > 0
-                curve = aliased_psd_hz(f_hz[sel], psd.corner_hz, psd.diffusion_um2_per_s, result.trace.sample_rate_hz)
+                curve = aliased_psd_hz(
+                    f_hz[sel], psd.corner_hz, psd.diffusion_um2_per_s, result.trace.sample_rate_hz,
+                    psd.f_diode_hz, psd.alpha_diode,
+                )
                 ax_psd.loglog(f_hz[sel], np.asarray(curve), "-", color=color, label=f"{name}: f_c = {psd.corner_hz:.0f} Hz")
     ax_msd.set(xlabel="lag τ (s)", ylabel="MSD per axis (µm²)", title=f"{result.trace.cilium_id}: MSD")
     ax_psd.set(xlabel="f (Hz)", ylabel="PSD (µm²/Hz)", title="PSD (aliased Lorentzian fit)")

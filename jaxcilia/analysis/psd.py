@@ -23,7 +23,7 @@ import optimistix as optx
 
 from .. import _x64  # noqa: F401
 from ..models.stochastic import msd_inf_passive
-from ._solve import least_squares
+from ._solve import STEP_TOL, least_squares
 
 
 def _image_sum(f_hz, a_hz, fs_hz):
@@ -65,7 +65,9 @@ class PSDFit:
     """Lorentzian fit of one axis. Frequencies Hz, D µm²/s, k pN/µm, MSD∞ µm².
 
     `k_pN_per_um` = 2π f_c k_BT/D and `msd_inf_um2` = D/(π f_c) (= 2k_BT/k); `*_se` from the
-    Fisher information; `converged` is the optimiser's verdict (numbers NaN otherwise).
+    Fisher information; `converged`: the optimiser succeeded or the Newton step left is
+    < 1e-6, and f_min/100 < f_c < f_s (numbers NaN otherwise). `f_diode_hz`, `alpha_diode`: the diode filter used
+    (fitted when `fit_psd(..., fit_diode=True)`).
     """
 
     corner_hz: float
@@ -79,25 +81,46 @@ class PSDFit:
     converged: bool
     f_min_hz: float
     f_max_hz: float
+    f_diode_hz: float
+    alpha_diode: float
 
 
 def _model(theta, f_hz, fs_hz, f_diode_hz, alpha_diode):
+    """θ = (ln f_c, ln D) with a fixed diode, or (ln f_c, ln D, ln f_d, logit α) fitting it."""
+    if theta.shape[0] == 4:
+        f_diode_hz, alpha_diode = jnp.exp(theta[2]), jax.nn.sigmoid(theta[3])
     return aliased_psd_hz(f_hz, jnp.exp(theta[0]), jnp.exp(theta[1]), fs_hz, f_diode_hz, alpha_diode)
 
 
 @jax.jit
 def _whittle_fit(f_hz, power, mask, n_avg, fs_hz, f_diode_hz, alpha_diode, theta0):
-    """Minimise Σ n (P/S + ln S) over masked bins; θ, success, Fisher covariance of θ."""
+    """Minimise Σ n (P/S + ln S) over masked bins; θ, converged, Fisher covariance of θ."""
 
     def nll(theta, _):
         s = _model(theta, f_hz, fs_hz, f_diode_hz, alpha_diode)
-        return jnp.sum(mask * (power / s + jnp.log(s))) / jnp.sum(mask)
+        return n_avg * jnp.sum(mask * (power / s + jnp.log(s)))
 
     sol = optx.minimise(nll, optx.BFGS(rtol=1e-10, atol=1e-12), theta0, max_steps=500, throw=False)
     jac = jax.jacfwd(lambda th: jnp.log(_model(th, f_hz, fs_hz, f_diode_hz, alpha_diode)))(sol.value)
-    fisher = n_avg * (jac * mask[:, None]).T @ jac
-    ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
-    return sol.value, ok, jnp.linalg.inv(fisher)
+    cov = jnp.linalg.inv(n_avg * (jac * mask[:, None]).T @ jac)
+    step = cov @ jax.grad(nll)(sol.value, None)
+    stationary = jnp.all(jnp.abs(step) <= STEP_TOL * (1.0 + jnp.abs(sol.value)))
+    ok = ((sol.result == optx.RESULTS.successful) | stationary) & jnp.all(jnp.isfinite(sol.value))
+    return sol.value, ok, cov
+
+
+def _lorentzian_start(f_hz, power, mask, sample_rate_hz):
+    """f_c, D from 1/P = π²(f_c² + f²)/D, linear in f², on the fitted bins below f_s/4
+    (weights P², as var(1/P) ∝ 1/S²); a crude half-power guess if that fails."""
+    sel = (mask > 0) & (f_hz <= sample_rate_hz / 4)
+    design = np.stack([np.ones(sel.sum()), f_hz[sel] ** 2], axis=1) * power[sel, None]
+    (a, b), *_ = np.linalg.lstsq(design, np.ones(sel.sum()), rcond=None)
+    if a > 0 and b > 0:
+        return math.sqrt(a / b), math.pi**2 / b
+    plateau = np.mean(power[: max(3, power.size // 100)])
+    half = np.flatnonzero(power < plateau / 2)
+    fc0 = f_hz[half[0]] if half.size else f_hz[-1] / 10
+    return fc0, plateau * math.pi**2 * fc0**2
 
 
 def fit_psd(
@@ -110,6 +133,7 @@ def fit_psd(
     f_max_hz: float | None = None,
     f_diode_hz: float = math.inf,
     alpha_diode: float = 1.0,
+    fit_diode: bool = False,
 ) -> tuple[PSDFit, tuple]:
     """Fit the aliased (and optionally diode-filtered) Lorentzian to one axis.
 
@@ -117,7 +141,9 @@ def fit_psd(
         x_um: positions, µm. sample_rate_hz: Hz. kbt_pN_um: k_BT, pN·µm.
         n_segments: periodogram segments (more: smoother, coarser in f).
         f_min_hz, f_max_hz: fitted band; default from the 2nd bin to 0.9·f_s/2.
-        f_diode_hz, alpha_diode: fixed diode low-pass (∞, 1: none).
+        f_diode_hz, alpha_diode: diode low-pass H² = α² + (1 − α²)/(1 + f²/f_d²); fixed
+            (∞, 1: none), or the starting point when `fit_diode`.
+        fit_diode: fit f_d and α too (needs f_c well below f_d and a long trace).
 
     Returns:
         (PSDFit, (f_hz, psd_um2_per_hz, mask)) — the periodogram is kept for plots.
@@ -126,16 +152,21 @@ def fit_psd(
     lo = f_hz[1] if f_min_hz is None else f_min_hz
     hi = 0.45 * sample_rate_hz if f_max_hz is None else f_max_hz
     mask = ((f_hz >= lo) & (f_hz <= hi)).astype(np.float64)
-    plateau = np.mean(power[: max(3, power.size // 100)])
-    half = np.flatnonzero(power < plateau / 2)
-    fc0 = f_hz[half[0]] if half.size else f_hz[-1] / 10
-    d0 = plateau * math.pi**2 * fc0**2
+    fc0, d0 = _lorentzian_start(f_hz, power, mask, sample_rate_hz)
+    theta0 = [math.log(fc0), math.log(d0)]
+    if fit_diode:
+        fd0 = f_diode_hz if math.isfinite(f_diode_hz) else 0.25 * sample_rate_hz
+        a0 = min(max(alpha_diode, 0.05), 0.95)
+        theta0 += [math.log(fd0), math.log(a0 / (1.0 - a0))]
     theta, ok, cov = _whittle_fit(
         jnp.asarray(f_hz), jnp.asarray(power), jnp.asarray(mask), float(n_avg), float(sample_rate_hz),
-        float(f_diode_hz), float(alpha_diode), jnp.log(jnp.asarray([fc0, d0])),
+        float(f_diode_hz), float(alpha_diode), jnp.asarray(theta0),
     )
-    theta, cov, ok = np.asarray(theta), np.asarray(cov), bool(ok)
-    fc, d = np.exp(theta)
+    theta, cov = np.asarray(theta), np.asarray(cov)
+    fc, d = np.exp(theta[:2])
+    ok = bool(ok) and bool(lo / 100 < fc < sample_rate_hz)
+    if fit_diode:
+        f_diode_hz, alpha_diode = float(np.exp(theta[2])), float(1.0 / (1.0 + np.exp(-theta[3])))
     k = 2.0 * math.pi * fc * kbt_pN_um / d
     msd_inf = float(msd_inf_passive(k, kbt_pN_um))
     # k ∝ f_c/D and MSD∞ ∝ D/f_c: both have relative variance var(ln f_c − ln D).
@@ -146,7 +177,8 @@ def fit_psd(
         if ok
         else (nan,) * 8
     )
-    return PSDFit(*map(float, vals), ok, float(lo), float(hi)), (f_hz, power, mask)
+    fit = PSDFit(*map(float, vals), ok, float(lo), float(hi), float(f_diode_hz), float(alpha_diode))
+    return fit, (f_hz, power, mask)
 
 
 @functools.partial(np.vectorize, excluded={"x"})
