@@ -44,3 +44,7 @@ from .models.stochastic import (
     msd_trapped,
     psd_trapped,
 )
+from . import analysis, inference, sharding, solvers
+from .analysis import analyze_traces, msd, msd_batch, read_trace, write_trace
+from .inference import Fit, fit, read_cohort
+from .solvers import Detector, fit_msd_curve, quadrant_voltages, simulate_beam, simulate_tip
