@@ -38,11 +38,13 @@ overflow handled outside jit; "host" k-d-tree rebuilds on CPU, `jax_md.partition
     sim.write_log("thermo.csv")
 
 Observables: `kinetic_temperature`, `pressure` (full pair virial), `momentum`, `thermo`,
-`radial_distribution`; trajectories are extended XYZ (`TrajectoryWriter`, `read_extxyz`).
+`radial_distribution`, `self_diffusion`; `groot_warren_fluid` builds the reference fluid;
+trajectories are extended XYZ (`TrajectoryWriter`, `read_extxyz`).
 `system.dtype = jnp.float32` runs positions/velocities/forces in float32 with float64
 virial, energy and thermo sums (see benchmarks/dpd.py for the measured trade-off).
 """
 
+from ._build import groot_warren_fluid
 from ._bonded import (
     CosineAngles,
     Dihedrals,
@@ -56,7 +58,16 @@ from ._bonded import (
     triangle_area,
 )
 from ._integrator import DPDState, DPDSystem, dpd, force_fn, predict_positions
-from ._observables import kinetic_temperature, momentum, pressure, radial_distribution, thermo
+from ._observables import (
+    kinetic_temperature,
+    mean_square_displacement,
+    momentum,
+    pressure,
+    radial_distribution,
+    self_diffusion,
+    thermo,
+    unwrap,
+)
 from ._pair import PairResult, PairTable, dpd_pair_forces
 from ._rigid import BodyState, RigidSphere, sphere_of_beads
 from ._run import Simulation, host_neighbor_idx
@@ -66,7 +77,7 @@ __all__ = [
     "BodyState", "CosineAngles", "DPDState", "DPDSystem", "Dihedrals", "HarmonicBonds",
     "HarmonicWall", "PairResult", "PairTable", "RigidSphere", "Simulation", "Tethers",
     "TrajectoryWriter", "TriangleAreas", "bending_stiffness", "dihedral_angle", "dpd",
-    "dpd_pair_forces", "extxyz_frame", "force_fn", "host_neighbor_idx", "kinetic_temperature",
-    "mean_cos_bending", "momentum", "predict_positions", "pressure", "radial_distribution",
-    "read_extxyz", "sphere_of_beads", "thermo", "triangle_area",
+    "dpd_pair_forces", "extxyz_frame", "force_fn", "groot_warren_fluid", "host_neighbor_idx", "kinetic_temperature",
+    "mean_cos_bending", "mean_square_displacement", "momentum", "predict_positions", "pressure", "radial_distribution",
+    "read_extxyz", "self_diffusion", "sphere_of_beads", "thermo", "triangle_area", "unwrap",
 ]

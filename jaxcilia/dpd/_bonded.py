@@ -64,8 +64,9 @@ class CosineAngles(eqx.Module):
 def dihedral_angle(R, displacement_fn, quads):
     """Dihedral angle φ ∈ (−π, π] of each quadruple (i, j, k, l) about the bond j–k.
 
-    φ is the angle between the normals of the planes (i, j, k) and (j, k, l); φ = 0 when the
-    two triangles i-j-k and j-k-l of a flat sheet lie on opposite sides of j–k (trans).
+    φ is the angle between the normals of the planes (i, j, k) and (j, k, l), signed by the
+    right-hand rule about j → k: φ = 0 when i and l are on the same side of j–k (cis), φ = π
+    when a flat sheet's triangles i-j-k and j-k-l lie on opposite sides (trans).
     """
     b1 = _pairwise(displacement_fn, R, quads[:, 0], quads[:, 1])
     b2 = _pairwise(displacement_fn, R, quads[:, 1], quads[:, 2])
@@ -78,7 +79,10 @@ def dihedral_angle(R, displacement_fn, quads):
 
 
 class Dihedrals(eqx.Module):
-    """Network bending U = Σ k (1 − cos(φ − φ0)) over quadruples (D, 4) of adjacent triangles."""
+    """Network bending U = Σ k (1 − cos(φ − φ0)) over quadruples (D, 4) of adjacent triangles.
+
+    φ from `dihedral_angle`; a sheet that is flat at rest has φ0 = π.
+    """
 
     internal: ClassVar[bool] = True
 

@@ -68,3 +68,29 @@ def radial_distribution(positions, box, r_max, n_bins):
     shell = 4.0 / 3.0 * np.pi * (edges[1:] ** 3 - edges[:-1] ** 3)
     g = counts / (positions.shape[0] * n * (n / box**3) * shell)
     return 0.5 * (edges[1:] + edges[:-1]), g
+
+
+def unwrap(frames, box):
+    """Unwrap periodic frames (F, N, 3) by the minimum image of each frame-to-frame step.
+
+    Valid while no particle moves more than box/2 between frames.
+    """
+    frames = np.asarray(frames, dtype=np.float64)
+    steps = np.diff(frames, axis=0)
+    steps -= box * np.round(steps / box)
+    return np.concatenate([frames[:1], frames[:1] + np.cumsum(steps, axis=0)], axis=0)
+
+
+def mean_square_displacement(frames, box, max_lag):
+    """MSD(k) for lags k = 0..max_lag frames, averaged over particles and time origins."""
+    x = unwrap(frames, box)
+    return np.array([0.0] + [np.mean(np.sum((x[k:] - x[:-k]) ** 2, axis=-1))
+                             for k in range(1, max_lag + 1)])
+
+
+def self_diffusion(frames, box, frame_dt, lag_range):
+    """D from the slope of MSD(t) = 6Dt + c over frame lags `lag_range = (k0, k1)`."""
+    k0, k1 = lag_range
+    msd = mean_square_displacement(frames, box, k1)
+    t = np.arange(k0, k1 + 1) * frame_dt
+    return np.polyfit(t, msd[k0:k1 + 1], 1)[0] / 6.0

@@ -35,7 +35,7 @@ from ._traj import TrajectoryWriter
 _THERMO_KEYS = ("temperature", "pressure", "energy", "body_temperature")
 
 
-def host_neighbor_idx(positions, box, cutoff, width=None, capacity=1.25):
+def host_neighbor_idx(positions, box, cutoff, width=None, capacity=1.1):
     """Dense (N, M) neighbour indices of all pairs within `cutoff`, padded with N, rows sorted.
 
     M is `width` if every row fits, else ⌈capacity·max count⌉. Returns (idx, M).
@@ -68,7 +68,7 @@ class Simulation:
         capacity: width margin of the neighbour list over the fullest row.
     """
 
-    def __init__(self, system: DPDSystem, state: DPDState, skin=0.3, policy="auto", capacity=1.25,
+    def __init__(self, system: DPDSystem, state: DPDState, skin=0.3, policy="auto", capacity=1.1,
                  _neighbors=None):
         if policy == "auto":
             policy = "host" if jax.default_backend() == "cpu" else "device"
@@ -85,6 +85,8 @@ class Simulation:
             self._allocate, self._update = neighbor_list_fns(system, self.skin, capacity)
         self._neighbors = _neighbors
         self._compiled = {}
+        self._predict = jax.jit(lambda s: predict_positions(system, s))
+        self._momentum = jax.jit(lambda s: jnp.linalg.norm(_observables.momentum(system, s)))
 
     @classmethod
     def start(cls, system: DPDSystem, key, positions, velocity=None, body_centre=None, **kw):
@@ -93,7 +95,7 @@ class Simulation:
         R = jnp.asarray(positions, system.dtype)
         probe._neighbors = probe._build(R)
         probe.state = probe._init_fn(key, R, probe._idx(), velocity, body_centre)
-        probe._neighbors = probe._build(predict_positions(system, probe.state))
+        probe._neighbors = probe._build(probe._predict(probe.state))
         return probe
 
     def _idx(self):
@@ -161,7 +163,7 @@ class Simulation:
                                           jnp.asarray(n - done, jnp.int64), sums)
                 done += int(k)
                 if done < n:
-                    self._neighbors = self._build(predict_positions(self.system, self.state))
+                    self._neighbors = self._build(self._predict(self.state))
                     self.rebuilds += 1
             return sums
         chunk = self._chunk_device()
@@ -171,7 +173,7 @@ class Simulation:
             if not bool(nbrs.did_buffer_overflow):
                 self.state, self._neighbors = state, nbrs
                 return sums
-            self._neighbors = self._build(predict_positions(self.system, start),
+            self._neighbors = self._build(self._predict(start),
                                           width=max(1, self._neighbors.max_occupancy // 4))
             self.rebuilds += 1
 
@@ -206,7 +208,7 @@ class Simulation:
                 step = int(self.state.step)
                 row = {"step": step, "time": step * self.system.dt}
                 row.update({k: float(v) / thermo_every for k, v in sums.items()})
-                row["momentum"] = float(jnp.linalg.norm(_observables.momentum(self.system, self.state)))
+                row["momentum"] = float(self._momentum(self.state))
                 row["rebuilds"] = self.rebuilds - rebuilds
                 rows.append(row)
                 if w is not None and step % trajectory_every == 0:
@@ -246,7 +248,7 @@ class Simulation:
             fh.write(buf.getvalue())
 
     @classmethod
-    def load(cls, path, system: DPDSystem, capacity=1.25):
+    def load(cls, path, system: DPDSystem, capacity=1.1):
         """Resume from a checkpoint written by `save` for the same `system`."""
         try:
             z = dict(np.load(path, allow_pickle=False))

@@ -1,0 +1,145 @@
+"""DPD engine: Groot–Warren validation at length, and speed against LAMMPS `pair_style dpd`.
+
+    python benchmarks/dpd.py validate [--box 8] [--steps 20000]
+    python benchmarks/dpd.py speed [--sizes 3000 32000] [--steps 200] [--skins 0.3 0.6 1.0]
+
+`validate` prints ⟨T⟩, P (full virial), g(r) first peak and D against Groot & Warren (1997)
+for dt = 0.01 and 0.04 (ρ = 3, a = 25, γ = 4.5, k_BT = 1, λ = 0.5), with block standard errors.
+`speed` prints particle-steps per second of jaxcilia.dpd (float64 and float32) and, when the
+`lammps` Python package imports, of LAMMPS on the same system, thread count and skin in the
+same run, with the ratio. Pin to one core for the single-core comparison: `taskset -c 0 ...`.
+"""
+
+import argparse
+import ctypes
+import importlib.util
+import os
+import sys
+import time
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import jaxcilia.dpd as D  # noqa: E402
+
+GROOT_WARREN = {0.01: {"T": 1.003}, 0.04: {"T": 1.029, "P": 23.85, "D": 0.31}}
+P_LIMIT, GR_PEAK, GR_R = 23.65, 1.16, 0.86
+
+
+def block_se(x, n_blocks=20):
+    """Standard error of the mean of a correlated series from `n_blocks` block means."""
+    b = np.asarray(x)[: len(x) // n_blocks * n_blocks].reshape(n_blocks, -1).mean(axis=1)
+    return b.std(ddof=1) / np.sqrt(n_blocks)
+
+
+def validate(box, steps):
+    for dt in (0.01, 0.04):
+        system, R = D.groot_warren_fluid(box, dt=dt)
+        sim = D.Simulation.start(system, jax.random.key(1), R, skin=0.6)
+        sim.run(int(20 / dt), thermo_every=int(5 / dt))
+        every = 5
+        frames, rows = [], []
+        for _ in range(steps // every):
+            rows += sim.run(every, thermo_every=every)
+            frames.append(np.asarray(sim.state.position))
+        T = np.array([r["temperature"] for r in rows])
+        P = np.array([r["pressure"] for r in rows])
+        r, g = D.radial_distribution(np.array(frames[::20]), box, 2.0, 100)
+        k = int(np.argmax(g))
+        frame_dt = every * dt
+        Dself = D.self_diffusion(np.array(frames), box, frame_dt, (int(2 / frame_dt), int(8 / frame_dt)))
+        ref = GROOT_WARREN[dt]
+        print(f"dt={dt}: N={system.n} steps={steps} rebuilds/step={sim.rebuilds / (steps + 500):.2f}")
+        print(f"  <T>  = {T.mean():.4f} ± {block_se(T):.4f}   (Groot–Warren {ref['T']})")
+        print(f"  P    = {P.mean():.3f} ± {block_se(P):.3f}   (Groot–Warren {ref.get('P', '—')}, dt→0 {P_LIMIT})")
+        print(f"  g(r) peak {g[k]:.3f} at r = {r[k]:.3f}   (Groot–Warren {GR_PEAK} at {GR_R})")
+        print(f"  D    = {Dself:.4f}   (Groot–Warren {ref.get('D', '—')})", flush=True)
+
+
+def jax_rate(n, steps, skin, dtype, policy):
+    box = (n / 3.0) ** (1 / 3)
+    system, R = D.groot_warren_fluid(box, dtype=dtype)
+    sim = D.Simulation.start(system, jax.random.key(0), R, skin=skin, policy=policy)
+    sim.run(50, thermo_every=50)
+    t = time.perf_counter()
+    sim.run(steps, thermo_every=steps)
+    el = time.perf_counter() - t
+    return n * steps / el, steps / max(sim.log[-1]["rebuilds"], 1)
+
+
+def lammps_rate(n, steps, skin):
+    ctypes.CDLL(os.path.join(sys.prefix, "lib", "libmpi.so.12"), mode=ctypes.RTLD_GLOBAL)
+    import lammps
+
+    box = (n / 3.0) ** (1 / 3)
+    lmp = lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"])
+    lmp.commands_string(f"""
+        units lj
+        atom_style atomic
+        comm_modify vel yes
+        region box block 0 {box} 0 {box} 0 {box}
+        create_box 1 box
+        create_atoms 1 random {n} 12345 box
+        mass 1 1.0
+        pair_style dpd 1.0 1.0 34387
+        pair_coeff * * 25.0 4.5 1.0
+        neighbor {skin} bin
+        neigh_modify every 1 delay 0 check yes
+        velocity all create 1.0 4928 mom yes
+        timestep 0.04
+        fix 1 all nve
+        run 50
+    """)
+    t = time.perf_counter()
+    lmp.command(f"run {steps}")
+    el = time.perf_counter() - t
+    lmp.close()
+    return n * steps / el
+
+
+def speed(sizes, steps, skins, policy):
+    have_lammps = importlib.util.find_spec("lammps") is not None
+    print(f"backend={jax.default_backend()} device={jax.devices()[0]} policy={policy}")
+    for n in sizes:
+        best = {}
+        for skin in skins:
+            for name, dtype in (("f64", jnp.float64), ("f32", jnp.float32)):
+                rate, per = jax_rate(n, steps, skin, dtype, policy)
+                best[name] = max(best.get(name, 0.0), rate)
+                print(f"N={n} skin={skin} jaxcilia {name}: {rate / 1e6:.3f} M particle-steps/s "
+                      f"({per:.1f} steps/rebuild)", flush=True)
+            if have_lammps:
+                rate = lammps_rate(n, steps, skin)
+                best["lammps"] = max(best.get("lammps", 0.0), rate)
+                print(f"N={n} skin={skin} LAMMPS: {rate / 1e6:.3f} M particle-steps/s", flush=True)
+        if have_lammps:
+            print(f"N={n} best-vs-best ratio jaxcilia/LAMMPS: f64 {best['f64'] / best['lammps']:.3f}, "
+                  f"f32 {best['f32'] / best['lammps']:.3f}", flush=True)
+        else:
+            print("LAMMPS not importable: pip install 'jaxcilia[bench]'", flush=True)
+
+
+def main():
+    jax.config.update("jax_enable_x64", True)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="mode", required=True)
+    v = sub.add_parser("validate")
+    v.add_argument("--box", type=float, default=8.0)
+    v.add_argument("--steps", type=int, default=20000)
+    s = sub.add_parser("speed")
+    s.add_argument("--sizes", type=int, nargs="+", default=[3000, 32000])
+    s.add_argument("--steps", type=int, default=200)
+    s.add_argument("--skins", type=float, nargs="+", default=[0.3, 0.6, 1.0])
+    s.add_argument("--policy", default="auto")
+    a = p.parse_args()
+    if a.mode == "validate":
+        validate(a.box, a.steps)
+    else:
+        speed(a.sizes, a.steps, a.skins, a.policy)
+
+
+if __name__ == "__main__":
+    main()
