@@ -37,7 +37,8 @@ def test_refuses_to_overwrite_without_force(tmp_path, capsys):
 
 def test_beam_folder_with_manifest(tmp_path):
     out = tmp_path / "beam"
-    args = ["simulate", "beam", "-o", str(out), "--duration-s", "0.2", "--n-traces", "3", "--n-nodes", "8", "--format", "csv"]
+    args = ["simulate", "beam", "-o", str(out), "--duration-s", "0.2", "--n-traces", "3", "--n-nodes", "8", "--format", "csv",
+            "--drag-model", "oseen-lamb"]
     assert main(args) == 0
     rows = io.read_manifest(out / "manifest.csv")
     assert [r["cilium_id"] for r in rows] == ["sim_beam_000", "sim_beam_001", "sim_beam_002"]
@@ -54,4 +55,8 @@ def test_bad_options_exit_2_and_write_nothing(tmp_path, capsys):
     assert "--n-traces" in capsys.readouterr().err
     assert main(["simulate", "beam", "-o", str(out), "--alpha-pN-um-per-rad2", "3", "--J-pN-um-per-rad", "20"]) == 2
     assert "--no-basal-body" in capsys.readouterr().err
+    assert main(["simulate", "langevin", "-o", str(out), "--drag-model", "stokes"]) == 2
+    assert "--drag-model" in capsys.readouterr().err
+    assert main(["simulate", "langevin", "-o", str(out), "--drag-model", "oseen-lamb", "--drag-per-length-pN-s-per-um2", "1e-3"]) == 2
+    assert "not both" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())

@@ -24,4 +24,5 @@ from ._beam import (
     simulate_beam,
     tip_variance,
 )
-from ._fit import MSDFit, fit_msd_curve, msd_curves, with_explicit_drag
+from ._drag import DRAG_MODELS, corner_frequency_hz, oseen_lamb_drag_per_length, with_explicit_drag
+from ._fit import MSDFit, fit_msd_curve, msd_curves

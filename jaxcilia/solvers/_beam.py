@@ -7,7 +7,8 @@ a free moment at the tip, and at the base Y(0) = u(t), the basal-body displaceme
 (⟨u(t)u(t')⟩ = MSD_bb δ(t − t')), and either a clamp Y′(0) = 0 or a rotary spring with
 torque Jθ + αθ² and damper c (eq 10; the overdamped beam ignores I_m and µ: a cilium's
 inertial time µ/(ζk²) is nanoseconds). ζ is the drag per length γ₀ of the tree
-(resistive-force theory unless set). EI is the shell-model modulus of the tree (eqs 5, 30).
+(resistive-force theory unless set; `with_explicit_drag(c, "oseen-lamb")` gives the
+Oseen–Lamb coefficient of eqs 14–15). EI is the shell-model modulus of the tree (eqs 5, 30).
 
 The base displacement u enters as the force −K_{f,w₀}u on the free degrees of freedom; the
 drag of the moving base node, D_{f,w₀}u̇, is dropped (O(ωζh⁴/EI) relative to the elastic

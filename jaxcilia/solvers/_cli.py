@@ -36,11 +36,18 @@ def _option_error(command: str, err: ValueError) -> InputError:
     return InputError(f"simulate {command}: {text}")
 
 
-def _cilium(command, length_um, k_trap, theta_bb, G_over_Ez, J, alpha, drag, temperature_c):
+def _cilium(command, length_um, k_trap, theta_bb, G_over_Ez, J, alpha, drag, temperature_c, drag_model, drag_frequency_hz):
     from ..params import BasalBody, Cilium, Fluid, Geometry, ShellMaterial, Trap
+    from ._drag import DRAG_MODELS, with_explicit_drag
 
+    if drag_model not in DRAG_MODELS:
+        raise InputError(f"simulate {command}: option --drag-model: {drag_model!r} is not one of {', '.join(DRAG_MODELS)}")
+    if drag_model != "rft" and drag is not None:
+        raise InputError(f"simulate {command}: option --drag-per-length-pN-s-per-um2: give it or --drag-model {drag_model}, not both")
+    if drag_frequency_hz is not None and not (drag_frequency_hz > 0 and math.isfinite(drag_frequency_hz)):
+        raise InputError(f"simulate {command}: option --drag-frequency-hz: must be positive, got {drag_frequency_hz}")
     try:
-        return Cilium(
+        c = Cilium(
             geometry=Geometry(length_um=length_um),
             shell=ShellMaterial(G_over_Ez=G_over_Ez),
             basal_body=BasalBody(J_pN_um_per_rad=J, alpha_pN_um_per_rad2=alpha, theta_bb_um4_per_pN=theta_bb),
@@ -50,6 +57,7 @@ def _cilium(command, length_um, k_trap, theta_bb, G_over_Ez, J, alpha, drag, tem
         )
     except ValueError as err:
         raise _option_error(command, err) from None
+    return with_explicit_drag(c, drag_model, drag_frequency_hz)
 
 
 def _detector(command, sensitivity, sum_volts, noise, f3db, adc_bits, adc_range):
@@ -143,6 +151,13 @@ Drag = Annotated[
     Optional[float],
     typer.Option("--drag-per-length-pN-s-per-um2", help="Drag per length γ₀, pN·s/µm² (default: resistive-force theory)."),
 ]
+DragModel = Annotated[
+    str, typer.Option("--drag-model", help="γ₀ from rft (resistive-force theory) or oseen-lamb (eqs 14, 15).")
+]
+DragFreq = Annotated[
+    Optional[float],
+    typer.Option("--drag-frequency-hz", help="Frequency of the Oseen–Lamb drag, Hz (default: the tip corner frequency)."),
+]
 TempC = Annotated[float, typer.Option("--temperature-c", help="Bath temperature, °C.")]
 Duration = Annotated[float, typer.Option("--duration-s", help="Record length per trace, s.")]
 Rate = Annotated[float, typer.Option("--sample-rate-hz", help="QPD sample rate, Hz.")]
@@ -173,6 +188,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         g_over_ez: GOverEz = 4.28e-6,
         j_rot: JOption = math.inf,
         drag: Drag = None,
+        drag_model: DragModel = "rft",
+        drag_frequency_hz: DragFreq = None,
         temperature_c: TempC = 39.0,
         mass: Annotated[float, typer.Option("--mass-pN-s2-per-um", help="Effective tip mass m, pN·s²/µm (0: overdamped).")] = 0.0,
         duration_s: Duration = 10.0,
@@ -201,7 +218,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from ._langevin import simulate_tip
 
         refuse_existing(output, force)
-        c = _cilium("langevin", length_um, k_trap, theta_bb, g_over_ez, j_rot, 0.0, drag, temperature_c)
+        c = _cilium("langevin", length_um, k_trap, theta_bb, g_over_ez, j_rot, 0.0, drag, temperature_c, drag_model, drag_frequency_hz)
         det = _detector("langevin", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         n = _n_samples("langevin", duration_s, sample_rate_hz, n_traces)
         if not (mass >= 0 and math.isfinite(mass)):
@@ -225,6 +242,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
             float, typer.Option("--alpha-pN-um-per-rad2", help="Nonlinear base coefficient α of Jθ + αθ², pN·µm/rad² (needs finite J, --no-basal-body).")
         ] = 0.0,
         drag: Drag = None,
+        drag_model: DragModel = "rft",
+        drag_frequency_hz: DragFreq = None,
         temperature_c: TempC = 39.0,
         n_nodes: Annotated[int, typer.Option("--n-nodes", help="Finite-element nodes along the cilium, base included.")] = 32,
         duration_s: Duration = 10.0,
@@ -253,7 +272,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from ._beam import simulate_beam
 
         refuse_existing(output, force)
-        c = _cilium("beam", length_um, k_trap, theta_bb, g_over_ez, j_rot, alpha, drag, temperature_c)
+        c = _cilium("beam", length_um, k_trap, theta_bb, g_over_ez, j_rot, alpha, drag, temperature_c, drag_model, drag_frequency_hz)
         det = _detector("beam", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         n = _n_samples("beam", duration_s, sample_rate_hz, n_traces)
         if n_nodes < 2:

@@ -24,15 +24,7 @@ import optimistix as optx
 
 from .. import _x64  # noqa: F401
 from ..analysis import msd_batch
-from ..models import cilium as cm
 from ..params import Cilium, from_unconstrained, to_unconstrained
-
-
-def with_explicit_drag(c: Cilium) -> Cilium:
-    """`c` with γ₀ stored as a leaf (the resistive-force value when it was `None`), so it can be fitted."""
-    return eqx.tree_at(
-        lambda t: t.drag_per_length_pN_s_per_um2, c, cm.drag_per_length(c), is_leaf=lambda x: x is None
-    )
 
 
 def msd_curves(x_um, lags: Sequence[int], n_segments: int):
