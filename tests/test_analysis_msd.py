@@ -68,6 +68,9 @@ def test_bucket_sizes_are_valid_and_tight():
         assert msd_module.fft_size(n) >= 2 * n - 1
 
 
-def test_log_lags():
+def test_log_lags_and_selected_lags():
     lags = log_lags(10_000, 30)
     assert lags[0] == 1 and lags[-1] == 9999 and np.all(np.diff(lags) > 0)
+    r = np.random.default_rng(3).standard_normal((300, 2))
+    lags = log_lags(300, 12)
+    np.testing.assert_array_equal(np.asarray(msd(r, lags=lags)), np.asarray(msd(r))[lags])

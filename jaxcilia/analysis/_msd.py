@@ -91,20 +91,22 @@ def _as_trajectory(r) -> tuple[jax.Array, bool]:
     return (r[:, None], True) if r.ndim == 1 else (r, False)
 
 
-def msd(r, *, per_axis: bool = False) -> jax.Array:
+def msd(r, *, per_axis: bool = False, lags=None) -> jax.Array:
     """Exact MSD at every lag τ = 0 … N − 1 samples, µm² when r is in µm.
 
     Arguments:
         r: trajectory of shape (N,) or (N, d).
         per_axis: for (N, d) input, return each axis' 1-D MSD, shape (N, d), instead of
             the sum over axes |Δr|², shape (N,). The paper's MSD∞ is per axis.
+        lags: optional integer lags (samples, e.g. `log_lags(N, 50)`): return only those.
 
     Returns:
         MSD(τ) with lag τ in samples (multiply by dt for seconds); MSD(0) = 0.
         Equal to the direct O(N²) sum to ~1e-13 of the largest MSD value at every lag.
     """
     r, one_d = _as_trajectory(r)
-    return _msd_padded(r, jnp.asarray(r.shape[0]), fft_size(r.shape[0]), per_axis and not one_d)
+    out = _msd_padded(r, jnp.asarray(r.shape[0]), fft_size(r.shape[0]), per_axis and not one_d)
+    return out if lags is None else out[jnp.asarray(lags)]
 
 
 def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | None = None) -> list[np.ndarray]:

@@ -11,7 +11,8 @@ Per axis (the paper's MSD∞ = 2k_BT/k is 1-D):
    its numbers are NaN.
 3. **Uncertainty, two ways.** MSD points at neighbouring lags are strongly correlated, so
    the least-squares covariance is not used. (a) *Block bootstrap* (default): the trace is
-   cut into ≥ 20 blocks of ≳ 10 × the largest lag (rounded up to an FFT bucket); each block's MSD is computed from windows
+   cut into blocks of ~`block_factor` (10) × the largest lag — shorter, down to 2×, where
+   needed to keep ≥ 20 blocks — each block's MSD is computed from windows
    inside it, blocks are resampled with replacement and the mean MSD curve is refitted;
    se = the spread of the refitted MSD∞. (b) *Independent subsets* (the paper's method):
    `n_subsets` contiguous pieces are fitted separately; se = sd/√n (n − 1 degrees of freedom).
@@ -166,11 +167,15 @@ def _fit(t_s, curves, weight, model: str, dt_s: float):
 
 
 def _nan_fit(status, x_eq, se_eq, lags_s=np.zeros(0), msd_um2=np.zeros(0)) -> AxisFit:
+    """A flagged result: only the model-free equipartition numbers and the data are kept."""
     nan = float("nan")
-    return AxisFit(
-        nan, nan, nan, nan, nan, nan, nan, nan, x_eq, se_eq, False, 0.0, 0.0, status, 0, nan,
-        lags_s, msd_um2, np.full(2, nan), 0, nan,
+    fields = {f.name: nan for f in dataclasses.fields(AxisFit)}
+    fields.update(
+        msd_inf_equipartition_um2=x_eq, msd_inf_equipartition_se_um2=se_eq, converged=False,
+        bootstrap_converged=0.0, subsets_converged=0.0, status=status, n_steps=0,
+        lags_s=lags_s, msd_um2=msd_um2, theta=np.full(2, nan), n_blocks=0,
     )
+    return AxisFit(**fields)
 
 
 def fit_window(x_um, dt_s: float, options: FitOptions = FitOptions(), where: str = "trace"):
