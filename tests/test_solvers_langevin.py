@@ -101,7 +101,7 @@ def test_stiff_inertial_sampler_is_exact():
 
 def test_diffrax_route_matches_eq13():
     c = _active()
-    ts = jnp.arange(200) * DT_S
+    ts = jnp.arange(200, dtype=jnp.float64) * DT_S
     solve = jax.jit(jax.vmap(lambda k: solvers.solve_tip_sde(c, k, ts, DT_S)))
     x = np.asarray(solve(jax.random.split(jax.random.key(4), 24)))
     lags = np.array([1, 3, 10])
@@ -131,7 +131,7 @@ def test_low_pass_step_response():
     f3db = 800.0
     u = jnp.ones((50, 1)).at[0].set(0.0)
     v = solvers.low_pass(u, RATE_HZ, f3db)[:, 0]
-    n = jnp.arange(50)
+    n = jnp.arange(50, dtype=jnp.float64)
     np.testing.assert_allclose(v[1:], -jnp.expm1(-2 * jnp.pi * f3db * n[1:] * DT_S), rtol=1e-12)
     np.testing.assert_array_equal(solvers.low_pass(u, RATE_HZ, jnp.inf), u)
 
