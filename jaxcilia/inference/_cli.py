@@ -27,7 +27,7 @@ def _finish(fit, out: pathlib.Path):
     if not fit.converged:
         failed = "; ".join(c.text for c in fit.checks if not c.passed)
         print(f"NOT CONVERGED: {failed}")
-        raise typer.Exit(NOT_CONVERGED_EXIT)
+        raise SystemExit(NOT_CONVERGED_EXIT)  # click returns, not raises, typer.Exit when not standalone
 
 
 def register(app: typer.Typer, simulate_app: typer.Typer) -> None:

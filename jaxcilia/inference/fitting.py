@@ -118,10 +118,11 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
         chain_method=sampler.chain_method,
         progress_bar=sampler.progress_bar,
     )
-    mcmc.run(
-        k_run, **inputs, msd_obs_um2=jnp.asarray(cohort.msd_inf_um2),
-        extra_fields=("potential_energy", "energy", "diverging", "num_steps", "accept_prob"),
-    )
+    with jax.numpy_dtype_promotion("standard"):  # numpyro's NUTS divides float by int sums
+        mcmc.run(
+            k_run, **inputs, msd_obs_um2=jnp.asarray(cohort.msd_inf_um2),
+            extra_fields=("potential_energy", "energy", "diverging", "num_steps", "accept_prob"),
+        )
     prior = Predictive(model, num_samples=sampler.chains * sampler.samples)(k_prior, **inputs)
     post = Predictive(model, posterior_samples=mcmc.get_samples())(k_post, **inputs)
     coords = {"group": list(cohort.groups), "cilium": list(cohort.cilium_ids), "session": list(cohort.sessions)}
@@ -257,14 +258,11 @@ class Fit:
         self.summary().to_csv(directory / "summary.csv", index=False)
         self.lsq.to_csv(directory / "lsq.csv", index=False)
         self._attach_attrs().to_netcdf(str(directory / "posterior.nc"), engine="h5netcdf")
-        figs = figures.all_figures(self)
-        try:
-            (directory / "figures").mkdir()
-            for name, fig in figs.items():
-                fig.savefig(directory / "figures" / f"{name}.png", dpi=110, bbox_inches="tight")
-            write_report(self, directory / "report.html", force=True, figs=figs)
-        finally:
-            figures.close(figs)
+        pngs = figures.render_png(self)
+        (directory / "figures").mkdir()
+        for name, png in pngs.items():
+            (directory / "figures" / f"{name}.png").write_bytes(png)
+        write_report(self, directory / "report.html", force=True, pngs=pngs)
 
     def _attach_attrs(self):
         meta = {

@@ -20,4 +20,4 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         print(f"wrote {path}")
         if not fit.converged:
             print("NOT CONVERGED: see the report's Diagnostics")
-            raise typer.Exit(3)
+            raise SystemExit(3)  # click returns, not raises, typer.Exit when not standalone

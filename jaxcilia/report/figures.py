@@ -2,6 +2,8 @@
 posterior bands, prior-vs-posterior marginals and a pair plot; the group contrasts; the model
 comparison. Curves come from `inference.population.msd_inf` (eq 7) and `EI_eff_classical` (eq 4a)."""
 
+import io
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -79,7 +81,7 @@ def length_figures(fit, group: str):
         ax.set_xlabel("cilium length L (µm)")
         ax.set_ylabel(ylabel)
         ax.set_title(f"{group}: {fit.variant.name}")
-        ax.legend(fontsize=7, frameon=False)
+        ax.legend(fontsize=7, frameon=False, loc="upper left")
         fig.tight_layout()
         out[f"{group}_{key}"] = fig
     return out
@@ -107,7 +109,7 @@ def marginal_figure(fit, group: str):
         ax.hist(post, bins=bins, density=True, color="tab:blue", alpha=0.7, label="posterior")
         ax.set_xlabel(f"log10 {name}")
         ax.set_yticks([])
-    np.atleast_1d(axes)[0].legend(fontsize=7, frameon=False)
+    np.atleast_1d(axes)[0].legend(fontsize=7, frameon=False, loc="upper left")
     fig.suptitle(f"{group}: prior vs posterior", fontsize=10)
     fig.tight_layout()
     return fig
@@ -152,7 +154,7 @@ def contrast_figure(fit):
         ax.axvline(0.0, color="k", lw=0.8)
         ax.set_xlabel(f"log10 {name} ratio vs {ref}")
         ax.set_yticks([])
-        ax.legend(fontsize=7, frameon=False)
+        ax.legend(fontsize=7, frameon=False, loc="upper left")
     fig.tight_layout()
     return fig
 
@@ -170,7 +172,7 @@ def comparison_figure(fit):
 
 
 def all_figures(fit) -> dict:
-    """Every figure of the report, keyed by file stem (closed by the caller)."""
+    """Every figure of the report, keyed by file stem (see `render_png`)."""
     figs = {}
     for g in fit.cohort.groups:
         figs.update(length_figures(fit, g))
@@ -183,7 +185,12 @@ def all_figures(fit) -> dict:
     return figs
 
 
-def close(figs: dict):
-    """Close every figure of `figs`."""
-    for fig in figs.values():
+def render_png(fit, dpi: int = 110) -> dict[str, bytes]:
+    """Every figure of `all_figures` as PNG bytes; the figures are closed."""
+    out = {}
+    for name, fig in all_figures(fit).items():
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
         plt.close(fig)
+        out[name] = buf.getvalue()
+    return out

@@ -2,7 +2,6 @@
 
 import base64
 import dataclasses
-import io
 import math
 import pathlib
 
@@ -32,11 +31,9 @@ def _sig(x) -> str:
 _ENV.filters["sig"] = _sig
 
 
-def png_base64(fig) -> str:
-    """A figure as a base64 PNG string (for a data: URL)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+def png_base64(png: bytes) -> str:
+    """PNG bytes as a base64 string (for a data: URL)."""
+    return base64.b64encode(png).decode("ascii")
 
 
 def _median(fit, name, group=None):
@@ -94,7 +91,7 @@ def plain_lines(fit) -> list[str]:
     return lines
 
 
-def _group_sections(fit, figs):
+def _group_sections(fit, pngs):
     summary = fit.summary()
     verdicts = {(r.group, r.parameter): r.verdict for r in fit.contraction().itertuples()}
     sections = []
@@ -105,7 +102,7 @@ def _group_sections(fit, figs):
                 rows.append(dict(r._asdict(), verdict=verdicts.get((r.group, r.parameter), "")))
         keys = [f"{g}_msd_vs_length", f"{g}_EI_eff_vs_length", f"{g}_prior_posterior", f"{g}_pairs"]
         sections.append(dict(name=g, n=int(np.sum(fit.cohort.group_index == i)), rows=rows,
-                             figures=[png_base64(figs[k]) for k in keys if k in figs]))
+                             figures=[png_base64(pngs[k]) for k in keys if k in pngs]))
     return sections
 
 
@@ -139,45 +136,40 @@ def _settings_rows(fit):
     return rows
 
 
-def render(fit, figs=None) -> str:
-    """The report as an HTML string; `figs` from `figures.all_figures` (made here when None)."""
+def render(fit, pngs: dict[str, bytes] | None = None) -> str:
+    """The report as an HTML string; `pngs` from `figures.render_png` (made here when None)."""
     from . import figures
 
-    own = figs is None
-    figs = figures.all_figures(fit) if own else figs
-    try:
-        context = dict(
-            converged=fit.converged,
-            variant=fit.variant,
-            groups=fit.cohort.groups,
-            reference=fit.reference,
-            n_cilia=len(fit.cohort.length_um),
-            plain=plain_lines(fit),
-            group_sections=_group_sections(fit, figs),
-            contrasts=_contrast_rows(fit),
-            contrast_figure=png_base64(figs["contrasts"]) if "contrasts" in figs else None,
-            lsq=fit.lsq.to_dict("records"),
-            comparison=_comparison_rows(fit),
-            comparison_figure=png_base64(figs["model_comparison"]) if "model_comparison" in figs else None,
-            checks=fit.checks,
-            contraction=fit.contraction().to_dict("records"),
-            predictive=fit.predictive().to_dict("records"),
-            priors=[dict(name=k, **dataclasses.asdict(v)) for k, v in
-                    {**M.PRIORS, "msd_sigma_log": M.MSD_SIGMA_PRIOR}.items()],
-            settings=_settings_rows(fit),
-            versions=fit.info["versions"],
-            created=fit.info["created"],
-        )
-        return _ENV.get_template("report.html").render(**context)
-    finally:
-        if own:
-            figures.close(figs)
+    pngs = figures.render_png(fit) if pngs is None else pngs
+    context = dict(
+        converged=fit.converged,
+        variant=fit.variant,
+        groups=fit.cohort.groups,
+        reference=fit.reference,
+        n_cilia=len(fit.cohort.length_um),
+        plain=plain_lines(fit),
+        group_sections=_group_sections(fit, pngs),
+        contrasts=_contrast_rows(fit),
+        contrast_figure=png_base64(pngs["contrasts"]) if "contrasts" in pngs else None,
+        lsq=fit.lsq.to_dict("records"),
+        comparison=_comparison_rows(fit),
+        comparison_figure=png_base64(pngs["model_comparison"]) if "model_comparison" in pngs else None,
+        checks=fit.checks,
+        contraction=fit.contraction().to_dict("records"),
+        predictive=fit.predictive().to_dict("records"),
+        priors=[dict(name=k, **dataclasses.asdict(v)) for k, v in
+                {**M.PRIORS, "msd_sigma_log": M.MSD_SIGMA_PRIOR}.items()],
+        settings=_settings_rows(fit),
+        versions=fit.info["versions"],
+        created=fit.info["created"],
+    )
+    return _ENV.get_template("report.html").render(**context)
 
 
-def write_report(fit, path, force: bool = False, figs=None) -> pathlib.Path:
+def write_report(fit, path, force: bool = False, pngs: dict[str, bytes] | None = None) -> pathlib.Path:
     """Render the report of `fit` to `path` atomically; refuses an existing file unless `force`."""
     path = refuse_existing(path, force)
-    html = render(fit, figs)
+    html = render(fit, pngs)
     with atomic_file(path, "w") as fh:
         fh.write(html)
     return path

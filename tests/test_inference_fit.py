@@ -1,0 +1,83 @@
+"""`fit` end to end on a small synthetic cohort: summary schema, recovery of the identified
+trap stiffness, identification verdicts, saved outputs, reload, CLI exit codes."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from jaxcilia.cli import main
+from jaxcilia.errors import InputError
+from jaxcilia.inference import Fit, fit
+from jaxcilia.inference.fitting import SUMMARY_COLUMNS
+from jaxcilia.inference.synthetic import PAPER_VALUES, simulate_cohort
+
+SMALL = dict(chains=4, warmup=150, samples=150, compare=False, progress_bar=False)
+GROUPS = {g: PAPER_VALUES[g] for g in ("untreated", "taxol")}
+
+
+@pytest.fixture(scope="module")
+def cohort_csv(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cohort") / "cohort.csv"
+    simulate_cohort(np.random.default_rng(7), GROUPS, n_per_group=10).to_csv(path, index=False)
+    return path
+
+
+@pytest.fixture(scope="module")
+def result(cohort_csv):
+    return fit(cohort_csv, seed=1, **SMALL)
+
+
+def test_summary_schema_and_names(result):
+    s = result.summary()
+    assert tuple(s.columns) == SUMMARY_COLUMNS
+    assert s[s.parameter == "k_T_pN_per_um"].group.tolist() == ["all"]
+    for name in ("theta_bb_um4_per_pN", "G_over_Ez"):
+        assert sorted(s[s.parameter == name].group) == ["taxol", "untreated"]
+        assert s[s.parameter == f"ratio_vs_untreated:{name}"].group.tolist() == ["taxol"]
+    assert np.all(s.q05 <= s.q50) and np.all(s.q50 <= s.q95)
+
+
+def test_trap_stiffness_recovered_and_basal_body_not_identified(result):
+    """k_T's 90 % interval covers the truth and is narrow; θ_bb stays close to its prior (SPEC §6)."""
+    k = result.summary().set_index("parameter").loc["k_T_pN_per_um"]
+    assert k.q05 < 15.5 < k.q95
+    assert k.q95 / k.q05 < 1.2
+    c = result.contraction().set_index(["group", "parameter"])
+    assert c.loc[("all", "k_T_pN_per_um"), "contraction"] > 0.99
+    assert (c.xs("theta_bb_um4_per_pN", level="parameter").contraction < 0.5).all()
+    checks = {ch.name for ch in result.checks}
+    assert checks == {"r_hat", "ess_bulk", "ess_tail", "divergences", "e_bfmi"}
+    pp = result.predictive().set_index("group")
+    assert pp.loc["all", "prior_coverage"] > 0.95
+
+
+def test_save_load_roundtrip_and_refusal(result, tmp_path):
+    out = tmp_path / "fit"
+    result.save(out)
+    for name in ("report.html", "summary.csv", "posterior.nc", "lsq.csv", "figures/untreated_msd_vs_length.png"):
+        assert (out / name).is_file(), name
+    pd.testing.assert_frame_equal(pd.read_csv(out / "summary.csv"), result.summary(), check_dtype=False)
+    back = Fit.load(out)
+    pd.testing.assert_frame_equal(back.summary(), result.summary())
+    assert back.settings == result.settings and back.converged == result.converged
+    with pytest.raises(InputError, match="--force"):
+        result.save(out)
+    with pytest.raises(InputError, match="missing"):
+        Fit.load(tmp_path)
+
+
+def test_cli_fit_exit_codes_and_report(cohort_csv, tmp_path, capsys):
+    out = tmp_path / "cli"
+    args = ["fit", str(cohort_csv), "-o", str(out), "--warmup", "150", "--samples", "150", "--no-compare", "--seed", "2"]
+    code = main(args)
+    assert code in (0, 3)
+    assert (code == 3) == ("NOT CONVERGED" in (out / "report.html").read_text())
+    assert main(args) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main(["report", str(out)]) == 2
+    assert main(["report", str(out), "--force"]) == code
+    bad = tmp_path / "bad.csv"
+    bad.write_text("cilium_id,treatment,length_um,msd_inf_um2\na,untreated,-3,5e-4\n")
+    assert main(["fit", str(bad), "-o", str(tmp_path / "x")]) == 2
+    assert "line 2: length_um" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
