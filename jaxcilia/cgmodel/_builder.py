@@ -215,10 +215,12 @@ def _body_centre_z_um(config):
 
 
 def _sheet_terms(sheet, idx, spacing, config, kappa):
+    """Bonds, area elasticity and bending of one sheet. `dihedral_angle` of a flat quadruple
+    whose outer beads lie on opposite sides of the hinge is π (the IUPAC trans angle), so φ0 = π."""
     tri, quads, edges = (jnp.asarray(idx[sheet[k]]) for k in ("triangles", "quads", "edges"))
     return [HarmonicBonds(edges, config.sheet_bond_k, spacing),
             TriangleAreas(tri, config.area_k, math.sqrt(3.0) / 4.0 * spacing**2),
-            Dihedrals(quads, 2.0 * kappa / math.sqrt(3.0), 0.0)]
+            Dihedrals(quads, 2.0 * kappa / math.sqrt(3.0), math.pi)]
 
 
 def _cell(parts, c, config, units, chains):
@@ -246,7 +248,8 @@ def _cell(parts, c, config, units, chains):
         start = centre + R_bb * u
         target = np.array([xy[q, 0], xy[q, 1], -d])
         k = np.arange(1, config.mt_segments)[:, None] / config.mt_segments
-        base = parts.add(np.stack([centre + 0.5 * R_bb * u, start]), MT)
+        along = (target - start) / np.linalg.norm(target - start)
+        base = parts.add(np.stack([start - 0.5 * R_bb * along, start]), MT)
         inner = parts.add(start + k * (target - start), MT)
         clamps.append(base)
         mt_chains.append(np.concatenate([base, inner, [cortex[q]]]))

@@ -14,7 +14,7 @@ def triangular_sheet(half_width, spacing, hole_radius):
     Returns:
         dict with `xy` (V, 2) µm, `ij` (V, 2) lattice coordinates, `triangles` (T, 3),
         `edges` (E, 2), `quads` (D, 4) — for each interior edge j–k shared by triangles i-j-k
-        and j-k-l, the quadruple (i, j, k, l) whose dihedral is 0 when flat — and `outer`
+        and j-k-l, the quadruple (i, j, k, l) (i and l on opposite sides of j–k) — and `outer`
         (V,) True on the outer rim (within one spacing of the square's edge).
     """
     e1 = np.array([1.0, 0.0])

@@ -25,10 +25,14 @@ from ._builder import CGCilium
 _FREE_DISPLACEMENT, _ = space.free()
 
 
+def bonded_energy(model: CGCilium, R):
+    """U of the bonded terms in open space (the implicit-solvent box is never wrapped), k_BT."""
+    return sum(t(R, _FREE_DISPLACEMENT) for t in model.system.bonded)
+
+
 def bonded_forces(model: CGCilium, R):
-    """(−∇U, U) of the bonded terms in open space (the implicit-solvent box is never wrapped)."""
-    energy, grad = jax.value_and_grad(
-        lambda x: sum(t(x, _FREE_DISPLACEMENT) for t in model.system.bonded))(R)
+    """(−∇U, U) of the bonded terms in open space."""
+    energy, grad = jax.value_and_grad(lambda x: bonded_energy(model, x))(R)
     return -grad, energy
 
 

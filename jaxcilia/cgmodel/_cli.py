@@ -1,0 +1,76 @@
+"""`jaxcilia simulate dpd`: one coarse-grained cilium → a tip trace file (INTERFACES.md)."""
+
+import pathlib
+
+import typer
+
+from ..errors import InputError
+
+
+def _simulate_dpd(
+    output: pathlib.Path = typer.Option(..., "-o", "--output", help="Trace file to write (.h5, .npz, .csv, .tdms); x, y in µm."),
+    length_um: float = typer.Option(5.0, help="Cilium length L, µm."),
+    basal_body_temperature_K: float = typer.Option(None, "--basal-body-temperature-K", help="Basal-body temperature T_bb, K (default: the bath's, 312.15 K)."),
+    k_T_pN_per_um: float = typer.Option(15.5, "--k-T-pN-per-um", help="Trap stiffness k_T, pN/µm."),
+    persistence_um: float = typer.Option(None, help="Constant doublet persistence length, µm (default: the shell model's p(L))."),
+    solvent: str = typer.Option("implicit", help="'implicit' (Langevin beads) or 'dpd' (DPD water)."),
+    base: str = typer.Option("cell", help="'cell' (basal body, MTs, cortex, bilayer) or 'fixed' (clamped)."),
+    segments: int = typer.Option(8, help="Bonds per doublet."),
+    samples: int = typer.Option(2000, help="Tip samples to record."),
+    every: int = typer.Option(50, help="Integration steps between samples."),
+    seed: int = typer.Option(0, help="PRNG seed."),
+    checkpoint: pathlib.Path = typer.Option(None, help="Checkpoint file (.npz), rewritten every --checkpoint-every samples."),
+    checkpoint_every: int = typer.Option(500, help="Samples between checkpoints."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from --checkpoint."),
+    force: bool = typer.Option(False, "--force", help="Overwrite existing output."),
+):
+    """Simulate a trapped coarse-grained cilium (SPEC §5) and write its tip trace (units: µm, s, K)."""
+    import jax
+    import numpy as np
+
+    from .. import params
+    from .._io import refuse_existing
+    from ._builder import CGConfig, build
+    from ._run import TipRun, write_tip_trace
+
+    refuse_existing(output, force)
+    if resume and checkpoint is None:
+        raise InputError("--resume: needs --checkpoint PATH")
+    if resume and not checkpoint.exists():
+        raise InputError(f"{checkpoint}: checkpoint does not exist (drop --resume to start afresh)")
+    if samples < 1 or every < 1 or checkpoint_every < 1:
+        raise InputError("--samples, --every and --checkpoint-every must be positive")
+    try:
+        fluid = params.Fluid()
+        cilium = params.Cilium(
+            geometry=params.Geometry(length_um=length_um),
+            basal_body=params.BasalBody(temperature_K=fluid.temperature_K if basal_body_temperature_K is None
+                                        else basal_body_temperature_K),
+            trap=params.Trap(k_T_pN_per_um=k_T_pN_per_um), fluid=fluid)
+    except ValueError as e:
+        raise InputError(str(e)) from e
+    config = CGConfig(n_segments=segments, solvent=solvent, base=base, persistence_um=persistence_um)
+    model = build(cilium, config)
+    key = jax.random.key(seed)
+    if resume:
+        run, done = TipRun.load(checkpoint, model, key)
+        typer.echo(f"resumed {len(done)} samples from {checkpoint}", err=True)
+    else:
+        run, done = TipRun(model, key), np.zeros((0, 3))
+    chunks = [done]
+    have = len(done)
+    while have < samples:
+        n = min(checkpoint_every, samples - have)
+        tips, _ = run.sample(n, every, chunk=n, progress=True)
+        chunks.append(tips)
+        have += n
+        if checkpoint is not None:
+            run.save(checkpoint, np.concatenate(chunks), force=True)
+    tips = np.concatenate(chunks)[:samples]
+    write_tip_trace(output, model, tips, every, cilium_id=output.stem, force=force)
+    typer.echo(f"wrote {output} ({samples} samples, L = {length_um:g} µm)", err=True)
+
+
+def register(app, simulate_app):
+    """Add `simulate dpd`."""
+    simulate_app.command("dpd")(_simulate_dpd)
