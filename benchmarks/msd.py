@@ -11,6 +11,7 @@ MSD ≤ 0.12 × tidynamics and ≤ 1.5 × the floor. Usage: python benchmarks/ms
 """
 
 import argparse
+import math
 import os
 import statistics
 import time
@@ -65,7 +66,11 @@ def main():
 
     ours = np.asarray(msd(r_dev))
     theirs = tidynamics.msd(r)
-    agreement = np.max(np.abs(ours - theirs)) / np.max(np.abs(theirs))
+    exact = {}
+    for lag in (1, 10, 1000, 100_000, N_SAMPLES - 1):
+        d = r[lag:] - r[:-lag]
+        exact[lag] = math.fsum(np.sum(d**2, axis=1)) / d.shape[0]
+    error = lambda m: max(abs(m[lag] - v) for lag, v in exact.items()) / np.max(ours)
 
     print(f"MSD of a {N_SAMPLES:,} × {N_AXES} float64 trace, all lags, FFT size {size:,}, "
           f"median of {args.repeats} ({jax.devices()[0].platform}, {os.cpu_count()} CPUs)")
@@ -77,7 +82,8 @@ def main():
     print(f"  ratio summed / floor             {summed / fl:9.3f}   (target ≤ 1.5)")
     print(f"  ratio per_axis / tidynamics      {per_axis / tidy:9.3f}")
     print(f"  ratio per_axis / floor           {per_axis / fl:9.3f}")
-    print(f"  max |jaxcilia − tidynamics| / max MSD = {agreement:.2e}")
+    print(f"  error vs exact (math.fsum) at lags {list(exact)}, / max MSD: "
+          f"jaxcilia {error(ours):.1e}, tidynamics {error(theirs):.1e}")
 
     batch = [r + 1e-3 * i for i in range(args.batch)]
     msd_batch(batch[:1])

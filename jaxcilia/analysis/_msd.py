@@ -71,12 +71,13 @@ def _msd_padded(r, n_valid, fft_n: int, per_axis: bool):
     valid = (jnp.arange(length) < n_valid)[:, None]
     mean = jnp.sum(jnp.where(valid, r, 0.0), axis=0) / n_valid.astype(r.dtype)
     r = jnp.where(valid, r - mean, 0.0)
-    # Σ_{t<n−τ} r(t)² + Σ_{t≥τ} r(t)² from one cumulative sum: head[τ] = cum[n − τ], tail.
+    # head[τ] = Σ_{t<n−τ} r(t)² (a prefix sum read backwards), tail[τ] = Σ_{t≥τ} r(t)² (a
+    # suffix sum; the zero padding adds nothing): no differences of large sums.
     squares = r**2 if per_axis else jnp.sum(r**2, axis=1, keepdims=True)
     zeros = jnp.zeros_like(squares)
     cum = jnp.concatenate([zeros[:1], jax.lax.associative_scan(jnp.add, squares, axis=0)])
     head = jax.lax.dynamic_slice_in_dim(jnp.concatenate([cum[::-1], zeros]), length - n_valid, length)
-    tail = cum[n_valid] - cum[:length]
+    tail = jax.lax.associative_scan(jnp.add, squares, axis=0, reverse=True)
     lag = jnp.arange(length)
     acf = _autocorrelation(r, fft_n, per_axis)
     acf = acf if per_axis else acf[:, None]
