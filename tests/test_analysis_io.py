@@ -137,3 +137,17 @@ def test_writer_refuses_to_overwrite_and_bad_input(tmp_path):
     with pytest.raises(InputError, match="unknown metadata field"):
         write_trace(tmp_path / "u.npz", xy_um=np.ones((4, 2)), metadata={"sample_rate_hz": 1.0, "colour": "red"})
     assert not (tmp_path / "u.npz").exists()
+
+
+def test_labview_tdms_sample_rate_from_waveform_increment(tmp_path):
+    from nptdms import ChannelObject, TdmsWriter
+
+    xy = np.random.default_rng(4).standard_normal((64, 2))
+    with TdmsWriter(tmp_path / "lv.tdms") as writer:
+        writer.write_segment([
+            ChannelObject("Untitled", name, xy[:, j], properties={"wf_increment": 2e-4})
+            for j, name in enumerate(("X", "Y"))
+        ])
+    trace = read_trace(tmp_path / "lv.tdms", {"channels": "X Y"})
+    np.testing.assert_array_equal(trace.xy_um, xy)
+    assert trace.sample_rate_hz == pytest.approx(5000.0)

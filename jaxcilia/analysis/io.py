@@ -15,7 +15,8 @@ Layouts:
 - `.csv`: a header row, columns `qpd_1..qpd_4` (volts, quadrants in `quadrant_order`) or
   `x_um,y_um`.
 - `.tdms`: group `trace`, channels `qpd_1..qpd_4` or `x_um, y_um`; metadata also kept as
-  root properties (per-axis sensitivity as `"bx;by"`).
+  root properties (per-axis sensitivity as `"bx;by"`); LabVIEW's waveform `wf_increment`
+  (s) gives `sample_rate_hz` when nothing else does.
 
 CSV and TDMS metadata come from a **manifest** CSV (`read_manifest`) with columns
 `trace_file, cilium_id, treatment, length_um, sample_rate_hz[, qpd_sensitivity_um, session,
@@ -214,11 +215,13 @@ def _read_tdms(path: pathlib.Path, channels):
     available = [f"{g.name}/{c.name}" for g in groups for c in g.channels()]
     first = groups[0].name
     chosen = _pick(str(path), available, channels, lambda n: n if "/" in n else f"{first}/{n}")
-    data = {
-        k: np.stack([np.asarray(tdms[c.split("/", 1)[0]][c.split("/", 1)[1]][:], np.float64) for c in cols], -1)
-        for k, cols in chosen.items()
-    }
-    return data, dict(tdms.properties)
+    channels = {k: [tdms[c.split("/", 1)[0]][c.split("/", 1)[1]] for c in cols] for k, cols in chosen.items()}
+    data = {k: np.stack([np.asarray(ch[:], np.float64) for ch in chs], -1) for k, chs in channels.items()}
+    meta = dict(tdms.properties)
+    increment = next(iter(channels.values()))[0].properties.get("wf_increment")
+    if "sample_rate_hz" not in meta and increment:
+        meta["sample_rate_hz"] = 1.0 / float(increment)
+    return data, meta
 
 
 def _validate_data(where: str, data: dict) -> tuple[str, np.ndarray]:
