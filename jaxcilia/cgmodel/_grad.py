@@ -23,7 +23,8 @@ from ._run import tip_displacement
 
 def _all_pairs(n):
     i = jnp.arange(n)
-    j = jnp.arange(n - 1)[None, :] + (jnp.arange(n - 1)[None, :] >= i[:, None])
+    k = jnp.arange(n - 1)[None, :]
+    j = k + (k >= i[:, None]).astype(k.dtype)
     return j.astype(jnp.int32)
 
 
