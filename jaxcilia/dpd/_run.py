@@ -191,7 +191,8 @@ class Simulation:
 
         Returns:
             The new log rows (also appended to `self.log`): dicts with step, time, the block
-            means of temperature, pressure, energy (and body_temperature), momentum norm, rebuilds.
+            means of temperature, pressure, energy (and body_temperature), momentum norm, and
+            rebuilds (host: list rebuilds; device: overflow reallocations) in the block.
         """
         if n_steps % thermo_every:
             raise InputError(f"n_steps={n_steps}: must be a multiple of thermo_every={thermo_every}")
@@ -207,7 +208,7 @@ class Simulation:
                 sums = self._advance(thermo_every)
                 step = int(self.state.step)
                 row = {"step": step, "time": step * self.system.dt}
-                row.update({k: float(v) / thermo_every for k, v in sums.items()})
+                row.update({k: float(sums[k]) / thermo_every for k in _THERMO_KEYS if k in sums})
                 row["momentum"] = float(self._momentum(self.state))
                 row["rebuilds"] = self.rebuilds - rebuilds
                 rows.append(row)

@@ -1,0 +1,108 @@
+"""Run management: bit-identical resume, neighbour policies and overflow, outputs, float32."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxcilia.dpd as D
+from jaxcilia.dpd._rng import step_key
+from jaxcilia.errors import InputError
+
+BOX = 4.0
+
+
+def start(policy="host", dtype=jnp.float64, capacity=1.1):
+    system, R = D.groot_warren_fluid(BOX, dt=0.04, dtype=dtype, seed=8)
+    return D.Simulation.start(system, jax.random.key(9), R, skin=0.5, policy=policy, capacity=capacity)
+
+
+def test_checkpoint_resume_is_bit_identical(tmp_path):
+    straight = start()
+    straight.run(60, thermo_every=20)
+    first = start()
+    first.run(40, thermo_every=20)
+    first.save(tmp_path / "ckpt.npz")
+    with pytest.raises(InputError, match="exists"):
+        first.save(tmp_path / "ckpt.npz")
+    resumed = D.Simulation.load(tmp_path / "ckpt.npz", first.system)
+    resumed.run(20, thermo_every=20)
+    for name in ("position", "velocity", "force", "virial", "step"):
+        assert np.array_equal(getattr(resumed.state, name), getattr(straight.state, name)), name
+
+
+def test_load_rejects_a_mismatched_checkpoint(tmp_path):
+    sim = start()
+    sim.save(tmp_path / "c.npz")
+    other, _ = D.groot_warren_fluid(5.0)
+    with pytest.raises(InputError, match="particles"):
+        D.Simulation.load(tmp_path / "c.npz", other)
+    (tmp_path / "bad.npz").write_text("not a checkpoint")
+    with pytest.raises(InputError, match="not a DPD checkpoint"):
+        D.Simulation.load(tmp_path / "bad.npz", sim.system)
+
+
+def test_host_neighbor_list_is_complete_and_widens():
+    R = np.random.default_rng(2).uniform(0, BOX, (200, 3))
+    idx, width = D.host_neighbor_idx(R, BOX, 1.4, width=3)
+    assert width > 3
+    d = R[:, None] - R[None]
+    d -= BOX * np.round(d / BOX)
+    near = (np.linalg.norm(d, axis=-1) < 1.4) & ~np.eye(200, dtype=bool)
+    got = np.zeros_like(near)
+    rows = np.repeat(np.arange(200), width)
+    cols = np.asarray(idx).reshape(-1)
+    got[rows[cols < 200], cols[cols < 200]] = True
+    assert np.array_equal(got, near)
+
+
+def test_device_policy_with_overflow_matches_host_policy():
+    """jax_md.partition inside the loop; a list made too narrow overflows and is reallocated."""
+    host = start()
+    device = start(policy="device")
+    nb = device._neighbors
+    device._neighbors = dataclasses.replace(nb, idx=nb.idx[:, :5], max_occupancy=5)
+    host.run(10, thermo_every=10)
+    device.run(10, thermo_every=10)
+    assert device.rebuilds == 1 and device._neighbors.idx.shape[1] > 5
+    np.testing.assert_allclose(device.state.position, host.state.position, atol=1e-8)
+
+
+def test_trajectory_and_log_outputs(tmp_path):
+    sim = start()
+    path = tmp_path / "traj.xyz"
+    sim.run(40, thermo_every=20, trajectory=path, type_names=["W"])
+    frames = D.read_extxyz(path)
+    assert [f["step"] for f in frames] == [20, 40]
+    np.testing.assert_allclose(frames[-1]["pos"], sim.state.position, rtol=1e-7, atol=1e-7)
+    np.testing.assert_allclose(frames[-1]["lattice"], BOX * np.eye(3))
+    assert set(frames[0]["species"]) == {"W"}
+    with pytest.raises(InputError, match="exists"):
+        sim.run(20, thermo_every=20, trajectory=path)
+    sim.write_log(tmp_path / "thermo.csv")
+    head = (tmp_path / "thermo.csv").read_text().splitlines()
+    assert head[0].split(",") == ["step", "time", "temperature", "pressure", "energy", "momentum",
+                                  "rebuilds"]
+    assert len(head) == 1 + len(sim.log)
+    with pytest.raises(InputError, match="multiple"):
+        sim.run(30, thermo_every=20)
+
+
+def test_float32_forces_and_run():
+    system, R = D.groot_warren_fluid(BOX, seed=8)
+    V = jax.random.normal(jax.random.key(0), R.shape)
+    idx, _ = D.host_neighbor_idx(R, BOX, 1.5)
+    f64 = D.dpd_pair_forces(system.table, BOX, R, V, system.species, idx, step_key(3, 4), 0.04)
+    f32 = D.dpd_pair_forces(system.table.astype(jnp.float32), jnp.float32(BOX), R.astype(jnp.float32),
+                            V.astype(jnp.float32), system.species, idx, step_key(3, 4), 0.04)
+    assert f32.force.dtype == jnp.float32 and f32.virial.dtype == jnp.float64
+    scale = float(jnp.max(jnp.abs(f64.force)))
+    np.testing.assert_allclose(f32.force, f64.force, atol=1e-5 * scale)
+    np.testing.assert_allclose(float(f32.virial), float(f64.virial), rtol=1e-5)
+    sim, ref = start(dtype=jnp.float32), start()
+    rows, ref_rows = sim.run(40, thermo_every=40), ref.run(40, thermo_every=40)
+    assert sim.state.position.dtype == jnp.float32
+    assert abs(rows[-1]["temperature"] - ref_rows[-1]["temperature"]) < 0.05
+    assert rows[-1]["momentum"] < 1e-3
