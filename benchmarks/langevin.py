@@ -72,6 +72,11 @@ def main():
     print(f"jaxcilia exact OU    : {t_jax:7.2f} s  {rate / t_jax / 1e6:7.1f} M path-steps/s  var {float(x_jax.var()):.4e} um^2")
     print(f"(expected variance k_BT/k_eff = {kbt / k:.4e} um^2)")
     print(f"ratio numpy/jaxcilia time: {t_np / t_jax:.2f}x (target >= 3x)")
+    a = k / gamma * DT_S
+    print(
+        f"Euler-Maruyama stationary variance is biased by 1/(1 - k dt/2 gamma) - 1 = {1 / (1 - a / 2) - 1:.1%} at this dt; "
+        f"{a / 0.02:.0f}x smaller steps bring it under 1 %, i.e. {t_np / t_jax * a / 0.02:.1f}x at equal accuracy"
+    )
     del x_np, x_jax
     draws = rate // solvers._linear._BLOCK
     rng = np.random.default_rng(0)

@@ -143,7 +143,7 @@ def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int,
         (n_paths, n_samples) array of y, in the units of cᵀX.
     """
     phi, noise, start = _prepare(system, dt_s)
-    n = phi.shape[0]
+    n = noise.shape[0]
     per_step = n_paths * n
     chunk = max(1, _BLOCK // per_step)
     draws = -(-chunk * per_step // _BLOCK)
@@ -176,9 +176,10 @@ def _normal_block(key, draws: int):
 
 @eqx.filter_jit
 def _prepare(system, dt_s):
-    """Φ, the factor of Q_Δ and the factor of Σ (for a stationary start)."""
+    """Φ (its diagonal for a modal system), the factor of Q_Δ and the factor of Σ."""
     phi, q = transition(system, dt_s)
-    return phi, sqrt_psd(q), sqrt_psd(system.stationary_covariance())
+    step = jnp.diag(phi) if isinstance(system, ModalLinearSDE) else phi
+    return step, sqrt_psd(q), sqrt_psd(system.stationary_covariance())
 
 
 @eqx.filter_jit
@@ -187,7 +188,7 @@ def _advance(state, normals, phi, noise, observable, forcing, chunk):
     xi = normals[: chunk * state.size].reshape((chunk,) + state.shape)
 
     def step(x, e):
-        new = x @ phi.T + e @ noise.T
+        new = (x * phi if phi.ndim == 1 else x @ phi.T) + e @ noise.T
         return (new if forcing is None else new + forcing(x)), x @ observable
 
     state, ys = jax.lax.scan(step, state, xi)
