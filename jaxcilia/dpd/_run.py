@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from .._io import atomic_file, refuse_existing
 from ..errors import InputError
