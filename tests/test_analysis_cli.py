@@ -105,6 +105,10 @@ def test_unconverged_rows_are_flagged_with_exit_3(tmp_path, traces):
     cohort = pd.read_csv(out)
     assert list(cohort["status"] == "ok") == [True, False]
     assert np.isnan(cohort.loc[1, "msd_inf_um2"]) and np.isnan(cohort.loc[1, "k_eff_pN_per_um"])
+    # Removing the linear drift recovers the plateau of the same tip.
+    assert main(["analyze", paths[1], "-o", str(out), "--detrend", "1", "--force"]) == 0
+    row = pd.read_csv(out).iloc[0]
+    assert abs(row["msd_inf_um2"] - 2 * KBT / K_PN_PER_UM) < 4 * row["msd_inf_se_um2"]
 
 
 def test_no_traces_is_an_error(tmp_path):

@@ -13,7 +13,6 @@ standard errors come from its Fisher information (periodogram ordinates are inde
 """
 
 import dataclasses
-import functools
 import math
 
 import jax
@@ -181,17 +180,15 @@ def fit_psd(
     return fit, (f_hz, power, mask)
 
 
-@functools.partial(np.vectorize, excluded={"x"})
-def _avar_at(m, x):
-    c = np.concatenate([[0.0], np.cumsum(x)])
-    means = (c[m:] - c[:-m]) / m
-    return 0.5 * np.mean((means[m:] - means[:-m]) ** 2)
-
-
 def allan_variance(x_um, m_samples):
     """Overlapping Allan variance ½⟨(x̄_{t+m} − x̄_t)²⟩ of m-sample means, µm², per m."""
     x = np.asarray(x_um, dtype=np.float64)
-    return _avar_at(np.asarray(m_samples, dtype=np.int64), x=x - x.mean())
+    c = np.concatenate([[0.0], np.cumsum(x - x.mean())])
+    out = []
+    for m in np.atleast_1d(np.asarray(m_samples, dtype=np.int64)):
+        means = (c[m:] - c[:-m]) / m
+        out.append(0.5 * np.mean((means[m:] - means[:-m]) ** 2))
+    return np.asarray(out).reshape(np.shape(m_samples))
 
 
 def allan_variance_ou(m_samples, dt_s, k_pN_per_um, gamma_pN_s_per_um, kbt_pN_um):
