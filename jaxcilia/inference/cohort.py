@@ -17,6 +17,11 @@ from ..errors import InputError
 
 REQUIRED = ("cilium_id", "treatment", "length_um", "msd_inf_um2")
 OPTIONAL = ("msd_inf_se_um2", "session", "trace_file")
+MIN_PER_GROUP_FIT = 3
+"""Fewest cilia per group for a fit: a group's two own parameters (θ_bb, G/E_z) need more rows."""
+PLAUSIBLE_MSD_UM2 = (1e-7, 1e-1)
+"""A tip plateau per axis outside this range (0.3 nm–0.3 µm rms; the trap's linear range is
+~0.3 µm) is taken as a unit mistake (nm², m²) and refused."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -69,13 +74,25 @@ def _label(where: str, field: str, value) -> str:
     return text
 
 
-def read_cohort(source, reference: str = "untreated", name: str | None = None) -> Cohort:
+def _plausible_msd(where: str, msd_um2: float) -> float:
+    lo, hi = PLAUSIBLE_MSD_UM2
+    if not lo <= msd_um2 <= hi:
+        hint = " (looks like nm²: divide by 1e6)" if msd_um2 > hi else ""
+        raise InputError(
+            f"{where}: msd_inf_um2 = {msd_um2:g} is implausible for a trapped tip in µm² "
+            f"(expected {lo:g}–{hi:g}){hint}"
+        )
+    return msd_um2
+
+
+def read_cohort(source, reference: str = "untreated", name: str | None = None, min_per_group: int = 1) -> Cohort:
     """Validate a cohort table and order its groups with `reference` first.
 
     Arguments:
         source: a path to `cohort.csv` or a `pandas.DataFrame` with the INTERFACES.md columns.
         reference: the group the contrasts are taken against; must be present.
         name: how to name the source in messages (default: the path, or "cohort").
+        min_per_group: refuse a group with fewer cilia (fits use `MIN_PER_GROUP_FIT`).
 
     Raises:
         InputError: missing file/column, a bad value (naming its line and field), a repeated
@@ -105,7 +122,7 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None) -
             "cilium_id": _label(where, "cilium_id", rec["cilium_id"]),
             "treatment": _label(where, "treatment", rec["treatment"]),
             "length_um": _positive(where, "length_um", rec["length_um"]),
-            "msd_inf_um2": _positive(where, "msd_inf_um2", rec["msd_inf_um2"]),
+            "msd_inf_um2": _plausible_msd(where, _positive(where, "msd_inf_um2", rec["msd_inf_um2"])),
         }
         if has_se:
             row["msd_inf_se_um2"] = _positive(where, "msd_inf_se_um2", rec["msd_inf_se_um2"])
@@ -122,6 +139,13 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None) -
     present = list(dict.fromkeys(table["treatment"]))
     if reference not in present:
         raise InputError(f"{name}: reference group {reference!r} not in treatment column (have {', '.join(present)})")
+    counts = table["treatment"].value_counts()
+    small = counts[counts < min_per_group]
+    if len(small):
+        raise InputError(
+            f"{name}: treatment {small.index[0]!r} has {int(small.iloc[0])} cilium/cilia; "
+            f"each group needs at least {min_per_group} to fit its own parameters"
+        )
     groups = (reference, *[g for g in present if g != reference])
     sessions = tuple(dict.fromkeys(table["session"])) if "session" in table else ()
     return Cohort(
