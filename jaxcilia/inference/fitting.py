@@ -22,13 +22,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
-from numpyro.infer import MCMC, NUTS, Predictive, init_to_uniform
+from numpyro.infer import MCMC, NUTS, Predictive, init_to_uniform, log_likelihood
+from numpyro.infer.util import initialize_model
 
 from .. import params as P
 from .._io import atomic_dir
 from ..errors import InputError
 from . import diagnostics, lsq, population
-from .cohort import Cohort, read_cohort
+from .cohort import MIN_PER_GROUP_FIT, Cohort, read_cohort
 from .model import ModelSettings, cohort_model
 
 SUMMARY_COLUMNS = ("group", "parameter", "mean", "sd", "q05", "q50", "q95", "r_hat", "ess_bulk")
@@ -103,41 +104,63 @@ def _dims(variant: population.Variant, settings: ModelSettings) -> dict:
 
 
 def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings, base: P.Cilium):
-    """NUTS on `cohort_model` → ArviZ InferenceData with prior, predictive and log-likelihood groups."""
+    """NUTS on `cohort_model` → ArviZ InferenceData with prior, predictive and log-likelihood groups.
+
+    The model is traced once (`initialize_model`, all chains' dispersed starting points at
+    once) and NUTS runs on its potential function; predictive draws and pointwise
+    log-likelihoods are computed under `jax.jit`, so a warm compilation cache makes
+    repeated fits cheap.
+    """
     variant = population.get_variant(settings.variant)
     model = functools.partial(
         cohort_model, settings=settings, base=base, n_groups=len(cohort.groups), n_sessions=len(cohort.sessions)
     )
     inputs = _model_inputs(cohort, settings)
-    k_run, k_prior, k_post = jax.random.split(jax.random.PRNGKey(sampler.seed), 3)
-    mcmc = MCMC(
-        NUTS(model, target_accept_prob=sampler.target_accept, init_strategy=init_to_uniform),
-        num_warmup=sampler.warmup,
-        num_samples=sampler.samples,
-        num_chains=sampler.chains,
-        chain_method=sampler.chain_method,
-        progress_bar=sampler.progress_bar,
-    )
+    observed = jnp.asarray(cohort.msd_inf_um2)
+    k_init, k_run, k_prior, k_post = jax.random.split(jax.random.PRNGKey(sampler.seed), 4)
+    chains, n = sampler.chains, sampler.samples
     with jax.numpy_dtype_promotion("standard"):  # numpyro's NUTS divides float by int sums
-        mcmc.run(
-            k_run, **inputs, msd_obs_um2=jnp.asarray(cohort.msd_inf_um2),
-            extra_fields=("potential_energy", "energy", "diverging", "num_steps", "accept_prob"),
+        info = initialize_model(
+            jax.random.split(k_init, chains) if chains > 1 else k_init, model,
+            model_kwargs={**inputs, "msd_obs_um2": observed}, init_strategy=init_to_uniform,
         )
-    prior = Predictive(model, num_samples=sampler.chains * sampler.samples)(k_prior, **inputs)
-    post = Predictive(model, posterior_samples=mcmc.get_samples())(k_post, **inputs)
+        mcmc = MCMC(
+            NUTS(potential_fn=jax.jit(info.potential_fn), target_accept_prob=sampler.target_accept),
+            num_warmup=sampler.warmup, num_samples=n, num_chains=chains,
+            chain_method=sampler.chain_method, progress_bar=sampler.progress_bar, postprocess_fn=info.postprocess_fn,
+        )
+        mcmc.run(k_run, init_params=info.param_info.z,
+                 extra_fields=("potential_energy", "energy", "diverging", "num_steps", "accept_prob"))
+    posterior = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
+    flat = {k: jnp.asarray(v.reshape(chains * n, *v.shape[2:])) for k, v in posterior.items()}
+    prior = jax.jit(lambda key: Predictive(model, num_samples=chains * n)(key, **inputs))(k_prior)
+    post = jax.jit(lambda key, s: Predictive(model, posterior_samples=s, return_sites=["msd_inf_um2"])(key, **inputs))(k_post, flat)
+    loglik = jax.jit(lambda s: log_likelihood(model, s, **inputs, msd_obs_um2=observed))(flat)
+    extra = mcmc.get_extra_fields(group_by_chain=True)
+    stats = {
+        "lp": -np.asarray(extra["potential_energy"]), "energy": np.asarray(extra["energy"]),
+        "diverging": np.asarray(extra["diverging"]), "n_steps": np.asarray(extra["num_steps"]),
+        "acceptance_rate": np.asarray(extra["accept_prob"]),
+    }
+    by_chain = lambda d: {k: np.asarray(v).reshape(chains, n, *np.shape(v)[1:]) for k, v in d.items()}
+    prior_np = {k: np.asarray(v)[None] for k, v in prior.items()}
     coords = {"group": list(cohort.groups), "cilium": list(cohort.cilium_ids), "session": list(cohort.sessions)}
     constant = {"length_obs_um": cohort.length_um, "group_index": cohort.group_index}
     if cohort.msd_inf_se_um2 is not None:
         constant["msd_inf_se_um2"] = cohort.msd_inf_se_um2
-    idata = az.from_numpyro(
-        mcmc,
-        prior={k: np.asarray(v) for k, v in prior.items()},
-        posterior_predictive={"msd_inf_um2": np.asarray(post["msd_inf_um2"]).reshape(sampler.chains, sampler.samples, -1)},
+    dims = _dims(variant, settings)
+    return az.from_dict(
+        posterior=posterior,
+        sample_stats=stats,
+        log_likelihood=by_chain(loglik),
+        posterior_predictive=by_chain(post),
+        prior={k: v for k, v in prior_np.items() if k != "msd_inf_um2"},
+        prior_predictive={"msd_inf_um2": prior_np["msd_inf_um2"]},
+        observed_data={"msd_inf_um2": cohort.msd_inf_um2},
         constant_data=constant,
         coords={k: v for k, v in coords.items() if v},
-        dims=_dims(variant, settings),
+        dims=dims,
     )
-    return idata
 
 
 def _stats(da, rhat, ess) -> dict:
@@ -370,7 +393,7 @@ def fit(
     Raises:
         InputError: bad cohort rows or incompatible settings.
     """
-    cohort = cohort if isinstance(cohort, Cohort) else read_cohort(cohort, reference)
+    cohort = cohort if isinstance(cohort, Cohort) else read_cohort(cohort, reference, min_per_group=MIN_PER_GROUP_FIT)
     settings = ModelSettings(model, msd_error, length_sigma_um, session_effect, pooling)
     sampler = SamplerSettings(chains, warmup, samples, seed, chain_method, target_accept, progress_bar)
     _validate(cohort, settings, sampler)

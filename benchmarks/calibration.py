@@ -1,0 +1,153 @@
+"""Calibration of the population posterior (issue 5 item 7): parameter recovery and SBC.
+
+1. Recovery: cohorts simulated at the paper's values (SPEC §6; 3 groups × 25 cilia,
+   L ~ U(2, 10) µm, σ_L = 0.3 µm, 10 % MSD∞ error) are fitted with `jaxcilia.fit`; we count
+   how often each central 90 % interval covers the truth, per parameter.
+2. Simulation-based calibration (Talts et al. 2018): N prior draws of every parameter of the
+   `shell-bb` model, data simulated from the model itself, the posterior sampled by NUTS, and
+   the rank of the truth among L thinned posterior draws recorded. A calibrated sampler gives
+   uniform ranks: we report χ² p-values of 10-bin rank histograms. To fit hundreds of
+   posteriors on 2 CPU cores the SBC loop runs numpyro's NUTS kernel (`numpyro.infer.hmc`)
+   on the model's potential, jit-compiled once and vmapped over the draws.
+
+Figures go to benchmarks/out/. Usage:
+    python benchmarks/calibration.py [--sbc-draws 100] [--cohorts 10] [--quick]
+"""
+
+import argparse
+import functools
+import pathlib
+import time
+
+import jax
+import jax.numpy as jnp
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from numpyro.infer import Predictive  # noqa: E402
+from numpyro.infer.hmc import hmc  # noqa: E402
+from numpyro.infer.util import initialize_model  # noqa: E402
+from scipy import stats  # noqa: E402
+
+import jaxcilia as jc  # noqa: E402, F401
+from jaxcilia.inference import fit  # noqa: E402
+from jaxcilia.inference.model import ModelSettings, cohort_model  # noqa: E402
+from jaxcilia.inference.synthetic import PAPER_K_T_PN_PER_UM, PAPER_VALUES, simulate_cohort  # noqa: E402
+from jaxcilia.params import Cilium  # noqa: E402
+
+OUT = pathlib.Path(__file__).resolve().parent / "out"
+TRUTH = {("all", "k_T_pN_per_um"): PAPER_K_T_PN_PER_UM,
+         **{(g, p): v for g, d in PAPER_VALUES.items() for p, v in d.items()}}
+
+
+def recovery(n_cohorts: int, warmup: int, samples: int):
+    hits = {k: [] for k in TRUTH}
+    widths = {k: [] for k in TRUTH}
+    for seed in range(n_cohorts):
+        df = simulate_cohort(np.random.default_rng(1000 + seed))
+        s = fit(df, warmup=warmup, samples=samples, compare=False, progress_bar=False, seed=seed).summary()
+        s = s.set_index(["group", "parameter"])
+        for k, v in TRUTH.items():
+            hits[k].append(bool(s.loc[k, "q05"] <= v <= s.loc[k, "q95"]))
+            widths[k].append(float(np.log10(s.loc[k, "q95"] / s.loc[k, "q05"])))
+    print(f"\nRecovery: {n_cohorts} cohorts at the paper's values, 90 % interval coverage "
+          f"(binomial se ≈ {np.sqrt(0.09 / n_cohorts):.2f})")
+    for k in TRUTH:
+        print(f"  {k[0]:>14s} {k[1]:<22s} coverage {np.mean(hits[k]):.2f}   mean width {np.mean(widths[k]):.2f} decades")
+    return hits, widths
+
+
+def _sbc_model(n_per_group: int):
+    groups = 2
+    length = jnp.asarray(np.tile(np.linspace(2.0, 10.0, n_per_group), groups))
+    index = jnp.asarray(np.repeat(np.arange(groups), n_per_group))
+    model = functools.partial(cohort_model, settings=ModelSettings(), base=Cilium(), n_groups=groups)
+    return model, length, index
+
+
+def sbc(n_draws: int, warmup: int, samples: int, thin: int, n_per_group: int, seed: int = 0):
+    """Ranks (n_draws, n_params) of the true values among the thinned posterior draws."""
+    model, length, index = _sbc_model(n_per_group)
+    k_prior, k_init, k_run = jax.random.split(jax.random.PRNGKey(seed), 3)
+    truth = Predictive(model, num_samples=n_draws)(k_prior, length, index)
+    names = ["z_k_T_pN_per_um", "z_G_over_Ez", "z_theta_bb_um4_per_pN"]
+    with jax.numpy_dtype_promotion("standard"):
+        info = initialize_model(k_init, model, model_args=(length, index),
+                                model_kwargs={"msd_obs_um2": truth["msd_inf_um2"][0]}, dynamic_args=True)
+        init_kernel, sample_kernel = hmc(potential_fn_gen=info.potential_fn, algo="NUTS")
+
+        def one(key, msd):
+            kw = {"msd_obs_um2": msd}
+            k1, k2 = jax.random.split(key)
+            state = init_kernel(info.param_info.z, num_warmup=warmup, target_accept_prob=0.95,
+                                model_args=(length, index), model_kwargs=kw, rng_key=k1)
+
+            def step(s, _):
+                s = sample_kernel(s, model_args=(length, index), model_kwargs=kw)
+                return s, (s.z, s.diverging)
+
+            state, _ = jax.lax.scan(step, state, None, length=warmup)
+            _, (z, div) = jax.lax.scan(step, state, None, length=samples)
+            return {n: z[n][::thin] for n in names}, div.sum()
+
+        t = time.perf_counter()
+        draws, divergences = jax.jit(jax.vmap(one))(jax.random.split(k_run, n_draws), truth["msd_inf_um2"])
+        jax.block_until_ready(draws)
+    print(f"\nSBC: {n_draws} prior draws, {samples} draws/fit thinned by {thin}, "
+          f"{time.perf_counter() - t:.0f} s, {int(divergences.sum())} divergences in total, "
+          f"{int((divergences > 0).sum())} fits with any")
+    ranks, labels = [], []
+    for n in names:
+        true = np.asarray(truth[n]).reshape(n_draws, -1)
+        post = np.asarray(draws[n]).reshape(n_draws, samples // thin + (samples % thin > 0), -1)
+        ranks.append((post < true[:, None, :]).sum(axis=1))
+        labels += [f"{n[2:]}[{j}]" if true.shape[1] > 1 else n[2:] for j in range(true.shape[1])]
+    return np.concatenate(ranks, axis=1), labels, post.shape[1]
+
+
+def plot_sbc(ranks, labels, n_post, path, bins=10):
+    fig, axes = plt.subplots(1, len(labels), figsize=(2.6 * len(labels), 2.4), squeeze=False)
+    expected = ranks.shape[0] / bins
+    band = stats.binom.ppf([0.005, 0.995], ranks.shape[0], 1 / bins)
+    print("  rank-histogram χ² p-values (10 bins):")
+    for ax, r, lab in zip(axes[0], ranks.T, labels):
+        counts, edges, _ = ax.hist(r, bins=np.linspace(0, n_post + 1, bins + 1), color="tab:blue", alpha=0.7)
+        ax.axhspan(*band, color="0.8", zorder=0)
+        ax.axhline(expected, color="k", lw=0.8)
+        p = stats.chisquare(counts).pvalue
+        ax.set_title(f"{lab}\np = {p:.2f}", fontsize=8)
+        ax.set_yticks([])
+        print(f"    {lab:<26s} p = {p:.3f}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sbc-draws", type=int, default=100)
+    ap.add_argument("--cohorts", type=int, default=10)
+    ap.add_argument("--quick", action="store_true", help="fewer NUTS iterations (say so when quoting results)")
+    args = ap.parse_args()
+    OUT.mkdir(exist_ok=True)
+    warm, samp = (200, 200) if args.quick else (500, 500)
+    ranks, labels, n_post = sbc(args.sbc_draws, warmup=warm, samples=2 * samp, thin=4, n_per_group=10)
+    plot_sbc(ranks, labels, n_post, OUT / "calibration_sbc_ranks.png")
+    if args.cohorts:
+        hits, _ = recovery(args.cohorts, warm, samp)
+        fig, ax = plt.subplots(figsize=(6, 2.8))
+        keys = list(TRUTH)
+        ax.bar(range(len(keys)), [np.mean(hits[k]) for k in keys], color="tab:blue")
+        ax.axhline(0.9, color="k", lw=0.8)
+        ax.set_xticks(range(len(keys)), [f"{g}\n{p}" for g, p in keys], fontsize=6, rotation=45, ha="right")
+        ax.set_ylabel("90 % interval coverage")
+        fig.tight_layout()
+        fig.savefig(OUT / "calibration_recovery.png", dpi=110)
+        plt.close(fig)
+    print(f"\nfigures in {OUT}")
+
+
+if __name__ == "__main__":
+    main()

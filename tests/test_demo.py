@@ -1,0 +1,39 @@
+"""`jaxcilia demo` end to end at reduced size: bundled raw QPD traces → cohort → fit (all four
+variants, PSIS-LOO) → report."""
+
+import pathlib
+import shutil
+
+import pandas as pd
+
+from jaxcilia.cli import main
+
+DATA = pathlib.Path(__file__).resolve().parent.parent / "data" / "traces"
+
+
+def test_demo_raw_traces_to_report(tmp_path, capsys):
+    subset = tmp_path / "traces"
+    subset.mkdir()
+    for group in ("untreated", "taxol", "hif_inhibitor"):
+        for i in range(4):
+            shutil.copy(DATA / f"{group}_{i:02d}.h5", subset)
+    out = tmp_path / "demo"
+    code = main(["demo", "-o", str(out), "--data", str(subset), "--warmup", "150", "--samples", "150"])
+    assert code in (0, 3)
+    cohort = pd.read_csv(out / "cohort.csv")
+    assert len(cohort) == 12 and sorted(cohort.treatment.unique()) == ["hif_inhibitor", "taxol", "untreated"]
+    summary = pd.read_csv(out / "summary.csv")
+    assert set(summary.group) == {"all", "untreated", "taxol", "hif_inhibitor"}
+    html = (out / "report.html").read_text()
+    for variant in ("classical", "generalized", "shell", "shell-bb"):
+        assert f'<td class="l">{variant}</td>' in html
+    assert ("NOT CONVERGED" in html) == (code == 3)
+    assert main(["demo", "-o", str(out), "--data", str(subset)]) == 2
+    assert "--force" in capsys.readouterr().err
+
+
+def test_bundled_data_is_labelled_synthetic():
+    readme = (DATA.parent / "README.md").read_text()
+    assert "SYNTHETIC" in readme
+    assert len(list(DATA.glob("*.h5"))) == 36
+    assert len(pd.read_csv(DATA.parent / "synthetic_cohort.csv")) == 75
