@@ -49,10 +49,18 @@ def test_batch_matches_single_and_shares_compiled_programs():
     rng = np.random.default_rng(7)
     lengths = [513, 530, 600, 640, 2, 1]
     trajectories = [rng.standard_normal((n, 2)).cumsum(axis=0) for n in lengths]
-    before = msd_module._msd_padded._cache_size()
+    compiled = msd_module._msd_chunk._cache_size
+    before = compiled()
     batch = msd_batch(trajectories, per_axis=True)
     buckets = {msd_module.bucket_fft_size(n) for n in lengths}
-    assert msd_module._msd_padded._cache_size() - before <= len(buckets)
+    assert compiled() - before <= len(buckets)
+    # Other lengths in an already-seen mixed bucket reuse its program.
+    assert msd_module.bucket_fft_size(515) == msd_module.bucket_fft_size(530)
+    msd_batch([trajectories[0][:515], trajectories[1][:520]], per_axis=True)
+    seen = compiled()
+    again = msd_batch([trajectories[0][:517], trajectories[1]], per_axis=True)
+    assert compiled() == seen
+    assert _relative_error(again[0][:, 1], direct_msd(trajectories[0][:517, 1])) < 1e-12
     for r, got in zip(trajectories, batch):
         assert got.shape == r.shape
         if len(r) > 1:

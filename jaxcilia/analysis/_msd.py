@@ -23,7 +23,10 @@ _LADDER = (8, 9, 10, 12, 15)
 """FFT sizes used for batches: 2^k × {1, 9/8, 5/4, 3/2, 15/8}; at most 25 % above the minimum."""
 
 _CHUNK_ELEMENTS = 2**24
-"""Batches are processed in vmapped chunks of about this many padded samples × axes."""
+"""Batches are sent to the device in chunks of about this many padded samples × axes."""
+
+_VMAP_ELEMENTS = 2**18
+"""Within a chunk, traces are vmapped in groups of about this many padded samples × axes."""
 
 
 def fft_size(n_samples: int) -> int:
@@ -112,12 +115,21 @@ def msd(r, *, per_axis: bool = False, lags=None) -> jax.Array:
     return out if lags is None else out[jnp.asarray(lags)]
 
 
+@functools.partial(jax.jit, static_argnames=("fft_n", "per_axis", "lanes"))
+def _msd_chunk(block, n_valid, fft_n: int, per_axis: bool, lanes: int):
+    """`_msd_padded` over a chunk (B, L, d), `lanes` traces at a time (vmapped within, looped across)."""
+    return jax.lax.map(lambda args: _msd_padded(*args, fft_n, per_axis), (block, n_valid), batch_size=lanes)
+
+
 def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | None = None) -> list[np.ndarray]:
     """`msd` of many trajectories of possibly different lengths, batched.
 
-    Trajectories are grouped by `bucket_fft_size` of their length, zero-padded to the
-    bucket and vmapped in chunks of a power-of-two count, so each bucket compiles once
-    per chunk size however many distinct lengths it holds. All must have the same trailing shape.
+    Trajectories are grouped by `bucket_fft_size` of their length. A group of one length
+    uses its exact FFT size; a mixed group is zero-padded to the bucket, so it compiles once
+    however many distinct lengths it holds. Each group runs as one compiled loop over
+    chunks of a power-of-two count: short traces are vmapped many at a time, long ones
+    one at a time (vmapping large FFTs only adds memory traffic). All trajectories must
+    have the same trailing shape.
 
     Arguments:
         trajectories: arrays of shape (N_i,) or (N_i, d).
@@ -139,10 +151,15 @@ def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | 
     for i, a in enumerate(arrays):
         groups.setdefault(bucket_fft_size(a.shape[0]), []).append(i)
     results: list[np.ndarray | None] = [None] * len(arrays)
-    run = jax.vmap(_msd_padded, in_axes=(0, 0, None, None))
-    for fft_n, members in groups.items():
-        length = (fft_n + 1) // 2
+    for bucket, members in groups.items():
+        lengths = {arrays[i].shape[0] for i in members}
+        if len(lengths) == 1:
+            length = lengths.pop()
+            fft_n = fft_size(length)
+        else:
+            length, fft_n = (bucket + 1) // 2, bucket
         chunk = min(max(1, _CHUNK_ELEMENTS // (fft_n * d)), 1 << (len(members) - 1).bit_length())
+        lanes = max(1, min(chunk, _VMAP_ELEMENTS // (fft_n * d)))
         for start in range(0, len(members), chunk):
             idx = members[start : start + chunk]
             block = np.zeros((chunk, length, d))
@@ -151,7 +168,7 @@ def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | 
                 n = arrays[i].shape[0]
                 block[j, :n] = arrays[i].reshape(n, d)
                 n_valid[j] = n
-            out = np.asarray(run(jnp.asarray(block), jnp.asarray(n_valid), fft_n, per_axis and not one_d))
+            out = np.asarray(_msd_chunk(jnp.asarray(block), jnp.asarray(n_valid), fft_n, per_axis and not one_d, lanes))
             for j, i in enumerate(idx):
                 keep = arrays[i].shape[0] if max_lag is None else min(arrays[i].shape[0], max_lag + 1)
                 results[i] = out[j, :keep]
