@@ -54,7 +54,7 @@ def test_batch_matches_single_and_shares_compiled_programs():
     batch = msd_batch(trajectories, per_axis=True)
     buckets = {msd_module.bucket_fft_size(n) for n in lengths}
     assert compiled() - before <= len(buckets)
-    # Other lengths in an already-seen mixed bucket reuse its program.
+    # Other lengths in an already-seen bucket reuse its program.
     assert msd_module.bucket_fft_size(515) == msd_module.bucket_fft_size(530)
     msd_batch([trajectories[0][:515], trajectories[1][:520]], per_axis=True)
     seen = compiled()

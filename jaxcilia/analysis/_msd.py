@@ -124,9 +124,9 @@ def _msd_chunk(block, n_valid, fft_n: int, per_axis: bool, lanes: int):
 def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | None = None) -> list[np.ndarray]:
     """`msd` of many trajectories of possibly different lengths, batched.
 
-    Trajectories are grouped by `bucket_fft_size` of their length. A group of one length
-    uses its exact FFT size; a mixed group is zero-padded to the bucket, so it compiles once
-    however many distinct lengths it holds. Each group runs as one compiled loop over
+    Trajectories are grouped by `bucket_fft_size` of their length and zero-padded to the
+    bucket, so a bucket compiles once however many distinct lengths it holds (the price:
+    FFTs up to 25 % longer than `msd` uses). Each group runs as one compiled loop over
     chunks of a power-of-two count: short traces are vmapped many at a time, long ones
     one at a time (vmapping large FFTs only adds memory traffic). All trajectories must
     have the same trailing shape.
@@ -151,13 +151,8 @@ def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | 
     for i, a in enumerate(arrays):
         groups.setdefault(bucket_fft_size(a.shape[0]), []).append(i)
     results: list[np.ndarray | None] = [None] * len(arrays)
-    for bucket, members in groups.items():
-        lengths = {arrays[i].shape[0] for i in members}
-        if len(lengths) == 1:
-            length = lengths.pop()
-            fft_n = fft_size(length)
-        else:
-            length, fft_n = (bucket + 1) // 2, bucket
+    for fft_n, members in groups.items():
+        length = (fft_n + 1) // 2
         chunk = min(max(1, _CHUNK_ELEMENTS // (fft_n * d)), 1 << (len(members) - 1).bit_length())
         lanes = max(1, min(chunk, _VMAP_ELEMENTS // (fft_n * d)))
         for start in range(0, len(members), chunk):
