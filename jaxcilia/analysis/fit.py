@@ -7,15 +7,18 @@ Per axis (the paper's MSD∞ = 2k_BT/k is 1-D):
    `window_tau` × τ_c (default 10, where e^{−10} leaves the plateau exact to 5e-5).
 2. **Fit.** MSD(τ) = eq 13 `msd_overdamped` (parameters MSD∞ and τ = γ/k) or eq 3
    `msd_trapped` (adds the momentum time m/γ), unweighted least squares (linear in the
-   data, so no weight–noise correlation biases MSD∞; Levenberg–Marquardt, optimistix). A fit that does not report success is flagged and
-   its numbers are NaN.
+   data, so no weight–noise correlation biases MSD∞), Levenberg–Marquardt (optimistix).
+   A fit is converged when the solver succeeds or the Gauss–Newton step left is < 1e-6 in
+   every log-parameter; otherwise the axis is flagged (`status`) and its numbers are NaN.
 3. **Uncertainty, two ways.** MSD points at neighbouring lags are strongly correlated, so
    the least-squares covariance is not used. (a) *Block bootstrap* (default): the trace is
-   cut into blocks of ~`block_factor` (10) × the largest lag — shorter, down to 2×, where
-   needed to keep ≥ 20 blocks — each block's MSD is computed from windows
-   inside it, blocks are resampled with replacement and the mean MSD curve is refitted;
-   se = the spread of the refitted MSD∞. (b) *Independent subsets* (the paper's method):
-   `n_subsets` contiguous pieces are fitted separately; se = sd/√n (n − 1 degrees of freedom).
+   cut into blocks of ~`block_factor` (10) × the largest lag (down to 2× where needed to
+   keep ≥ 20 blocks); each block's MSD uses only windows inside it, so blocks share no
+   samples. Blocks are resampled with replacement (`n_boot` times), the mean MSD curve is
+   refitted, and se = the spread of the refitted MSD∞ (and τ). (b) *Independent subsets*
+   (the paper's method): `n_subsets` contiguous pieces are fitted separately; se = sd/√n
+   with n − 1 degrees of freedom. Calibrated on synthetic OU traces in
+   `tests/test_analysis_calibration.py`.
 4. **Equipartition.** 2⟨(x − x̄)²⟩, se from batch means over the same blocks.
 """
 
