@@ -105,6 +105,7 @@ def sqrt_psd(matrix):
     return v * jnp.sqrt(jnp.clip(w, 0.0, None))[None, :]
 
 
+@eqx.filter_jit
 def autocovariance(system: AbstractLinearSDE, lags_s, observable):
     """Stationary C(τ) = cᵀe^{Aτ}Σc of y = cᵀX at each lag τ (s), shape of `lags_s`."""
     sigma_c = system.stationary_covariance() @ observable
@@ -113,6 +114,7 @@ def autocovariance(system: AbstractLinearSDE, lags_s, observable):
     return flat.reshape(lags.shape)
 
 
+@eqx.filter_jit
 def msd(system: AbstractLinearSDE, lags_s, observable):
     """Exact stationary MSD(τ) = 2(C(0) − C(τ)) of y = cᵀX, per axis, at each lag (s)."""
     c0 = observable @ system.stationary_covariance() @ observable
