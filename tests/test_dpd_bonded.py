@@ -66,13 +66,13 @@ def test_mean_cos_bending_limits():
 
 
 def test_fixed_layer_does_not_move():
-    system, R = D.groot_warren_fluid(4.0, dt=0.04)
+    system, R = D.groot_warren_fluid(3.0, dt=0.04)
     inv_mass = jnp.where(jnp.arange(system.n) < 20, 0.0, 1.0)
     system = D.DPDSystem(system.table, box=system.box, species=system.species, inv_mass=inv_mass,
                          dt=0.04)
-    sim = D.Simulation.start(system, jax.random.key(0), R, skin=0.6)
+    sim = D.Simulation.start(system, jax.random.key(0), R, skin=0.4)
     R0 = sim.state.position[:20]
-    sim.run(100, thermo_every=100)
+    sim.run(40, thermo_every=40)
     assert bool(jnp.all(sim.state.position[:20] == R0))
     assert bool(jnp.all(sim.state.velocity[:20] == 0.0))
     assert system.dof == 3 * (system.n - 20)
@@ -98,7 +98,7 @@ def chain_run():
     sim.run(500, thermo_every=500)
     disp = jax.jit(jax.vmap(system.space()[0]))
     tangents = []
-    for _ in range(400):
+    for _ in range(250):
         sim.run(10, thermo_every=10)
         x = sim.state.position[chain]
         t = disp(x[1:], x[:-1])

@@ -2,6 +2,7 @@
 
 import itertools
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -13,6 +14,7 @@ from jaxcilia.dpd._pair import minimum_image
 from jaxcilia.dpd._rng import pair_noise, step_key
 
 BOX = 4.0
+pair_forces = eqx.filter_jit(D.dpd_pair_forces)
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +56,7 @@ def brute_force(table, R, V, species, key, dt):
 def test_forces_match_independent_pair_loop(two_type):
     table, R, V, species, idx = two_type
     key = step_key(7, 11)
-    got = D.dpd_pair_forces(table, BOX, R, V, species, idx, key, 0.04)
+    got = pair_forces(table, BOX, R, V, species, idx, key, 0.04)
     F, virial, energy = brute_force(table, R, V, species, key, 0.04)
     np.testing.assert_allclose(got.force, F, rtol=1e-11, atol=1e-11)
     np.testing.assert_allclose(float(got.virial), virial, rtol=1e-12)
@@ -63,7 +65,7 @@ def test_forces_match_independent_pair_loop(two_type):
 
 def test_net_force_is_zero_to_round_off(two_type):
     table, R, V, species, idx = two_type
-    F = D.dpd_pair_forces(table, BOX, R, V, species, idx, step_key(1, 2), 0.01).force
+    F = pair_forces(table, BOX, R, V, species, idx, step_key(1, 2), 0.01).force
     scale = float(jnp.max(jnp.abs(F)))
     assert float(jnp.max(jnp.abs(jnp.sum(F, axis=0)))) < 1e-13 * scale * F.shape[0]
 
@@ -73,9 +75,9 @@ def test_conservative_force_is_minus_gradient_of_energy(two_type):
     cons = D.PairTable(table.a, jnp.zeros((2, 2)), table.kT, table.r_cut)
 
     def energy(x):
-        return D.dpd_pair_forces(cons, BOX, x, V, species, idx, step_key(0, 0), 0.04).energy
+        return pair_forces(cons, BOX, x, V, species, idx, step_key(0, 0), 0.04).energy
 
-    F = D.dpd_pair_forces(cons, BOX, R, V, species, idx, step_key(0, 0), 0.04).force
+    F = pair_forces(cons, BOX, R, V, species, idx, step_key(0, 0), 0.04).force
     np.testing.assert_allclose(F, -jax.grad(energy)(R), rtol=1e-10, atol=1e-10)
 
 

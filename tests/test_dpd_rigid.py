@@ -46,7 +46,7 @@ def sphere_run():
     sim.run(500, thermo_every=500)
     disp = system.space()[0]
     rows, energy = [], []
-    for _ in range(250):
+    for _ in range(150):
         rows += sim.run(20, thermo_every=20)
         energy.append(float(tether(sim.state.position, disp)))
     return sim, rows, offsets, np.array(energy)

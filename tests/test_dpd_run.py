@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -94,8 +95,9 @@ def test_float32_forces_and_run():
     system, R = D.groot_warren_fluid(BOX, seed=8)
     V = jax.random.normal(jax.random.key(0), R.shape)
     idx, _ = D.host_neighbor_idx(R, BOX, 1.5)
-    f64 = D.dpd_pair_forces(system.table, BOX, R, V, system.species, idx, step_key(3, 4), 0.04)
-    f32 = D.dpd_pair_forces(system.table.astype(jnp.float32), jnp.float32(BOX), R.astype(jnp.float32),
+    pair_forces = eqx.filter_jit(D.dpd_pair_forces)
+    f64 = pair_forces(system.table, BOX, R, V, system.species, idx, step_key(3, 4), 0.04)
+    f32 = pair_forces(system.table.astype(jnp.float32), jnp.float32(BOX), R.astype(jnp.float32),
                             V.astype(jnp.float32), system.species, idx, step_key(3, 4), 0.04)
     assert f32.force.dtype == jnp.float32 and f32.virial.dtype == jnp.float64
     scale = float(jnp.max(jnp.abs(f64.force)))

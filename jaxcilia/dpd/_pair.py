@@ -12,6 +12,7 @@ of the row sums.
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._rng import pair_noise
@@ -39,15 +40,15 @@ class PairTable(eqx.Module):
         self.r_cut = jnp.asarray(r_cut, dtype=jnp.float64)
 
     def __check_init__(self):
-        for name in ("a", "gamma"):
-            m = getattr(self, name)
+        a, gamma = np.asarray(self.a), np.asarray(self.gamma)
+        for name, m in (("a", a), ("gamma", gamma)):
             if m.ndim != 2 or m.shape[0] != m.shape[1]:
                 raise ValueError(f"PairTable.{name}: must be a square (T, T) table, got {m.shape}")
-            if not isinstance(m, jnp.ndarray) or not bool(jnp.all(m == m.T)):
+            if not np.array_equal(m, m.T):
                 raise ValueError(f"PairTable.{name}: must be symmetric (a_ij = a_ji)")
-        if self.a.shape != self.gamma.shape:
+        if a.shape != gamma.shape:
             raise ValueError("PairTable: a and gamma must have the same (T, T) shape")
-        if bool(jnp.any(self.gamma < 0)) or not bool(self.kT > 0) or not bool(self.r_cut > 0):
+        if np.any(gamma < 0) or not float(self.kT) > 0 or not float(self.r_cut) > 0:
             raise ValueError("PairTable: gamma ≥ 0, kT > 0 and r_cut > 0 are required")
 
     @property

@@ -94,7 +94,7 @@ class Simulation:
         probe = cls(system, None, **kw)
         R = jnp.asarray(positions, system.dtype)
         probe._neighbors = probe._build(R)
-        probe.state = probe._init_fn(key, R, probe._idx(), velocity, body_centre)
+        probe.state = jax.jit(probe._init_fn)(key, R, probe._idx(), velocity, body_centre)
         probe._neighbors = probe._build(probe._predict(probe.state))
         return probe
 
