@@ -26,7 +26,7 @@ from ._builder import (CGCilium, CGConfig, TYPE_NAMES, build, chain_tip_stiffnes
 from ._langevin import init_state, langevin_step
 from ._run import TipRun, msd_inf_blocks, sample_implicit, sample_rate_hz, tip_displacement, write_tip_trace
 from ._grad import bending_K, tip_statistic, tip_statistic_grad, trap_k, with_parameters
-from ._sweep import Eq7Comparison, SweepResult, compare_eq7, stack, sweep, trend
+from ._sweep import Eq7Comparison, SweepResult, compare_eq7, stack, sweep, trend, write_traces
 from ._units import ETA_DPD_GROOT_WARREN, DPDUnits
 
 __all__ = [
@@ -34,5 +34,5 @@ __all__ = [
     "chain_tip_stiffness", "discretisation_factor", "doublet_persistence_um", "init_state",
     "langevin_step", "msd_inf_blocks", "sample_implicit", "sample_rate_hz", "tip_displacement",
     "write_tip_trace", "bending_K", "tip_statistic", "tip_statistic_grad", "trap_k", "with_parameters",
-    "Eq7Comparison", "SweepResult", "compare_eq7", "stack", "sweep", "trend",
+    "Eq7Comparison", "SweepResult", "compare_eq7", "stack", "sweep", "trend", "write_traces",
 ]

@@ -19,6 +19,8 @@ What is built (positions in µm, then mapped by `DPDUnits`; SPEC §5):
 - **Cytoplasmic microtubules**: `n_cytoplasmic_mt` (1, 2, 3 or 6) single-shell bead chains
   (persistence length p(ℓ) of one shell of their own length ℓ) clamped into the body's lower
   hemisphere and ending on a vertex of the cortex (the chain's last bead *is* that vertex).
+  Their stiffness is that of their whole length `mt_length_um` (p(ℓ) of eq 30 depends on the
+  filament's full length; only its last segment, to the cortex, is modelled).
 - **Actin cortex**: a 2-D triangulated network (bonds, `TriangleAreas`, weak `Dihedrals`)
   `cortex_depth_um` below the bilayer; its outer rim is tethered (the rest of the cell).
 - **Bilayer**: a triangulated elastic sheet (bonds, area elasticity, bending rigidity κ via
@@ -80,12 +82,16 @@ class CGConfig(eqx.Module):
         body_radius_um, n_body_beads: the basal body sphere.
         n_cytoplasmic_mt, mt_segments, mt_reach_spacings: cytoplasmic MTs and where they end
             (that many lattice spacings from the axis).
+        mt_length_um: the cytoplasmic MTs' full length, which sets their p(ℓ).
         sheet_half_width_um, sheet_spacing_um, hole_radius_um, cortex_depth_um: the sheets.
         sheet_bond_k, area_k, membrane_kappa, cortex_kappa, coupling_k, rim_k: sheet mechanics.
         link_k_factor: doublet bonds and ring links as a multiple of the chain's fastest
             bending stiffness 16K/b² (so they limit the step no more than bending does).
         water_density, dt_dpd: DPD water number density (r_c⁻³) and step (τ).
-        step_safety: ω_max·dt of the implicit step (BAOAB is stable below 2).
+        step_safety: ω_max·dt of the implicit step (BAOAB is stable below 2, exact for
+            harmonic configurations).
+        dpd_step_safety: ω_max·dt of the structure in DPD water (velocity Verlet samples
+            stiff modes with an O((ω dt)²) bias, so smaller), met by raising the bead mass.
     """
 
     n_segments: int = eqx.field(static=True, default=8)
@@ -98,21 +104,23 @@ class CGConfig(eqx.Module):
     n_body_beads: int = eqx.field(static=True, default=30)
     n_cytoplasmic_mt: int = eqx.field(static=True, default=6)
     mt_segments: int = eqx.field(static=True, default=4)
+    mt_length_um: float = eqx.field(static=True, default=10.0)
     mt_reach_spacings: int = eqx.field(static=True, default=2)
     sheet_half_width_um: float = eqx.field(static=True, default=1.25)
     sheet_spacing_um: float = eqx.field(static=True, default=0.4)
     hole_radius_um: float = eqx.field(static=True, default=0.35)
     cortex_depth_um: float = eqx.field(static=True, default=0.2)
-    sheet_bond_k: float = eqx.field(static=True, default=400.0)
-    area_k: float = eqx.field(static=True, default=200.0)
+    sheet_bond_k: float = eqx.field(static=True, default=20000.0)
+    area_k: float = eqx.field(static=True, default=2000.0)
     membrane_kappa: float = eqx.field(static=True, default=20.0)
     cortex_kappa: float = eqx.field(static=True, default=2.0)
-    coupling_k: float = eqx.field(static=True, default=400.0)
-    rim_k: float = eqx.field(static=True, default=400.0)
+    coupling_k: float = eqx.field(static=True, default=20000.0)
+    rim_k: float = eqx.field(static=True, default=20000.0)
     link_k_factor: float = eqx.field(static=True, default=1.0)
     water_density: float = eqx.field(static=True, default=3.0)
     dt_dpd: float = eqx.field(static=True, default=0.01)
     step_safety: float = eqx.field(static=True, default=1.0)
+    dpd_step_safety: float = eqx.field(static=True, default=0.3)
 
     def __check_init__(self):
         if self.solvent not in ("implicit", "dpd"):
@@ -255,7 +263,7 @@ def _cell(parts, c, config, units, chains):
         mt_chains.append(np.concatenate([base, inner, [cortex[q]]]))
     mt_len_um = float(np.linalg.norm(target - start))
     b_mt = units.length(mt_len_um / config.mt_segments)
-    p_mt = units.length(shell_model.persistence_length_um(c.shell, mt_len_um, c.kbt_pN_um))
+    p_mt = units.length(shell_model.persistence_length_um(c.shell, config.mt_length_um, c.kbt_pN_um))
     K_mt = bending_stiffness(p_mt, b_mt)
     terms += [HarmonicBonds(jnp.asarray(np.concatenate([geo.chain_pairs(m[1:]) for m in mt_chains])),
                             16.0 * K_mt / b_mt**2 * config.link_k_factor, b_mt),
@@ -292,11 +300,15 @@ def _power_iteration(terms, R, mask, box, iterations):
     return jax.lax.fori_loop(0, iterations, body, (v / jnp.linalg.norm(v), jnp.zeros(())))[1]
 
 
-def _max_eigenvalue(terms, R, mobile, box, iterations=40):
-    """Largest eigenvalue of the bonded Hessian over the mobile beads (power iteration), k_BT/r_c²."""
-    mask = jnp.asarray(mobile, jnp.float64)[:, None]
+def _max_eigenvalue(terms, R, mobile, box, inv_mass=1.0, iterations=40):
+    """Largest eigenvalue of M^{-1/2} H M^{-1/2} over the `mobile` beads (power iteration).
+
+    H is the bonded Hessian (k_BT/r_c²); with unit masses this is H's own largest eigenvalue,
+    so ω_max = √λ sets the step.
+    """
+    w = jnp.asarray(np.asarray(mobile) * np.sqrt(inv_mass), jnp.float64)[:, None]
     with jax.numpy_dtype_promotion("standard"):
-        return float(_power_iteration(tuple(terms), R, mask, float(box), iterations))
+        return float(_power_iteration(tuple(terms), R, w, float(box), iterations))
 
 
 def _stokes(units, fluid, radius_um):
@@ -374,23 +386,29 @@ def build(cilium: Cilium, config: CGConfig = CGConfig()) -> CGCilium:
         terms.append(Tethers(jnp.asarray(rim), R[rim], config.rim_k))
     mobile = np.ones(n_struct, dtype=bool)
     mobile[fixed] = False
-    lam = _max_eigenvalue(terms, R, mobile, box)
+    is_doublet = mobile & (types == DOUBLET)
+    lam_d = _max_eigenvalue(terms, R, is_doublet, box)
+    lam_c = _max_eigenvalue(terms, R, mobile & ~is_doublet, box) if np.any(mobile & ~is_doublet) else 0.0
     k_cil = chain_tip_stiffness(K, b, n_seg, n_d)
     gamma_bead = units.friction(cilium_model.drag_per_length(c)) * b / n_d
     if config.solvent == "implicit":
-        mass = (n_d * n_seg / 4.0) * float(gamma_bead) ** 2 / (4.0 * float(k_cil + k_T))
-        dt = config.step_safety / math.sqrt(lam / mass)
+        m_d = (n_d * n_seg / 4.0) * float(gamma_bead) ** 2 / (4.0 * float(k_cil + k_T))
+        dt_d = config.step_safety / math.sqrt(lam_d / m_d)
+        masses = np.where(is_doublet, m_d, max(m_d, lam_c * (dt_d / config.step_safety) ** 2))
+        dt = config.step_safety / math.sqrt(_max_eigenvalue(terms, R, mobile, box, 1.0 / masses))
         friction = np.full(n_struct, float(gamma_bead))
-        inv_mass = np.full(n_struct, 1.0 / mass)
+        inv_mass = 1.0 / masses
     else:
         dt = config.dt_dpd
-        mass = max(1.0, lam * (dt / config.step_safety) ** 2)
+        scale = (dt / config.dpd_step_safety) ** 2
+        masses = np.where(is_doublet, max(1.0, lam_d * scale), max(1.0, lam_c * scale))
         n_water = max(int(round(config.water_density * box**3)) - n_struct, 0)
         water = jnp.asarray(np.random.default_rng(0).uniform(0.0, box, size=(n_water, 3)))
         R = jnp.concatenate([R, water])
         types = np.concatenate([types, np.full(n_water, WATER)])
         friction = np.zeros(n_struct + n_water)
-        inv_mass = np.concatenate([np.full(n_struct, 1.0 / mass), np.ones(n_water)])
+        inv_mass = np.concatenate([1.0 / masses, np.ones(n_water)])
+    mass = float(np.max(masses))
     inv_mass[fixed] = 0.0
     body = None
     if members is not None:

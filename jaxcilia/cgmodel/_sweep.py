@@ -119,6 +119,23 @@ def sweep(base: Cilium, lengths_um, T_bb_K, config: CGConfig = CGConfig(), n_sam
                        tips_um=tips * r_c[:, None, None], sample_rate_hz=rates)
 
 
+def write_traces(result: SweepResult, directory, force=False):
+    """One trace file per run (`L<length>_Tbb<K>.h5`, x, y in µm) that `jaxcilia analyze` reads."""
+    import pathlib
+
+    from ..analysis.io import write_trace
+
+    directory = pathlib.Path(directory)
+    paths = []
+    for k in range(len(result.length_um)):
+        name = f"L{result.length_um[k]:g}_Tbb{result.T_bb_K[k]:g}"
+        meta = {"sample_rate_hz": float(result.sample_rate_hz[k]), "cilium_id": name,
+                "treatment": f"simulated_dpd_Tbb{result.T_bb_K[k]:g}K", "length_um": float(result.length_um[k])}
+        paths.append(write_trace(directory / f"{name}.h5", xy_um=result.tips_um[k, :, :2], metadata=meta,
+                                 force=force))
+    return paths
+
+
 @dataclasses.dataclass(frozen=True)
 class Eq7Comparison:
     """Eq 7 at the sweep's parameters, one value per run, and the fitted θ_bb per temperature.
