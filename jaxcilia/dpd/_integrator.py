@@ -59,7 +59,7 @@ class DPDSystem(eqx.Module):
             raise ValueError(f"DPDSystem.inv_mass: shape {self.inv_mass.shape}, expected ({n},)")
         if not self.dt > 0 or not self.box > 2 * float(self.table.r_cut):
             raise ValueError("DPDSystem: dt > 0 and box > 2·r_cut are required")
-        if self.body is not None and bool(jnp.any(self.inv_mass[self.body.members] != 0)):
+        if self.body is not None and np.any(np.asarray(self.inv_mass)[np.asarray(self.body.members)] != 0):
             raise ValueError("DPDSystem: a rigid body's beads must have inv_mass 0")
 
     @property

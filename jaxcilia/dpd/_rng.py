@@ -27,7 +27,7 @@ def step_key(seed, step):
     return _mix(_mix(s) ^ (t * jnp.uint32(0x9E3779B9)))
 
 
-def pair_uniform(key, i, j):
+def pair_uniform(key, i, j, dtype=jnp.float64):
     """Uniform numbers in (0, 1), symmetric in (i, j); `key` from `step_key`.
 
     24 random bits per number; centred on the bin midpoints so the mean is exactly 1/2.
@@ -35,10 +35,10 @@ def pair_uniform(key, i, j):
     lo = jnp.minimum(i, j).astype(jnp.uint32)
     hi = jnp.maximum(i, j).astype(jnp.uint32)
     h = _mix(_mix(key ^ lo) + hi * jnp.uint32(0x9E3779B9))
-    return ((h >> 8).astype(jnp.int32).astype(jnp.float64) + 0.5) * (2.0**-24)
+    return ((h >> 8).astype(jnp.int32).astype(dtype) + 0.5) * (2.0**-24)
 
 
 def pair_noise(key, i, j, dtype=jnp.float64):
     """Zero-mean, unit-variance noise θ_ij = θ_ji: √3·(2u − 1) with u uniform (Groot & Warren 1997)."""
-    u = pair_uniform(key, i, j).astype(dtype)
+    u = pair_uniform(key, i, j, dtype)
     return _SQRT3 * (2.0 * u - 1.0)
