@@ -1,5 +1,6 @@
 """Full-curve gradient fits recover known parameters from simulated traces."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -69,3 +70,14 @@ def test_sandwich_covariance_reduces_to_least_squares_for_independent_points():
     sandwich = solvers.fit_msd_curve(model, c, TIP_PATHS, lags, data, 3 * sigma, jnp.diag(sigma**2))
     np.testing.assert_allclose(sandwich.covariance, plain.covariance, rtol=1e-6)
     np.testing.assert_allclose(plain.values, _truth(c, TIP_PATHS), rtol=1e-8)
+
+
+def test_unidentifiable_parameters_are_flagged():
+    """Without basal-body noise the tip MSD depends on E_z and k_T only through k_eff (eq 6)."""
+    c = solvers.with_explicit_drag(jc.Cilium(trap=jc.Trap(4.0)))
+    c = eqx.tree_at(lambda t: t.basal_body.theta_bb_um4_per_pN, c, 0.0)
+    lags = jnp.geomspace(1e-4, 3e-2, 8)
+    model = lambda tree, t: solvers.tip_msd(tree, t)
+    data = model(c, lags)
+    fit = solvers.fit_msd_curve(model, c, ("shell.E_z_pN_per_um2",) + TIP_PATHS, lags, data, 0.02 * data)
+    assert not fit.converged and fit.status.startswith("not_identifiable")

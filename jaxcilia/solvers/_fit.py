@@ -61,9 +61,10 @@ class MSDFit:
         paths: the fitted leaves; values: their fitted values; covariance: their covariance
             (units of the leaves); se: standard errors.
         log_covariance: covariance of the log-parameters.
-        converged: the optimiser reported success and everything is finite; if False the
-            numbers are the last iterate and must not be used.
-        status: "ok" or why not; n_steps: optimiser steps; chi2: Σ residual²; n_points.
+        converged: the optimiser reported success, everything is finite and the Jacobian
+            has full rank; if False the numbers must not be used.
+        status: "ok", "not_converged: …" or "not_identifiable: …" (a parameter combination
+            the curve does not determine); n_steps: optimiser steps; chi2: Σ residual²; n_points.
     """
 
     tree: Cilium
@@ -105,7 +106,9 @@ def fit_msd_curve(
     """Fit the leaves at `paths` of `c0` so that `model(tree, lags_s)` matches `msd_um2`.
 
     Arguments:
-        model: differentiable forward model, tree × lags (s) → per-axis MSD, µm².
+        model: differentiable forward model, tree × lags (s) → per-axis MSD, µm². It is
+            traced with the whole tree abstract, so it must not branch on leaf values (for
+            `beam_msd` pass `clamped=`).
         c0: starting tree (every leaf at `paths` a positive scalar).
         paths: leaves to fit, e.g. ``("shell.E_z_pN_per_um2", "drag_per_length_pN_s_per_um2",
             "trap.k_T_pN_per_um")`` (EI ∝ E_z at fixed modulus ratios).
@@ -125,8 +128,13 @@ def fit_msd_curve(
     jac, r = np.asarray(jac), np.asarray(r)
     finite = bool(np.all(np.isfinite(jac))) and bool(np.all(np.isfinite(r)))
     converged = bool(result == optx.RESULTS.successful) and finite
-    if converged:
+    singular = np.linalg.svd(jac, compute_uv=False) if finite else np.zeros(1)
+    identifiable = singular.min() > _MIN_SINGULAR_RATIO * singular.max()
+    if converged and identifiable:
         status = "ok"
+    elif converged:
+        converged = False
+        status = f"not_identifiable: Jacobian singular values span {singular.max() / max(singular.min(), 1e-300):.1e}"
     elif result != optx.RESULTS.successful:
         status = f"not_converged: {optx.RESULTS[result]}"
     else:
@@ -146,6 +154,11 @@ def fit_msd_curve(
         chi2=float(r @ r),
         n_points=int(r.size),
     )
+
+
+_MIN_SINGULAR_RATIO = 1e-7
+"""Smallest/largest singular value of the whitened Jacobian below which a fit is flagged:
+some combination of the parameters is not determined by the curve."""
 
 
 @eqx.filter_jit
