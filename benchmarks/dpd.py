@@ -54,9 +54,17 @@ def validate(box, steps):
         ref = GROOT_WARREN[dt]
         print(f"dt={dt}: N={system.n} steps={steps} rebuilds/step={sim.rebuilds / (steps + 500):.2f}")
         print(f"  <T>  = {T.mean():.4f} ± {block_se(T):.4f}   (Groot–Warren {ref['T']})")
-        print(f"  P    = {P.mean():.3f} ± {block_se(P):.3f}   (Groot–Warren {ref.get('P', '—')}, dt→0 {P_LIMIT})")
+        print(f"  P    = {P.mean():.3f} ± {block_se(P):.3f}   "
+              f"(Groot–Warren {ref.get('P', '—')}, dt→0 {P_LIMIT})")
         print(f"  g(r) peak {g[k]:.3f} at r = {r[k]:.3f}   (Groot–Warren {GR_PEAK} at {GR_R})")
         print(f"  D    = {Dself:.4f}   (Groot–Warren {ref.get('D', '—')})", flush=True)
+
+
+def timed(fn):
+    """(wall seconds, CPU seconds of this process) of fn(); CPU time is robust to a busy machine."""
+    w, c = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w, time.process_time() - c
 
 
 def jax_rate(n, steps, skin, dtype, policy):
@@ -64,10 +72,8 @@ def jax_rate(n, steps, skin, dtype, policy):
     system, R = D.groot_warren_fluid(box, dtype=dtype)
     sim = D.Simulation.start(system, jax.random.key(0), R, skin=skin, policy=policy)
     sim.run(50, thermo_every=50)
-    t = time.perf_counter()
-    sim.run(steps, thermo_every=steps)
-    el = time.perf_counter() - t
-    return n * steps / el, steps / max(sim.log[-1]["rebuilds"], 1)
+    wall, cpu = timed(lambda: sim.run(steps, thermo_every=steps))
+    return n * steps / wall, n * steps / cpu, steps / max(sim.log[-1]["rebuilds"], 1)
 
 
 def lammps_rate(n, steps, skin):
@@ -93,11 +99,9 @@ def lammps_rate(n, steps, skin):
         fix 1 all nve
         run 50
     """)
-    t = time.perf_counter()
-    lmp.command(f"run {steps}")
-    el = time.perf_counter() - t
+    wall, cpu = timed(lambda: lmp.command(f"run {steps}"))
     lmp.close()
-    return n * steps / el
+    return n * steps / wall, n * steps / cpu
 
 
 def speed(sizes, steps, skins, policy):
@@ -107,17 +111,18 @@ def speed(sizes, steps, skins, policy):
         best = {}
         for skin in skins:
             for name, dtype in (("f64", jnp.float64), ("f32", jnp.float32)):
-                rate, per = jax_rate(n, steps, skin, dtype, policy)
-                best[name] = max(best.get(name, 0.0), rate)
-                print(f"N={n} skin={skin} jaxcilia {name}: {rate / 1e6:.3f} M particle-steps/s "
-                      f"({per:.1f} steps/rebuild)", flush=True)
+                wall, cpu, per = jax_rate(n, steps, skin, dtype, policy)
+                best[name] = max(best.get(name, 0.0), cpu)
+                print(f"N={n} skin={skin} jaxcilia {name}: {cpu / 1e6:.3f} M particle-steps per CPU-s "
+                      f"(wall {wall / 1e6:.3f} M/s, {per:.1f} steps/rebuild)", flush=True)
             if have_lammps:
-                rate = lammps_rate(n, steps, skin)
-                best["lammps"] = max(best.get("lammps", 0.0), rate)
-                print(f"N={n} skin={skin} LAMMPS: {rate / 1e6:.3f} M particle-steps/s", flush=True)
+                wall, cpu = lammps_rate(n, steps, skin)
+                best["lammps"] = max(best.get("lammps", 0.0), cpu)
+                print(f"N={n} skin={skin} LAMMPS: {cpu / 1e6:.3f} M particle-steps per CPU-s "
+                      f"(wall {wall / 1e6:.3f} M/s)", flush=True)
         if have_lammps:
-            print(f"N={n} best-vs-best ratio jaxcilia/LAMMPS: f64 {best['f64'] / best['lammps']:.3f}, "
-                  f"f32 {best['f32'] / best['lammps']:.3f}", flush=True)
+            print(f"N={n} best-vs-best ratio jaxcilia/LAMMPS (CPU time): f64 "
+                  f"{best['f64'] / best['lammps']:.3f}, f32 {best['f32'] / best['lammps']:.3f}", flush=True)
         else:
             print("LAMMPS not importable: pip install 'jaxcilia[bench]'", flush=True)
 

@@ -77,7 +77,8 @@ __all__ = [
     "BodyState", "CosineAngles", "DPDState", "DPDSystem", "Dihedrals", "HarmonicBonds",
     "HarmonicWall", "PairResult", "PairTable", "RigidSphere", "Simulation", "Tethers",
     "TrajectoryWriter", "TriangleAreas", "bending_stiffness", "dihedral_angle", "dpd",
-    "dpd_pair_forces", "extxyz_frame", "force_fn", "groot_warren_fluid", "host_neighbor_idx", "kinetic_temperature",
-    "mean_cos_bending", "mean_square_displacement", "momentum", "predict_positions", "pressure", "radial_distribution",
-    "read_extxyz", "self_diffusion", "sphere_of_beads", "thermo", "triangle_area", "unwrap",
+    "dpd_pair_forces", "extxyz_frame", "force_fn", "groot_warren_fluid", "host_neighbor_idx",
+    "kinetic_temperature", "mean_cos_bending", "mean_square_displacement", "momentum",
+    "predict_positions", "pressure", "radial_distribution", "read_extxyz", "self_diffusion",
+    "sphere_of_beads", "thermo", "triangle_area", "unwrap",
 ]

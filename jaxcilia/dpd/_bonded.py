@@ -132,7 +132,7 @@ class Tethers(eqx.Module):
 
 
 class HarmonicWall(eqx.Module):
-    """Soft planar wall U = Σ ½ k max(0, offset − n̂·r_i)²: keeps particles on the side n̂·r ≥ offset.
+    """Soft planar wall U = Σ ½ k max(0, offset − n̂·r_i)²: keeps particles where n̂·r ≥ offset.
 
     Two walls with opposite normals make a slit channel inside the periodic box; `indices`
     selects the particles that feel the wall.

@@ -59,7 +59,8 @@ class DPDSystem(eqx.Module):
             raise ValueError(f"DPDSystem.inv_mass: shape {self.inv_mass.shape}, expected ({n},)")
         if not self.dt > 0 or not self.box > 2 * float(self.table.r_cut):
             raise ValueError("DPDSystem: dt > 0 and box > 2·r_cut are required")
-        if self.body is not None and np.any(np.asarray(self.inv_mass)[np.asarray(self.body.members)] != 0):
+        inv_mass = np.asarray(self.inv_mass)
+        if self.body is not None and np.any(inv_mass[np.asarray(self.body.members)] != 0):
             raise ValueError("DPDSystem: a rigid body's beads must have inv_mass 0")
 
     @property
@@ -73,7 +74,8 @@ class DPDSystem(eqx.Module):
     @property
     def momentum_conserving(self) -> bool:
         """True when nothing but pair forces and bonds act (no fixed beads, body, tethers, walls)."""
-        return all(t.internal for t in self.bonded) and self.body is None and bool(np.all(np.asarray(self.inv_mass) > 0))
+        no_fixed = bool(np.all(np.asarray(self.inv_mass) > 0))
+        return all(t.internal for t in self.bonded) and self.body is None and no_fixed
 
     @property
     def dof(self) -> int:
@@ -183,7 +185,8 @@ def dpd(system: DPDSystem):
         mobile = (inv_m > 0)[:, None]
         if velocity is None:
             m = jnp.where(inv_m > 0, 1.0 / jnp.where(inv_m > 0, inv_m, 1.0), 0.0)
-            v = jax.random.normal(kv, R.shape, dtype) * jnp.sqrt(system.table.kT.astype(dtype) * inv_m)[:, None]
+            kT = system.table.kT.astype(dtype)
+            v = jax.random.normal(kv, R.shape, dtype) * jnp.sqrt(kT * inv_m)[:, None]
             p = jnp.sum(m[:, None] * v, axis=0) / jnp.sum(m)
             velocity = jnp.where(mobile, v - p, 0.0)
         V = jnp.asarray(velocity, dtype)
