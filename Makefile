@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.jaxcilia-installed
+BENCH_STAMP := $(VENV)/.jaxcilia-bench-installed
 DEMO_DIR ?= demo_out
 JOBS ?= 2
 
@@ -11,8 +12,12 @@ JOBS ?= 2
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,bench]"
+	$(PY) -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
+
+$(BENCH_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e ".[test,bench]"
+	touch $(BENCH_STAMP)
 
 install: $(STAMP)
 
@@ -22,5 +27,5 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -n $(JOBS) --dist loadfile -q
 
-bench: $(STAMP)
-	for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
+bench: $(BENCH_STAMP)
+	for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
