@@ -21,12 +21,13 @@ def block_se(x, n_blocks=5):
 
 
 def simulate(dt, frames):
-    """Equilibrate for 10 time units, then STEPS steps; frames every EVERY steps if asked."""
+    """Equilibrate for 10 time units, then STEPS steps (dt = 0.04) or 30 time units (dt = 0.01);
+    frames every EVERY steps if asked."""
     system, R = D.groot_warren_fluid(BOX, dt=dt)
     sim = D.Simulation.start(system, jax.random.key(2), R, skin=0.6)
     sim.run(int(10 / dt) // EVERY * EVERY, thermo_every=EVERY)
     if not frames:
-        return sim, sim.run(STEPS, thermo_every=EVERY), None
+        return sim, sim.run(int(30 / dt), thermo_every=EVERY), None
     rows, kept = [], []
     for _ in range(STEPS // EVERY):
         rows += sim.run(EVERY, thermo_every=EVERY)
