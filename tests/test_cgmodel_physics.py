@@ -33,7 +33,9 @@ def test_clamped_chain_tip_variance_is_kT_over_k_cil_plus_k_T():
 def test_basal_body_at_bath_temperature_has_bath_kinetic_temperature():
     """T_bb = T_bath: the body's (M V² + I ω²)/6 averages to the bath k_BT (= 1 in DPD units)."""
     c = params.Cilium(geometry=params.Geometry(length_um=2.0))
-    model = build(c, CGConfig(n_segments=3))
+    # a soft cell keeps the numerical bead masses light, so the body decorrelates in few steps
+    soft = dict(mt_length_um=1.0, sheet_bond_k=400.0, coupling_k=400.0, rim_k=400.0, area_k=200.0)
+    model = build(c, CGConfig(n_segments=3, **soft))
     run = TipRun(model, jax.random.key(0))
     run.sample(200, 10, chunk=200)
     _, body_kT = run.sample(4000, 10, chunk=4000)
