@@ -58,6 +58,9 @@ def validate(box, steps):
               f"(Groot–Warren {ref.get('P', '—')}, dt→0 {P_LIMIT})")
         print(f"  g(r) peak {g[k]:.3f} at r = {r[k]:.3f}   (Groot–Warren {GR_PEAK} at {GR_R})")
         print(f"  D    = {Dself:.4f}   (Groot–Warren {ref.get('D', '—')})", flush=True)
+        if importlib.util.find_spec("lammps") is not None:
+            T_l, P_l = lammps_thermo(box, dt, steps)
+            print(f"  LAMMPS pair_style dpd, same box: <T> = {T_l:.4f}, P = {P_l:.3f}", flush=True)
 
 
 def timed(fn):
@@ -76,11 +79,11 @@ def jax_rate(n, steps, skin, dtype, policy):
     return n * steps / wall, n * steps / cpu, steps / max(sim.log[-1]["rebuilds"], 1)
 
 
-def lammps_rate(n, steps, skin):
+def _lammps(box, skin, dt, seed=12345):
+    """A LAMMPS instance holding the same fluid (ρ = 3, a = 25, γ = 4.5, velocity-Verlet = λ ½)."""
     ctypes.CDLL(os.path.join(sys.prefix, "lib", "libmpi.so.12"), mode=ctypes.RTLD_GLOBAL)
     import lammps
 
-    box = (n / 3.0) ** (1 / 3)
     lmp = lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"])
     lmp.commands_string(f"""
         units lj
@@ -88,17 +91,39 @@ def lammps_rate(n, steps, skin):
         comm_modify vel yes
         region box block 0 {box} 0 {box} 0 {box}
         create_box 1 box
-        create_atoms 1 random {n} 12345 box
+        create_atoms 1 random {int(round(3 * box**3))} {seed} box
         mass 1 1.0
-        pair_style dpd 1.0 1.0 34387
+        pair_style dpd 1.0 1.0 {seed + 1}
         pair_coeff * * 25.0 4.5 1.0
         neighbor {skin} bin
         neigh_modify every 1 delay 0 check yes
-        velocity all create 1.0 4928 mom yes
-        timestep 0.04
+        velocity all create 1.0 {seed + 2} mom yes
+        timestep {dt}
         fix 1 all nve
-        run 50
+        run {int(10 / dt)}
+        reset_timestep 0
     """)
+    return lmp
+
+
+def lammps_thermo(box, dt, steps):
+    """LAMMPS ⟨T⟩ (3N − 3 dof, as ours) and ⟨P⟩ over `steps` steps."""
+    lmp = _lammps(box, 0.3, dt)
+    lmp.commands_string(f"""
+        variable T equal temp
+        variable P equal press
+        fix avg all ave/time 1 {steps} {steps} v_T v_P
+        run {steps}
+        variable Tm equal f_avg[1]
+        variable Pm equal f_avg[2]
+    """)
+    out = lmp.extract_variable("Tm"), lmp.extract_variable("Pm")
+    lmp.close()
+    return out
+
+
+def lammps_rate(n, steps, skin):
+    lmp = _lammps((n / 3.0) ** (1 / 3), skin, 0.04)
     wall, cpu = timed(lambda: lmp.command(f"run {steps}"))
     lmp.close()
     return n * steps / wall, n * steps / cpu
