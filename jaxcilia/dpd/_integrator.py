@@ -13,6 +13,7 @@ body (`_rigid`) and follow its own thermostat.
 """
 
 import functools
+import warnings
 
 import equinox as eqx
 import jax
@@ -89,11 +90,16 @@ class DPDSystem(eqx.Module):
 
 
 def standard_promotion(fn):
-    """Run a jax-md function under standard dtype promotion (it mixes float32 literals in)."""
+    """Run a jax-md function under standard dtype promotion (it mixes float32 literals in).
+
+    Its neighbour-list code also scatters int64 into int32 buffers, which JAX flags with a
+    FutureWarning that is jax-md's to fix; that one warning is silenced here.
+    """
 
     @functools.wraps(fn)
     def wrapped(*args, **kwargs):
-        with jax.numpy_dtype_promotion("standard"):
+        with jax.numpy_dtype_promotion("standard"), warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "scatter inputs have incompatible types", FutureWarning)
             return fn(*args, **kwargs)
 
     return wrapped
