@@ -15,9 +15,11 @@ KBT = 4.3097e-3
 
 
 def _fit_curve(t_s, curve, model, dt_s):
+    """Fit one noise-free curve; returns (MSD∞, τ[, p]), converged, rms."""
     weight = np.ones_like(t_s)
     theta, ok, _, rms = fit_module._fit(t_s, curve, weight, model, dt_s)
-    return np.exp(theta[0]), bool(ok[0]), float(rms[0])
+    values = np.concatenate([np.exp(theta[0, :2]), theta[0, 2:]])
+    return values, bool(ok[0]), float(rms[0])
 
 
 def test_noise_free_overdamped_curve_is_recovered():
@@ -35,10 +37,18 @@ def test_noise_free_inertial_curve_is_recovered():
     mass = gamma * 2e-4
     t = np.unique(np.round(np.geomspace(1, 200, 50))) * dt
     curve = np.asarray(msd_trapped(t, k, gamma, mass, KBT))
-    (a, tau, tp), ok, rms = _fit_curve(t, curve, "inertial", dt)
+    (a, tau, p), ok, rms = _fit_curve(t, curve, "inertial", dt)
     assert ok and rms < 1e-8
     assert a == pytest.approx(2 * KBT / k, rel=1e-7)
-    assert tau == pytest.approx(gamma / k, rel=1e-6) and tp == pytest.approx(mass / gamma, rel=1e-5)
+    assert tau == pytest.approx(gamma / k, rel=1e-6) and tau * p**2 == pytest.approx(mass / gamma, rel=1e-5)
+
+
+def test_inertial_fit_of_overdamped_data_converges_to_zero_mass():
+    k, gamma, dt = 12.0, 12.0 * 7e-4, 1e-4
+    t = np.unique(np.round(np.geomspace(1, 100, 40))) * dt
+    curve = np.asarray(msd_overdamped(t, k, gamma, KBT))
+    (a, tau, p), ok, rms = _fit_curve(t, curve, "inertial", dt)
+    assert ok and a == pytest.approx(2 * KBT / k, rel=1e-7) and tau * p**2 < 1e-3 * dt
 
 
 def test_fit_axis_on_ou_trace_reports_consistent_columns():

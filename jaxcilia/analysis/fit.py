@@ -117,16 +117,19 @@ class AxisFit:
 
 
 def model_msd(theta, t_s, model: str):
-    """MSD(t) in µm² at log-parameters θ = (ln MSD∞/µm², ln τ/s[, ln (m/γ)/s]).
+    """MSD(t) in µm² at θ = (ln MSD∞/µm², ln τ/s[, p]); eq 13, or eq 3 with m/γ = p²·τ.
 
-    MSD∞ = 2k_BT/k fixes k for any k_BT (which cancels), τ = γ/k fixes γ; eq 13 or eq 3.
+    MSD∞ = 2k_BT/k fixes k for any k_BT (which cancels), τ = γ/k fixes γ. The momentum
+    time m/γ = p²τ reaches the overdamped boundary m = 0 at the regular point p = 0 (where
+    eq 3 is stationary in p), so data without resolvable inertia converge there instead of
+    drifting to ln m → −∞; p = 1/2 is critical damping.
     """
     kbt = 1.0
     k = 2.0 * kbt / jnp.exp(theta[0])
     gamma = k * jnp.exp(theta[1])
     if model == "overdamped":
         return msd_overdamped(t_s, k, gamma, kbt)
-    return msd_trapped(t_s, k, gamma, gamma * jnp.exp(theta[2]), kbt)
+    return msd_trapped(t_s, k, gamma, gamma * jnp.exp(theta[1]) * theta[2] ** 2, kbt)
 
 
 def _residuals(theta, args, model):
@@ -143,20 +146,31 @@ def _fit_many(t_s, msd_um2, weight, theta0, model: str):
         args = (t_s, y, weight, jnp.max(jnp.abs(y)))
         theta, ok, steps = least_squares(fn, th0, args)
         res = fn(theta, args)
+        if model == "inertial":
+            # The optimum may sit on the boundary m = 0 (no resolvable inertia), where LM
+            # creeps towards p = 0 without terminating. It is the boundary when the
+            # overdamped fit (p = 0 exactly) converges and the inertial one cannot beat it.
+            fn_od = functools.partial(_residuals, model="overdamped")
+            theta_od, ok_od, steps_od = least_squares(fn_od, th0[:2], args)
+            res_od = fn_od(theta_od, args)
+            boundary = ~ok & ok_od & (jnp.sum(res**2) >= (1.0 - 1e-9) * jnp.sum(res_od**2))
+            theta = jnp.where(boundary, jnp.concatenate([theta_od, jnp.zeros(1)]), theta)
+            res = jnp.where(boundary, res_od, res)
+            ok, steps = ok | boundary, steps + steps_od
         return theta, ok, steps, jnp.sqrt(jnp.sum(res**2) / jnp.sum(weight))
 
     return jax.vmap(one)(msd_um2, theta0)
 
 
 def _initial_theta(t_s, msd_um2, model: str, dt_s: float):
-    """Plateau from the largest lags, τ from the (1 − 1/e) crossing, m/γ ≪ dt."""
+    """Plateau from the largest lags, τ from the (1 − 1/e) crossing, m/γ = dt/100."""
     plateau = np.median(msd_um2[..., -max(msd_um2.shape[-1] // 4, 1) :], axis=-1)
     above = msd_um2 >= (1.0 - math.exp(-1.0)) * plateau[..., None]
     first = np.argmax(above, axis=-1)
     tau = np.where(above.any(axis=-1), t_s[first], t_s[-1] / 10)
     cols = [np.log(plateau), np.log(tau)]
     if model == "inertial":
-        cols.append(np.full_like(plateau, math.log(0.01 * dt_s)))
+        cols.append(np.sqrt(0.01 * dt_s / tau))
     return np.stack(cols, axis=-1)
 
 
@@ -256,7 +270,7 @@ def fit_axis(x_um, dt_s: float, options: FitOptions = FitOptions(), where: str =
         msd_inf_se_um2=(boot_se if use_boot else sub_se) if good else nan,
         tau_s=float(np.exp(theta[0, 1])) if good else nan,
         tau_se_s=(boot_tau_se if use_boot else sub_tau_se) if good else nan,
-        momentum_time_s=float(np.exp(theta[0, 2])) if good and options.model == "inertial" else nan,
+        momentum_time_s=float(np.exp(theta[0, 1]) * theta[0, 2] ** 2) if good and options.model == "inertial" else nan,
         msd_inf_bootstrap_se_um2=boot_se,
         msd_inf_subsets_um2=float(np.mean(sub_a)) if sub_a.size else nan,
         msd_inf_subsets_se_um2=sub_se,
