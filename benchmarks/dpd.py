@@ -8,6 +8,32 @@ for dt = 0.01 and 0.04 (ρ = 3, a = 25, γ = 4.5, k_BT = 1, λ = 0.5), with bloc
 `speed` prints particle-steps per second of jaxcilia.dpd (float64 and float32) and, when the
 `lammps` Python package imports, of LAMMPS on the same system, thread count and skin in the
 same run, with the ratio. Pin to one core for the single-core comparison: `taskset -c 0 ...`.
+Rates are per CPU-second of the process (XLA held to one thread), which stays meaningful on a
+shared machine; wall-clock rates are printed beside them.
+
+Measured 2026-12-14 on the project's 2-core CPU box, heavily shared (load average 8–12), CPU only
+(no GPU was lent to this task), `taskset -c 0`:
+
+    validate --box 5 --steps 8000 (N = 375)      dt = 0.01            dt = 0.04
+      <T>                                        0.997 ± 0.005        1.032 ± 0.002
+      P (full virial)                            23.652 ± 0.017       23.834 ± 0.008
+      g(r) first peak                            1.169 at r = 0.870   1.153 at r = 0.870
+      D                                          0.278                0.299 (L = 5; GW 0.31)
+    20000-step runs, dt = 0.04, three seeds: <T> = 1.0268 / 1.0294 / 1.0271, P = 23.82–23.83;
+    float32: <T> = 1.031 / 1.028, P = 23.84 / 23.83 (same as float64 within error).
+    LAMMPS pair_style dpd, same box, 20000 steps, three seeds: <T> = 1.025–1.031, P = 23.82–23.84
+    (dt = 0.04); <T> = 1.003–1.007, P = 23.67–23.69 (dt = 0.01).
+
+    speed --steps 60 --skins 0.3 0.6, M particle-steps per CPU-s (host k-d-tree rebuilds):
+      N        jaxcilia f64   jaxcilia f32   LAMMPS (1 core)   best ratio f64 / f32
+      3000     0.099          0.125          0.525             0.19 / 0.24
+      32000    0.069          0.088          0.531             0.13 / 0.17
+
+Below the ≥ 1× target. What limits it: XLA's CPU gathers (~10–25 ns per element, six per
+list entry) over a full dense list, which holds ~5× more entries than LAMMPS's half list
+(a half list with scatter-add measured slower on XLA CPU); and at dt = 0.04 a skin of 0.3
+is crossed every step (LAMMPS rebuilds every step too), so a k-d-tree rebuild each step or two.
+float32 buys 1.2–1.3× on CPU (the rebuild stays float64 in numpy).
 """
 
 import argparse
