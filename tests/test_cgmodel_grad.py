@@ -1,12 +1,11 @@
 """Gradients of a short-run tip statistic through the step vs central finite differences (fixed noise)."""
 
 import jax
-import jax.numpy as jnp
 import pytest
 
 from jaxcilia import params
-from jaxcilia.cgmodel import (CGConfig, TipRun, bending_K, build, init_state, tip_statistic,
-                              tip_statistic_grad, trap_k, with_parameters)
+from jaxcilia.cgmodel import (CGConfig, TipRun, bending_K, build, tip_statistic, tip_statistic_grad, trap_k,
+                              with_parameters)
 
 
 def _fd(model, state, n, which, h):

@@ -6,7 +6,6 @@ that 4σ is inside the issue's 5 % band.
 
 import jax
 import numpy as np
-import pytest
 
 from jaxcilia import params
 from jaxcilia.cgmodel import CGConfig, TipRun, build, msd_inf_blocks

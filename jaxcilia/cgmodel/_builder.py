@@ -196,10 +196,10 @@ def doublet_persistence_um(cilium: Cilium, config: CGConfig):
 
 
 class _Parts:
-    """Accumulates particles (µm positions, types) and bonded terms."""
+    """Accumulates particles (µm positions) and their types."""
 
     def __init__(self):
-        self.R, self.types, self.terms = [], [], []
+        self.R, self.types = [], []
 
     def add(self, positions, kind):
         start = sum(len(r) for r in self.R)

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 with jax.numpy_dtype_promotion("standard"):
     from jax_md import space
 
-from ..dpd import DPDState
+from ..dpd import DPDState, dpd
 from ..dpd import _rigid
 from ._builder import CGCilium
 
@@ -53,8 +53,6 @@ def _place_body(model, R, V, bs):
 
 def init_state(model: CGCilium, key) -> DPDState:
     """Maxwell velocities at the bath k_BT, the body placed, forces evaluated (engine `dpd` init)."""
-    from ..dpd import dpd
-
     init_fn, _ = dpd(model.system)
     return init_fn(key, model.positions, _no_pairs(model.n))
 
