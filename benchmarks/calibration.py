@@ -52,7 +52,7 @@ def recovery(n_cohorts: int, warmup: int, samples: int):
         for k, v in TRUTH.items():
             hits[k].append(bool(s.loc[k, "q05"] <= v <= s.loc[k, "q95"]))
             widths[k].append(float(np.log10(s.loc[k, "q95"] / s.loc[k, "q05"])))
-    print(f"\nRecovery: {n_cohorts} cohorts at the paper's values, 90 % interval coverage "
+    print(f"\nRecovery ({warmup}+{samples} per chain): {n_cohorts} cohorts at the paper's values, 90 % interval coverage "
           f"(binomial se ≈ {np.sqrt(0.09 / n_cohorts):.2f})")
     for k in TRUTH:
         print(f"  {k[0]:>14s} {k[1]:<22s} coverage {np.mean(hits[k]):.2f}   mean width {np.mean(widths[k]):.2f} decades")
@@ -133,8 +133,9 @@ def main():
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
     warm, samp = (200, 200) if args.quick else (500, 500)
-    ranks, labels, n_post = sbc(args.sbc_draws, warmup=warm, samples=2 * samp, thin=4, n_per_group=10)
-    plot_sbc(ranks, labels, n_post, OUT / "calibration_sbc_ranks.png")
+    if args.sbc_draws:
+        ranks, labels, n_post = sbc(args.sbc_draws, warmup=warm, samples=2 * samp, thin=4, n_per_group=10)
+        plot_sbc(ranks, labels, n_post, OUT / "calibration_sbc_ranks.png")
     if args.cohorts:
         hits, _ = recovery(args.cohorts, warm, samp)
         fig, ax = plt.subplots(figsize=(6, 2.8))

@@ -46,14 +46,15 @@ _BASE_PARTS = {
 @dataclasses.dataclass(frozen=True)
 class SamplerSettings:
     """NUTS settings: `chains` ≥ 1 (≥ 4 recommended), `warmup`/`samples` per chain, `seed`,
-    `chain_method` ("sequential" — measured fastest on 2 CPU cores — or "vectorized"),
+    `chain_method` ("vectorized", the default: all chains in one compiled program, so a
+    cold process compiles the sampler once rather than once per chain; or "sequential"),
     `target_accept` (NUTS step-size target), `progress_bar`."""
 
     chains: int = 4
     warmup: int = 1000
     samples: int = 1000
     seed: int = 0
-    chain_method: str = "sequential"
+    chain_method: str = "vectorized"
     target_accept: float = 0.95
     progress_bar: bool = True
 
@@ -368,7 +369,7 @@ def fit(
     pooling: bool = False,
     compare: bool = True,
     base: P.Cilium | None = None,
-    chain_method: str = "sequential",
+    chain_method: str = "vectorized",
     target_accept: float = 0.95,
     progress_bar: bool = True,
 ) -> Fit:

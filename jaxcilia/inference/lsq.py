@@ -15,6 +15,7 @@ when the solver reports success, `identifiable` when every free parameter is.
 """
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -67,6 +68,12 @@ def _residual_fn(variant: Variant, base: Cilium, n_groups: int):
     return residuals
 
 
+@functools.cache
+def _jitted(f, fn=None):
+    """jax.jit(fn), or jax.jit(f(fn)) for a transform f, cached per residual function."""
+    return jax.jit(f if fn is None else f(fn))
+
+
 def _null_loading(jac: np.ndarray) -> np.ndarray:
     """Per parameter, the squared weight of the near-null right singular vectors of J."""
     _, s, vt = np.linalg.svd(jac, full_matrices=False)
@@ -77,7 +84,8 @@ def _null_loading(jac: np.ndarray) -> np.ndarray:
 def fit_stage(stage: str, fn, layout: list[Slot], cohort: Cohort, groups, free_slots, fixed, max_steps: int = 400):
     """Fit `free_slots` on the rows of `groups`, holding `fixed` ({slot: value}) constant.
 
-    `fn` and `layout` come from `_residual_fn` and `_layout` (one compilation for every stage).
+    `fn` and `layout` come from `_residual_fn` and `_layout`; pass the same `fn` to every
+    stage so that one compilation serves them all.
     """
     rows = np.isin(np.asarray(cohort.groups)[cohort.group_index], groups).astype(np.float64)
     z_fixed = np.array([np.log(fixed[s]) if s in fixed else PRIORS[s[1]].loc for s in layout])
@@ -89,9 +97,9 @@ def fit_stage(stage: str, fn, layout: list[Slot], cohort: Cohort, groups, free_s
     solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
     sol = optx.least_squares(fn, solver, jnp.asarray(z_fixed), args, max_steps=max_steps, throw=False)
     z = np.asarray(sol.value)
-    r = np.asarray(fn(sol.value, args))
+    r = np.asarray(_jitted(fn)(sol.value, args))
     idx = [layout.index(s) for s in free_slots]
-    jac = np.asarray(jax.jacfwd(fn)(sol.value, args))[:, idx]
+    jac = np.asarray(_jitted(jax.jacfwd, fn)(sol.value, args))[:, idx]
     n, p = int(rows.sum()), len(idx)
     rss = float(r @ r)
     cov = rss / max(n - p, 1) * np.linalg.pinv(jac.T @ jac, rcond=1.0 / MAX_CONDITION)
