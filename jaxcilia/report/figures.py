@@ -37,13 +37,17 @@ def _sigma_draws(fit, n):
 
 
 def curve_draws(fit, group: str, grid_um: np.ndarray, seed: int = 0):
-    """Posterior draws of the mean MSD∞(L) and of a new observation at each length on `grid_um`."""
+    """Posterior draws of the mean MSD∞(L) and of a new observation at each length on `grid_um`.
+
+    One noise draw per posterior draw is shared along the grid, which leaves each length's
+    predictive distribution unchanged and draws smooth bands.
+    """
     variant = fit.variant
     k_T = _draws(fit, "k_T_pN_per_um")
     params = {name: _draws(fit, name, group)[:, None] for name in variant.parameters}
     mean = np.asarray(population.msd_inf(variant, fit.base, grid_um[None, :], k_T[:, None], params))
     sigma = _sigma_draws(fit, k_T.size)[:, None]
-    noisy = mean * np.exp(sigma * np.random.default_rng(seed).standard_normal(mean.shape))
+    noisy = mean * np.exp(sigma * np.random.default_rng(seed).standard_normal((mean.shape[0], 1)))
     return mean, noisy
 
 
