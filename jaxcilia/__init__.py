@@ -45,6 +45,6 @@ from .models.stochastic import (
     psd_trapped,
 )
 from . import analysis, inference, sharding, solvers
-from .analysis import analyze_traces, msd, msd_batch, read_trace, write_trace
+from .analysis import analyze_traces, fit_axis, fit_psd, msd, msd_batch, read_manifest, read_trace, write_manifest, write_trace
 from .inference import Fit, fit, read_cohort
 from .solvers import Detector, fit_msd_curve, quadrant_voltages, simulate_beam, simulate_tip

@@ -25,7 +25,10 @@ def _setup_jax():
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    cache = os.environ.get("JAXCILIA_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "jaxcilia", "jax"))
+    cache = os.environ.get("JAXCILIA_CACHE_DIR")
+    if cache is None and jax.config.jax_compilation_cache_dir:
+        return  # the embedding program (e.g. the test suite) chose a cache already
+    cache = cache or os.path.join(os.path.expanduser("~"), ".cache", "jaxcilia", "jax")
     jax.config.update("jax_compilation_cache_dir", cache)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
@@ -38,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the CLI; an `InputError` becomes one line on stderr and exit status 2."""
     _setup_jax()
     try:
-        app(args=argv, standalone_mode=False)
+        code = app(args=argv, standalone_mode=False)
     except InputError as err:
         print(f"jaxcilia: error: {err}", file=sys.stderr)
         return 2
@@ -53,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
         if hasattr(err, "show"):
             err.show()
         return code
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":
