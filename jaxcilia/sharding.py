@@ -75,3 +75,17 @@ def replicate(x, mesh: Mesh | None = None):
     """Put every array in pytree `x` on all of the mesh's devices, unsharded."""
     mesh = batch_mesh() if mesh is None else mesh
     return jax.device_put(x, NamedSharding(mesh, PartitionSpec()))
+
+
+def map_batch(fn, *args, mesh: Mesh | None = None):
+    """`fn(*args)` with every device running `fn` on its slice of the leading axis (shard_map).
+
+    `fn` must act independently on each leading-axis element (a vmap or lax.map over
+    traces, paths, parameter sets). The leading axis must be a multiple of the mesh size.
+    With one device this is just `fn(*args)`.
+    """
+    mesh = batch_mesh() if mesh is None else mesh
+    if mesh.devices.size == 1:
+        return fn(*args)
+    spec = PartitionSpec(BATCH_AXIS)
+    return jax.shard_map(fn, mesh=mesh, in_specs=spec, out_specs=spec)(*shard_batch(args, mesh))

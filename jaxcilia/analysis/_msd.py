@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _x64  # noqa: F401
+from ..sharding import batch_mesh, map_batch, padded_size
 
 _LADDER = (8, 9, 10, 12, 15)
 """FFT sizes used for batches: 2^k × {1, 9/8, 5/4, 3/2, 15/8}; at most 25 % above the minimum."""
@@ -128,8 +129,9 @@ def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | 
     bucket, so a bucket compiles once however many distinct lengths it holds (the price:
     FFTs up to 25 % longer than `msd` uses). Each group runs as one compiled loop over
     chunks of a power-of-two count: short traces are vmapped many at a time, long ones
-    one at a time (vmapping large FFTs only adds memory traffic). All trajectories must
-    have the same trailing shape.
+    one at a time (vmapping large FFTs only adds memory traffic). Chunks are spread over
+    all devices (`jaxcilia.sharding.map_batch`). All trajectories must have the same
+    trailing shape.
 
     Arguments:
         trajectories: arrays of shape (N_i,) or (N_i, d).
@@ -151,9 +153,11 @@ def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | 
     for i, a in enumerate(arrays):
         groups.setdefault(bucket_fft_size(a.shape[0]), []).append(i)
     results: list[np.ndarray | None] = [None] * len(arrays)
+    mesh = batch_mesh()
     for fft_n, members in groups.items():
         length = (fft_n + 1) // 2
         chunk = min(max(1, _CHUNK_ELEMENTS // (fft_n * d)), 1 << (len(members) - 1).bit_length())
+        chunk = padded_size(chunk, mesh)
         lanes = max(1, min(chunk, _VMAP_ELEMENTS // (fft_n * d)))
         for start in range(0, len(members), chunk):
             idx = members[start : start + chunk]
@@ -163,7 +167,8 @@ def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | 
                 n = arrays[i].shape[0]
                 block[j, :n] = arrays[i].reshape(n, d)
                 n_valid[j] = n
-            out = np.asarray(_msd_chunk(jnp.asarray(block), jnp.asarray(n_valid), fft_n, per_axis and not one_d, lanes))
+            run = functools.partial(_msd_chunk, fft_n=fft_n, per_axis=per_axis and not one_d, lanes=lanes)
+            out = np.asarray(map_batch(run, block, n_valid, mesh=mesh))
             for j, i in enumerate(idx):
                 keep = arrays[i].shape[0] if max_lag is None else min(arrays[i].shape[0], max_lag + 1)
                 results[i] = out[j, :keep]

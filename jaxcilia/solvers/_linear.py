@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from .. import _x64  # noqa: F401
+from ..sharding import batch_mesh, shard_batch
 
 
 class AbstractLinearSDE(eqx.Module):
@@ -128,7 +129,8 @@ def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int,
     update of `transition` once per sample interval, so the result is exact for any
     stiffness. The Brownian increments are drawn in blocks of intervals from
     `fold_in(key, block_index)` and discarded: memory is O(block·n_paths·n), not
-    O(n_samples·n); only the output (n_paths, n_samples) is kept.
+    O(n_samples·n); only the output (n_paths, n_samples) is kept. With several devices
+    the paths are sharded across them (`jaxcilia.sharding`); the numbers do not change.
 
     Arguments:
         system: the linear SDE.
@@ -151,6 +153,9 @@ def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int,
     draws = -(-chunk * per_step // _BLOCK)
     start_key, loop_key = jax.random.split(key)
     state = _normal_block(start_key, draws)[: per_step].reshape(n_paths, n) @ start.T
+    mesh = batch_mesh()
+    if n_paths % mesh.devices.size == 0:
+        state = shard_batch(state, mesh)  # paths spread over devices; jit follows the sharding
     blocks = []
     for index in range(-(-n_samples // chunk)):
         xi = _normal_block(jax.random.fold_in(loop_key, index), draws)

@@ -1,0 +1,67 @@
+"""Scale-out through jax.sharding: two forced host devices give the single-device numbers (issue 8)."""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+SCRIPT = r"""
+import json, sys
+import jax
+jax.config.update("jax_compilation_cache_dir", sys.argv[1])
+import numpy as np
+import jaxcilia as jc
+rng = np.random.default_rng(0)
+traces = [rng.standard_normal((n, 2)) for n in (300, 451, 512, 1000, 77, 640)]
+msd = [m.tolist() for m in jc.msd_batch(traces)]
+paths = jc.simulate_tip(jc.Cilium(), jax.random.PRNGKey(1), 2000, n_traces=4)
+print(json.dumps({"devices": jax.device_count(), "msd": msd, "paths": np.asarray(paths).tolist()}))
+"""
+
+
+def _run(devices: int) -> dict:
+    env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT, str(ROOT / ".jax_cache")],
+        env=env, capture_output=True, text=True, check=True, timeout=900,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def one_and_two():
+    return _run(1), _run(2)
+
+
+def test_two_devices_are_used(one_and_two):
+    one, two = one_and_two
+    assert (one["devices"], two["devices"]) == (1, 2)
+
+
+def test_batch_msd_identical_across_device_counts(one_and_two):
+    one, two = one_and_two
+    for a, b in zip(one["msd"], two["msd"], strict=True):
+        np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-15)
+
+
+def test_simulated_paths_identical_across_device_counts(one_and_two):
+    one, two = one_and_two
+    np.testing.assert_allclose(np.array(two["paths"]), np.array(one["paths"]), rtol=1e-12, atol=1e-16)
+
+
+def test_shard_batch_rejects_a_ragged_axis():
+    import jax.numpy as jnp
+
+    from jaxcilia.sharding import batch_mesh, shard_batch
+
+    mesh = batch_mesh()
+    assert shard_batch(jnp.ones((3, 2)), mesh).shape == (3, 2)
+    if mesh.devices.size > 1:
+        with pytest.raises(ValueError, match="multiple"):
+            shard_batch(jnp.ones((mesh.devices.size + 1, 2)), mesh)
