@@ -28,6 +28,7 @@ from numpyro.infer.util import initialize_model
 from .. import params as P
 from .._io import atomic_dir
 from ..errors import InputError
+from ..sharding import batch_mesh, shard_batch
 from . import diagnostics, lsq, population
 from .cohort import MIN_PER_GROUP_FIT, Cohort, read_cohort
 from .model import ModelSettings, cohort_model
@@ -48,14 +49,14 @@ class SamplerSettings:
     """NUTS settings: `chains` ≥ 1 (≥ 4 recommended), `warmup`/`samples` per chain, `seed`,
     `chain_method` ("vectorized", the default: all chains in one compiled program, so a
     cold process compiles the sampler once rather than once per chain; or "sequential"),
-    `target_accept` (NUTS step-size target), `progress_bar`."""
+    `target_accept` (NUTS step-size target; 0.99 removes the rare divergences at the flat corners of the θ_bb–G/E_z posterior on the bundled cohort), `progress_bar`."""
 
     chains: int = 4
     warmup: int = 1000
     samples: int = 1000
     seed: int = 0
     chain_method: str = "vectorized"
-    target_accept: float = 0.95
+    target_accept: float = 0.99
     progress_bar: bool = True
 
 
@@ -130,7 +131,10 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
             num_warmup=sampler.warmup, num_samples=n, num_chains=chains,
             chain_method=sampler.chain_method, progress_bar=sampler.progress_bar, postprocess_fn=info.postprocess_fn,
         )
-        mcmc.run(k_run, init_params=info.param_info.z,
+        mesh = batch_mesh()
+        spread = sampler.chain_method == "vectorized" and chains % mesh.devices.size == 0
+        init = shard_batch(info.param_info.z, mesh) if spread else info.param_info.z  # chains over devices
+        mcmc.run(k_run, init_params=init,
                  extra_fields=("potential_energy", "energy", "diverging", "num_steps", "accept_prob"))
     posterior = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     flat = {k: jnp.asarray(v.reshape(chains * n, *v.shape[2:])) for k, v in posterior.items()}
@@ -370,7 +374,7 @@ def fit(
     compare: bool = True,
     base: P.Cilium | None = None,
     chain_method: str = "vectorized",
-    target_accept: float = 0.95,
+    target_accept: float = 0.99,
     progress_bar: bool = True,
 ) -> Fit:
     """Fit the population model to a cohort, per treatment group.
