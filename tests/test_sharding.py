@@ -65,3 +65,4 @@ def test_shard_batch_rejects_a_ragged_axis():
     if mesh.devices.size > 1:
         with pytest.raises(ValueError, match="multiple"):
             shard_batch(jnp.ones((mesh.devices.size + 1, 2)), mesh)
+
