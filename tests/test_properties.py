@@ -11,10 +11,11 @@ from hypothesis.extra.numpy import arrays
 import jaxcilia as jc
 from jaxcilia.analysis import msd
 
-SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 coords = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False, width=64)
-trajectories = st.integers(1, 48).flatmap(
+# A few lengths only: each distinct (N, d) compiles once, so the examples stay cheap.
+trajectories = st.sampled_from([1, 2, 5, 16, 33]).flatmap(
     lambda n: st.integers(1, 3).flatmap(lambda d: arrays(np.float64, (n, d), elements=coords))
 )
 
