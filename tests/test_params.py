@@ -129,9 +129,10 @@ def test_shell_count_must_be_a_positive_integer(n):
 
 
 def test_boundary_values_that_are_physical_are_accepted():
-    params.Trap(k_T_pN_per_um=0.0)  # no trap
-    params.BasalBody(J_pN_um_per_rad=math.inf, alpha_pN_um_per_rad2=-3.0, theta_bb_um4_per_pN=0.0)
-    params.ShellMaterial(mu_z=0.0, n_shells=1)
+    assert float(params.Trap(k_T_pN_per_um=0.0).k_T_pN_per_um) == 0.0  # no trap
+    bb = params.BasalBody(J_pN_um_per_rad=math.inf, alpha_pN_um_per_rad2=-3.0, theta_bb_um4_per_pN=0.0)
+    assert math.isinf(float(bb.J_pN_um_per_rad)) and float(bb.alpha_pN_um_per_rad2) == -3.0
+    assert params.ShellMaterial(mu_z=0.0, n_shells=1).n_shells == 1
 
 
 def _msd_inf_of_length(length_um):

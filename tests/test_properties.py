@@ -25,34 +25,34 @@ def direct_msd(r):
     return np.array([np.mean(np.sum((r[lag:] - r[: n - lag]) ** 2, axis=1)) for lag in range(n)])
 
 
-def _close(a, b, scale):
+def _assert_close(a, b, scale):
     np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-11 * max(scale, 1.0))
 
 
 @SETTINGS
 @given(trajectories)
 def test_msd_equals_direct_formula(r):
-    _close(np.asarray(msd(r)), direct_msd(r), np.max(r**2))
+    _assert_close(np.asarray(msd(r)), direct_msd(r), np.max(r**2))
 
 
 @SETTINGS
 @given(trajectories, st.floats(-1e3, 1e3, allow_nan=False, width=64))
 def test_msd_shift_invariant(r, shift):
-    _close(np.asarray(msd(r + shift)), np.asarray(msd(r)), np.max(r**2))
+    _assert_close(np.asarray(msd(r + shift)), np.asarray(msd(r)), np.max(r**2))
 
 
 @SETTINGS
 @given(trajectories, st.floats(1e-3, 1e3, width=64))
 def test_msd_scales_quadratically(r, a):
-    _close(np.asarray(msd(a * r)), a**2 * np.asarray(msd(r)), a**2 * np.max(r**2))
+    _assert_close(np.asarray(msd(a * r)), a**2 * np.asarray(msd(r)), a**2 * np.max(r**2))
 
 
 @SETTINGS
 @given(trajectories)
 def test_msd_time_reversal_and_per_axis_sum(r):
     full = np.asarray(msd(r))
-    _close(np.asarray(msd(r[::-1])), full, np.max(r**2))
-    _close(np.asarray(msd(r, per_axis=True)).sum(axis=1), full, np.max(r**2))
+    _assert_close(np.asarray(msd(r[::-1])), full, np.max(r**2))
+    _assert_close(np.asarray(msd(r, per_axis=True)).sum(axis=1), full, np.max(r**2))
 
 
 FIELDS = [

@@ -33,7 +33,7 @@ def _per_trace_msd(xy, lags):
     return np.stack(msd_batch(series, max_lag=int(max(lags))))[:, lags]
 
 
-def _agree(curves, expected, n_se=4.0):
+def _assert_agree(curves, expected, n_se=4.0):
     mean = curves.mean(axis=0)
     se = curves.std(axis=0, ddof=1) / np.sqrt(curves.shape[0])
     assert np.all(np.abs(mean - expected) < n_se * se), (mean, expected, se)
@@ -69,7 +69,7 @@ def test_overdamped_simulation_matches_eq13_and_eq7(basal_body):
     curves = _per_trace_msd(xy, lags)
     expected = np.asarray(solvers.tip_msd(c, lags * DT_S, 0.0, basal_body))
     np.testing.assert_allclose(expected, cm.msd(c, lags * DT_S) if basal_body else expected)
-    mean, se = _agree(curves, expected)
+    mean, se = _assert_agree(curves, expected)
     thermal = float(jc.msd_inf_passive(cm.k_eff(c), c.kbt_pN_um))
     active = float(cm.msd_inf(c))
     assert active > 1.5 * thermal
@@ -87,7 +87,7 @@ def test_inertial_simulation_matches_eq3_underdamped():
     lags = np.array([1, 5, 12, 25, 40, 80])
     expected = np.asarray(cm.msd(c, lags * DT_S, mass))
     assert expected.max() > 1.2 * float(cm.msd_inf(c))
-    _agree(_per_trace_msd(xy, lags), expected)
+    _assert_agree(_per_trace_msd(xy, lags), expected)
 
 
 def test_stiff_inertial_sampler_is_exact():
@@ -96,7 +96,7 @@ def test_stiff_inertial_sampler_is_exact():
     mass = float(c.geometry.mass_per_length_pN_s2_per_um2 * c.geometry.length_um)
     xy = np.asarray(solvers.simulate_tip(c, jax.random.key(3), 4000, RATE_HZ, 16, mass_pN_s2_per_um=mass))
     lags = np.array([1, 4, 20])
-    _agree(_per_trace_msd(xy, lags), np.asarray(cm.msd(c, lags * DT_S, mass)))
+    _assert_agree(_per_trace_msd(xy, lags), np.asarray(cm.msd(c, lags * DT_S, mass)))
 
 
 def test_diffrax_route_matches_eq13():
@@ -106,7 +106,7 @@ def test_diffrax_route_matches_eq13():
     x = np.asarray(solve(jax.random.split(jax.random.key(4), 24)))
     lags = np.array([1, 3, 10])
     curves = np.stack(msd_batch(list(x), max_lag=10))[:, lags]
-    _agree(curves, np.asarray(cm.msd(c, lags * DT_S)))
+    _assert_agree(curves, np.asarray(cm.msd(c, lags * DT_S)))
 
 
 def test_same_key_same_traces():
