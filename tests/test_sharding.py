@@ -21,14 +21,16 @@ rng = np.random.default_rng(0)
 traces = [rng.standard_normal((n, 2)) for n in (300, 451, 512, 1000, 77, 640)]
 msd = [m.tolist() for m in jc.msd_batch(traces)]
 paths = jc.simulate_tip(jc.Cilium(), jax.random.PRNGKey(1), 2000, n_traces=4)
-print(json.dumps({"devices": jax.device_count(), "msd": msd, "paths": np.asarray(paths).tolist()}))
+f = jc.fit(sys.argv[2], chains=4, warmup=60, samples=60, compare=False, progress_bar=False)
+print(json.dumps({"devices": jax.device_count(), "msd": msd, "paths": np.asarray(paths).tolist(),
+                  "summary_csv": f.summary().to_csv(index=False)}))
 """
 
 
 def _run(devices: int) -> dict:
     env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
     out = subprocess.run(
-        [sys.executable, "-c", SCRIPT, str(ROOT / ".jax_cache")],
+        [sys.executable, "-c", SCRIPT, str(ROOT / ".jax_cache"), str(ROOT / "data" / "synthetic_cohort.csv")],
         env=env, capture_output=True, text=True, check=True, timeout=900,
     )
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -53,6 +55,14 @@ def test_batch_msd_identical_across_device_counts(one_and_two):
 def test_simulated_paths_identical_across_device_counts(one_and_two):
     one, two = one_and_two
     np.testing.assert_allclose(np.array(two["paths"]), np.array(one["paths"]), rtol=1e-12, atol=1e-16)
+
+
+def test_summary_csv_identical_across_device_counts(one_and_two):
+    """Issue 8 item 4: the same seed and cohort give the same summary.csv, byte for byte, on one
+    device and on two (the four chains spread two per device)."""
+    one, two = one_and_two
+    assert "k_T_pN_per_um" in one["summary_csv"]
+    assert two["summary_csv"] == one["summary_csv"]
 
 
 def test_shard_batch_rejects_a_ragged_axis():
