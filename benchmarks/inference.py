@@ -2,17 +2,28 @@
 against PyMC on the same model and data (issue 5 item 8; targets ≤ 60 s cold, ≤ 15 s warm on
 2 cores, ≥ 2× PyMC). Each timing runs in a fresh Python process; the cold run gets an empty
 persistent compilation cache, the warm run reuses it. PyMC is skipped with a message when it
-is not installed.
+is not installed (`make bench` installs it).
+
+The PyMC model is written here independently of jaxcilia's numpyro model — the shell-bb
+forward model (eqs 5, 6, 7, 30) in PyTensor, the same priors (`PRIORS`), non-centred
+parametrisation, errors-in-variables length and log-normal MSD∞ error — and before timing we
+check that its log density equals numpyro's potential at random points (an independent
+implementation of the whole posterior). Both samplers run NUTS, 4 chains × warmup + samples,
+target_accept 0.99. jaxcilia's time is the whole `fit` (least squares, NUTS, predictive draws),
+PyMC's is `pm.sample` alone after its compilation: the ratio is conservative for jaxcilia.
 
 Usage: python benchmarks/inference.py [--warmup 1000] [--samples 1000]
 """
 
 import argparse
+import functools
 import json
+import math
 import pathlib
 import subprocess
 import sys
 import tempfile
+import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 COHORT = ROOT / "data" / "synthetic_cohort.csv"
@@ -56,9 +67,103 @@ def main():
     try:
         import pymc  # noqa: F401
     except ImportError:
-        print("  PyMC: not installed — skipped (pip install pymc to compare min-ESS/s)")
+        print("  PyMC: not installed — skipped (`make bench` or pip install pymc to compare min-ESS/s)")
         return
-    print("  PyMC: installed, but the comparison model is not implemented in this benchmark yet")
+    r = run_pymc(args.warmup, args.samples)
+    ours = warm["min_ess_bulk"] / warm["fit_s"]
+    print(f"  PyMC {r['version']}: log density equals numpyro's potential to {r['logp_max_rel_err']:.1e} (relative) "
+          f"at {r['logp_points']} random points")
+    print(f"  PyMC: compile {r['compile_s']:.1f} s, sample {r['sample_s']:.1f} s, min bulk ESS {r['min_ess_bulk']:.0f}, "
+          f"{r['min_ess_bulk'] / r['sample_s']:.1f} min-ESS/s, divergences {r['divergences']}")
+    print(f"  ratio jaxcilia (warm, whole fit) / PyMC (sampling only) min-ESS/s: "
+          f"{ours / (r['min_ess_bulk'] / r['sample_s']):.2f}x (target >= 2x)")
+
+
+def pymc_model(cohort, base):
+    """The shell-bb cohort model of `jaxcilia.inference.model`, written again in PyMC."""
+    import pymc as pm
+    import pytensor.tensor as pt
+
+    from jaxcilia.inference.model import PRIORS
+
+    shell, kbt = base.shell, float(base.kbt_pN_um)
+    mu_z, radius = float(shell.mu_z), float(shell.radius_um)
+    mu_phi = mu_z * float(shell.Ephi_over_Ez)
+    p_inf = (math.pi**2 * float(shell.wall_thickness_um) * radius**3 * float(shell.E_z_pN_per_um2)
+             * (1 - mu_phi**2) / (kbt * (1 - mu_z * mu_phi)))  # eq 31
+    n_groups, gi = len(cohort.groups), cohort.group_index
+    length_obs = cohort.length_um
+
+    def log_normal(name, shape=None):
+        prior = PRIORS[name]
+        z = pm.Normal(f"z_{name}", 0.0, 1.0, shape=shape)
+        return pm.Deterministic(name, pt.exp(prior.loc + prior.sigma_log * z))
+
+    with pm.Model() as m:
+        k_T = log_normal("k_T_pN_per_um")
+        g_over_ez = log_normal("G_over_Ez", n_groups)
+        theta = log_normal("theta_bb_um4_per_pN", n_groups)
+        u = pm.Normal("z_length", 0.0, 1.0, shape=len(length_obs))
+        length = length_obs * pt.exp(0.3 / length_obs * u)
+        aspect = length / radius
+        p = p_inf / (1 + math.pi**2 / aspect**2 * (1 / g_over_ez[gi] - 1.5 * mu_z)
+                     + math.pi**4 / (2 * aspect**4 * float(shell.Ephi_over_Ez)))  # eqs 5, 30
+        k_cil = 3 * shell.n_shells * p * kbt / length**3  # eq 6
+        k_eff = k_cil + k_T
+        msd = 2 * kbt / k_eff + k_cil**2 * theta[gi] / (k_eff * length)  # eq 7
+        pm.LogNormal("msd_inf_um2", mu=pt.log(msd), sigma=0.1, observed=cohort.msd_inf_um2)
+    return m
+
+
+def numpyro_potential(cohort, base):
+    """numpyro's potential (−log density on the z scale) of the same model, as a function of a point dict."""
+    import jax
+    from numpyro.infer.util import potential_energy
+
+    from jaxcilia.inference import fitting
+    from jaxcilia.inference.model import ModelSettings, cohort_model
+
+    settings = ModelSettings("shell-bb")
+    model = functools.partial(cohort_model, settings=settings, base=base, n_groups=len(cohort.groups))
+    kwargs = {**fitting._model_inputs(cohort, settings), "msd_obs_um2": cohort.msd_inf_um2}
+    with jax.numpy_dtype_promotion("standard"):
+        return lambda point: float(potential_energy(model, (), kwargs, point))
+
+
+def run_pymc(warmup: int, samples: int) -> dict:
+    import arviz as az
+    import jax.numpy as jnp
+    import numpy as np
+    import pymc as pm
+
+    from jaxcilia import Cilium
+    from jaxcilia.inference.cohort import MIN_PER_GROUP_FIT, read_cohort
+
+    cohort, base = read_cohort(COHORT, "untreated", min_per_group=MIN_PER_GROUP_FIT), Cilium()
+    m = pymc_model(cohort, base)
+    names = ("z_k_T_pN_per_um", "z_G_over_Ez", "z_theta_bb_um4_per_pN", "z_length")
+    t0 = time.perf_counter()
+    logp = m.compile_logp()
+    rng = np.random.default_rng(0)
+    potential, errors = numpyro_potential(cohort, base), []
+    for _ in range(5):
+        point = {n: rng.uniform(-2, 2, size=np.shape(m.initial_point()[n])) for n in names}
+        ours = potential({n: jnp.asarray(v) for n, v in point.items()})
+        errors.append(abs(-float(logp(point)) - ours) / abs(ours))
+    if max(errors) > 1e-10:
+        raise SystemExit(f"the PyMC and numpyro log densities differ (relative {max(errors):.1e}): not the same model")
+    with m:
+        pm.sample(draws=10, tune=10, chains=1, progress_bar=False, random_seed=1, compute_convergence_checks=False)
+        t1 = time.perf_counter()
+        idata = pm.sample(draws=samples, tune=warmup, chains=4, target_accept=0.99, random_seed=0,
+                          progress_bar=False, compute_convergence_checks=False)
+        t2 = time.perf_counter()
+    post = idata.posterior[["k_T_pN_per_um", "G_over_Ez", "theta_bb_um4_per_pN"]]
+    ess = az.ess(post, method="bulk")
+    return {"version": pm.__version__, "logp_max_rel_err": max(errors), "logp_points": len(errors),
+            "compile_s": t1 - t0, "sample_s": t2 - t1,
+            "min_ess_bulk": float(min(ess[v].values.min() for v in ess.data_vars)),
+            "divergences": int(idata.sample_stats["diverging"].values.sum())}
 
 
 if __name__ == "__main__":
