@@ -7,7 +7,9 @@ sample (1024 × 100,000 float64). jaxcilia applies the exact OU update x ← e^{
 steps, draws and multiply-adds. Timings exclude compilation (one warm-up run). Also
 reports the beam solver's steps/s at 32 and 128 nodes.
 
-Run: `.venv/bin/python benchmarks/langevin.py [--paths 1024] [--steps 100000]`.
+Run: `.venv/bin/python benchmarks/langevin.py [--paths 1024] [--steps 100000]`; on a multi-core CPU,
+`XLA_FLAGS=--xla_force_host_platform_device_count=<cores>` splits the paths over one JAX
+device per core (each device draws its own paths' normals).
 """
 
 import argparse
@@ -15,6 +17,7 @@ import platform
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 import jaxcilia as jc
@@ -62,7 +65,8 @@ def main():
     args = parser.parse_args()
     c = jc.Cilium()
     k, gamma, kbt = float(cm.k_eff(c)), float(cm.drag(c)), float(c.kbt_pN_um)
-    print(f"device: {jax.devices()[0]} ({platform.processor() or platform.machine()}), jax {jax.__version__}")
+    print(f"devices: {jax.device_count()} x {jax.devices()[0].platform} ({platform.processor() or platform.machine()}), "
+          f"jax {jax.__version__}; paths are split over the devices")
     print(f"{args.paths} overdamped trajectories x {args.steps} steps, dt = {DT_S * 1e6:.0f} us")
     jax_exact(c, args.paths, 1000, seed=1)
     t_np, x_np = timed(numpy_euler_maruyama, k, gamma, kbt, args.paths, args.steps)
@@ -78,12 +82,14 @@ def main():
         f"{a / 0.02:.0f}x smaller steps bring it under 1 %, i.e. {t_np / t_jax * a / 0.02:.1f}x at equal accuracy"
     )
     del x_np, x_jax
-    draws = rate // solvers._linear._BLOCK
+    block = solvers._linear._BLOCK
     rng = np.random.default_rng(0)
-    t_np_draw, _ = timed(lambda: [rng.standard_normal(solvers._linear._BLOCK) for _ in range(draws)])
+    t_np_draw, _ = timed(lambda: [rng.standard_normal(block) for _ in range(rate // block)])
+    normals = jax.jit(lambda k: jax.random.normal(k, (block,), jnp.float64))
     key = jax.random.key(0)
-    t_jax_draw, _ = timed(lambda: [solvers._linear._normals(jax.random.fold_in(key, i)).block_until_ready() for i in range(draws)])
-    print(f"of which float64 normal draws alone: numpy {t_np_draw:.2f} s, jax threefry {t_jax_draw:.2f} s")
+    normals(key).block_until_ready()
+    t_jax_draw, _ = timed(lambda: [normals(jax.random.fold_in(key, i)).block_until_ready() for i in range(rate // block)])
+    print(f"of which float64 normal draws alone: numpy {t_np_draw:.2f} s, jax threefry {t_jax_draw:.2f} s (one device)")
     for n_nodes, n_samples in ((32, 20_000), (128, 4_000)):
         print(f"beam, {n_nodes:3d} nodes: {beam_rate(n_nodes, 16, n_samples):10.3e} path-steps/s (32 paths, exact modal steps)")
 

@@ -54,7 +54,8 @@ def test_batch_msd_identical_across_device_counts(one_and_two):
 
 def test_simulated_paths_identical_across_device_counts(one_and_two):
     one, two = one_and_two
-    np.testing.assert_allclose(np.array(two["paths"]), np.array(one["paths"]), rtol=1e-12, atol=1e-16)
+    # each path draws from its own key, so the split over devices cannot change a number
+    np.testing.assert_array_equal(np.array(two["paths"]), np.array(one["paths"]))
 
 
 def test_summary_csv_identical_across_device_counts(one_and_two):

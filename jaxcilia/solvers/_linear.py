@@ -13,13 +13,15 @@ All of it is differentiable in the parameters that build A and Q_c.
 """
 
 import abc
+import functools
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jax.sharding import NamedSharding, PartitionSpec
 
 from .. import _x64  # noqa: F401
-from ..sharding import batch_mesh, shard_batch
+from ..sharding import BATCH_AXIS, batch_mesh, map_batch, padded_size
 
 
 class AbstractLinearSDE(eqx.Module):
@@ -127,10 +129,12 @@ def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int,
 
     Starts in the stationary distribution N(0, Σ) (no burn-in) and applies the exact
     update of `transition` once per sample interval, so the result is exact for any
-    stiffness. The Brownian increments are drawn in blocks of intervals from
-    `fold_in(key, block_index)` and discarded: memory is O(block·n_paths·n), not
-    O(n_samples·n); only the output (n_paths, n_samples) is kept. With several devices
-    the paths are sharded across them (`jaxcilia.sharding`); the numbers do not change.
+    stiffness. Path i draws its Gaussian increments from its own key `fold_in(key, i)`,
+    block of intervals by block, inside the compiled update, and discards them: memory is
+    O(block·n_paths·n), not O(n_samples·n); only the output (n_paths, n_samples) is kept.
+    The paths are split over all devices (`jaxcilia.sharding.map_batch`), each device
+    drawing its own paths' increments; since a path depends only on its own key, the
+    numbers do not depend on the device count.
 
     Arguments:
         system: the linear SDE.
@@ -147,38 +151,39 @@ def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int,
         (n_paths, n_samples) array of y, in the units of cᵀX.
     """
     phi, noise, start = _prepare(system, dt_s)
-    n = noise.shape[0]
-    per_step = n_paths * n
-    chunk = max(1, _BLOCK // per_step)
-    draws = -(-chunk * per_step // _BLOCK)
-    start_key, loop_key = jax.random.split(key)
-    state = _normal_block(start_key, draws)[: per_step].reshape(n_paths, n) @ start.T
+    chunk = max(1, _BLOCK // (n_paths * noise.shape[0]))
     mesh = batch_mesh()
-    if n_paths % mesh.devices.size == 0:
-        state = shard_batch(state, mesh)  # paths spread over devices; jit follows the sharding
-    blocks = []
-    for index in range(-(-n_samples // chunk)):
-        xi = _normal_block(jax.random.fold_in(loop_key, index), draws)
-        state, ys = _advance(state, xi, phi, noise, observable, forcing, chunk)
-        blocks.append(ys)
+    keys = _path_keys(key, padded_size(n_paths, mesh))
+    state = _start(keys, start, mesh)
+    out = jnp.zeros((keys.shape[0], n_samples), jnp.float64, device=NamedSharding(mesh, PartitionSpec(BATCH_AXIS)))
+    for index, first in enumerate(range(0, n_samples, chunk)):
+        state, ys = _advance(state, keys, jnp.asarray(index), phi, noise, observable, forcing, chunk, mesh)
+        out = _write(out, ys[:, : n_samples - first], first)
         if progress is not None:
-            progress(min((index + 1) * chunk, n_samples))
-    return jnp.concatenate(blocks, axis=1)[:, :n_samples]
+            progress(min(first + chunk, n_samples))
+    return out[:n_paths] if keys.shape[0] > n_paths else out
 
 
 _BLOCK = 2**20
-"""Standard normals per draw: one fixed shape, so the generator compiles once per process."""
+"""Gaussian increments per block, all paths together (the scan's length is _BLOCK/(paths·n))."""
 
 
-@jax.jit
-def _normals(key):
-    return jax.random.normal(key, (_BLOCK,), jnp.float64)
+@functools.partial(jax.jit, static_argnums=1)
+def _path_keys(key, n: int):
+    return jax.vmap(jax.random.fold_in, (None, 0))(key, jnp.arange(n))
 
 
-def _normal_block(key, draws: int):
-    if draws == 1:
-        return _normals(key)
-    return jnp.concatenate([_normals(jax.random.fold_in(key, j)) for j in range(draws)])
+@functools.partial(jax.jit, donate_argnums=0)
+def _write(out, ys, first):
+    """Block `ys` into columns first… of `out`, in place (the output is the only big buffer)."""
+    return jax.lax.dynamic_update_slice(out, ys, (0, first))
+
+
+@eqx.filter_jit
+def _start(keys, start, mesh):
+    """Stationary initial states N(0, Σ) = start·ξ, one per path key (the key's first split)."""
+    draw = lambda k: start @ jax.random.normal(jax.random.split(k)[0], (start.shape[0],), jnp.float64)
+    return map_batch(jax.vmap(draw), keys, mesh=mesh)
 
 
 @eqx.filter_jit
@@ -190,13 +195,22 @@ def _prepare(system, dt_s):
 
 
 @eqx.filter_jit
-def _advance(state, normals, phi, noise, observable, forcing, chunk):
-    """`chunk` updates; returns the last state and y before each update (n_paths, chunk)."""
-    xi = normals[: chunk * state.size].reshape((chunk,) + state.shape)
+def _advance(state, keys, block, phi, noise, observable, forcing, chunk, mesh):
+    """`chunk` updates of every path; returns the last states and y before each update (n_paths, chunk).
 
-    def step(x, e):
-        new = (x * phi if phi.ndim == 1 else x @ phi.T) + e @ noise.T
-        return (new if forcing is None else new + forcing(x)), x @ observable
+    Block `block` of path i uses the normals of `fold_in(split(key_i)[1], block)`.
+    """
+    block_keys = jax.vmap(lambda k: jax.random.fold_in(jax.random.split(k)[1], block))(keys)
 
-    state, ys = jax.lax.scan(step, state, xi)
-    return state, ys.T
+    def paths(x, k):
+        xi = jax.vmap(lambda k: jax.random.normal(k, (chunk, x.shape[1]), jnp.float64))(k)
+        eta = jnp.einsum("pti,ji->tpj", xi, noise)  # increments η = S·ξ, (chunk, paths, n)
+
+        def step(x, e):
+            new = (x * phi if phi.ndim == 1 else x @ phi.T) + e
+            return (new if forcing is None else new + forcing(x)), x @ observable
+
+        x, ys = jax.lax.scan(step, x, eta)
+        return x, ys.T
+
+    return map_batch(paths, state, block_keys, mesh=mesh)
