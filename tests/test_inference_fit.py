@@ -51,6 +51,31 @@ def test_trap_stiffness_recovered_and_basal_body_not_identified(result):
     assert pp.loc["all", "prior_coverage"] > 0.95
 
 
+def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
+    """The LOO log-likelihood is log ∫ N(u) LogNormal(MSD∞_i; log MSD∞(L(u)), σ) du, checked by
+    adaptive quadrature (scipy) on the population forward model, draw by draw."""
+    from scipy import integrate, stats
+
+    from jaxcilia.inference import population
+    from jaxcilia.params import Cilium
+
+    post, ll = result.idata.posterior, result.idata.log_likelihood["msd_inf_um2"]
+    cohort, variant = result.cohort, population.get_variant("shell-bb")
+    for chain, draw, i in ((0, 3, 0), (1, 70, 7), (3, 149, 15)):
+        g = int(cohort.group_index[i])
+        point = post.isel(chain=chain, draw=draw)
+        params = {name: float(point[name].values[g]) for name in variant.parameters}
+        L_obs, y = cohort.length_um[i], cohort.msd_inf_um2[i]
+
+        def integrand(u):
+            L = L_obs * np.exp(0.3 / L_obs * u)
+            mean = float(population.msd_inf(variant, Cilium(), L, float(point["k_T_pN_per_um"]), params))
+            return stats.norm.pdf(u) * stats.lognorm.pdf(y, 0.1, scale=mean)
+
+        value, _ = integrate.quad(integrand, -8, 8, epsabs=0, epsrel=1e-11, limit=200)
+        np.testing.assert_allclose(float(ll.values[chain, draw, i]), np.log(value), rtol=0, atol=1e-8)
+
+
 def test_save_load_roundtrip_and_refusal(result, tmp_path):
     out = tmp_path / "fit"
     result.save(out)

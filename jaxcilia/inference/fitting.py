@@ -110,7 +110,8 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
 
     The model is traced once (`initialize_model`, all chains' dispersed starting points at
     once) and NUTS runs on its potential function; predictive draws and pointwise
-    log-likelihoods are computed under `jax.jit`, so a warm compilation cache makes
+    log-likelihoods (the latent length integrated out, `integrated_log_likelihood`) are
+    computed under `jax.jit`, so a warm compilation cache makes
     repeated fits cheap.
     """
     variant = population.get_variant(settings.variant)
@@ -140,7 +141,8 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     flat = {k: jnp.asarray(v.reshape(chains * n, *v.shape[2:])) for k, v in posterior.items()}
     prior = jax.jit(lambda key: Predictive(model, num_samples=chains * n)(key, **inputs))(k_prior)
     post = jax.jit(lambda key, s: Predictive(model, posterior_samples=s, return_sites=["msd_inf_um2"])(key, **inputs))(k_post, flat)
-    loglik = jax.jit(lambda s: log_likelihood(model, s, **inputs, msd_obs_um2=observed))(flat)
+    latent = {k: flat[k] for k in info.param_info.z}
+    loglik = integrated_log_likelihood(model, latent, inputs, observed, _grid_spacing(cohort, settings, flat))
     extra = mcmc.get_extra_fields(group_by_chain=True)
     stats = {
         "lp": -np.asarray(extra["potential_energy"]), "energy": np.asarray(extra["energy"]),
@@ -166,6 +168,66 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
         coords={k: v for k, v in coords.items() if v},
         dims=dims,
     )
+
+
+LENGTH_GRID_HALF_WIDTH = 7.0
+"""The latent length's standard-normal coordinate u is integrated over [−7, 7] (mass 1 − 3e-12)."""
+MAX_LOG_SLOPE = 7.0
+"""A bound on |d log MSD∞ / d log L| over the variants (3 for 2k_BT/k_eff, 7 for eq 7's active term)."""
+
+
+def _grid_spacing(cohort: Cohort, settings: ModelSettings, samples: dict) -> float:
+    """A u-spacing a third of the narrowest likelihood width σ/|d log MSD∞/du| in the cohort."""
+    if settings.msd_error == "se":
+        sigma = float(np.min(cohort.msd_inf_se_um2 / cohort.msd_inf_um2))
+    elif settings.msd_error == "learn":
+        sigma = float(np.min(samples["msd_sigma_log"]))
+    else:
+        sigma = float(settings.msd_error)
+    slope = MAX_LOG_SLOPE * settings.length_sigma_um / float(np.min(cohort.length_um))
+    return float(np.clip(sigma / (3.0 * slope), 2e-3, 0.1))
+
+
+def integrated_log_likelihood(model, latent: dict, inputs: dict, observed, spacing: float) -> dict:
+    """Pointwise log p(MSD∞_i | θ) with cilium i's latent length integrated out, per draw.
+
+    PSIS-LOO on the likelihood conditional on the per-cilium latent u_i (z_length) is
+    unreliable — leaving cilium i out sends u_i back to its prior, so the importance weights
+    are heavy-tailed (Pareto k > 0.7). The marginal ∫ N(u; 0, 1) p(MSD∞_i | θ, u) du, one
+    dimension per cilium, is computed by the trapezoid rule on a uniform u-grid over
+    [−7, 7] (`spacing` a fraction of the narrowest likelihood width, so the rule is accurate
+    to round-off), streaming a log-sum-exp over the nodes.
+
+    Arguments:
+        model: the cohort model (its data bound except `msd_obs_um2`).
+        latent: posterior draws of the model's latent sample sites, leading axis = draws.
+        inputs: the model's keyword data; observed: (N,) MSD∞, µm².
+        spacing: grid step in u.
+
+    Returns:
+        {"msd_inf_um2": (draws, N)} log-likelihoods.
+    """
+    nodes = np.arange(-LENGTH_GRID_HALF_WIDTH, LENGTH_GRID_HALF_WIDTH + spacing / 2, spacing)
+    log_w = np.log(spacing) - 0.5 * nodes**2 - 0.5 * np.log(2 * np.pi)
+    others = {k: v for k, v in latent.items() if k != "z_length"}
+    shape = latent["z_length"].shape
+
+    @jax.jit
+    def run(others, nodes, log_w):
+        def at(u):
+            return log_likelihood(model, {**others, "z_length": jnp.full(shape, u)}, **inputs, msd_obs_um2=observed)["msd_inf_um2"]
+
+        def add(carry, node):
+            peak, total = carry
+            term = at(node[0]) + node[1]
+            new_peak = jnp.maximum(peak, term)
+            return (new_peak, total * jnp.exp(peak - new_peak) + jnp.exp(term - new_peak)), None
+
+        start = (jnp.full(shape, -jnp.inf), jnp.zeros(shape))
+        (peak, total), _ = jax.lax.scan(add, start, jnp.stack([nodes, log_w], axis=1))
+        return peak + jnp.log(total)
+
+    return {"msd_inf_um2": run(others, jnp.asarray(nodes), jnp.asarray(log_w))}
 
 
 def _stats(da, rhat, ess) -> dict:
