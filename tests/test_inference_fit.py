@@ -52,8 +52,9 @@ def test_trap_stiffness_recovered_and_basal_body_not_identified(result):
 
 
 def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
-    """The LOO log-likelihood is log ∫ N(u) LogNormal(MSD∞_i; log MSD∞(L(u)), σ) du, checked by
-    adaptive quadrature (scipy) on the population forward model, draw by draw."""
+    """The LOO log-likelihood is log ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL (the length population
+    times the measurement, normalised), checked by adaptive quadrature (scipy) on the population
+    forward model, draw by draw."""
     from scipy import integrate, stats
 
     from jaxcilia.inference import population
@@ -65,15 +66,20 @@ def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
         g = int(cohort.group_index[i])
         point = post.isel(chain=chain, draw=draw)
         params = {name: float(point[name].values[g]) for name in variant.parameters}
+        mu, sd = float(point["length_mu_log"].values[g]), float(point["length_sd_log"].values[g])
         L_obs, y = cohort.length_um[i], cohort.msd_inf_um2[i]
 
-        def integrand(u):
-            L = L_obs * np.exp(0.3 / L_obs * u)
-            mean = float(population.msd_inf(variant, Cilium(), L, float(point["k_T_pN_per_um"]), params))
-            return stats.norm.pdf(u) * stats.lognorm.pdf(y, 0.1, scale=mean)
+        def weight(v):
+            return stats.norm.pdf(v, mu, sd) * stats.norm.pdf(L_obs, np.exp(v), 0.3)
 
-        value, _ = integrate.quad(integrand, -8, 8, epsabs=0, epsrel=1e-11, limit=200)
-        np.testing.assert_allclose(float(ll.values[chain, draw, i]), np.log(value), rtol=0, atol=1e-8)
+        def joint(v):
+            mean = float(population.msd_inf(variant, Cilium(), np.exp(v), float(point["k_T_pN_per_um"]), params))
+            return weight(v) * stats.lognorm.pdf(y, 0.1, scale=mean)
+
+        lo, hi = np.log(L_obs) - 8 * 0.3 / L_obs, np.log(L_obs) + 8 * 0.3 / L_obs
+        num, _ = integrate.quad(joint, lo, hi, epsabs=0, epsrel=1e-11, limit=200)
+        den, _ = integrate.quad(weight, lo, hi, epsabs=0, epsrel=1e-11, limit=200)
+        np.testing.assert_allclose(float(ll.values[chain, draw, i]), np.log(num / den), rtol=0, atol=1e-8)
 
 
 def test_save_load_roundtrip_and_refusal(result, tmp_path):

@@ -23,19 +23,25 @@ MSD = jnp.array([5.0e-4, 5.3e-4, 5.5e-4, 5.4e-4])
 def test_log_density_matches_scipy():
     settings = M.ModelSettings(variant="shell-bb", msd_error=0.1, length_sigma_um=0.3)
     z = {"z_k_T_pN_per_um": jnp.asarray(0.3), "z_G_over_Ez": jnp.array([0.1, -0.4]),
-         "z_theta_bb_um4_per_pN": jnp.array([-0.2, 0.5]), "z_length": jnp.array([0.3, -1.0, 0.2, 0.8])}
+         "z_theta_bb_um4_per_pN": jnp.array([-0.2, 0.5]),
+         "length_mu_log": jnp.array([1.2, 1.9]), "length_sd_log": jnp.array([0.3, 0.6]),
+         "log_length_true_um": jnp.log(jnp.array([2.7, 3.8, 7.1, 9.0]))}
     model = functools.partial(M.cohort_model, settings=settings, base=Cilium(), n_groups=2)
     got, _ = log_density(model, (L_OBS, GROUP), {"msd_obs_um2": MSD}, z)
     prior = {n: M.PRIORS[n] for n in ("k_T_pN_per_um", "G_over_Ez", "theta_bb_um4_per_pN")}
     k_T = prior["k_T_pN_per_um"].median * np.exp(prior["k_T_pN_per_um"].sigma_log * 0.3)
     g = prior["G_over_Ez"].median * np.exp(prior["G_over_Ez"].sigma_log * np.asarray(z["z_G_over_Ez"]))
     th = prior["theta_bb_um4_per_pN"].median * np.exp(prior["theta_bb_um4_per_pN"].sigma_log * np.asarray(z["z_theta_bb_um4_per_pN"]))
-    length = np.asarray(L_OBS) * np.exp(0.3 / np.asarray(L_OBS) * np.asarray(z["z_length"]))
+    length = np.exp(np.asarray(z["log_length_true_um"]))
+    mu, sd = np.asarray(z["length_mu_log"]), np.asarray(z["length_sd_log"])
     mean = np.asarray(population.msd_inf(population.get_variant("shell-bb"), Cilium(), jnp.asarray(length), k_T,
                                          {"G_over_Ez": jnp.asarray(g[np.asarray(GROUP)]),
                                           "theta_bb_um4_per_pN": jnp.asarray(th[np.asarray(GROUP)])}))
     expected = (
-        sum(stats.norm.logpdf(np.asarray(v)).sum() for v in z.values())
+        sum(stats.norm.logpdf(np.asarray(v)).sum() for k, v in z.items() if k.startswith("z_"))
+        + stats.norm.logpdf(mu, np.log(5.0), 0.75).sum() + stats.halfnorm.logpdf(sd, scale=0.5).sum()
+        + stats.norm.logpdf(np.log(length), mu[np.asarray(GROUP)], sd[np.asarray(GROUP)]).sum()
+        + stats.norm.logpdf(np.asarray(L_OBS), length, 0.3).sum()
         + stats.lognorm.logpdf(np.asarray(MSD), s=0.1, scale=mean).sum()
     )
     assert float(got) == pytest.approx(expected, rel=1e-10)
@@ -54,7 +60,10 @@ def test_prior_predictive_noise_is_the_stated_lognormal(variant):
     n = r.size
     assert abs(r.mean()) < 4 * 0.1 / np.sqrt(n)
     assert r.std() == pytest.approx(0.1, abs=4 * 0.1 / np.sqrt(2 * n))
-    dl = np.log(np.asarray(draws["length_true_um"]) / np.asarray(L_OBS)) * np.asarray(L_OBS) / 0.3
+    # true lengths come from each group's log-normal population (the prior ignores L_obs)
+    index = np.asarray(GROUP)
+    dl = (np.log(np.asarray(draws["length_true_um"])) - np.asarray(draws["length_mu_log"])[:, index]) / np.asarray(
+        draws["length_sd_log"])[:, index]
     assert dl.std() == pytest.approx(1.0, abs=4 / np.sqrt(2 * dl.size))
 
 

@@ -22,7 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
-from numpyro.infer import MCMC, NUTS, Predictive, init_to_uniform, log_likelihood
+from numpyro import handlers
+from numpyro.infer import MCMC, NUTS, Predictive, init_to_value
 from numpyro.infer.util import initialize_model
 
 from .. import params as P
@@ -99,7 +100,8 @@ def _model_inputs(cohort: Cohort, settings: ModelSettings) -> dict:
 
 
 def _dims(variant: population.Variant, settings: ModelSettings) -> dict:
-    dims = {"z_length": ["cilium"], "length_true_um": ["cilium"], "msd_inf_um2": ["cilium"], "z_session": ["session"]}
+    dims = {"log_length_true_um": ["cilium"], "length_true_um": ["cilium"], "msd_inf_um2": ["cilium"],
+            "length_obs_um": ["cilium"], "length_mu_log": ["group"], "length_sd_log": ["group"], "z_session": ["session"]}
     for name in variant.parameters:
         dims[name] = dims[f"log_{name}"] = dims[f"z_{name}"] = ["group"]
     return dims
@@ -125,7 +127,8 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     with jax.numpy_dtype_promotion("standard"):  # numpyro's NUTS divides float by int sums
         info = initialize_model(
             jax.random.split(k_init, chains) if chains > 1 else k_init, model,
-            model_kwargs={**inputs, "msd_obs_um2": observed}, init_strategy=init_to_uniform,
+            model_kwargs={**inputs, "msd_obs_um2": observed},
+            init_strategy=init_to_value(values={"log_length_true_um": jnp.log(inputs["length_obs_um"])}),
         )
         mcmc = MCMC(
             NUTS(potential_fn=jax.jit(info.potential_fn), target_accept_prob=sampler.target_accept),
@@ -142,7 +145,8 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     prior = jax.jit(lambda key: Predictive(model, num_samples=chains * n)(key, **inputs))(k_prior)
     post = jax.jit(lambda key, s: Predictive(model, posterior_samples=s, return_sites=["msd_inf_um2"])(key, **inputs))(k_post, flat)
     latent = {k: flat[k] for k in info.param_info.z}
-    loglik = integrated_log_likelihood(model, latent, inputs, observed, _grid_spacing(cohort, settings, flat))
+    loglik = integrated_log_likelihood(model, latent, inputs, observed, settings.length_sigma_um,
+                                       _grid_spacing(cohort, settings, flat))
     extra = mcmc.get_extra_fields(group_by_chain=True)
     stats = {
         "lp": -np.asarray(extra["potential_energy"]), "energy": np.asarray(extra["energy"]),
@@ -171,7 +175,7 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
 
 
 LENGTH_GRID_HALF_WIDTH = 7.0
-"""The latent length's standard-normal coordinate u is integrated over [−7, 7] (mass 1 − 3e-12)."""
+"""The latent length is integrated over ±7 measurement sds of the measured length."""
 MAX_LOG_SLOPE = 7.0
 """A bound on |d log MSD∞ / d log L| over the variants (3 for 2k_BT/k_eff, 7 for eq 7's active term)."""
 
@@ -188,46 +192,63 @@ def _grid_spacing(cohort: Cohort, settings: ModelSettings, samples: dict) -> flo
     return float(np.clip(sigma / (3.0 * slope), 2e-3, 0.1))
 
 
-def integrated_log_likelihood(model, latent: dict, inputs: dict, observed, spacing: float) -> dict:
-    """Pointwise log p(MSD∞_i | θ) with cilium i's latent length integrated out, per draw.
+def integrated_log_likelihood(model, latent: dict, inputs: dict, observed, length_sigma_um: float, spacing: float) -> dict:
+    """Pointwise log p(MSD∞_i | θ, L_obs,i) with cilium i's true length integrated out, per draw.
 
-    PSIS-LOO on the likelihood conditional on the per-cilium latent u_i (z_length) is
-    unreliable — leaving cilium i out sends u_i back to its prior, so the importance weights
-    are heavy-tailed (Pareto k > 0.7). The marginal ∫ N(u; 0, 1) p(MSD∞_i | θ, u) du, one
-    dimension per cilium, is computed by the trapezoid rule on a uniform u-grid over
-    [−7, 7] (`spacing` a fraction of the narrowest likelihood width, so the rule is accurate
-    to round-off), streaming a log-sum-exp over the nodes.
+    PSIS-LOO on the likelihood conditional on the per-cilium latent length is unreliable —
+    leaving cilium i out leaves its length latent with nothing but its measurement, so the
+    importance weights are heavy-tailed (Pareto k > 0.7). Instead each draw's marginal
+    ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL is computed on a uniform grid in
+    u = (log L − log L_obs,i)·L_obs,i/σ_L over [−7, 7] (`spacing` a fraction of the narrowest
+    likelihood width, so the trapezoid rule is accurate to round-off): the weights are the
+    model's own log-length population and measurement densities, read from its trace, and
+    two log-sum-exps are streamed over the nodes.
 
     Arguments:
         model: the cohort model (its data bound except `msd_obs_um2`).
         latent: posterior draws of the model's latent sample sites, leading axis = draws.
         inputs: the model's keyword data; observed: (N,) MSD∞, µm².
-        spacing: grid step in u.
+        length_sigma_um: σ_L, µm; spacing: grid step in u.
 
     Returns:
         {"msd_inf_um2": (draws, N)} log-likelihoods.
     """
-    nodes = np.arange(-LENGTH_GRID_HALF_WIDTH, LENGTH_GRID_HALF_WIDTH + spacing / 2, spacing)
-    log_w = np.log(spacing) - 0.5 * nodes**2 - 0.5 * np.log(2 * np.pi)
-    others = {k: v for k, v in latent.items() if k != "z_length"}
-    shape = latent["z_length"].shape
+    names = ("log_length_true_um", "length_obs_um", "msd_inf_um2")
+
+    def log_probs(point):
+        trace = handlers.trace(handlers.substitute(model, data=point)).get_trace(**inputs, msd_obs_um2=observed)
+        return tuple(trace[n]["fn"].log_prob(trace[n]["value"]) for n in names)
 
     @jax.jit
-    def run(others, nodes, log_w):
-        def at(u):
-            return log_likelihood(model, {**others, "z_length": jnp.full(shape, u)}, **inputs, msd_obs_um2=observed)["msd_inf_um2"]
+    def run(latent, nodes):
+        log_obs = jnp.log(inputs["length_obs_um"])
+        scale = length_sigma_um / inputs["length_obs_um"]
+        shape = latent["log_length_true_um"].shape
 
-        def add(carry, node):
-            peak, total = carry
-            term = at(node[0]) + node[1]
-            new_peak = jnp.maximum(peak, term)
-            return (new_peak, total * jnp.exp(peak - new_peak) + jnp.exp(term - new_peak)), None
+        def add(carry, u):
+            point = {**latent, "log_length_true_um": jnp.broadcast_to(log_obs + u * scale, shape)}
+            pop, meas, ll = jax.vmap(log_probs)(point)
+            w = pop + meas
+            return (_lse_add(carry[0], w), _lse_add(carry[1], w + ll)), None
 
-        start = (jnp.full(shape, -jnp.inf), jnp.zeros(shape))
-        (peak, total), _ = jax.lax.scan(add, start, jnp.stack([nodes, log_w], axis=1))
-        return peak + jnp.log(total)
+        empty = (jnp.full(shape, -jnp.inf), jnp.zeros(shape))
+        (weights, joint), _ = jax.lax.scan(add, (empty, empty), nodes)
+        return _lse_value(joint) - _lse_value(weights)
 
-    return {"msd_inf_um2": run(others, jnp.asarray(nodes), jnp.asarray(log_w))}
+    nodes = np.arange(-LENGTH_GRID_HALF_WIDTH, LENGTH_GRID_HALF_WIDTH + spacing / 2, spacing)
+    return {"msd_inf_um2": run(latent, jnp.asarray(nodes))}
+
+
+def _lse_add(state, term):
+    """Streaming log-sum-exp: fold `term` into (running max, sum of exp(x − max))."""
+    peak, total = state
+    new = jnp.maximum(peak, term)
+    return new, total * jnp.exp(peak - new) + jnp.exp(term - new)
+
+
+def _lse_value(state):
+    peak, total = state
+    return peak + jnp.log(total)
 
 
 def _stats(da, rhat, ess) -> dict:

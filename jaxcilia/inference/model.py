@@ -7,12 +7,18 @@ Generative story, per cilium i in group g(i):
 - each per-group parameter x of the variant (θ_bb, G/E_z, EI, J) has a log-normal prior
   (`PRIORS`); with `pooling` the group logs share a normal population instead,
   log x_g = µ_x + τ_x·z_g.
-- the true length is latent (errors in variables): L_i = L_obs,i·exp((σ_L/L_obs,i)·u_i),
-  u_i ~ N(0, 1) — a measurement error of sd σ_L (to first order in σ_L/L) that keeps L > 0.
+- the true length is latent, with classical measurement error (errors in variables): each
+  group's true lengths are log-normal, log L_i ~ N(µ_L,g, τ_L,g) with `LENGTH_PRIORS` on
+  µ_L and τ_L, and the measured length is L_obs,i ~ N(L_i, σ_L). The population model
+  matters: without it, the shortest cilia — the ones that inform k_cil most — are taken to
+  be as short as they were measured, which biases k_T and G/E_z (SPEC §6 cohorts: 90 %
+  coverage 0.80 and 0.65 instead of 0.9; see benchmarks/calibration.py).
 
-Every latent is sampled standardised (non-centred, `z_*` ~ N(0, 1)) and mapped to its scale
-by a `deterministic` site, which suits NUTS and makes a uniform initialisation in (−2, 2)
-a draw within two prior sds of the prior median.
+The physical parameters are sampled standardised (non-centred, `z_*` ~ N(0, 1)) and mapped to
+their scale by a `deterministic` site, which suits NUTS and makes a uniform initialisation in
+(−2, 2) a draw within two prior sds of the prior median. The log lengths are sampled centred
+(`log_length_true_um`): each is pinned by its own measurement, where centring is the better
+geometry.
 - log MSD∞_obs,i ~ N(log MSD∞(L_i; k_T, x_g(i)), σ_i): multiplicative (log-normal) error,
   σ_i fixed (default 10 %), learnt (`msd_sigma_log`), or from the per-row standard error,
   σ_i = se_i/MSD∞_i.
@@ -62,6 +68,12 @@ PRIORS: dict[str, LogNormalPrior] = {
     ),
     "J_pN_um_per_rad": LogNormalPrior(10.0, 3.0, "basal rotary stiffness: unmeasured, deliberately broad"),
 }
+LENGTH_PRIORS = {
+    "length_mu_log": (math.log(5.0), 0.75),
+    "length_sd_log": 0.5,
+}
+"""Per-group population of true lengths: µ_L ~ N(log 5 µm, 0.75) (primary cilia 1–20 µm), τ_L ~
+HalfNormal(0.5) (a group's lengths spread up to a few-fold)."""
 MSD_SIGMA_PRIOR = LogNormalPrior(0.1, 0.5, "multiplicative MSD∞ error: the paper's ~10 %, learnable")
 SESSION_TAU_SCALE = 0.1
 """Half-normal scale of the session spread of log k_T (a 10 % calibration spread)."""
@@ -129,7 +141,7 @@ def cohort_model(
     """numpyro model of MSD∞ and L across a cohort (see the module docstring).
 
     Arguments:
-        length_obs_um: (N,) measured lengths, µm.
+        length_obs_um: (N,) measured lengths, µm, or None to simulate them.
         group_index: (N,) int group of each cilium.
         n_groups: number of groups.
         msd_obs_um2: (N,) observed MSD∞, µm², or None to simulate.
@@ -155,10 +167,14 @@ def cohort_model(
         sigma = msd_rel_se
     else:
         sigma = float(settings.msd_error)
-    sigma_L = settings.length_sigma_um
-    with numpyro.plate("cilium", length_obs_um.shape[0]):
-        u = numpyro.sample("z_length", dist.Normal(0.0, 1.0))
-        length = numpyro.deterministic("length_true_um", length_obs_um * jnp.exp(sigma_L / length_obs_um * u))
+    loc, scale = LENGTH_PRIORS["length_mu_log"]
+    with numpyro.plate("group", n_groups):
+        mu_L = numpyro.sample("length_mu_log", dist.Normal(loc, scale))
+        tau_L = numpyro.sample("length_sd_log", dist.HalfNormal(LENGTH_PRIORS["length_sd_log"]))
+    with numpyro.plate("cilium", group_index.shape[0]):
+        log_length = numpyro.sample("log_length_true_um", dist.Normal(mu_L[group_index], tau_L[group_index]))
+        length = numpyro.deterministic("length_true_um", jnp.exp(log_length))
+        numpyro.sample("length_obs_um", dist.Normal(length, settings.length_sigma_um), obs=length_obs_um)
         rows = {name: value[group_index] for name, value in per_group.items()}
         mean = _mean_msd_um2(variant.name, base, length, k_T_row, rows)
         numpyro.sample("msd_inf_um2", dist.LogNormal(jnp.log(mean), sigma), obs=msd_obs_um2)
