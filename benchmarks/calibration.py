@@ -61,31 +61,35 @@ def recovery(n_cohorts: int, warmup: int, samples: int):
 
 def _sbc_model(n_per_group: int):
     groups = 2
-    length = jnp.asarray(np.tile(np.linspace(2.0, 10.0, n_per_group), groups))
     index = jnp.asarray(np.repeat(np.arange(groups), n_per_group))
     model = functools.partial(cohort_model, settings=ModelSettings(), base=Cilium(), n_groups=groups)
-    return model, length, index
+    return model, index
 
 
 def sbc(n_draws: int, warmup: int, samples: int, thin: int, n_per_group: int, seed: int = 0):
-    """Ranks (n_draws, n_params) of the true values among the thinned posterior draws."""
-    model, length, index = _sbc_model(n_per_group)
+    """Ranks (n_draws, n_params) of the true values among the thinned posterior draws.
+
+    Each prior draw simulates the whole data set — measured lengths and MSD∞ — from the model.
+    """
+    model, index = _sbc_model(n_per_group)
     k_prior, k_init, k_run = jax.random.split(jax.random.PRNGKey(seed), 3)
-    truth = Predictive(model, num_samples=n_draws)(k_prior, length, index)
+    truth = Predictive(model, num_samples=n_draws)(k_prior, None, index)
     names = ["z_k_T_pN_per_um", "z_G_over_Ez", "z_theta_bb_um4_per_pN"]
+    lengths = truth["length_obs_um"]
     with jax.numpy_dtype_promotion("standard"):
-        info = initialize_model(k_init, model, model_args=(length, index),
+        info = initialize_model(k_init, model, model_args=(lengths[0], index),
                                 model_kwargs={"msd_obs_um2": truth["msd_inf_um2"][0]}, dynamic_args=True)
         init_kernel, sample_kernel = hmc(potential_fn_gen=info.potential_fn, algo="NUTS")
 
-        def one(key, msd):
-            kw = {"msd_obs_um2": msd}
+        def one(key, msd, length):
+            kw, args = {"msd_obs_um2": msd}, (length, index)
             k1, k2 = jax.random.split(key)
-            state = init_kernel(info.param_info.z, num_warmup=warmup, target_accept_prob=0.95,
-                                model_args=(length, index), model_kwargs=kw, rng_key=k1)
+            z0 = {**info.param_info.z, "log_length_true_um": jnp.log(jnp.maximum(length, 0.1))}  # start at the data
+            state = init_kernel(z0, num_warmup=warmup, target_accept_prob=0.95,
+                                model_args=args, model_kwargs=kw, rng_key=k1)
 
             def step(s, _):
-                s = sample_kernel(s, model_args=(length, index), model_kwargs=kw)
+                s = sample_kernel(s, model_args=args, model_kwargs=kw)
                 return s, (s.z, s.diverging)
 
             state, _ = jax.lax.scan(step, state, None, length=warmup)
@@ -93,7 +97,7 @@ def sbc(n_draws: int, warmup: int, samples: int, thin: int, n_per_group: int, se
             return {n: z[n][::thin] for n in names}, div.sum()
 
         t = time.perf_counter()
-        draws, divergences = jax.jit(jax.vmap(one))(jax.random.split(k_run, n_draws), truth["msd_inf_um2"])
+        draws, divergences = jax.jit(jax.vmap(one))(jax.random.split(k_run, n_draws), truth["msd_inf_um2"], lengths)
         jax.block_until_ready(draws)
     print(f"\nSBC: {n_draws} prior draws, {samples} draws/fit thinned by {thin}, "
           f"{time.perf_counter() - t:.0f} s, {int(divergences.sum())} divergences in total, "

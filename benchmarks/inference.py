@@ -71,8 +71,8 @@ def main():
         return
     r = run_pymc(args.warmup, args.samples)
     ours = warm["min_ess_bulk"] / warm["fit_s"]
-    print(f"  PyMC {r['version']}: log density equals numpyro's potential to {r['logp_max_rel_err']:.1e} (relative) "
-          f"at {r['logp_points']} random points")
+    print(f"  PyMC {r['version']}: log density equals numpyro's to {r['logp_max_rel_err']:.1e} (relative) at "
+          f"{r['logp_points']} random points, up to a constant {r['logp_offset']:.1e}")
     print(f"  PyMC: compile {r['compile_s']:.1f} s, sample {r['sample_s']:.1f} s, min bulk ESS {r['min_ess_bulk']:.0f}, "
           f"{r['min_ess_bulk'] / r['sample_s']:.1f} min-ESS/s, divergences {r['divergences']}")
     print(f"  ratio jaxcilia (warm, whole fit) / PyMC (sampling only) min-ESS/s: "
@@ -84,7 +84,7 @@ def pymc_model(cohort, base):
     import pymc as pm
     import pytensor.tensor as pt
 
-    from jaxcilia.inference.model import PRIORS
+    from jaxcilia.inference.model import LENGTH_PRIORS, PRIORS
 
     shell, kbt = base.shell, float(base.kbt_pN_um)
     mu_z, radius = float(shell.mu_z), float(shell.radius_um)
@@ -103,8 +103,11 @@ def pymc_model(cohort, base):
         k_T = log_normal("k_T_pN_per_um")
         g_over_ez = log_normal("G_over_Ez", n_groups)
         theta = log_normal("theta_bb_um4_per_pN", n_groups)
-        u = pm.Normal("z_length", 0.0, 1.0, shape=len(length_obs))
-        length = length_obs * pt.exp(0.3 / length_obs * u)
+        mu_L = pm.Normal("length_mu_log", *LENGTH_PRIORS["length_mu_log"], shape=n_groups)
+        tau_L = pm.HalfNormal("length_sd_log", LENGTH_PRIORS["length_sd_log"], shape=n_groups)
+        log_length = pm.Normal("log_length_true_um", mu_L[gi], tau_L[gi], shape=len(length_obs))
+        length = pt.exp(log_length)
+        pm.Normal("length_obs_um", length, 0.3, observed=length_obs)
         aspect = length / radius
         p = p_inf / (1 + math.pi**2 / aspect**2 * (1 / g_over_ez[gi] - 1.5 * mu_z)
                      + math.pi**4 / (2 * aspect**4 * float(shell.Ephi_over_Ez)))  # eqs 5, 30
@@ -116,7 +119,7 @@ def pymc_model(cohort, base):
 
 
 def numpyro_potential(cohort, base):
-    """numpyro's potential (−log density on the z scale) of the same model, as a function of a point dict."""
+    """numpyro's potential (−log density in unconstrained space) of the same model, as a function of a point dict."""
     import jax
     from numpyro.infer.util import potential_energy
 
@@ -141,17 +144,23 @@ def run_pymc(warmup: int, samples: int) -> dict:
 
     cohort, base = read_cohort(COHORT, "untreated", min_per_group=MIN_PER_GROUP_FIT), Cilium()
     m = pymc_model(cohort, base)
-    names = ("z_k_T_pN_per_um", "z_G_over_Ez", "z_theta_bb_um4_per_pN", "z_length")
+    names = ("z_k_T_pN_per_um", "z_G_over_Ez", "z_theta_bb_um4_per_pN", "length_mu_log", "log_length_true_um")
     t0 = time.perf_counter()
     logp = m.compile_logp()
     rng = np.random.default_rng(0)
     potential, errors = numpyro_potential(cohort, base), []
     for _ in range(5):
         point = {n: rng.uniform(-2, 2, size=np.shape(m.initial_point()[n])) for n in names}
-        ours = potential({n: jnp.asarray(v) for n, v in point.items()})
-        errors.append(abs(-float(logp(point)) - ours) / abs(ours))
-    if max(errors) > 1e-10:
-        raise SystemExit(f"the PyMC and numpyro log densities differ (relative {max(errors):.1e}): not the same model")
+        point["log_length_true_um"] = np.log(cohort.length_um) + rng.uniform(-0.05, 0.05, len(cohort.length_um))
+        point["length_sd_log_log__"] = rng.uniform(-2, 0, len(cohort.groups))  # both sample τ_L on the log scale
+        ours = potential({**{n: jnp.asarray(v) for n, v in point.items() if not n.endswith("_log__")},
+                          "length_sd_log": jnp.asarray(point["length_sd_log_log__"])})
+        errors.append((-float(logp(point)), ours))
+    theirs, ours = np.array(errors).T
+    offset = float(np.mean(theirs - ours))  # normalising constants may differ in the last digits
+    rel = float(np.max(np.abs(theirs - ours - offset)) / np.max(np.abs(ours)))
+    if rel > 1e-12:
+        raise SystemExit(f"the PyMC and numpyro log densities differ (relative {rel:.1e}): not the same model")
     with m:
         pm.sample(draws=10, tune=10, chains=1, progress_bar=False, random_seed=1, compute_convergence_checks=False)
         t1 = time.perf_counter()
@@ -160,7 +169,7 @@ def run_pymc(warmup: int, samples: int) -> dict:
         t2 = time.perf_counter()
     post = idata.posterior[["k_T_pN_per_um", "G_over_Ez", "theta_bb_um4_per_pN"]]
     ess = az.ess(post, method="bulk")
-    return {"version": pm.__version__, "logp_max_rel_err": max(errors), "logp_points": len(errors),
+    return {"version": pm.__version__, "logp_max_rel_err": rel, "logp_offset": offset, "logp_points": len(errors),
             "compile_s": t1 - t0, "sample_s": t2 - t1,
             "min_ess_bulk": float(min(ess[v].values.min() for v in ess.data_vars)),
             "divergences": int(idata.sample_stats["diverging"].values.sum())}
