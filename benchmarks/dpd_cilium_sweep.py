@@ -17,8 +17,9 @@ Measured 2026-12-14 on the shared 2-core CPU (load average ≈ 8), defaults:
   5.56±0.10 (slope +1.8σ; eq 7 clamped 4.95, 5.24, 5.39, 5.45); T_bb = 30×bath 5.83±0.12,
   5.53±0.13, 5.62±0.08, 5.57±0.12 (slope −1.2σ; eq-7 θ_bb = 8.5e-4 ± 1.1e-4 µm⁴/pN, χ² 9.5/3).
 - bundle (40 000 samples, 65 s): thermal EI_eff / (n·p·k_BT) = 0.950 ± 0.036.
-- water (1953 particles, 30 000 steps, 870 s): MSD∞ / [2k_BT/(k_cil + k_T)] = 0.945 ± 0.089
-  (consistent, but 4× longer is needed to resolve 5 %).
+- water (1953 particles, 30 000 steps, 870 s): MSD∞ / [2k_BT/(k_cil + k_T)] = 0.945 ± 0.089.
+  Again 2026-12-14 (load ≈ 2), `water --samples 12000 --blocks 20` (240 000 steps, 2743 s):
+  0.969 ± 0.037, within 5 % and 0.8σ from 1.
 """
 
 import argparse
