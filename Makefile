@@ -25,7 +25,7 @@ demo: $(STAMP)
 	$(VENV)/bin/jaxcilia demo -o $(DEMO_DIR) --force
 
 test: $(STAMP)
-	$(PY) -m pytest -n $(JOBS) --dist loadfile -q
+	$(PY) -m pytest -n $(JOBS) --dist loadfile -q --durations=15
 
 bench: $(BENCH_STAMP)
 	for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
