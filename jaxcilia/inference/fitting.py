@@ -181,7 +181,11 @@ MAX_LOG_SLOPE = 7.0
 
 
 def _grid_spacing(cohort: Cohort, settings: ModelSettings, samples: dict) -> float:
-    """A u-spacing a third of the narrowest likelihood width σ/|d log MSD∞/du| in the cohort."""
+    """A u-spacing equal to the narrowest likelihood width w = σ/|d log MSD∞/du| in the cohort.
+
+    The trapezoid rule on a smooth, Gaussian-like integrand of width w with step h errs by
+    about 2·exp(−2π²w²/h²): 5e-9 relative at h = w.
+    """
     if settings.msd_error == "se":
         sigma = float(np.min(cohort.msd_inf_se_um2 / cohort.msd_inf_um2))
     elif settings.msd_error == "learn":
@@ -189,7 +193,7 @@ def _grid_spacing(cohort: Cohort, settings: ModelSettings, samples: dict) -> flo
     else:
         sigma = float(settings.msd_error)
     slope = MAX_LOG_SLOPE * settings.length_sigma_um / float(np.min(cohort.length_um))
-    return float(np.clip(sigma / (3.0 * slope), 2e-3, 0.1))
+    return float(np.clip(sigma / slope, 2e-3, 0.1))
 
 
 def integrated_log_likelihood(model, latent: dict, inputs: dict, observed, length_sigma_um: float, spacing: float) -> dict:
@@ -200,7 +204,7 @@ def integrated_log_likelihood(model, latent: dict, inputs: dict, observed, lengt
     importance weights are heavy-tailed (Pareto k > 0.7). Instead each draw's marginal
     ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL is computed on a uniform grid in
     u = (log L − log L_obs,i)·L_obs,i/σ_L over [−7, 7] (`spacing` a fraction of the narrowest
-    likelihood width, so the trapezoid rule is accurate to round-off): the weights are the
+    likelihood width, `_grid_spacing`): the weights are the
     model's own log-length population and measurement densities, read from its trace, and
     two log-sum-exps are streamed over the nodes.
 
