@@ -203,10 +203,9 @@ def integrated_log_likelihood(model, latent: dict, inputs: dict, observed, lengt
     leaving cilium i out leaves its length latent with nothing but its measurement, so the
     importance weights are heavy-tailed (Pareto k > 0.7). Instead each draw's marginal
     ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL is computed on a uniform grid in
-    u = (log L − log L_obs,i)·L_obs,i/σ_L over [−7, 7] (`spacing` a fraction of the narrowest
-    likelihood width, `_grid_spacing`): the weights are the
-    model's own log-length population and measurement densities, read from its trace, and
-    two log-sum-exps are streamed over the nodes.
+    u = (log L − log L_obs,i)·L_obs,i/σ_L over [−7, 7] by the trapezoid rule (`spacing` from
+    `_grid_spacing`): the weights are the model's own log-length population and measurement
+    densities, read from its trace, and two log-sum-exps are streamed over the nodes.
 
     Arguments:
         model: the cohort model (its data bound except `msd_obs_um2`).

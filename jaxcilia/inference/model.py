@@ -9,19 +9,18 @@ Generative story, per cilium i in group g(i):
   log x_g = µ_x + τ_x·z_g.
 - the true length is latent, with classical measurement error (errors in variables): each
   group's true lengths are log-normal, log L_i ~ N(µ_L,g, τ_L,g) with `LENGTH_PRIORS` on
-  µ_L and τ_L, and the measured length is L_obs,i ~ N(L_i, σ_L). The population model
-  matters: without it, the shortest cilia — the ones that inform k_cil most — are taken to
-  be as short as they were measured, which biases k_T and G/E_z (SPEC §6 cohorts: 90 %
-  coverage 0.80 and 0.65 instead of 0.9; see benchmarks/calibration.py).
+  µ_L and τ_L, and the measured length is L_obs,i ~ N(L_i, σ_L). This is how a length
+  measurement arises; it lets each group's length distribution (which a drug may change)
+  shrink a noisy measurement towards the lengths typical of its group.
+- log MSD∞_obs,i ~ N(log MSD∞(L_i; k_T, x_g(i)), σ_i): multiplicative (log-normal) error,
+  σ_i fixed (default 10 %), learnt (`msd_sigma_log`), or from the per-row standard error,
+  σ_i = se_i/MSD∞_i.
 
 The physical parameters are sampled standardised (non-centred, `z_*` ~ N(0, 1)) and mapped to
 their scale by a `deterministic` site, which suits NUTS and makes a uniform initialisation in
 (−2, 2) a draw within two prior sds of the prior median. The log lengths are sampled centred
-(`log_length_true_um`): each is pinned by its own measurement, where centring is the better
-geometry.
-- log MSD∞_obs,i ~ N(log MSD∞(L_i; k_T, x_g(i)), σ_i): multiplicative (log-normal) error,
-  σ_i fixed (default 10 %), learnt (`msd_sigma_log`), or from the per-row standard error,
-  σ_i = se_i/MSD∞_i.
+(`log_length_true_um`) and start at the measured lengths: each is pinned by its own
+measurement, where centring is the better geometry.
 
 The physics is `population.msd_inf`; this module only states distributions.
 """
