@@ -12,6 +12,7 @@
 
 Figures go to benchmarks/out/. Usage:
     python benchmarks/calibration.py [--sbc-draws 100] [--cohorts 10] [--quick]
+    python benchmarks/calibration.py --sbc-draws 0 --cohorts 10 --first-seed 10 --append  # another batch
 """
 
 import argparse
@@ -26,6 +27,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 from numpyro.infer import Predictive  # noqa: E402
 from numpyro.infer.hmc import hmc  # noqa: E402
 from numpyro.infer.util import initialize_model  # noqa: E402
@@ -42,21 +44,34 @@ TRUTH = {("all", "k_T_pN_per_um"): PAPER_K_T_PN_PER_UM,
          **{(g, p): v for g, d in PAPER_VALUES.items() for p, v in d.items()}}
 
 
-def recovery(n_cohorts: int, warmup: int, samples: int):
-    hits = {k: [] for k in TRUTH}
-    widths = {k: [] for k in TRUTH}
-    for seed in range(n_cohorts):
-        df = simulate_cohort(np.random.default_rng(1000 + seed))
-        s = fit(df, warmup=warmup, samples=samples, compare=False, progress_bar=False, seed=seed).summary()
-        s = s.set_index(["group", "parameter"])
-        for k, v in TRUTH.items():
-            hits[k].append(bool(s.loc[k, "q05"] <= v <= s.loc[k, "q95"]))
-            widths[k].append(float(np.log10(s.loc[k, "q95"] / s.loc[k, "q05"])))
-    print(f"\nRecovery ({warmup}+{samples} per chain): {n_cohorts} cohorts at the paper's values, 90 % interval coverage "
-          f"(binomial se ≈ {np.sqrt(0.09 / n_cohorts):.2f})")
-    for k in TRUTH:
-        print(f"  {k[0]:>14s} {k[1]:<22s} coverage {np.mean(hits[k]):.2f}   mean width {np.mean(widths[k]):.2f} decades")
-    return hits, widths
+def recovery(seeds, warmup: int, samples: int, *, n_per_group: int = 25, msd_sigma_log: float = 0.1) -> pd.DataFrame:
+    """One row per (cohort, parameter): the truth, the posterior's 5/50/95 % and mean, and the fit's gates."""
+    rows = []
+    for seed in seeds:
+        df = simulate_cohort(np.random.default_rng(1000 + seed), n_per_group=n_per_group, msd_sigma_log=msd_sigma_log)
+        f = fit(df, warmup=warmup, samples=samples, compare=False, progress_bar=False, seed=seed,
+                msd_error=msd_sigma_log)
+        s = f.summary().set_index(["group", "parameter"])
+        divergences = int(f.idata.sample_stats["diverging"].values.sum())
+        for (g, p), v in TRUTH.items():
+            r = s.loc[(g, p)]
+            rows.append(dict(seed=seed, group=g, parameter=p, truth=v, mean=r["mean"], q05=r["q05"], q50=r["q50"],
+                             q95=r["q95"], converged=f.converged, divergences=divergences))
+        print(f"  cohort {seed}: {time.strftime('%H:%M:%S')}", flush=True)
+    return pd.DataFrame(rows)
+
+
+def report_recovery(table: pd.DataFrame):
+    """Coverage of the central 90 % intervals and the bias of the posterior median, per parameter."""
+    n = table["seed"].nunique()
+    table = table.assign(covered=(table.q05 <= table.truth) & (table.truth <= table.q95),
+                         log_ratio=np.log(table.q50 / table.truth), log_width=np.log10(table.q95 / table.q05))
+    print(f"\nRecovery: {n} cohorts at the paper's values ({int(table.groupby('seed').converged.first().sum())} passed "
+          f"every gate), 90 % interval coverage (binomial se ≈ {np.sqrt(0.09 / n):.2f})")
+    for (g, p), t in table.groupby(["group", "parameter"], sort=False):
+        print(f"  {g:>14s} {p:<22s} coverage {t.covered.mean():.2f}   median/truth {np.exp(t.log_ratio.mean()):.3f} "
+              f"(± {t.log_ratio.std(ddof=1) / np.sqrt(n):.3f} in log)   width {t.log_width.mean():.2f} decades")
+    return table
 
 
 def _sbc_model(n_per_group: int):
@@ -133,6 +148,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sbc-draws", type=int, default=100)
     ap.add_argument("--cohorts", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=0, help="seed of the first recovery cohort")
+    ap.add_argument("--n-per-group", type=int, default=25, help="cilia per group in the recovery cohorts")
+    ap.add_argument("--msd-sigma-log", type=float, default=0.1, help="MSD∞ error of the recovery cohorts (and the fit)")
+    ap.add_argument("--tag", default="paper", help="recovery results go to out/recovery_<tag>.csv")
+    ap.add_argument("--append", action="store_true", help="add to an existing out/recovery_<tag>.csv (batches)")
     ap.add_argument("--quick", action="store_true", help="fewer NUTS iterations (say so when quoting results)")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
@@ -141,15 +161,21 @@ def main():
         ranks, labels, n_post = sbc(args.sbc_draws, warmup=warm, samples=2 * samp, thin=4, n_per_group=10)
         plot_sbc(ranks, labels, n_post, OUT / "calibration_sbc_ranks.png")
     if args.cohorts:
-        hits, _ = recovery(args.cohorts, warm, samp)
+        path = OUT / f"recovery_{args.tag}.csv"
+        seeds = range(args.first_seed, args.first_seed + args.cohorts)
+        table = recovery(seeds, warm, samp, n_per_group=args.n_per_group, msd_sigma_log=args.msd_sigma_log)
+        if args.append and path.exists():
+            table = pd.concat([pd.read_csv(path), table], ignore_index=True).drop_duplicates(["seed", "group", "parameter"])
+        table.to_csv(path, index=False)
+        table = report_recovery(table)
         fig, ax = plt.subplots(figsize=(6, 2.8))
-        keys = list(TRUTH)
-        ax.bar(range(len(keys)), [np.mean(hits[k]) for k in keys], color="tab:blue")
+        cov = table.groupby(["group", "parameter"], sort=False).covered.mean()
+        ax.bar(range(len(cov)), cov.values, color="tab:blue")
         ax.axhline(0.9, color="k", lw=0.8)
-        ax.set_xticks(range(len(keys)), [f"{g}\n{p}" for g, p in keys], fontsize=6, rotation=45, ha="right")
+        ax.set_xticks(range(len(cov)), [f"{g}\n{p}" for g, p in cov.index], fontsize=6, rotation=45, ha="right")
         ax.set_ylabel("90 % interval coverage")
         fig.tight_layout()
-        fig.savefig(OUT / "calibration_recovery.png", dpi=110)
+        fig.savefig(OUT / f"calibration_recovery_{args.tag}.png", dpi=110)
         plt.close(fig)
     print(f"\nfigures in {OUT}")
 

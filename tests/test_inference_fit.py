@@ -82,6 +82,24 @@ def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
         np.testing.assert_allclose(float(ll.values[chain, draw, i]), np.log(num / den), rtol=0, atol=1e-8)
 
 
+def test_a_second_fit_of_the_same_shape_compiles_nothing(result):
+    """Every compiled step takes the cohort as an argument: refitting another same-shaped cohort in
+    the same process traces and compiles nothing (so long loops of fits neither slow down nor
+    pile up executables)."""
+    import jax.monitoring
+
+    events, listening = [], [True]
+    record = lambda name, *_, **__: listening[0] and events.append(name)  # noqa: E731
+    jax.monitoring.register_event_listener(record)
+    jax.monitoring.register_event_duration_secs_listener(record)
+    try:
+        other = fit(simulate_cohort(np.random.default_rng(8), GROUPS, n_per_group=10), seed=2, **SMALL)
+    finally:
+        listening[0] = False
+    assert [e for e in events if "compil" in e or "trace" in e] == []
+    assert other.summary().loc[0, "mean"] != result.summary().loc[0, "mean"]
+
+
 def test_save_load_roundtrip_and_refusal(result, tmp_path):
     out = tmp_path / "fit"
     result.save(out)

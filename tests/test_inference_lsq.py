@@ -27,12 +27,12 @@ def test_jacobian_se_matches_replicate_spread():
     """Across 40 noisy replicates the sd of log G/E_z estimates agrees with the mean Jacobian se
     (sd of a sample sd of 40 is ≈ 11 %; tolerance 35 %)."""
     v = population.get_variant("shell")
-    fn, layout = lsq._residual_fn(v, Cilium(), 2), lsq._layout(v, ("untreated", "taxol"))
+    fn, layout = lsq._residual_fn(v.name, 2), lsq._layout(v, ("untreated", "taxol"))
     logs, ses = [], []
     for seed in range(40):
         df = simulate_cohort(np.random.default_rng(100 + seed), GROUPS, n_per_group=15, length_sigma_um=0.0,
                              msd_sigma_log=0.005, variant="shell")
-        s = lsq.fit_stage("per-group", fn, layout, read_cohort(df), ["taxol"], [("taxol", "G_over_Ez")],
+        s = lsq.fit_stage("per-group", fn, layout, Cilium(), read_cohort(df), ["taxol"], [("taxol", "G_over_Ez")],
                           {lsq.K_T: 15.5})
         value, se_log = s.free[("taxol", "G_over_Ez")]
         logs.append(np.log(value))

@@ -23,8 +23,6 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 from numpyro import handlers
-from numpyro.infer import MCMC, NUTS, Predictive, init_to_value
-from numpyro.infer.util import initialize_model
 
 from .. import params as P
 from .._io import atomic_dir
@@ -32,7 +30,10 @@ from ..errors import InputError
 from ..sharding import batch_mesh, shard_batch
 from . import diagnostics, lsq, population
 from .cohort import MIN_PER_GROUP_FIT, Cohort, read_cohort
-from .model import ModelSettings, cohort_model
+from .model import ModelSettings
+from .sampler import (
+    LENGTH_SITE, ModelKey, bound_model, constrain, initial_points, posterior_predictive, prior_predictive, run_nuts,
+)
 
 SUMMARY_COLUMNS = ("group", "parameter", "mean", "sd", "q05", "q50", "q95", "r_hat", "ess_bulk")
 PACKAGES = ("jaxcilia", "jax", "jaxlib", "numpyro", "arviz", "optimistix", "equinox", "numpy", "pandas", "matplotlib")
@@ -48,8 +49,8 @@ _BASE_PARTS = {
 @dataclasses.dataclass(frozen=True)
 class SamplerSettings:
     """NUTS settings: `chains` ≥ 1 (≥ 4 recommended), `warmup`/`samples` per chain, `seed`,
-    `chain_method` ("vectorized", the default: all chains in one compiled program, so a
-    cold process compiles the sampler once rather than once per chain; or "sequential"),
+    `chain_method` ("vectorized", the default: all chains in one compiled program, sharded
+    over the devices; or "sequential": one chain at a time, in the same compiled program),
     `target_accept` (NUTS step-size target; 0.99 removes the rare divergences at the flat corners of the θ_bb–G/E_z posterior on the bundled cohort), `progress_bar`."""
 
     chains: int = 4
@@ -110,48 +111,41 @@ def _dims(variant: population.Variant, settings: ModelSettings) -> dict:
 def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings, base: P.Cilium):
     """NUTS on `cohort_model` → ArviZ InferenceData with prior, predictive and log-likelihood groups.
 
-    The model is traced once (`initialize_model`, all chains' dispersed starting points at
-    once) and NUTS runs on its potential function; predictive draws and pointwise
-    log-likelihoods (the latent length integrated out, `integrated_log_likelihood`) are
-    computed under `jax.jit`, so a warm compilation cache makes
-    repeated fits cheap.
+    Every step runs a function of `sampler.py` (or `integrated_log_likelihood`) compiled once per
+    model structure, with the cohort's arrays as arguments: a second fit of a same-shaped cohort
+    in the same process compiles nothing. The chains start uniform in (−2, 2) on the
+    unconstrained scale, their latent lengths at the measured ones, and are sharded over the
+    devices when their number is a multiple of the device count.
     """
     variant = population.get_variant(settings.variant)
-    model = functools.partial(
-        cohort_model, settings=settings, base=base, n_groups=len(cohort.groups), n_sessions=len(cohort.sessions)
-    )
-    inputs = _model_inputs(cohort, settings)
+    key = ModelKey(settings, len(cohort.groups), len(cohort.sessions))
+    inputs = {**_model_inputs(cohort, settings), "base": base}
     observed = jnp.asarray(cohort.msd_inf_um2)
+    data = {**inputs, "msd_obs_um2": observed}
     k_init, k_run, k_prior, k_post = jax.random.split(jax.random.PRNGKey(sampler.seed), 4)
     chains, n = sampler.chains, sampler.samples
     with jax.numpy_dtype_promotion("standard"):  # numpyro's NUTS divides float by int sums
-        info = initialize_model(
-            jax.random.split(k_init, chains) if chains > 1 else k_init, model,
-            model_kwargs={**inputs, "msd_obs_um2": observed},
-            init_strategy=init_to_value(values={"log_length_true_um": jnp.log(inputs["length_obs_um"])}),
-        )
-        mcmc = MCMC(
-            NUTS(potential_fn=jax.jit(info.potential_fn), target_accept_prob=sampler.target_accept),
-            num_warmup=sampler.warmup, num_samples=n, num_chains=chains,
-            chain_method=sampler.chain_method, progress_bar=sampler.progress_bar, postprocess_fn=info.postprocess_fn,
-        )
-        mesh = batch_mesh()
-        spread = sampler.chain_method == "vectorized" and chains % mesh.devices.size == 0
-        init = shard_batch(info.param_info.z, mesh) if spread else info.param_info.z  # chains over devices
-        mcmc.run(k_run, init_params=init,
-                 extra_fields=("potential_energy", "energy", "diverging", "num_steps", "accept_prob"))
-    posterior = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
-    flat = {k: jnp.asarray(v.reshape(chains * n, *v.shape[2:])) for k, v in posterior.items()}
-    prior = jax.jit(lambda key: Predictive(model, num_samples=chains * n)(key, **inputs))(k_prior)
-    post = jax.jit(lambda key, s: Predictive(model, posterior_samples=s, return_sites=["msd_inf_um2"])(key, **inputs))(k_post, flat)
-    latent = {k: flat[k] for k in info.param_info.z}
-    loglik = integrated_log_likelihood(model, latent, inputs, observed, settings.length_sigma_um,
-                                       _grid_spacing(cohort, settings, flat))
-    extra = mcmc.get_extra_fields(group_by_chain=True)
+        z0 = initial_points(k_init, data, key=key, chains=chains)
+        nuts = functools.partial(run_nuts, data=data, key=key, warmup=sampler.warmup, samples=n,
+                                 target_accept=sampler.target_accept, progress_bar=sampler.progress_bar)
+        if sampler.chain_method == "sequential":
+            runs = [nuts(k, jax.tree.map(lambda x: x[i:i + 1], z0))
+                    for i, k in enumerate(jax.random.split(k_run, chains))]
+            run = jax.tree.map(lambda *r: jnp.concatenate(r), *runs)
+        else:
+            mesh = batch_mesh()
+            run = nuts(k_run, shard_batch(z0, mesh) if chains % mesh.devices.size == 0 else z0)  # chains over devices
+    flat_z = {k: v.reshape(chains * n, *v.shape[2:]) for k, v in run["z"].items()}
+    flat = constrain(flat_z, data, key=key)
+    posterior = {k: np.asarray(v).reshape(chains, n, *v.shape[1:]) for k, v in flat.items()}
+    prior = prior_predictive(k_prior, inputs, key=key, num_samples=chains * n)
+    post = posterior_predictive(k_post, flat, inputs, key=key)
+    loglik = integrated_log_likelihood({k: flat[k] for k in flat_z}, data, key=key,
+                                       nodes=_length_nodes(_grid_spacing(cohort, settings, flat)))
     stats = {
-        "lp": -np.asarray(extra["potential_energy"]), "energy": np.asarray(extra["energy"]),
-        "diverging": np.asarray(extra["diverging"]), "n_steps": np.asarray(extra["num_steps"]),
-        "acceptance_rate": np.asarray(extra["accept_prob"]),
+        "lp": -np.asarray(run["potential_energy"]), "energy": np.asarray(run["energy"]),
+        "diverging": np.asarray(run["diverging"]), "n_steps": np.asarray(run["num_steps"]),
+        "acceptance_rate": np.asarray(run["accept_prob"]),
     }
     by_chain = lambda d: {k: np.asarray(v).reshape(chains, n, *np.shape(v)[1:]) for k, v in d.items()}
     prior_np = {k: np.asarray(v)[None] for k, v in prior.items()}
@@ -196,50 +190,53 @@ def _grid_spacing(cohort: Cohort, settings: ModelSettings, samples: dict) -> flo
     return float(np.clip(sigma / slope, 2e-3, 0.1))
 
 
-def integrated_log_likelihood(model, latent: dict, inputs: dict, observed, length_sigma_um: float, spacing: float) -> dict:
+def _length_nodes(spacing: float) -> np.ndarray:
+    """A uniform u-grid over ±`LENGTH_GRID_HALF_WIDTH` with step ≤ `spacing` and 2^k + 1 nodes, so
+    that cohorts with similar spacings share one compiled integral."""
+    n = 2 ** int(np.ceil(np.log2(2 * LENGTH_GRID_HALF_WIDTH / spacing))) + 1
+    return np.linspace(-LENGTH_GRID_HALF_WIDTH, LENGTH_GRID_HALF_WIDTH, n)
+
+
+@functools.partial(jax.jit, static_argnames=("key",))
+def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes) -> dict:
     """Pointwise log p(MSD∞_i | θ, L_obs,i) with cilium i's true length integrated out, per draw.
 
     PSIS-LOO on the likelihood conditional on the per-cilium latent length is unreliable —
     leaving cilium i out leaves its length latent with nothing but its measurement, so the
     importance weights are heavy-tailed (Pareto k > 0.7). Instead each draw's marginal
-    ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL is computed on a uniform grid in
-    u = (log L − log L_obs,i)·L_obs,i/σ_L over [−7, 7] by the trapezoid rule (`spacing` from
-    `_grid_spacing`): the weights are the model's own log-length population and measurement
-    densities, read from its trace, and two log-sum-exps are streamed over the nodes.
+    ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL is computed on the uniform grid `nodes` in
+    u = (log L − log L_obs,i)·L_obs,i/σ_L (`_length_nodes`) by the trapezoid rule: the weights
+    are the model's own log-length population and measurement densities, read from its trace,
+    and two log-sum-exps are streamed over the nodes.
 
     Arguments:
-        model: the cohort model (its data bound except `msd_obs_um2`).
         latent: posterior draws of the model's latent sample sites, leading axis = draws.
-        inputs: the model's keyword data; observed: (N,) MSD∞, µm².
-        length_sigma_um: σ_L, µm; spacing: grid step in u.
+        data: the model's keyword data, `msd_obs_um2` included.
+        key: the model's structure (σ_L from its settings); nodes: the u-grid.
 
     Returns:
         {"msd_inf_um2": (draws, N)} log-likelihoods.
     """
-    names = ("log_length_true_um", "length_obs_um", "msd_inf_um2")
+    model = bound_model(key)
+    names = (LENGTH_SITE, "length_obs_um", "msd_inf_um2")
 
     def log_probs(point):
-        trace = handlers.trace(handlers.substitute(model, data=point)).get_trace(**inputs, msd_obs_um2=observed)
+        trace = handlers.trace(handlers.substitute(model, data=point)).get_trace(**data)
         return tuple(trace[n]["fn"].log_prob(trace[n]["value"]) for n in names)
 
-    @jax.jit
-    def run(latent, nodes):
-        log_obs = jnp.log(inputs["length_obs_um"])
-        scale = length_sigma_um / inputs["length_obs_um"]
-        shape = latent["log_length_true_um"].shape
+    log_obs = jnp.log(data["length_obs_um"])
+    scale = key.settings.length_sigma_um / data["length_obs_um"]
+    shape = latent[LENGTH_SITE].shape
 
-        def add(carry, u):
-            point = {**latent, "log_length_true_um": jnp.broadcast_to(log_obs + u * scale, shape)}
-            pop, meas, ll = jax.vmap(log_probs)(point)
-            w = pop + meas
-            return (_lse_add(carry[0], w), _lse_add(carry[1], w + ll)), None
+    def add(carry, u):
+        point = {**latent, LENGTH_SITE: jnp.broadcast_to(log_obs + u * scale, shape)}
+        pop, meas, ll = jax.vmap(log_probs)(point)
+        w = pop + meas
+        return (_lse_add(carry[0], w), _lse_add(carry[1], w + ll)), None
 
-        empty = (jnp.full(shape, -jnp.inf), jnp.zeros(shape))
-        (weights, joint), _ = jax.lax.scan(add, (empty, empty), nodes)
-        return _lse_value(joint) - _lse_value(weights)
-
-    nodes = np.arange(-LENGTH_GRID_HALF_WIDTH, LENGTH_GRID_HALF_WIDTH + spacing / 2, spacing)
-    return {"msd_inf_um2": run(latent, jnp.asarray(nodes))}
+    empty = (jnp.full(shape, -jnp.inf), jnp.zeros(shape))
+    (weights, joint), _ = jax.lax.scan(add, (empty, empty), nodes)
+    return {"msd_inf_um2": _lse_value(joint) - _lse_value(weights)}
 
 
 def _lse_add(state, term):
@@ -430,8 +427,8 @@ def _validate(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings)
     for field in ("chains", "warmup", "samples"):
         if getattr(sampler, field) < 1:
             raise InputError(f"--{field} must be at least 1, got {getattr(sampler, field)}")
-    if sampler.chain_method not in ("sequential", "vectorized", "parallel"):
-        raise InputError(f"chain_method {sampler.chain_method!r}: sequential, vectorized or parallel")
+    if sampler.chain_method not in ("sequential", "vectorized"):
+        raise InputError(f"chain_method {sampler.chain_method!r}: vectorized (chains sharded over the devices) or sequential")
 
 
 def compare_variants(idatas: dict) -> pd.DataFrame:

@@ -26,7 +26,7 @@ import pandas as pd
 from ..params import Cilium
 from .cohort import Cohort
 from .model import PRIORS
-from .population import Variant, msd_inf
+from .population import Variant, get_variant, msd_inf
 
 MAX_CONDITION = 1e10
 COLUMNS = (
@@ -54,11 +54,16 @@ def _layout(variant: Variant, groups) -> list[Slot]:
     return [K_T, *[(g, n) for n in variant.parameters for g in groups]]
 
 
-def _residual_fn(variant: Variant, base: Cilium, n_groups: int):
-    """Residuals on all rows; args = (z_fixed, free mask, length, msd, group index, row weight)."""
+@functools.cache
+def _residual_fn(variant_name: str, n_groups: int):
+    """Residuals on all rows; args = (base, z_fixed, free mask, length, msd, group index, row weight).
+
+    Cached, and the data (with the `Cilium` tree) passed as arguments, so that every fit of the
+    same variant and group count reuses one compiled solver."""
+    variant = get_variant(variant_name)
 
     def residuals(z, args):
-        z_fixed, free, length, msd, group_index, weight = args
+        base, z_fixed, free, length, msd, group_index, weight = args
         zf = jnp.where(free, z, z_fixed)
         logs = zf[1:].reshape(len(variant.parameters), n_groups)
         per_group = {n: jnp.exp(logs[j])[group_index] for j, n in enumerate(variant.parameters)}
@@ -81,19 +86,19 @@ def _null_loading(jac: np.ndarray) -> np.ndarray:
     return np.sum(vt[null] ** 2, axis=0)
 
 
-def fit_stage(stage: str, fn, layout: list[Slot], cohort: Cohort, groups, free_slots, fixed, max_steps: int = 400):
+def fit_stage(stage: str, fn, layout: list[Slot], base: Cilium, cohort: Cohort, groups, free_slots, fixed,
+              max_steps: int = 400):
     """Fit `free_slots` on the rows of `groups`, holding `fixed` ({slot: value}) constant.
 
-    `fn` and `layout` come from `_residual_fn` and `_layout`; pass the same `fn` to every
-    stage so that one compilation serves them all.
+    `fn` and `layout` come from `_residual_fn` and `_layout`.
     """
     rows = np.isin(np.asarray(cohort.groups)[cohort.group_index], groups).astype(np.float64)
     z_fixed = np.array([np.log(fixed[s]) if s in fixed else PRIORS[s[1]].loc for s in layout])
     free = np.array([s in free_slots for s in layout])
-    args = tuple(
+    args = (base, *(
         jnp.asarray(a)
         for a in (z_fixed, free, cohort.length_um, cohort.msd_inf_um2, cohort.group_index, rows)
-    )
+    ))
     solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
     sol = optx.least_squares(fn, solver, jnp.asarray(z_fixed), args, max_steps=max_steps, throw=False)
     z = np.asarray(sol.value)
@@ -121,14 +126,14 @@ def paper_protocol(variant: Variant, base: Cilium, cohort: Cohort) -> list[Stage
     ref, others = cohort.reference, cohort.groups[1:]
     ref_fixed = {(ref, n): v for n, v in variant.reference_fixed.items()}
     ref_free = [(ref, n) for n in variant.parameters if n not in variant.reference_fixed]
-    fn, layout = _residual_fn(variant, base, len(cohort.groups)), _layout(variant, cohort.groups)
-    first = fit_stage("reference", fn, layout, cohort, [ref], [K_T, *ref_free], ref_fixed)
+    fn, layout = _residual_fn(variant.name, len(cohort.groups)), _layout(variant, cohort.groups)
+    first = fit_stage("reference", fn, layout, base, cohort, [ref], [K_T, *ref_free], ref_fixed)
     stages = [first]
     k_T = {K_T: first.free[K_T][0]}
     for g in others:
-        stages.append(fit_stage("per-group", fn, layout, cohort, [g], [(g, n) for n in variant.parameters], k_T))
+        stages.append(fit_stage("per-group", fn, layout, base, cohort, [g], [(g, n) for n in variant.parameters], k_T))
     joint_free = [K_T, *ref_free, *[(g, n) for g in others for n in variant.parameters]]
-    stages.append(fit_stage("joint", fn, layout, cohort, list(cohort.groups), joint_free, ref_fixed))
+    stages.append(fit_stage("joint", fn, layout, base, cohort, list(cohort.groups), joint_free, ref_fixed))
     return stages
 
 

@@ -1,0 +1,134 @@
+"""NUTS, predictive draws and constrained values of the cohort model, compiled once per model structure.
+
+Every jitted function here takes the cohort's arrays (and the `Cilium` tree) as arguments and
+the model's structure — `ModelKey`: settings and group/session counts — as a static argument.
+Repeated fits of same-shaped cohorts in one process therefore reuse one set of executables:
+nothing is traced or compiled again, and memory does not grow with the number of fits (a
+fresh closure per fit would compile — and keep — new executables each time).
+
+The sampler is numpyro's NUTS kernel (`numpyro.infer.hmc.hmc`, the kernel behind
+`numpyro.infer.NUTS`) with its defaults (diagonal mass matrix and step size adapted during
+warmup), chains vectorized, advanced in compiled blocks of `BLOCK` iterations between which the
+progress bar moves.
+"""
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+from numpyro import handlers
+from numpyro.distributions import biject_to
+from numpyro.infer import Predictive
+from numpyro.infer.hmc import hmc
+from numpyro.infer.util import constrain_fn, potential_energy
+from tqdm.auto import tqdm
+
+from .model import ModelSettings, cohort_model
+
+BLOCK = 50
+"""NUTS iterations per compiled call (the progress bar's step)."""
+INIT_RADIUS = 2.0
+"""Chains start uniform in (−2, 2) on the unconstrained scale (numpyro's `init_to_uniform`)."""
+LENGTH_SITE = "log_length_true_um"
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelKey:
+    """The static structure of a cohort model: what a compiled function is specialised on."""
+
+    settings: ModelSettings
+    n_groups: int
+    n_sessions: int = 0
+
+
+@functools.cache
+def bound_model(key: ModelKey):
+    """`cohort_model` with its structure bound; the data, including `base`, stay keyword arguments."""
+    return functools.partial(cohort_model, settings=key.settings, n_groups=key.n_groups, n_sessions=key.n_sessions)
+
+
+@functools.cache
+def _kernels(key: ModelKey, warmup: int, target_accept: float):
+    """numpyro's NUTS (init, sample) kernels on the model's potential; cached because the
+    sample kernel keeps the warmup schedule that `init` sets."""
+    model = bound_model(key)
+    return hmc(potential_fn_gen=lambda **data: functools.partial(potential_energy, model, (), data), algo="NUTS")
+
+
+@functools.partial(jax.jit, static_argnames=("key", "chains"))
+def initial_points(rng, data: dict, *, key: ModelKey, chains: int) -> dict:
+    """(chains, …) unconstrained starting points: uniform in ±`INIT_RADIUS`, the log lengths at
+    the measured lengths (each latent length is pinned by its measurement)."""
+    model = bound_model(key)
+
+    def one(k):
+        trace = handlers.trace(handlers.seed(model, k)).get_trace(**data)
+        sites = [(n, s) for n, s in trace.items() if s["type"] == "sample" and not s["is_observed"]]
+        keys = jax.random.split(k, len(sites))
+        z = {n: jax.random.uniform(kk, jnp.shape(biject_to(s["fn"].support).inv(s["value"])),
+                                   minval=-INIT_RADIUS, maxval=INIT_RADIUS) for kk, (n, s) in zip(keys, sites)}
+        return {**z, LENGTH_SITE: jnp.log(data["length_obs_um"])}
+
+    return jax.vmap(one)(jax.random.split(rng, chains))
+
+
+@functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept"))
+def _init(rng, z0, data, *, key, warmup, target_accept):
+    init_kernel, _ = _kernels(key, warmup, target_accept)
+    one = lambda z, k: init_kernel(z, warmup, target_accept_prob=target_accept, model_kwargs=data, rng_key=k)  # noqa: E731
+    return jax.vmap(one)(z0, jax.random.split(rng, jax.tree.leaves(z0)[0].shape[0]))
+
+
+@functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept", "steps", "collect"), donate_argnums=0)
+def _advance(state, data, *, key, warmup, target_accept, steps, collect):
+    _, sample_kernel = _kernels(key, warmup, target_accept)
+    step = jax.vmap(lambda s: sample_kernel(s, model_kwargs=data))
+
+    def body(s, _):
+        s = step(s)
+        record = dict(z=s.z, potential_energy=s.potential_energy, energy=s.energy, diverging=s.diverging,
+                      num_steps=s.num_steps, accept_prob=s.accept_prob)
+        return s, (record if collect else None)
+
+    return jax.lax.scan(body, state, None, length=steps)
+
+
+def run_nuts(rng, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples: int, target_accept: float,
+             progress_bar: bool = True) -> dict:
+    """NUTS from the (chains, …) starting points `z0`; the `samples` post-warmup iterations of
+    each chain as {"z": {site: (chains, samples, …)}, "potential_energy", "energy", "diverging",
+    "num_steps", "accept_prob": (chains, samples)}."""
+    static = dict(key=key, warmup=warmup, target_accept=target_accept)
+    state = _init(rng, z0, data, **static)
+    blocks = []
+    with tqdm(total=warmup + samples, desc="warmup", unit="it", disable=None if progress_bar else True) as bar:
+        for phase, n in (("warmup", warmup), ("sample", samples)):
+            bar.set_description(phase)
+            for start in range(0, n, BLOCK):
+                steps = min(BLOCK, n - start)
+                state, record = _advance(state, data, steps=steps, collect=phase == "sample", **static)
+                if record is not None:
+                    blocks.append(record)
+                bar.update(steps)
+    stacked = jax.tree.map(lambda *b: jnp.concatenate(b, axis=0), *blocks)
+    return jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), stacked)  # (samples, chains, …) → (chains, samples, …)
+
+
+@functools.partial(jax.jit, static_argnames=("key",))
+def constrain(z: dict, data: dict, *, key: ModelKey) -> dict:
+    """Constrained sample sites and deterministic sites of (draws, …) unconstrained draws."""
+    model = bound_model(key)
+    return jax.vmap(lambda p: constrain_fn(model, (), data, p, return_deterministic=True))(z)
+
+
+@functools.partial(jax.jit, static_argnames=("key", "num_samples"))
+def prior_predictive(rng, data: dict, *, key: ModelKey, num_samples: int) -> dict:
+    """`num_samples` joint draws of every site from the prior (data sites simulated)."""
+    return Predictive(bound_model(key), num_samples=num_samples)(rng, **data)
+
+
+@functools.partial(jax.jit, static_argnames=("key",))
+def posterior_predictive(rng, draws: dict, data: dict, *, key: ModelKey) -> dict:
+    """MSD∞ replicates, one per posterior draw in `draws` (leading axis = draws)."""
+    return Predictive(bound_model(key), posterior_samples=draws, return_sites=["msd_inf_um2"])(rng, **data)
