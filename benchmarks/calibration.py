@@ -53,10 +53,12 @@ def recovery(seeds, warmup: int, samples: int, *, n_per_group: int = 25, msd_sig
                 msd_error=msd_sigma_log)
         s = f.summary().set_index(["group", "parameter"])
         divergences = int(f.idata.sample_stats["diverging"].values.sum())
+        contraction = f.contraction().set_index(["group", "parameter"]).contraction
         for (g, p), v in TRUTH.items():
             r = s.loc[(g, p)]
             rows.append(dict(seed=seed, group=g, parameter=p, truth=v, mean=r["mean"], q05=r["q05"], q50=r["q50"],
-                             q95=r["q95"], converged=f.converged, divergences=divergences))
+                             q95=r["q95"], contraction=contraction[(g, p)], converged=f.converged,
+                             divergences=divergences))
         print(f"  cohort {seed}: {time.strftime('%H:%M:%S')}", flush=True)
     return pd.DataFrame(rows)
 
@@ -69,8 +71,10 @@ def report_recovery(table: pd.DataFrame):
     print(f"\nRecovery: {n} cohorts at the paper's values ({int(table.groupby('seed').converged.first().sum())} passed "
           f"every gate), 90 % interval coverage (binomial se ≈ {np.sqrt(0.09 / n):.2f})")
     for (g, p), t in table.groupby(["group", "parameter"], sort=False):
-        print(f"  {g:>14s} {p:<22s} coverage {t.covered.mean():.2f}   median/truth {np.exp(t.log_ratio.mean()):.3f} "
-              f"(± {t.log_ratio.std(ddof=1) / np.sqrt(n):.3f} in log)   width {t.log_width.mean():.2f} decades")
+        ok = t[t.converged]
+        print(f"  {g:>14s} {p:<22s} coverage {t.covered.mean():.2f} (converged fits {ok.covered.mean():.2f})   "
+              f"median/truth {np.exp(t.log_ratio.mean()):.3f} (± {t.log_ratio.std(ddof=1) / np.sqrt(n):.3f} in log)   "
+              f"width {t.log_width.mean():.2f} decades   contraction {t.contraction.mean():.2f}")
     return table
 
 
@@ -152,7 +156,7 @@ def main():
     ap.add_argument("--n-per-group", type=int, default=25, help="cilia per group in the recovery cohorts")
     ap.add_argument("--msd-sigma-log", type=float, default=0.1, help="MSD∞ error of the recovery cohorts (and the fit)")
     ap.add_argument("--tag", default="paper", help="recovery results go to out/recovery_<tag>.csv")
-    ap.add_argument("--append", action="store_true", help="add to an existing out/recovery_<tag>.csv (batches)")
+    ap.add_argument("--append", action="store_true", help="add to (or, for seeds run again, replace rows of) out/recovery_<tag>.csv")
     ap.add_argument("--quick", action="store_true", help="fewer NUTS iterations (say so when quoting results)")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
@@ -165,7 +169,7 @@ def main():
         seeds = range(args.first_seed, args.first_seed + args.cohorts)
         table = recovery(seeds, warm, samp, n_per_group=args.n_per_group, msd_sigma_log=args.msd_sigma_log)
         if args.append and path.exists():
-            table = pd.concat([pd.read_csv(path), table], ignore_index=True).drop_duplicates(["seed", "group", "parameter"])
+            table = pd.concat([pd.read_csv(path), table], ignore_index=True).drop_duplicates(["seed", "group", "parameter"], keep="last")
         table.to_csv(path, index=False)
         table = report_recovery(table)
         fig, ax = plt.subplots(figsize=(6, 2.8))

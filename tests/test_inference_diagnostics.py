@@ -41,11 +41,14 @@ def test_each_gate_fails_on_its_own_defect():
 
 def test_contraction_values_and_verdicts():
     rng = np.random.default_rng(3)
-    prior = np.exp(2.0 * rng.standard_normal((1, 20000, 2)))
-    post = np.exp(np.stack([0.2 * rng.standard_normal((4, 1000)), 2.0 * rng.standard_normal((4, 1000))], -1))
-    idata = az.from_dict(posterior={"p": post}, prior={"p": prior}, coords={"group": ["a", "b"]}, dims={"p": ["group"]})
+    prior = np.exp(2.0 * rng.standard_normal((1, 20000, 3)))
+    post = np.exp(np.stack([s * rng.standard_normal((4, 1000)) for s in (0.2, 2.0, 1.0)], -1))
+    idata = az.from_dict(posterior={"p": post}, prior={"p": prior}, coords={"group": ["a", "b", "c"]},
+                         dims={"p": ["group"]})
     t = diagnostics.contraction_table(idata, ["p"]).set_index("group")
     assert t.loc["a", "contraction"] == pytest.approx(1 - 0.01, abs=0.003)
     assert abs(t.loc["b", "contraction"]) < 0.05
+    assert t.loc["c", "contraction"] == pytest.approx(1 - 0.25, abs=0.02)
     assert t.loc["a", "verdict"] == "identified"
     assert t.loc["b", "verdict"].startswith("not identified")
+    assert t.loc["c", "verdict"] == "weakly identified"

@@ -4,9 +4,15 @@ Convergence (Vehtari et al. 2021; Betancourt 2016): rank-normalised split R̂ < 
 tail ESS ≥ 100 per chain, no divergent transitions, E-BFMI ≥ 0.3 in every chain. Any failure
 makes the fit NOT CONVERGED (CLI exit 3).
 
-Identification: the contraction 1 − var_post/var_prior of each log parameter (prior variance
-from prior draws). ≥ 0.5 "identified", 0.1–0.5 "weakly identified", < 0.1 "not identified:
-the posterior is the prior".
+Identification: the contraction c = 1 − var_post/var_prior of each log parameter (prior
+variance from prior draws), the share of the posterior precision that comes from the data.
+≥ 0.9 "identified", 0.1–0.9 "weakly identified", < 0.1 "not identified: the posterior is the
+prior". Why 0.9: in the Gaussian limit the prior pulls the posterior median by √(1 − c) posterior
+sds per prior sd between the truth and the prior median — at most 0.32 sd (under 2 points of
+90 % coverage lost) for a truth within one prior sd when c ≥ 0.9, but 0.71 sd (8 points) at
+c = 0.5.
+The recovery runs of `benchmarks/calibration.py` measure this: untreated G/E_z at the paper's
+values (c ≈ 0.7) is shrunk to half its true value and its 90 % intervals cover 80 % of the time.
 
 Predictive checks: the fraction of observations inside the central 90 % prior and posterior
 predictive intervals (a sensible prior covers nearly all data; a well-calibrated posterior
@@ -22,7 +28,7 @@ import pandas as pd
 R_HAT_MAX = 1.01
 ESS_PER_CHAIN_MIN = 100
 BFMI_MIN = 0.3
-IDENTIFIED = 0.5
+IDENTIFIED = 0.9
 WEAK = 0.1
 PREDICTIVE_LEVEL = 0.9
 

@@ -76,7 +76,9 @@ def plain_lines(fit) -> list[str]:
             items = ", ".join(f"{r.parameter} ({r.group})" for r in hit.itertuples())
             lines.append(f"{verdict.split(':')[0].capitalize()} by these data: {items}. "
                          + ("Their intervals mostly restate the prior; do not read treatment effects into them."
-                            if verdict.startswith("not") else "Their intervals are wide; read them as bounds."))
+                            if verdict.startswith("not") else "The prior still holds part of their posterior (contraction < 0.9): "
+                               "their medians are pulled towards the prior's, so read the intervals as "
+                               "prior-dependent bounds."))
     lines += dominance_lines(fit)
     lines.append("When k_T dominates k_eff, MSD∞ ≈ 2k_BT/k_T mostly measures the trap, and the cilium's own parameters "
                  "are constrained only through the small length dependence of MSD∞ (SPEC §6).")
