@@ -48,16 +48,13 @@ _BASE_PARTS = {
 
 @dataclasses.dataclass(frozen=True)
 class SamplerSettings:
-    """NUTS settings: `chains` ≥ 1 (≥ 4 recommended), `warmup`/`samples` per chain, `seed`,
-    `chain_method` ("vectorized", the default: all chains in one compiled program, sharded
-    over the devices; or "sequential": one chain at a time, in the same compiled program),
-    `target_accept` (NUTS step-size target; 0.99 removes the rare divergences at the flat corners of the θ_bb–G/E_z posterior on the bundled cohort), `progress_bar`."""
+    """NUTS settings: `chains` ≥ 1 (≥ 4 recommended; run vectorized in one compiled program and
+    sharded over the devices), `warmup`/`samples` per chain, `seed`, `target_accept` (NUTS step-size target; 0.99 removes the rare divergences at the flat corners of the θ_bb–G/E_z posterior on the bundled cohort), `progress_bar`."""
 
     chains: int = 4
     warmup: int = 1000
     samples: int = 1000
     seed: int = 0
-    chain_method: str = "vectorized"
     target_accept: float = 0.99
     progress_bar: bool = True
 
@@ -126,15 +123,11 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     chains, n = sampler.chains, sampler.samples
     with jax.numpy_dtype_promotion("standard"):  # numpyro's NUTS divides float by int sums
         z0 = initial_points(k_init, data, key=key, chains=chains)
-        nuts = functools.partial(run_nuts, data=data, key=key, warmup=sampler.warmup, samples=n,
-                                 target_accept=sampler.target_accept, progress_bar=sampler.progress_bar)
-        if sampler.chain_method == "sequential":
-            runs = [nuts(k, jax.tree.map(lambda x: x[i:i + 1], z0))
-                    for i, k in enumerate(jax.random.split(k_run, chains))]
-            run = jax.tree.map(lambda *r: jnp.concatenate(r), *runs)
-        else:
-            mesh = batch_mesh()
-            run = nuts(k_run, shard_batch(z0, mesh) if chains % mesh.devices.size == 0 else z0)  # chains over devices
+        mesh = batch_mesh()
+        if chains % mesh.devices.size == 0:
+            z0 = shard_batch(z0, mesh)  # chains over devices
+        run = run_nuts(jax.random.split(k_run, chains), z0, data, key=key, warmup=sampler.warmup, samples=n,
+                       target_accept=sampler.target_accept, progress_bar=sampler.progress_bar)
     flat_z = {k: v.reshape(chains * n, *v.shape[2:]) for k, v in run["z"].items()}
     flat = constrain(flat_z, data, key=key)
     posterior = {k: np.asarray(v).reshape(chains, n, *v.shape[1:]) for k, v in flat.items()}
@@ -406,9 +399,14 @@ class Fit:
                              reference=meta["reference"], name=str(nc))
         comparison = None if meta["comparison"] is None else pd.read_json(io.StringIO(meta["comparison"]), orient="split")
         return cls(
-            idata, cohort, ModelSettings(**meta["settings"]), SamplerSettings(**meta["sampler"]),
+            idata, cohort, ModelSettings(**meta["settings"]), _sampler_settings(meta["sampler"]),
             base_from_dict(meta["base"]), pd.read_csv(lsq_csv), comparison, meta["others"], meta["info"],
         )
+
+
+def _sampler_settings(d: dict) -> SamplerSettings:
+    """`SamplerSettings` from a saved dict; keys of older releases (`chain_method`) are dropped."""
+    return SamplerSettings(**{f.name: d[f.name] for f in dataclasses.fields(SamplerSettings) if f.name in d})
 
 
 def _validate(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings):
@@ -427,8 +425,6 @@ def _validate(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings)
     for field in ("chains", "warmup", "samples"):
         if getattr(sampler, field) < 1:
             raise InputError(f"--{field} must be at least 1, got {getattr(sampler, field)}")
-    if sampler.chain_method not in ("sequential", "vectorized"):
-        raise InputError(f"chain_method {sampler.chain_method!r}: vectorized (chains sharded over the devices) or sequential")
 
 
 def compare_variants(idatas: dict) -> pd.DataFrame:
@@ -456,7 +452,6 @@ def fit(
     pooling: bool = False,
     compare: bool = True,
     base: P.Cilium | None = None,
-    chain_method: str = "vectorized",
     target_accept: float = 0.99,
     progress_bar: bool = True,
 ) -> Fit:
@@ -473,7 +468,7 @@ def fit(
         pooling: partial pooling of per-group log parameters.
         compare: also fit the other three variants for the PSIS-LOO comparison.
         base: the `Cilium` tree with the fixed physics (E_z, µ_z, n shells, temperature).
-        chain_method, target_accept, progress_bar: sampler details.
+        target_accept, progress_bar: sampler details.
 
     Returns:
         a `Fit`; `Fit.converged` is False when the convergence gates fail.
@@ -483,7 +478,7 @@ def fit(
     """
     cohort = cohort if isinstance(cohort, Cohort) else read_cohort(cohort, reference, min_per_group=MIN_PER_GROUP_FIT)
     settings = ModelSettings(model, msd_error, length_sigma_um, session_effect, pooling)
-    sampler = SamplerSettings(chains, warmup, samples, seed, chain_method, target_accept, progress_bar)
+    sampler = SamplerSettings(chains, warmup, samples, seed, target_accept, progress_bar)
     _validate(cohort, settings, sampler)
     base = P.Cilium() if base is None else base
     variant = population.get_variant(model)

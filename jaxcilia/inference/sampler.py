@@ -74,10 +74,10 @@ def initial_points(rng, data: dict, *, key: ModelKey, chains: int) -> dict:
 
 
 @functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept"))
-def _init(rng, z0, data, *, key, warmup, target_accept):
+def _init(keys, z0, data, *, key, warmup, target_accept):
     init_kernel, _ = _kernels(key, warmup, target_accept)
     one = lambda z, k: init_kernel(z, warmup, target_accept_prob=target_accept, model_kwargs=data, rng_key=k)  # noqa: E731
-    return jax.vmap(one)(z0, jax.random.split(rng, jax.tree.leaves(z0)[0].shape[0]))
+    return jax.vmap(one)(z0, keys)
 
 
 @functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept", "steps", "collect"), donate_argnums=0)
@@ -94,13 +94,14 @@ def _advance(state, data, *, key, warmup, target_accept, steps, collect):
     return jax.lax.scan(body, state, None, length=steps)
 
 
-def run_nuts(rng, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples: int, target_accept: float,
+def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples: int, target_accept: float,
              progress_bar: bool = True) -> dict:
-    """NUTS from the (chains, …) starting points `z0`; the `samples` post-warmup iterations of
-    each chain as {"z": {site: (chains, samples, …)}, "potential_energy", "energy", "diverging",
-    "num_steps", "accept_prob": (chains, samples)}."""
+    """Vectorized NUTS chains from the (chains, …) starting points `z0`, chain i driven by the
+    PRNG key `keys[i]`; the `samples` post-warmup iterations of each chain as
+    {"z": {site: (chains, samples, …)}, "potential_energy", "energy", "diverging", "num_steps",
+    "accept_prob": (chains, samples)}."""
     static = dict(key=key, warmup=warmup, target_accept=target_accept)
-    state = _init(rng, z0, data, **static)
+    state = _init(keys, z0, data, **static)
     blocks = []
     with tqdm(total=warmup + samples, desc="warmup", unit="it", disable=None if progress_bar else True) as bar:
         for phase, n in (("warmup", warmup), ("sample", samples)):
