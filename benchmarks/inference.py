@@ -10,7 +10,8 @@ parametrisation, errors-in-variables length and log-normal MSD∞ error — and 
 check that its log density equals numpyro's potential at random points (an independent
 implementation of the whole posterior). Both samplers run NUTS, 4 chains × warmup + samples,
 target_accept 0.99. jaxcilia's time is the whole `fit` (least squares, NUTS, predictive draws),
-PyMC's is `pm.sample` alone after its compilation: the ratio is conservative for jaxcilia.
+PyMC's is `pm.sample` alone after its compilation: the ratio is conservative for jaxcilia. A
+second `fit` in the same process (another seed) compiles nothing; its time is reported too.
 
 Usage: python benchmarks/inference.py [--warmup 1000] [--samples 1000]
 """
@@ -39,9 +40,13 @@ from jaxcilia.inference import fit
 t1 = time.perf_counter()
 f = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), compare=False, progress_bar=False)
 t2 = time.perf_counter()
-s = f.summary()
-ess = float(s[~s.parameter.str.startswith("ratio")].ess_bulk.min())
-print(json.dumps({"import_s": t1 - t0, "fit_s": t2 - t1, "min_ess_bulk": ess, "converged": f.converged}))
+again = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), compare=False, progress_bar=False, seed=1)
+t3 = time.perf_counter()
+def min_ess(result):
+    s = result.summary()
+    return float(s[~s.parameter.str.startswith("ratio")].ess_bulk.min())
+print(json.dumps({"import_s": t1 - t0, "fit_s": t2 - t1, "min_ess_bulk": min_ess(f), "converged": f.converged,
+                  "refit_s": t3 - t2, "refit_min_ess_bulk": min_ess(again)}))
 """
 
 
@@ -64,6 +69,8 @@ def main():
         print(f"  {name}: fit {r['fit_s']:.1f} s (target ≤ {target} s; import {r['import_s']:.1f} s), "
               f"min bulk ESS {r['min_ess_bulk']:.0f}, {r['min_ess_bulk'] / r['fit_s']:.1f} min-ESS/s "
               f"(whole fit incl. LSQ and predictive draws), converged={r['converged']}")
+    print(f"  refit in the same process (seed 1, nothing compiled): {warm['refit_s']:.1f} s, "
+          f"{warm['refit_min_ess_bulk'] / warm['refit_s']:.1f} min-ESS/s")
     try:
         import pymc  # noqa: F401
     except ImportError:
@@ -75,8 +82,9 @@ def main():
           f"{r['logp_points']} random points, up to a constant {r['logp_offset']:.1e}")
     print(f"  PyMC: compile {r['compile_s']:.1f} s, sample {r['sample_s']:.1f} s, min bulk ESS {r['min_ess_bulk']:.0f}, "
           f"{r['min_ess_bulk'] / r['sample_s']:.1f} min-ESS/s, divergences {r['divergences']}")
-    print(f"  ratio jaxcilia (warm, whole fit) / PyMC (sampling only) min-ESS/s: "
-          f"{ours / (r['min_ess_bulk'] / r['sample_s']):.2f}x (target >= 2x)")
+    theirs = r["min_ess_bulk"] / r["sample_s"]
+    print(f"  ratio jaxcilia (warm, whole fit) / PyMC (sampling only) min-ESS/s: {ours / theirs:.2f}x (target >= 2x); "
+          f"jaxcilia refit / PyMC: {warm['refit_min_ess_bulk'] / warm['refit_s'] / theirs:.2f}x")
 
 
 def pymc_model(cohort, base):
