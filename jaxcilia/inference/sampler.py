@@ -80,18 +80,19 @@ def _init(keys, z0, data, *, key, warmup, target_accept):
     return jax.vmap(one)(z0, keys)
 
 
-@functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept", "steps", "collect"), donate_argnums=0)
-def _advance(state, data, *, key, warmup, target_accept, steps, collect):
+@functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept"), donate_argnums=0)
+def _advance(state, data, *, key, warmup, target_accept):
+    """`BLOCK` NUTS iterations of every chain, recording each (warmup and sampling alike, so
+    that one executable serves the whole run)."""
     _, sample_kernel = _kernels(key, warmup, target_accept)
     step = jax.vmap(lambda s: sample_kernel(s, model_kwargs=data))
 
     def body(s, _):
         s = step(s)
-        record = dict(z=s.z, potential_energy=s.potential_energy, energy=s.energy, diverging=s.diverging,
-                      num_steps=s.num_steps, accept_prob=s.accept_prob)
-        return s, (record if collect else None)
+        return s, dict(z=s.z, potential_energy=s.potential_energy, energy=s.energy, diverging=s.diverging,
+                       num_steps=s.num_steps, accept_prob=s.accept_prob)
 
-    return jax.lax.scan(body, state, None, length=steps)
+    return jax.lax.scan(body, state, None, length=BLOCK)
 
 
 def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples: int, target_accept: float,
@@ -99,20 +100,18 @@ def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples:
     """Vectorized NUTS chains from the (chains, …) starting points `z0`, chain i driven by the
     PRNG key `keys[i]`; the `samples` post-warmup iterations of each chain as
     {"z": {site: (chains, samples, …)}, "potential_energy", "energy", "diverging", "num_steps",
-    "accept_prob": (chains, samples)}."""
+    "accept_prob": (chains, samples)}. The run is whole blocks of `BLOCK` iterations; those past
+    warmup + samples are discarded."""
     static = dict(key=key, warmup=warmup, target_accept=target_accept)
     state = _init(keys, z0, data, **static)
-    blocks = []
-    with tqdm(total=warmup + samples, desc="warmup", unit="it", disable=None if progress_bar else True) as bar:
-        for phase, n in (("warmup", warmup), ("sample", samples)):
-            bar.set_description(phase)
-            for start in range(0, n, BLOCK):
-                steps = min(BLOCK, n - start)
-                state, record = _advance(state, data, steps=steps, collect=phase == "sample", **static)
-                if record is not None:
-                    blocks.append(record)
-                bar.update(steps)
-    stacked = jax.tree.map(lambda *b: jnp.concatenate(b, axis=0), *blocks)
+    total, records = warmup + samples, []
+    with tqdm(total=total, unit="it", disable=None if progress_bar else True) as bar:
+        for start in range(0, total, BLOCK):
+            bar.set_description("warmup" if start < warmup else "sample")
+            state, record = _advance(state, data, **static)
+            records.append(record)
+            bar.update(min(BLOCK, total - start))
+    stacked = jax.tree.map(lambda *r: jnp.concatenate(r)[warmup:total], *records)
     return jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), stacked)  # (samples, chains, …) → (chains, samples, …)
 
 
