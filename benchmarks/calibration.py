@@ -35,6 +35,7 @@ from scipy import stats  # noqa: E402
 
 import jaxcilia as jc  # noqa: E402, F401
 from jaxcilia.inference import fit  # noqa: E402
+from jaxcilia.inference.diagnostics import verdict  # noqa: E402
 from jaxcilia.inference.model import ModelSettings, cohort_model  # noqa: E402
 from jaxcilia.inference.synthetic import PAPER_K_T_PN_PER_UM, PAPER_VALUES, simulate_cohort  # noqa: E402
 from jaxcilia.params import Cilium  # noqa: E402
@@ -75,6 +76,10 @@ def report_recovery(table: pd.DataFrame):
         print(f"  {g:>14s} {p:<22s} coverage {t.covered.mean():.2f} (converged fits {ok.covered.mean():.2f})   "
               f"median/truth {np.exp(t.log_ratio.mean()):.3f} (± {t.log_ratio.std(ddof=1) / np.sqrt(n):.3f} in log)   "
               f"width {t.log_width.mean():.2f} decades   contraction {t.contraction.mean():.2f}")
+    verdicts = table.contraction.map(verdict).str.split(":").str[0]
+    print("  by the fit's own identification verdict, over every (cohort, parameter):")
+    for v, t in table.groupby(verdicts):
+        print(f"    {v:<18s} coverage {t.covered.mean():.3f} of {len(t)}")
     return table
 
 

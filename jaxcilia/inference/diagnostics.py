@@ -11,8 +11,9 @@ prior". Why 0.9: in the Gaussian limit the prior pulls the posterior median by �
 sds per prior sd between the truth and the prior median — at most 0.32 sd (under 2 points of
 90 % coverage lost) for a truth within one prior sd when c ≥ 0.9, but 0.71 sd (8 points) at
 c = 0.5.
-The recovery runs of `benchmarks/calibration.py` measure this: untreated G/E_z at the paper's
-values (c ≈ 0.7) is shrunk to half its true value and its 90 % intervals cover 80 % of the time.
+The recovery runs of `benchmarks/calibration.py` measure this (200 cohorts at the paper's
+values): untreated G/E_z (c ≈ 0.64) is shrunk to 0.56× its true value and its 90 % intervals
+cover 85 % of the time, while the intervals of everything a fit calls identified cover 93 %.
 
 Predictive checks: the fraction of observations inside the central 90 % prior and posterior
 predictive intervals (a sensible prior covers nearly all data; a well-calibrated posterior
