@@ -82,7 +82,8 @@ def map_batch(fn, *args, mesh: Mesh | None = None):
 
     `fn` must act independently on each leading-axis element (a vmap or lax.map over
     traces, paths, parameter sets). The leading axis must be a multiple of the mesh size.
-    With one device this is just `fn(*args)`.
+    With one device this is just `fn(*args)`. Call it inside `jax.jit` (with the mesh a static
+    argument): an eager `shard_map` is traced and compiled again at every call.
     """
     mesh = batch_mesh() if mesh is None else mesh
     if mesh.devices.size == 1:

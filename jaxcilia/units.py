@@ -41,18 +41,19 @@ def water_viscosity_pN_s_per_um2(temperature_K):
 
     Vogel–Fulcher–Tammann fit η = A·10^(B/(T − C)), A = 2.414e-5 Pa·s, B = 247.8 K,
     C = 140 K (Seeton, Lubr. Sci. 18, 2006; within 2.5 % of IAPWS data 0–370 °C).
-    0.664e-3 Pa·s at 39 °C.
+    0.664e-3 Pa·s at 39 °C. Plain arithmetic: a float gives a float (no JAX device is touched,
+    so `params` can take its defaults at import), an array an array.
     """
-    t = jnp.asarray(temperature_K, dtype=jnp.float64)
-    return 2.414e-5 * 10.0 ** (247.8 / (t - 140.0)) * PA_S_TO_PN_S_PER_UM2
+    return 2.414e-5 * 10.0 ** (247.8 / (temperature_K - 140.0)) * PA_S_TO_PN_S_PER_UM2
 
 
 def water_density_pN_s2_per_um4(temperature_K):
     """Density of air-free water at 1 atm, pN·s²/µm⁴, 0–150 °C.
 
-    Kell's polynomial (Kell, J. Chem. Eng. Data 20, 97, 1975); 992.6 kg/m³ at 39 °C.
+    Kell's polynomial (Kell, J. Chem. Eng. Data 20, 97, 1975); 992.6 kg/m³ at 39 °C. Plain
+    arithmetic, like `water_viscosity_pN_s_per_um2`.
     """
-    t = jnp.asarray(temperature_K, dtype=jnp.float64) - ZERO_CELSIUS_K
+    t = temperature_K - ZERO_CELSIUS_K
     num = (
         999.83952
         + 16.945176 * t

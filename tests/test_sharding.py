@@ -22,8 +22,16 @@ traces = [rng.standard_normal((n, 2)) for n in (300, 451, 512, 1000, 77, 640)]
 msd = [m.tolist() for m in jc.msd_batch(traces)]
 paths = jc.simulate_tip(jc.Cilium(), jax.random.PRNGKey(1), 2000, n_traces=4)
 f = jc.fit(sys.argv[2], chains=4, warmup=60, samples=60, compare=False, progress_bar=False)
+events = []
+record = lambda name, *_, **__: events.append(name)
+jax.monitoring.register_event_listener(record)
+jax.monitoring.register_event_duration_secs_listener(record)
+jc.msd_batch(traces)
+jc.simulate_tip(jc.Cilium(), jax.random.PRNGKey(2), 2000, n_traces=4)
+jc.fit(sys.argv[2], chains=4, warmup=60, samples=60, compare=False, progress_bar=False, seed=1)
 print(json.dumps({"devices": jax.device_count(), "msd": msd, "paths": np.asarray(paths).tolist(),
-                  "summary_csv": f.summary().to_csv(index=False)}))
+                  "summary_csv": f.summary().to_csv(index=False),
+                  "repeat_compiles": [e for e in events if "compil" in e or "trace" in e]}))
 """
 
 
@@ -44,6 +52,13 @@ def one_and_two():
 def test_two_devices_are_used(one_and_two):
     one, two = one_and_two
     assert (one["devices"], two["devices"]) == (1, 2)
+
+
+def test_repeated_calls_compile_nothing_on_any_device_count(one_and_two):
+    """A second MSD batch, simulation and fit of the same shapes trace and compile nothing, on one
+    device or split over two (an eager `shard_map` would compile again at every call)."""
+    for run in one_and_two:
+        assert run["repeat_compiles"] == [], run["devices"]
 
 
 def test_batch_msd_identical_across_device_counts(one_and_two):
@@ -77,3 +92,23 @@ def test_shard_batch_rejects_a_ragged_axis():
         with pytest.raises(ValueError, match="multiple"):
             shard_batch(jnp.ones((mesh.devices.size + 1, 2)), mesh)
 
+
+
+def test_importing_jaxcilia_leaves_the_device_count_open():
+    """`import jaxcilia` starts no JAX backend, so a user can still choose the host device count
+    (or call `jax.distributed.initialize`) afterwards; the CLI entry point gives one host device
+    per core unless XLA_FLAGS sets the count."""
+    script = (
+        "import jaxcilia, numpyro, jax; numpyro.set_host_device_count(3); print(jax.device_count());"
+        "import jaxcilia.__main__ as m; print(m.host_cores())"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"} | {"JAX_PLATFORMS": "cpu"}
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split()[0] == "3"
+    cores = int(out.stdout.split()[1])
+    entry = "from jaxcilia.__main__ import use_every_core; use_every_core(); import jax; print(jax.device_count())"
+    out = subprocess.run([sys.executable, "-c", entry], env=env, capture_output=True, text=True, check=True)
+    assert int(out.stdout) == cores
+    env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=1"
+    out = subprocess.run([sys.executable, "-c", entry], env=env, capture_output=True, text=True, check=True)
+    assert int(out.stdout) == 1

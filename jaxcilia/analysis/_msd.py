@@ -116,10 +116,13 @@ def msd(r, *, per_axis: bool = False, lags=None) -> jax.Array:
     return out if lags is None else out[jnp.asarray(lags)]
 
 
-@functools.partial(jax.jit, static_argnames=("fft_n", "per_axis", "lanes"))
-def _msd_chunk(block, n_valid, fft_n: int, per_axis: bool, lanes: int):
-    """`_msd_padded` over a chunk (B, L, d), `lanes` traces at a time (vmapped within, looped across)."""
-    return jax.lax.map(lambda args: _msd_padded(*args, fft_n, per_axis), (block, n_valid), batch_size=lanes)
+@functools.partial(jax.jit, static_argnames=("fft_n", "per_axis", "lanes", "mesh"))
+def _msd_chunk(block, n_valid, *, fft_n: int, per_axis: bool, lanes: int, mesh):
+    """`_msd_padded` over a chunk (B, L, d), split over the mesh's devices, `lanes` traces at a
+    time on each (vmapped within, looped across). Compiled once per bucket and device set: an
+    un-jitted `shard_map` would compile again at every call."""
+    local = lambda b, n: jax.lax.map(lambda args: _msd_padded(*args, fft_n, per_axis), (b, n), batch_size=lanes)  # noqa: E731
+    return map_batch(local, block, n_valid, mesh=mesh)
 
 
 def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | None = None) -> list[np.ndarray]:
@@ -167,8 +170,8 @@ def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | 
                 n = arrays[i].shape[0]
                 block[j, :n] = arrays[i].reshape(n, d)
                 n_valid[j] = n
-            run = functools.partial(_msd_chunk, fft_n=fft_n, per_axis=per_axis and not one_d, lanes=lanes)
-            out = np.asarray(map_batch(run, block, n_valid, mesh=mesh))
+            out = np.asarray(_msd_chunk(block, n_valid, fft_n=fft_n, per_axis=per_axis and not one_d, lanes=lanes,
+                                        mesh=mesh))
             for j, i in enumerate(idx):
                 keep = arrays[i].shape[0] if max_lag is None else min(arrays[i].shape[0], max_lag + 1)
                 results[i] = out[j, :keep]

@@ -8,8 +8,11 @@ fresh closure per fit would compile — and keep — new executables each time).
 
 The sampler is numpyro's NUTS kernel (`numpyro.infer.hmc.hmc`, the kernel behind
 `numpyro.infer.NUTS`) with its defaults (diagonal mass matrix and step size adapted during
-warmup), chains vectorized, advanced in compiled blocks of `BLOCK` iterations between which the
-progress bar moves.
+warmup), advanced in compiled blocks of `BLOCK` iterations between which the progress bar
+moves. The chains are split over the devices with `shard_map` (`chain_mesh`) and vectorized
+within each device: a chain's trajectory length is its own device's business, so the tree
+building's while loops never wait on a cross-device reduction (a vmap over chains sharded by
+GSPMD would synchronise every device at every leapfrog step).
 """
 
 import dataclasses
@@ -17,6 +20,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+from jax.sharding import Mesh, PartitionSpec
 from numpyro import handlers
 from numpyro.distributions import biject_to
 from numpyro.infer import Predictive
@@ -24,6 +28,7 @@ from numpyro.infer.hmc import hmc
 from numpyro.infer.util import constrain_fn, potential_energy
 from tqdm.auto import tqdm
 
+from ..sharding import BATCH_AXIS, batch_mesh
 from .model import ModelSettings, cohort_model
 
 BLOCK = 50
@@ -73,26 +78,48 @@ def initial_points(rng, data: dict, *, key: ModelKey, chains: int) -> dict:
     return jax.vmap(one)(jax.random.split(rng, chains))
 
 
+def chain_mesh(chains: int) -> Mesh:
+    """The mesh the chains are split over: the most devices (in `jax.devices()` order) whose
+    number divides `chains`."""
+    devices = jax.devices()
+    return batch_mesh(devices[: max(d for d in range(1, len(devices) + 1) if chains % d == 0)])
+
+
+def _per_device(fn, chains: int, out_specs):
+    """`fn` (vectorized over a leading chain axis) run by each device on its own chains."""
+    return jax.shard_map(fn, mesh=chain_mesh(chains), in_specs=(PartitionSpec(BATCH_AXIS), PartitionSpec()),
+                         out_specs=out_specs, check_vma=False)
+
+
 @functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept"))
 def _init(keys, z0, data, *, key, warmup, target_accept):
     init_kernel, _ = _kernels(key, warmup, target_accept)
-    one = lambda z, k: init_kernel(z, warmup, target_accept_prob=target_accept, model_kwargs=data, rng_key=k)  # noqa: E731
-    return jax.vmap(one)(z0, keys)
+
+    def local(chain_inputs, data):
+        one = lambda z, k: init_kernel(z, warmup, target_accept_prob=target_accept, model_kwargs=data, rng_key=k)  # noqa: E731
+        return jax.vmap(one)(*chain_inputs)
+
+    return _per_device(local, len(keys), PartitionSpec(BATCH_AXIS))((z0, keys), data)
 
 
 @functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept"), donate_argnums=0)
 def _advance(state, data, *, key, warmup, target_accept):
     """`BLOCK` NUTS iterations of every chain, recording each (warmup and sampling alike, so
-    that one executable serves the whole run)."""
+    that one executable serves the whole run); records are (BLOCK, chains, …)."""
     _, sample_kernel = _kernels(key, warmup, target_accept)
-    step = jax.vmap(lambda s: sample_kernel(s, model_kwargs=data))
 
-    def body(s, _):
-        s = step(s)
-        return s, dict(z=s.z, potential_energy=s.potential_energy, energy=s.energy, diverging=s.diverging,
-                       num_steps=s.num_steps, accept_prob=s.accept_prob)
+    def local(state, data):
+        step = jax.vmap(lambda s: sample_kernel(s, model_kwargs=data))
 
-    return jax.lax.scan(body, state, None, length=BLOCK)
+        def body(s, _):
+            s = step(s)
+            return s, dict(z=s.z, potential_energy=s.potential_energy, energy=s.energy, diverging=s.diverging,
+                           num_steps=s.num_steps, accept_prob=s.accept_prob)
+
+        return jax.lax.scan(body, state, None, length=BLOCK)
+
+    chains = len(state.i)
+    return _per_device(local, chains, (PartitionSpec(BATCH_AXIS), PartitionSpec(None, BATCH_AXIS)))(state, data)
 
 
 def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples: int, target_accept: float,
