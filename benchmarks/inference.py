@@ -1,8 +1,11 @@
 """Wall time of the bundled-cohort fit, cold and with a warm compilation cache, and min-ESS/s
 against PyMC on the same model and data (issue 5 item 8; targets ≤ 60 s cold, ≤ 15 s warm on
 2 cores, ≥ 2× PyMC). Each timing runs in a fresh Python process; the cold run gets an empty
-persistent compilation cache, the warm run reuses it. PyMC is skipped with a message when it
-is not installed (`make bench` installs it).
+persistent compilation cache, the warm run reuses it. Both run twice: on JAX's default single
+CPU device (what `jc.fit` gets in a plain Python session) and on one host device per core
+(what the `jaxcilia` command sets up; the chains then run side by side, as PyMC's do in its
+one process per core). PyMC is skipped with a message when it is not installed (`make bench`
+installs it).
 
 The PyMC model is written here independently of jaxcilia's numpyro model — the shell-bb
 forward model (eqs 5, 6, 7, 30) in PyTensor, the same priors (`PRIORS`), non-centred
@@ -20,11 +23,14 @@ import argparse
 import functools
 import json
 import math
+import os
 import pathlib
 import subprocess
 import sys
 import tempfile
 import time
+
+from jaxcilia.__main__ import host_cores
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 COHORT = ROOT / "data" / "synthetic_cohort.csv"
@@ -50,9 +56,10 @@ print(json.dumps({"import_s": t1 - t0, "fit_s": t2 - t1, "min_ess_bulk": min_ess
 """
 
 
-def run_child(cache: str, warmup: int, samples: int) -> dict:
+def run_child(cache: str, warmup: int, samples: int, devices: int) -> dict:
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
     out = subprocess.run([sys.executable, "-c", CHILD, cache, str(COHORT), str(warmup), str(samples)],
-                         capture_output=True, text=True, check=True)
+                         capture_output=True, text=True, check=True, env=env)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -61,30 +68,37 @@ def main():
     ap.add_argument("--warmup", type=int, default=1000)
     ap.add_argument("--samples", type=int, default=1000)
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as cache:
-        cold = run_child(cache, args.warmup, args.samples)
-        warm = run_child(cache, args.warmup, args.samples)
-    print(f"bundled cohort ({COHORT.name}, 75 cilia, shell-bb, 4 chains × {args.warmup}+{args.samples}):")
-    for name, r, target in (("cold cache", cold, 60), ("warm cache", warm, 15)):
-        print(f"  {name}: fit {r['fit_s']:.1f} s (target ≤ {target} s; import {r['import_s']:.1f} s), "
-              f"min bulk ESS {r['min_ess_bulk']:.0f}, {r['min_ess_bulk'] / r['fit_s']:.1f} min-ESS/s "
-              f"(whole fit incl. LSQ and predictive draws), converged={r['converged']}")
-    print(f"  refit in the same process (seed 1, nothing compiled): {warm['refit_s']:.1f} s, "
-          f"{warm['refit_min_ess_bulk'] / warm['refit_s']:.1f} min-ESS/s")
+    cores = host_cores()
+    print(f"bundled cohort ({COHORT.name}, 75 cilia, shell-bb, 4 chains × {args.warmup}+{args.samples}), "
+          f"{cores} cores:")
+    warm = {}
+    for devices in sorted({1, cores}):
+        with tempfile.TemporaryDirectory() as cache:
+            cold = run_child(cache, args.warmup, args.samples, devices)
+            warm[devices] = run_child(cache, args.warmup, args.samples, devices)
+        print(f"  {devices} JAX device{'s' if devices > 1 else ''}" + (" (the jaxcilia command's default)" if devices == cores else ""))
+        for name, r, target in (("cold cache", cold, 60), ("warm cache", warm[devices], 15)):
+            print(f"    {name}: fit {r['fit_s']:.1f} s (target ≤ {target} s; import {r['import_s']:.1f} s), "
+                  f"min bulk ESS {r['min_ess_bulk']:.0f}, {r['min_ess_bulk'] / r['fit_s']:.1f} min-ESS/s "
+                  f"(whole fit incl. LSQ and predictive draws), converged={r['converged']}")
+        r = warm[devices]
+        print(f"    refit in the same process (seed 1, nothing compiled): {r['refit_s']:.1f} s, "
+              f"{r['refit_min_ess_bulk'] / r['refit_s']:.1f} min-ESS/s")
     try:
         import pymc  # noqa: F401
     except ImportError:
         print("  PyMC: not installed — skipped (`make bench` or pip install pymc to compare min-ESS/s)")
         return
     r = run_pymc(args.warmup, args.samples)
-    ours = warm["min_ess_bulk"] / warm["fit_s"]
     print(f"  PyMC {r['version']}: log density equals numpyro's to {r['logp_max_rel_err']:.1e} (relative) at "
           f"{r['logp_points']} random points, up to a constant {r['logp_offset']:.1e}")
     print(f"  PyMC: compile {r['compile_s']:.1f} s, sample {r['sample_s']:.1f} s, min bulk ESS {r['min_ess_bulk']:.0f}, "
           f"{r['min_ess_bulk'] / r['sample_s']:.1f} min-ESS/s, divergences {r['divergences']}")
     theirs = r["min_ess_bulk"] / r["sample_s"]
-    print(f"  ratio jaxcilia (warm, whole fit) / PyMC (sampling only) min-ESS/s: {ours / theirs:.2f}x (target >= 2x); "
-          f"jaxcilia refit / PyMC: {warm['refit_min_ess_bulk'] / warm['refit_s'] / theirs:.2f}x")
+    for devices, w in warm.items():
+        print(f"  ratio jaxcilia ({devices} device{'s' if devices > 1 else ''}, warm, whole fit) / PyMC "
+              f"({r['cores']} processes, sampling only) min-ESS/s: {w['min_ess_bulk'] / w['fit_s'] / theirs:.2f}x "
+              f"(target >= 2x); refit / PyMC: {w['refit_min_ess_bulk'] / w['refit_s'] / theirs:.2f}x")
 
 
 def pymc_model(cohort, base):
@@ -172,12 +186,13 @@ def run_pymc(warmup: int, samples: int) -> dict:
     with m:
         pm.sample(draws=10, tune=10, chains=1, progress_bar=False, random_seed=1, compute_convergence_checks=False)
         t1 = time.perf_counter()
-        idata = pm.sample(draws=samples, tune=warmup, chains=4, target_accept=0.99, random_seed=0,
+        cores = min(4, host_cores())
+        idata = pm.sample(draws=samples, tune=warmup, chains=4, cores=cores, target_accept=0.99, random_seed=0,
                           progress_bar=False, compute_convergence_checks=False)
         t2 = time.perf_counter()
     post = idata.posterior[["k_T_pN_per_um", "G_over_Ez", "theta_bb_um4_per_pN"]]
     ess = az.ess(post, method="bulk")
-    return {"version": pm.__version__, "logp_max_rel_err": rel, "logp_offset": offset, "logp_points": len(errors),
+    return {"version": pm.__version__, "cores": cores, "logp_max_rel_err": rel, "logp_offset": offset, "logp_points": len(errors),
             "compile_s": t1 - t0, "sample_s": t2 - t1,
             "min_ess_bulk": float(min(ess[v].values.min() for v in ess.data_vars)),
             "divergences": int(idata.sample_stats["diverging"].values.sum())}

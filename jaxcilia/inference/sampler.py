@@ -9,10 +9,11 @@ fresh closure per fit would compile — and keep — new executables each time).
 The sampler is numpyro's NUTS kernel (`numpyro.infer.hmc.hmc`, the kernel behind
 `numpyro.infer.NUTS`) with its defaults (diagonal mass matrix and step size adapted during
 warmup), advanced in compiled blocks of `BLOCK` iterations between which the progress bar
-moves. The chains are split over the devices with `shard_map` (`chain_mesh`) and vectorized
-within each device: a chain's trajectory length is its own device's business, so the tree
-building's while loops never wait on a cross-device reduction (a vmap over chains sharded by
-GSPMD would synchronise every device at every leapfrog step).
+moves. The chains are split over the devices with `shard_map` (`chain_mesh`), and each device
+runs its own chains (`_each_chain`): a chain's trajectory length is its own device's business,
+so the tree building's while loops never wait on a cross-device reduction (a vmap over chains
+sharded by GSPMD synchronised every device at every leapfrog step: 54 s instead of 10 s for
+the bundled cohort on two CPU devices).
 """
 
 import dataclasses
@@ -85,10 +86,20 @@ def chain_mesh(chains: int) -> Mesh:
     return batch_mesh(devices[: max(d for d in range(1, len(devices) + 1) if chains % d == 0)])
 
 
-def _per_device(fn, chains: int, out_specs):
-    """`fn` (vectorized over a leading chain axis) run by each device on its own chains."""
-    return jax.shard_map(fn, mesh=chain_mesh(chains), in_specs=(PartitionSpec(BATCH_AXIS), PartitionSpec()),
-                         out_specs=out_specs, check_vma=False)
+def _per_device(fn, chains: int):
+    """`fn(chain_arrays, data)` run by each device on its own chains (leading axis) with the data
+    replicated."""
+    spec = PartitionSpec(BATCH_AXIS)
+    return jax.shard_map(fn, mesh=chain_mesh(chains), in_specs=(spec, PartitionSpec()), out_specs=spec,
+                         check_vma=False)
+
+
+def _each_chain(fn, xs):
+    """`fn` over the leading (chain) axis of `xs`: vectorized on an accelerator, one chain after
+    another on a CPU. Batching NUTS's nested while loops and conds costs seconds of tracing and
+    makes every chain wait for the longest trajectory; a CPU gains nothing from it (its cores
+    are used through the devices, `chain_mesh`)."""
+    return jax.vmap(fn)(xs) if jax.default_backend() != "cpu" else jax.lax.map(fn, xs)
 
 
 @functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept"))
@@ -96,35 +107,32 @@ def _init(keys, z0, data, *, key, warmup, target_accept):
     init_kernel, _ = _kernels(key, warmup, target_accept)
 
     def local(chain_inputs, data):
-        one = lambda z, k: init_kernel(z, warmup, target_accept_prob=target_accept, model_kwargs=data, rng_key=k)  # noqa: E731
-        return jax.vmap(one)(*chain_inputs)
+        one = lambda a: init_kernel(a[0], warmup, target_accept_prob=target_accept, model_kwargs=data, rng_key=a[1])  # noqa: E731
+        return _each_chain(one, chain_inputs)
 
-    return _per_device(local, len(keys), PartitionSpec(BATCH_AXIS))((z0, keys), data)
+    return _per_device(local, len(keys))((z0, keys), data)
 
 
 @functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept"), donate_argnums=0)
 def _advance(state, data, *, key, warmup, target_accept):
     """`BLOCK` NUTS iterations of every chain, recording each (warmup and sampling alike, so
-    that one executable serves the whole run); records are (BLOCK, chains, …)."""
+    that one executable serves the whole run); records are (chains, BLOCK, …)."""
     _, sample_kernel = _kernels(key, warmup, target_accept)
 
     def local(state, data):
-        step = jax.vmap(lambda s: sample_kernel(s, model_kwargs=data))
-
-        def body(s, _):
-            s = step(s)
+        def iteration(s, _):
+            s = sample_kernel(s, model_kwargs=data)
             return s, dict(z=s.z, potential_energy=s.potential_energy, energy=s.energy, diverging=s.diverging,
                            num_steps=s.num_steps, accept_prob=s.accept_prob)
 
-        return jax.lax.scan(body, state, None, length=BLOCK)
+        return _each_chain(lambda s: jax.lax.scan(iteration, s, None, length=BLOCK), state)
 
-    chains = len(state.i)
-    return _per_device(local, chains, (PartitionSpec(BATCH_AXIS), PartitionSpec(None, BATCH_AXIS)))(state, data)
+    return _per_device(local, len(state.i))(state, data)
 
 
 def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples: int, target_accept: float,
              progress_bar: bool = True) -> dict:
-    """Vectorized NUTS chains from the (chains, …) starting points `z0`, chain i driven by the
+    """NUTS chains from the (chains, …) starting points `z0`, chain i driven by the
     PRNG key `keys[i]`; the `samples` post-warmup iterations of each chain as
     {"z": {site: (chains, samples, …)}, "potential_energy", "energy", "diverging", "num_steps",
     "accept_prob": (chains, samples)}. The run is whole blocks of `BLOCK` iterations; those past
@@ -138,8 +146,7 @@ def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples:
             state, record = _advance(state, data, **static)
             records.append(record)
             bar.update(min(BLOCK, total - start))
-    stacked = jax.tree.map(lambda *r: jnp.concatenate(r)[warmup:total], *records)
-    return jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), stacked)  # (samples, chains, …) → (chains, samples, …)
+    return jax.tree.map(lambda *r: jnp.concatenate(r, axis=1)[:, warmup:total], *records)
 
 
 @functools.partial(jax.jit, static_argnames=("key",))
