@@ -77,16 +77,28 @@ def replicate(x, mesh: Mesh | None = None):
     return jax.device_put(x, NamedSharding(mesh, PartitionSpec()))
 
 
-def map_batch(fn, *args, mesh: Mesh | None = None):
-    """`fn(*args)` with every device running `fn` on its slice of the leading axis (shard_map).
+def divisor_mesh(n: int) -> Mesh:
+    """A batch mesh over the most devices (in `jax.devices()` order) whose number divides `n`:
+    a batch of n splits over it without padding."""
+    devices = jax.devices()
+    return batch_mesh(devices[: max(d for d in range(1, len(devices) + 1) if n % d == 0)])
+
+
+def map_batch(fn, *args, mesh: Mesh | None = None, shared: tuple = ()):
+    """`fn(*args, *shared)` with every device running `fn` on its slice of the leading axis of
+    each of `args` (shard_map); the pytrees in `shared` go whole to every device.
 
     `fn` must act independently on each leading-axis element (a vmap or lax.map over
-    traces, paths, parameter sets). The leading axis must be a multiple of the mesh size.
-    With one device this is just `fn(*args)`. Call it inside `jax.jit` (with the mesh a static
-    argument): an eager `shard_map` is traced and compiled again at every call.
+    traces, paths, parameter sets, chains, draws); its outputs are batched on their leading
+    axis. The leading axis must be a multiple of the mesh size. With one device this is just
+    `fn(*args, *shared)`. Call it inside `jax.jit` (with the mesh a static argument): an eager
+    `shard_map` is traced and compiled again at every call.
     """
     mesh = batch_mesh() if mesh is None else mesh
     if mesh.devices.size == 1:
-        return fn(*args)
+        return fn(*args, *shared)
     spec = PartitionSpec(BATCH_AXIS)
-    return jax.shard_map(fn, mesh=mesh, in_specs=spec, out_specs=spec)(*shard_batch(args, mesh))
+    in_specs = (spec,) * len(args) + (PartitionSpec(),) * len(shared)
+    return jax.shard_map(fn, mesh=mesh, in_specs=in_specs, out_specs=spec, check_vma=False)(
+        *shard_batch(args, mesh), *shared
+    )

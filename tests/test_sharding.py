@@ -31,7 +31,8 @@ jc.simulate_tip(jc.Cilium(), jax.random.PRNGKey(2), 2000, n_traces=4)
 jc.fit(sys.argv[2], chains=4, warmup=60, samples=60, compare=False, progress_bar=False, seed=1)
 print(json.dumps({"devices": jax.device_count(), "msd": msd, "paths": np.asarray(paths).tolist(),
                   "summary_csv": f.summary().to_csv(index=False),
-                  "repeat_compiles": [e for e in events if "compil" in e or "trace" in e]}))
+                  "repeat_compiles": [e for e in events if "compil" in e or "trace" in e],
+                  "divisor_mesh": [jc.sharding.divisor_mesh(n).devices.size for n in (1, 3, 4, 6)]}))
 """
 
 
@@ -52,6 +53,8 @@ def one_and_two():
 def test_two_devices_are_used(one_and_two):
     one, two = one_and_two
     assert (one["devices"], two["devices"]) == (1, 2)
+    # a batch (e.g. 3 chains) goes over as many devices as divide it
+    assert (one["divisor_mesh"], two["divisor_mesh"]) == ([1, 1, 1, 1], [1, 1, 2, 2])
 
 
 def test_repeated_calls_compile_nothing_on_any_device_count(one_and_two):

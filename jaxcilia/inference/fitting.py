@@ -27,12 +27,12 @@ from numpyro import handlers
 from .. import params as P
 from .._io import atomic_dir
 from ..errors import InputError
-from ..sharding import shard_batch
+from ..sharding import divisor_mesh, shard_batch
 from . import diagnostics, lsq, population
 from .cohort import MIN_PER_GROUP_FIT, Cohort, read_cohort
 from .model import ModelSettings
 from .sampler import (
-    LENGTH_SITE, ModelKey, bound_model, chain_mesh, constrain, initial_points, posterior_predictive, prior_predictive,
+    LENGTH_SITE, ModelKey, bound_model, constrain, initial_points, posterior_predictive, prior_predictive,
     run_nuts,
 )
 
@@ -113,7 +113,7 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     model structure, with the cohort's arrays as arguments: a second fit of a same-shaped cohort
     in the same process compiles nothing. The chains start uniform in (−2, 2) on the
     unconstrained scale, their latent lengths at the measured ones, and are split over as
-    many devices as divide their number (`chain_mesh`).
+    many devices as divide their number (`sharding.divisor_mesh`).
     """
     variant = population.get_variant(settings.variant)
     key = ModelKey(settings, len(cohort.groups), len(cohort.sessions))
@@ -124,7 +124,7 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     chains, n = sampler.chains, sampler.samples
     with jax.numpy_dtype_promotion("standard"):  # numpyro's NUTS divides float by int sums
         z0 = initial_points(k_init, data, key=key, chains=chains)
-        z0 = shard_batch(z0, chain_mesh(chains))  # chains over devices
+        z0 = shard_batch(z0, divisor_mesh(chains))  # chains over devices
         run = run_nuts(jax.random.split(k_run, chains), z0, data, key=key, warmup=sampler.warmup, samples=n,
                        target_accept=sampler.target_accept, progress_bar=sampler.progress_bar)
     flat_z = {k: v.reshape(chains * n, *v.shape[2:]) for k, v in run["z"].items()}

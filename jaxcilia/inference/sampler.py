@@ -9,7 +9,7 @@ fresh closure per fit would compile — and keep — new executables each time).
 The sampler is numpyro's NUTS kernel (`numpyro.infer.hmc.hmc`, the kernel behind
 `numpyro.infer.NUTS`) with its defaults (diagonal mass matrix and step size adapted during
 warmup), advanced in compiled blocks of `BLOCK` iterations between which the progress bar
-moves. The chains are split over the devices with `shard_map` (`chain_mesh`), and each device
+moves. The chains are split over the devices with `shard_map` (`sharding.map_batch`), and each device
 runs its own chains (`_each_chain`): a chain's trajectory length is its own device's business,
 so the tree building's while loops never wait on a cross-device reduction (a vmap over chains
 sharded by GSPMD synchronised every device at every leapfrog step: 54 s instead of 10 s for
@@ -21,7 +21,6 @@ import functools
 
 import jax
 import jax.numpy as jnp
-from jax.sharding import Mesh, PartitionSpec
 from numpyro import handlers
 from numpyro.distributions import biject_to
 from numpyro.infer import Predictive
@@ -29,7 +28,7 @@ from numpyro.infer.hmc import hmc
 from numpyro.infer.util import constrain_fn, potential_energy
 from tqdm.auto import tqdm
 
-from ..sharding import BATCH_AXIS, batch_mesh
+from ..sharding import divisor_mesh, map_batch
 from .model import ModelSettings, cohort_model
 
 BLOCK = 50
@@ -79,26 +78,11 @@ def initial_points(rng, data: dict, *, key: ModelKey, chains: int) -> dict:
     return jax.vmap(one)(jax.random.split(rng, chains))
 
 
-def chain_mesh(chains: int) -> Mesh:
-    """The mesh the chains are split over: the most devices (in `jax.devices()` order) whose
-    number divides `chains`."""
-    devices = jax.devices()
-    return batch_mesh(devices[: max(d for d in range(1, len(devices) + 1) if chains % d == 0)])
-
-
-def _per_device(fn, chains: int):
-    """`fn(chain_arrays, data)` run by each device on its own chains (leading axis) with the data
-    replicated."""
-    spec = PartitionSpec(BATCH_AXIS)
-    return jax.shard_map(fn, mesh=chain_mesh(chains), in_specs=(spec, PartitionSpec()), out_specs=spec,
-                         check_vma=False)
-
-
 def _each_chain(fn, xs):
     """`fn` over the leading (chain) axis of `xs`: vectorized on an accelerator, one chain after
     another on a CPU. Batching NUTS's nested while loops and conds costs seconds of tracing and
     makes every chain wait for the longest trajectory; a CPU gains nothing from it (its cores
-    are used through the devices, `chain_mesh`)."""
+    are used through the devices, `sharding.map_batch`)."""
     return jax.vmap(fn)(xs) if jax.default_backend() != "cpu" else jax.lax.map(fn, xs)
 
 
@@ -110,7 +94,7 @@ def _init(keys, z0, data, *, key, warmup, target_accept):
         one = lambda a: init_kernel(a[0], warmup, target_accept_prob=target_accept, model_kwargs=data, rng_key=a[1])  # noqa: E731
         return _each_chain(one, chain_inputs)
 
-    return _per_device(local, len(keys))((z0, keys), data)
+    return map_batch(local, (z0, keys), mesh=divisor_mesh(len(keys)), shared=(data,))
 
 
 @functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept"), donate_argnums=0)
@@ -127,7 +111,7 @@ def _advance(state, data, *, key, warmup, target_accept):
 
         return _each_chain(lambda s: jax.lax.scan(iteration, s, None, length=BLOCK), state)
 
-    return _per_device(local, len(state.i))(state, data)
+    return map_batch(local, state, mesh=divisor_mesh(len(state.i)), shared=(data,))
 
 
 def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples: int, target_accept: float,
