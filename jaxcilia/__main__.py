@@ -1,4 +1,5 @@
-"""`python -m jaxcilia` and the `jaxcilia` console script: the CLI with one JAX host device per core."""
+"""`python -m jaxcilia` and the `jaxcilia` console script: the CLI with one JAX host device per
+core, joined to a multi-process run when `JAX_COORDINATOR_ADDRESS` is set."""
 
 import os
 import sys
@@ -25,6 +26,9 @@ def use_every_core():
 
 def run() -> int:
     use_every_core()
+    from .sharding import initialize_distributed
+
+    initialize_distributed()  # before any JAX computation; a no-op without JAX_COORDINATOR_ADDRESS
     from .cli import main
 
     return main()

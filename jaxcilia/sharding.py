@@ -5,10 +5,10 @@ leading batch axis. `shard_batch` places that axis across all devices of a 1-D
 `jax.sharding.Mesh`; `jax.jit` then partitions the computation (GSPMD), so the same
 program runs on one CPU, several GPUs, or several hosts, and gives the same numbers.
 
-Several hosts: start one process per host with the usual environment
-(`JAX_COORDINATOR_ADDRESS=host0:1234 JAX_NUM_PROCESSES=N JAX_PROCESS_ID=i`) and call
-`initialize_distributed()` before any other JAX call; `jax.devices()` then lists every
-host's devices and the mesh spans them all.
+Several hosts: start one process per host with
+`JAX_COORDINATOR_ADDRESS=host0:1234 JAX_NUM_PROCESSES=N JAX_PROCESS_ID=i` and call
+`initialize_distributed()` before any JAX computation (the `jaxcilia` command does);
+`jax.devices()` then lists every host's devices and the mesh spans them all.
 
 Testing on one CPU: `XLA_FLAGS=--xla_force_host_platform_device_count=2` gives two host
 devices.
@@ -27,13 +27,23 @@ BATCH_AXIS = "batch"
 def initialize_distributed() -> bool:
     """Call `jax.distributed.initialize()` when `JAX_COORDINATOR_ADDRESS` is set.
 
-    Returns whether it did. Arguments come from the environment, as JAX documents
-    (`JAX_COORDINATOR_ADDRESS`, `JAX_NUM_PROCESSES`, `JAX_PROCESS_ID`), or from a cluster
-    JAX detects itself (Slurm, Open MPI).
+    Returns whether it did. The process count and this process's index come from
+    `JAX_NUM_PROCESSES` and `JAX_PROCESS_ID` (JAX itself reads only the address), or, where
+    those are unset, from a cluster JAX detects itself (Slurm, Open MPI). Call it before any
+    JAX computation; the `jaxcilia` command does.
     """
-    if not os.environ.get("JAX_COORDINATOR_ADDRESS"):
+    address = os.environ.get("JAX_COORDINATOR_ADDRESS")
+    if not address:
         return False
-    jax.distributed.initialize()
+    numbers = {}
+    for name, var in (("num_processes", "JAX_NUM_PROCESSES"), ("process_id", "JAX_PROCESS_ID")):
+        value = os.environ.get(var)
+        if value is not None:
+            try:
+                numbers[name] = int(value)
+            except ValueError:
+                raise ValueError(f"{var} must be an integer, got {value!r}") from None
+    jax.distributed.initialize(address, **numbers)
     return True
 
 
