@@ -3,8 +3,8 @@ against PyMC on the same model and data (issue 5 item 8; targets ≤ 60 s cold, 
 2 cores, ≥ 2× PyMC). Each timing runs in a fresh Python process; the cold run gets an empty
 persistent compilation cache, the warm run reuses it. Both run twice: on JAX's default single
 CPU device (what `jc.fit` gets in a plain Python session) and on one host device per core
-(what the `jaxcilia` command sets up; the chains then run side by side, as PyMC's do in its
-one process per core). PyMC is skipped with a message when it is not installed (`make bench`
+(what the `jaxcilia` command sets up; the chains then run side by side). PyMC runs on as many
+processes as jaxcilia has devices, so each ratio compares the same cores. PyMC is skipped with a message when it is not installed (`make bench`
 installs it).
 
 The PyMC model is written here independently of jaxcilia's numpyro model — the shell-bb
@@ -12,8 +12,9 @@ forward model (eqs 5, 6, 7, 30) in PyTensor, the same priors (`PRIORS`), non-cen
 parametrisation, errors-in-variables length and log-normal MSD∞ error — and before timing we
 check that its log density equals numpyro's potential at random points (an independent
 implementation of the whole posterior). Both samplers run NUTS, 4 chains × warmup + samples,
-target_accept 0.99. jaxcilia's time is the whole `fit` (least squares, NUTS, predictive draws),
-PyMC's is `pm.sample` alone after its compilation: the ratio is conservative for jaxcilia. A
+target_accept 0.99. PyMC's time is `pm.sample` alone after its compilation; jaxcilia's is
+given twice: its NUTS run alone (like for like, though its trace and compilation-cache load
+are included) and the whole `fit` (least squares, NUTS, predictive draws, the LOO integral). A
 second `fit` in the same process (another seed) compiles nothing; its time is reported too.
 
 Usage: python benchmarks/inference.py [--warmup 1000] [--samples 1000]
@@ -42,7 +43,14 @@ import jax
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_compilation_cache_dir", sys.argv[1])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-from jaxcilia.inference import fit
+from jaxcilia.inference import fit, fitting
+nuts_s = []
+def timed_nuts(*args, **kwargs):  # the NUTS run alone (its trace and cache load included)
+    start = time.perf_counter()
+    out = jax.block_until_ready(run_nuts(*args, **kwargs))
+    nuts_s.append(time.perf_counter() - start)
+    return out
+run_nuts, fitting.run_nuts = fitting.run_nuts, timed_nuts
 t1 = time.perf_counter()
 f = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), compare=False, progress_bar=False)
 t2 = time.perf_counter()
@@ -52,7 +60,8 @@ def min_ess(result):
     s = result.summary()
     return float(s[~s.parameter.str.startswith("ratio")].ess_bulk.min())
 print(json.dumps({"import_s": t1 - t0, "fit_s": t2 - t1, "min_ess_bulk": min_ess(f), "converged": f.converged,
-                  "refit_s": t3 - t2, "refit_min_ess_bulk": min_ess(again)}))
+                  "refit_s": t3 - t2, "refit_min_ess_bulk": min_ess(again),
+                  "nuts_s": nuts_s[0], "refit_nuts_s": nuts_s[1]}))
 """
 
 
@@ -82,23 +91,29 @@ def main():
                   f"min bulk ESS {r['min_ess_bulk']:.0f}, {r['min_ess_bulk'] / r['fit_s']:.1f} min-ESS/s "
                   f"(whole fit incl. LSQ and predictive draws), converged={r['converged']}")
         r = warm[devices]
+        print(f"    of the warm fit, NUTS alone (trace and cache load included): {r['nuts_s']:.1f} s, "
+              f"{r['min_ess_bulk'] / r['nuts_s']:.1f} min-ESS/s")
         print(f"    refit in the same process (seed 1, nothing compiled): {r['refit_s']:.1f} s, "
-              f"{r['refit_min_ess_bulk'] / r['refit_s']:.1f} min-ESS/s")
+              f"{r['refit_min_ess_bulk'] / r['refit_s']:.1f} min-ESS/s; its NUTS run {r['refit_nuts_s']:.1f} s")
     try:
         import pymc  # noqa: F401
     except ImportError:
         print("  PyMC: not installed — skipped (`make bench` or pip install pymc to compare min-ESS/s)")
         return
-    r = run_pymc(args.warmup, args.samples)
+    r = run_pymc(args.warmup, args.samples, sorted(warm))
     print(f"  PyMC {r['version']}: log density equals numpyro's to {r['logp_max_rel_err']:.1e} (relative) at "
-          f"{r['logp_points']} random points, up to a constant {r['logp_offset']:.1e}")
-    print(f"  PyMC: compile {r['compile_s']:.1f} s, sample {r['sample_s']:.1f} s, min bulk ESS {r['min_ess_bulk']:.0f}, "
-          f"{r['min_ess_bulk'] / r['sample_s']:.1f} min-ESS/s, divergences {r['divergences']}")
-    theirs = r["min_ess_bulk"] / r["sample_s"]
+          f"{r['logp_points']} random points, up to a constant {r['logp_offset']:.1e}; compile {r['compile_s']:.1f} s")
+    print("  min-ESS/s against PyMC's pm.sample on as many processes as jaxcilia has devices (PyMC's compilation "
+          "excluded), target >= 2x:")
     for devices, w in warm.items():
-        print(f"  ratio jaxcilia ({devices} device{'s' if devices > 1 else ''}, warm, whole fit) / PyMC "
-              f"({r['cores']} processes, sampling only) min-ESS/s: {w['min_ess_bulk'] / w['fit_s'] / theirs:.2f}x "
-              f"(target >= 2x); refit / PyMC: {w['refit_min_ess_bulk'] / w['refit_s'] / theirs:.2f}x")
+        p = r["runs"][devices]
+        theirs = p["min_ess_bulk"] / p["sample_s"]
+        print(f"    PyMC, {devices} process{'es' if devices > 1 else ''}: sample {p['sample_s']:.1f} s, min bulk ESS "
+              f"{p['min_ess_bulk']:.0f}, {theirs:.1f} min-ESS/s, divergences {p['divergences']}")
+        print(f"    jaxcilia, {devices} device{'s' if devices > 1 else ''}, fresh process, warm cache: NUTS run "
+              f"{w['min_ess_bulk'] / w['nuts_s'] / theirs:.2f}x, whole fit (with LSQ, LOO, predictive draws) "
+              f"{w['min_ess_bulk'] / w['fit_s'] / theirs:.2f}x; refit, whole: "
+              f"{w['refit_min_ess_bulk'] / w['refit_s'] / theirs:.2f}x")
 
 
 def pymc_model(cohort, base):
@@ -155,7 +170,7 @@ def numpyro_potential(cohort, base):
         return lambda point: float(potential_energy(model, (), kwargs, point))
 
 
-def run_pymc(warmup: int, samples: int) -> dict:
+def run_pymc(warmup: int, samples: int, cores_list) -> dict:
     import arviz as az
     import jax.numpy as jnp
     import numpy as np
@@ -183,19 +198,20 @@ def run_pymc(warmup: int, samples: int) -> dict:
     rel = float(np.max(np.abs(theirs - ours - offset)) / np.max(np.abs(ours)))
     if rel > 1e-12:
         raise SystemExit(f"the PyMC and numpyro log densities differ (relative {rel:.1e}): not the same model")
+    runs = {}
     with m:
         pm.sample(draws=10, tune=10, chains=1, progress_bar=False, random_seed=1, compute_convergence_checks=False)
         t1 = time.perf_counter()
-        cores = min(4, host_cores())
-        idata = pm.sample(draws=samples, tune=warmup, chains=4, cores=cores, target_accept=0.99, random_seed=0,
-                          progress_bar=False, compute_convergence_checks=False)
-        t2 = time.perf_counter()
-    post = idata.posterior[["k_T_pN_per_um", "G_over_Ez", "theta_bb_um4_per_pN"]]
-    ess = az.ess(post, method="bulk")
-    return {"version": pm.__version__, "cores": cores, "logp_max_rel_err": rel, "logp_offset": offset, "logp_points": len(errors),
-            "compile_s": t1 - t0, "sample_s": t2 - t1,
-            "min_ess_bulk": float(min(ess[v].values.min() for v in ess.data_vars)),
-            "divergences": int(idata.sample_stats["diverging"].values.sum())}
+        for cores in cores_list:
+            start = time.perf_counter()
+            idata = pm.sample(draws=samples, tune=warmup, chains=4, cores=cores, target_accept=0.99, random_seed=0,
+                              progress_bar=False, compute_convergence_checks=False)
+            seconds = time.perf_counter() - start
+            ess = az.ess(idata.posterior[["k_T_pN_per_um", "G_over_Ez", "theta_bb_um4_per_pN"]], method="bulk")
+            runs[cores] = {"sample_s": seconds, "min_ess_bulk": float(min(ess[v].values.min() for v in ess.data_vars)),
+                           "divergences": int(idata.sample_stats["diverging"].values.sum())}
+    return {"version": pm.__version__, "logp_max_rel_err": rel, "logp_offset": offset, "logp_points": len(errors),
+            "compile_s": t1 - t0, "runs": runs}
 
 
 if __name__ == "__main__":
