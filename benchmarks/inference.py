@@ -85,7 +85,8 @@ def main():
         with tempfile.TemporaryDirectory() as cache:
             cold = run_child(cache, args.warmup, args.samples, devices)
             warm[devices] = run_child(cache, args.warmup, args.samples, devices)
-        print(f"  {devices} JAX device{'s' if devices > 1 else ''}" + (" (the jaxcilia command's default)" if devices == cores else ""))
+        default = " (the jaxcilia command's default)" if devices == cores else ""
+        print(f"  {devices} JAX device{'s' if devices > 1 else ''}{default}")
         for name, r, target in (("cold cache", cold, 60), ("warm cache", warm[devices], 15)):
             print(f"    {name}: fit {r['fit_s']:.1f} s (target ≤ {target} s; import {r['import_s']:.1f} s), "
                   f"min bulk ESS {r['min_ess_bulk']:.0f}, {r['min_ess_bulk'] / r['fit_s']:.1f} min-ESS/s "

@@ -32,8 +32,7 @@ from . import diagnostics, lsq, population
 from .cohort import MIN_PER_GROUP_FIT, Cohort, read_cohort
 from .model import ModelSettings
 from .sampler import (
-    LENGTH_SITE, ModelKey, bound_model, constrain, initial_points, posterior_predictive, prior_predictive,
-    run_nuts,
+    LENGTH_SITE, ModelKey, bound_model, constrain, initial_points, posterior_predictive, prior_predictive, run_nuts,
 )
 
 SUMMARY_COLUMNS = ("group", "parameter", "mean", "sd", "q05", "q50", "q95", "r_hat", "ess_bulk")

@@ -9,11 +9,11 @@ fresh closure per fit would compile — and keep — new executables each time).
 The sampler is numpyro's NUTS kernel (`numpyro.infer.hmc.hmc`, the kernel behind
 `numpyro.infer.NUTS`) with its defaults (diagonal mass matrix and step size adapted during
 warmup), advanced in compiled blocks of `BLOCK` iterations between which the progress bar
-moves. The chains are split over the devices with `shard_map` (`sharding.map_batch`), and each device
-runs its own chains (`_each_chain`): a chain's trajectory length is its own device's business,
-so the tree building's while loops never wait on a cross-device reduction (a vmap over chains
-sharded by GSPMD synchronised every device at every leapfrog step: 54 s instead of 10 s for
-the bundled cohort on two CPU devices).
+moves. The chains are split over the devices with `shard_map` (`sharding.map_batch`), and
+each device runs its own chains (`_each_chain`): a chain's trajectory length is its own
+device's business, so the tree building's while loops never wait on a cross-device reduction
+(a vmap over chains sharded by GSPMD synchronised every device at every leapfrog step: 54 s
+instead of 10 s for the bundled cohort on two CPU devices).
 """
 
 import dataclasses
@@ -91,7 +91,10 @@ def _init(keys, z0, data, *, key, warmup, target_accept):
     init_kernel, _ = _kernels(key, warmup, target_accept)
 
     def local(chain_inputs, data):
-        one = lambda a: init_kernel(a[0], warmup, target_accept_prob=target_accept, model_kwargs=data, rng_key=a[1])  # noqa: E731
+        def one(chain):
+            z, rng = chain
+            return init_kernel(z, warmup, target_accept_prob=target_accept, model_kwargs=data, rng_key=rng)
+
         return _each_chain(one, chain_inputs)
 
     return map_batch(local, (z0, keys), mesh=divisor_mesh(len(keys)), shared=(data,))
