@@ -48,8 +48,10 @@ _BASE_PARTS = {
 
 @dataclasses.dataclass(frozen=True)
 class SamplerSettings:
-    """NUTS settings: `chains` ≥ 1 (≥ 4 recommended; run vectorized in one compiled program and
-    sharded over the devices), `warmup`/`samples` per chain, `seed`, `target_accept` (NUTS step-size target; 0.99 removes the rare divergences at the flat corners of the θ_bb–G/E_z posterior on the bundled cohort), `progress_bar`."""
+    """NUTS settings: `chains` ≥ 1 (≥ 4 recommended; split over the devices, `sampler.run_nuts`),
+    `warmup`/`samples` per chain, `seed`, `target_accept` (NUTS step-size target; 0.99 removes
+    the rare divergences at the flat corners of the θ_bb–G/E_z posterior on the bundled
+    cohort), `progress_bar`."""
 
     chains: int = 4
     warmup: int = 1000
