@@ -4,8 +4,8 @@ against PyMC on the same model and data (issue 5 item 8; targets ≤ 60 s cold, 
 persistent compilation cache, the warm run reuses it. Both run twice: on JAX's default single
 CPU device (what `jc.fit` gets in a plain Python session) and on one host device per core
 (what the `jaxcilia` command sets up; the chains then run side by side). PyMC runs on as many
-processes as jaxcilia has devices, so each ratio compares the same cores. PyMC is skipped with a message when it is not installed (`make bench`
-installs it).
+processes as jaxcilia has devices, so each ratio compares the same cores. PyMC is skipped
+with a message when it is not installed (`make bench` installs it).
 
 The PyMC model is written here independently of jaxcilia's numpyro model — the shell-bb
 forward model (eqs 5, 6, 7, 30) in PyTensor, the same priors (`PRIORS`), non-centred

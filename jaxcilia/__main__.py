@@ -1,5 +1,4 @@
-"""`python -m jaxcilia` and the `jaxcilia` console script: the CLI with one JAX host device per
-core, joined to a multi-process run when `JAX_COORDINATOR_ADDRESS` is set."""
+"""`python -m jaxcilia` and the `jaxcilia` console script: the CLI with one JAX host device per core."""
 
 import os
 import sys
@@ -26,9 +25,6 @@ def use_every_core():
 
 def run() -> int:
     use_every_core()
-    from .sharding import initialize_distributed
-
-    initialize_distributed()  # before any JAX computation; a no-op without JAX_COORDINATOR_ADDRESS
     from .cli import main
 
     return main()

@@ -5,10 +5,11 @@ leading batch axis. `shard_batch` places that axis across all devices of a 1-D
 `jax.sharding.Mesh`; `jax.jit` then partitions the computation (GSPMD), so the same
 program runs on one CPU, several GPUs, or several hosts, and gives the same numbers.
 
-Several hosts: start one process per host with
-`JAX_COORDINATOR_ADDRESS=host0:1234 JAX_NUM_PROCESSES=N JAX_PROCESS_ID=i` and call
-`initialize_distributed()` before any JAX computation (the `jaxcilia` command does);
-`jax.devices()` then lists every host's devices and the mesh spans them all.
+Several hosts are not supported yet. `initialize_distributed()` joins the processes (with
+`JAX_COORDINATOR_ADDRESS=host0:1234 JAX_NUM_PROCESSES=N JAX_PROCESS_ID=i`, before any JAX
+computation) and `jax.devices()` then lists every host's devices, but jaxcilia's batched steps
+read their results back on each process (`np.asarray`), which an array spanning other hosts'
+devices does not allow; they would need `jax.experimental.multihost_utils.process_allgather`.
 
 Testing on one CPU: `XLA_FLAGS=--xla_force_host_platform_device_count=2` gives two host
 devices.
@@ -30,7 +31,7 @@ def initialize_distributed() -> bool:
     Returns whether it did. The process count and this process's index come from
     `JAX_NUM_PROCESSES` and `JAX_PROCESS_ID` (JAX itself reads only the address), or, where
     those are unset, from a cluster JAX detects itself (Slurm, Open MPI). Call it before any
-    JAX computation; the `jaxcilia` command does.
+    JAX computation. (A first step only: see the module docstring.)
     """
     address = os.environ.get("JAX_COORDINATOR_ADDRESS")
     if not address:

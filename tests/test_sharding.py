@@ -99,8 +99,8 @@ def test_shard_batch_rejects_a_ragged_axis():
 
 def test_importing_jaxcilia_leaves_the_device_count_open():
     """`import jaxcilia` starts no JAX backend, so a user can still choose the host device count
-    (or call `jax.distributed.initialize`) afterwards; the CLI entry point gives one host device
-    per core unless XLA_FLAGS sets the count."""
+    afterwards; the console entry point (`__main__.run`) gives one host device per core before
+    the CLI starts, unless XLA_FLAGS sets the count."""
     script = (
         "import jaxcilia, numpyro, jax; numpyro.set_host_device_count(3); print(jax.device_count());"
         "import jaxcilia.__main__ as m; print(m.host_cores())"
@@ -109,7 +109,12 @@ def test_importing_jaxcilia_leaves_the_device_count_open():
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
     assert out.stdout.split()[0] == "3"
     cores = int(out.stdout.split()[1])
-    entry = "from jaxcilia.__main__ import use_every_core; use_every_core(); import jax; print(jax.device_count())"
+    # the CLI replaced by a stub that reports the device count it finds
+    entry = (
+        "import sys, types, jax; import jaxcilia.__main__ as m;"
+        "sys.modules['jaxcilia.cli'] = types.SimpleNamespace(main=lambda: print(jax.device_count()) or 0);"
+        "sys.exit(m.run())"
+    )
     out = subprocess.run([sys.executable, "-c", entry], env=env, capture_output=True, text=True, check=True)
     assert int(out.stdout) == cores
     env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=1"
@@ -117,17 +122,16 @@ def test_importing_jaxcilia_leaves_the_device_count_open():
     assert int(out.stdout) == 1
 
 
-def test_the_cli_entry_joins_a_multi_process_run():
-    """With JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES and JAX_PROCESS_ID set, the entry point's
-    set-up (`jaxcilia.__main__`) calls jax.distributed.initialize: two local processes see each
-    other's devices (JAX alone reads only the address)."""
+def test_initialize_distributed_reads_the_process_count_and_index():
+    """With JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES and JAX_PROCESS_ID set,
+    `initialize_distributed` joins the processes (JAX alone reads only the address): two local
+    processes see each other's devices."""
     import socket
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     script = (
-        "from jaxcilia.__main__ import use_every_core; use_every_core();"
         "from jaxcilia.sharding import initialize_distributed; assert initialize_distributed();"
         "import jax; print(jax.process_count(), jax.device_count(), jax.local_device_count())"
     )

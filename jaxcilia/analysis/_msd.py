@@ -121,7 +121,9 @@ def _msd_chunk(block, n_valid, *, fft_n: int, per_axis: bool, lanes: int, mesh):
     """`_msd_padded` over a chunk (B, L, d), split over the mesh's devices, `lanes` traces at a
     time on each (vmapped within, looped across). Compiled once per bucket and device set: an
     un-jitted `shard_map` would compile again at every call."""
-    local = lambda b, n: jax.lax.map(lambda args: _msd_padded(*args, fft_n, per_axis), (b, n), batch_size=lanes)  # noqa: E731
+    def local(b, n):
+        return jax.lax.map(lambda args: _msd_padded(*args, fft_n, per_axis), (b, n), batch_size=lanes)
+
     return map_batch(local, block, n_valid, mesh=mesh)
 
 

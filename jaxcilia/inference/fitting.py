@@ -27,7 +27,6 @@ from numpyro import handlers
 from .. import params as P
 from .._io import atomic_dir
 from ..errors import InputError
-from ..sharding import divisor_mesh, shard_batch
 from . import diagnostics, lsq, population
 from .cohort import MIN_PER_GROUP_FIT, Cohort, read_cohort
 from .model import ModelSettings
@@ -125,7 +124,6 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     chains, n = sampler.chains, sampler.samples
     with jax.numpy_dtype_promotion("standard"):  # numpyro's NUTS divides float by int sums
         z0 = initial_points(k_init, data, key=key, chains=chains)
-        z0 = shard_batch(z0, divisor_mesh(chains))  # chains over devices
         run = run_nuts(jax.random.split(k_run, chains), z0, data, key=key, warmup=sampler.warmup, samples=n,
                        target_accept=sampler.target_accept, progress_bar=sampler.progress_bar)
     flat_z = {k: v.reshape(chains * n, *v.shape[2:]) for k, v in run["z"].items()}
