@@ -96,13 +96,45 @@ def timed(fn):
     return time.perf_counter() - w, time.process_time() - c
 
 
+def _breakdown(sim, reps=20):
+    """CPU ms of one list rebuild and one force evaluation at the current state, each timed as
+    `reps` calls inside one compiled loop (as in a run, without per-call dispatch)."""
+    from jaxcilia.dpd import _pairlist
+    from jaxcilia.dpd._integrator import force_fn
+
+    st, grid, cap = sim.state, sim._grid, sim._cap
+    force = force_fn(sim.system)
+
+    def rebuild_loop(R):
+        return jax.lax.fori_loop(0, reps, lambda k, acc: acc + _pairlist.build(
+            grid, cap, R + 1e-9 * k).n_pairs, jnp.zeros((), jnp.int32))
+
+    def force_loop(R, V, nl):
+        return jax.lax.fori_loop(0, reps, lambda k, acc: acc + force(
+            R, V, st.step + k, st.seed, nl)[1], jnp.zeros(()))
+
+    out = {}
+    for name, fn, args in (("rebuild", jax.jit(rebuild_loop), (st.position,)),
+                           ("force", jax.jit(force_loop), (st.position, st.velocity, sim._neighbors))):
+        jax.block_until_ready(fn(*args))
+        _, cpu = timed(lambda: jax.block_until_ready(fn(*args)))
+        out[name] = 1e3 * cpu / reps
+    return out
+
+
 def jax_rate(n, steps, skin, dtype, policy):
+    """(wall, CPU) particle-steps/s, steps per rebuild and the per-step breakdown (CPU ms)."""
     box = (n / 3.0) ** (1 / 3)
     system, R = D.groot_warren_fluid(box, dtype=dtype)
     sim = D.Simulation.start(system, jax.random.key(0), R, skin=skin, policy=policy)
-    sim.run(50, thermo_every=50)
+    sim.run(100, thermo_every=100)
+    rebuilds = sim.rebuilds
     wall, cpu = timed(lambda: sim.run(steps, thermo_every=steps))
-    return n * steps / wall, n * steps / cpu, steps / max(sim.log[-1]["rebuilds"], 1)
+    per = steps / max(sim.rebuilds - rebuilds, 1)
+    parts = _breakdown(sim) if policy == "cells" else {}
+    if parts:
+        parts["integrate+thermo"] = 1e3 * cpu / steps - parts["force"] - parts["rebuild"] / per
+    return n * steps / wall, n * steps / cpu, per, parts
 
 
 def _lammps(box, skin, dt, seed=12345):
@@ -155,24 +187,29 @@ def lammps_rate(n, steps, skin):
     return n * steps / wall, n * steps / cpu
 
 
-def speed(sizes, steps, skins, policy):
+def speed(sizes, steps, skins, policy, device):
     have_lammps = importlib.util.find_spec("lammps") is not None
     print(f"backend={jax.default_backend()} device={jax.devices()[0]} policy={policy}")
     for n in sizes:
         best = {}
         for skin in skins:
             for name, dtype in (("f64", jnp.float64), ("f32", jnp.float32)):
-                wall, cpu, per = jax_rate(n, steps, skin, dtype, policy)
-                best[name] = max(best.get(name, 0.0), cpu)
+                wall, cpu, per, parts = jax_rate(n, steps, skin, dtype, policy)
+                rate = wall if device == "gpu" else cpu
+                best[name] = max(best.get(name, 0.0), rate)
+                split = ", ".join(f"{k} {v:.2f}" for k, v in parts.items())
                 print(f"N={n} skin={skin} jaxcilia {name}: {cpu / 1e6:.3f} M particle-steps per CPU-s "
-                      f"(wall {wall / 1e6:.3f} M/s, {per:.1f} steps/rebuild)", flush=True)
+                      f"(wall {wall / 1e6:.3f} M/s, {per:.2f} steps/rebuild; ms per step: {split})",
+                      flush=True)
             if have_lammps:
                 wall, cpu = lammps_rate(n, steps, skin)
                 best["lammps"] = max(best.get("lammps", 0.0), cpu)
                 print(f"N={n} skin={skin} LAMMPS: {cpu / 1e6:.3f} M particle-steps per CPU-s "
                       f"(wall {wall / 1e6:.3f} M/s)", flush=True)
         if have_lammps:
-            print(f"N={n} best-vs-best ratio jaxcilia/LAMMPS (CPU time): f64 "
+            what = "jaxcilia wall on the accelerator vs LAMMPS one core" if device == "gpu" \
+                else "CPU time, one core each"
+            print(f"N={n} best-vs-best ratio jaxcilia/LAMMPS ({what}): f64 "
                   f"{best['f64'] / best['lammps']:.3f}, f32 {best['f32'] / best['lammps']:.3f}", flush=True)
         else:
             print("LAMMPS not importable: pip install 'jaxcilia[bench]'", flush=True)
@@ -188,13 +225,16 @@ def main():
     s = sub.add_parser("speed")
     s.add_argument("--sizes", type=int, nargs="+", default=[3000, 32000])
     s.add_argument("--steps", type=int, default=200)
-    s.add_argument("--skins", type=float, nargs="+", default=[0.3, 0.6, 1.0])
-    s.add_argument("--policy", default="auto")
+    s.add_argument("--skins", type=float, nargs="+", default=[0.2, 0.3, 0.4])
+    s.add_argument("--policy", default="cells", choices=["cells", "jax-md"])
+    s.add_argument("--device", default="auto", choices=["auto", "cpu", "gpu"],
+                   help="gpu: run jaxcilia on the accelerator (rates by wall clock); auto detects it")
     a = p.parse_args()
     if a.mode == "validate":
         validate(a.box, a.steps)
     else:
-        speed(a.sizes, a.steps, a.skins, a.policy)
+        device = a.device if a.device != "auto" else ("gpu" if jax.default_backend() == "gpu" else "cpu")
+        speed(a.sizes, a.steps, a.skins, a.policy, device)
 
 
 if __name__ == "__main__":

@@ -29,9 +29,9 @@ def two_type():
     return table, R, V, species, idx
 
 
-def brute_force(table, R, V, species, key, dt):
+def brute_force(table, R, V, species, key, dt, box=BOX):
     """Every pair i < j of the box (no neighbour list), with jax_md's own periodic displacement."""
-    disp, _ = space.periodic(BOX)
+    disp, _ = space.periodic(box)
     n = R.shape[0]
     i, j = (np.asarray(x) for x in zip(*itertools.combinations(range(n), 2)))
     with jax.numpy_dtype_promotion("standard"):

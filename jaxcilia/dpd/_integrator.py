@@ -26,6 +26,7 @@ with jax.numpy_dtype_promotion("standard"):
 
 from . import _rigid
 from ._pair import PairTable, dpd_pair_forces
+from ._pairlist import PairList, pair_forces
 from ._rng import step_key
 
 
@@ -132,7 +133,10 @@ class DPDState(eqx.Module):
 
 
 def force_fn(system: DPDSystem):
-    """`force(R, V, step, seed, idx) -> (F, virial, energy)`: pair + bonded forces."""
+    """`force(R, V, step, seed, idx) -> (F, virial, energy)`: pair + bonded forces.
+
+    `idx` is a `PairList` (the compact half list) or a dense (N, M) neighbour array.
+    """
     disp, _ = system.space()
     table = system.table.astype(system.dtype)
     box = jnp.asarray(system.box, system.dtype)
@@ -141,8 +145,8 @@ def force_fn(system: DPDSystem):
         return sum((t(R, disp) for t in system.bonded), jnp.zeros((), R.dtype))
 
     def force(R, V, step, seed, idx):
-        pair = dpd_pair_forces(table, box, R, V, system.species, idx,
-                               step_key(seed, step), system.dt)
+        pair_pass = pair_forces if isinstance(idx, PairList) else dpd_pair_forces
+        pair = pair_pass(table, box, R, V, system.species, idx, step_key(seed, step), system.dt)
         F = pair.force
         energy = pair.energy
         if system.bonded:

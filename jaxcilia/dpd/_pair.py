@@ -113,15 +113,23 @@ def dpd_pair_forces(table: PairTable, box, R, V, species, idx, key, dt,
     inside = valid & (r2 < rc * rc) & (j != i)
     r = jnp.sqrt(jnp.where(inside, r2, rc * rc))
     w = jnp.where(inside, 1.0 - r / rc, 0.0)
-    s_i, s_j = species[:, None], species[j]
-    a = _per_pair(table.a, s_i, s_j)
-    gamma = _per_pair(table.gamma, s_i, s_j)
-    sigma = jnp.sqrt(2.0 * gamma * table.kT)
     theta = pair_noise(key, i, j, R.dtype)
     rdotv = (dr[0] * dv[0] + dr[1] * dv[1] + dr[2] * dv[2]) / r
-    f_mag = a * w - gamma * w * w * rdotv + sigma * w * theta / jnp.sqrt(dt)
+    f_mag, e_pair = pair_force_magnitude(table, species[:, None], species[j], w, rdotv, theta, dt)
     f_over_r = f_mag / r
     force = jnp.stack([jnp.sum(f_over_r * d, axis=1) for d in dr], axis=1)
     virial = 0.5 * jnp.sum((f_mag * r).astype(acc_dtype))
-    energy = 0.25 * jnp.sum((a * rc * w * w).astype(acc_dtype))
+    energy = 0.5 * jnp.sum(e_pair.astype(acc_dtype))
     return PairResult(force, virial, energy)
+
+
+def pair_force_magnitude(table: PairTable, s_i, s_j, w, rdotv, theta, dt):
+    """F_ij·r̂ = a w − γ w² (r̂·v_ij) + σ w θ/√dt and the pair energy ½ a r_c w² (eqs 2–5).
+
+    `w` = 1 − r/r_c (0 outside the cut-off), `rdotv` = r̂·v_ij, `theta` the symmetric noise.
+    """
+    a = _per_pair(table.a, s_i, s_j)
+    gamma = _per_pair(table.gamma, s_i, s_j)
+    sigma = jnp.sqrt(2.0 * gamma * table.kT)
+    f_mag = a * w - gamma * w * w * rdotv + sigma * w * theta / jnp.sqrt(dt)
+    return f_mag, 0.5 * a * table.r_cut * w * w

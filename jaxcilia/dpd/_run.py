@@ -1,19 +1,17 @@
-"""Run management: neighbour-list policy, chunked jitted loops, checkpoints, logs, progress.
+"""Run management: neighbour-list policy, compiled loops, checkpoints, logs, trajectories, progress.
 
-Neighbour lists are dense (N, M) index arrays with a Verlet skin: they hold every pair within
-r_c + skin of the positions they were built at, and stay valid until some particle has moved
-skin/2. Two rebuild policies, both rebuilding only when that happens:
+Neighbour lists hold every pair within r_c + skin of the positions they were built at, and stay
+valid until some particle has moved skin/2. Two policies, both rebuilding inside the compiled
+loop (`lax.while_loop` over steps, `lax.cond` on the skin/2 test), with no host round trip:
 
-- "host": the jitted loop (`lax.while_loop`) stops *before* the first step whose predicted
-  positions would break the list; the list is rebuilt outside jit with a periodic k-d tree
-  (scipy) around those predicted positions, and the loop resumes. Fast on CPU, where
-  `jax_md.partition`'s cell-list rebuild costs ~20 force evaluations.
-- "device": `jax_md.partition.neighbor_list(..., dr_threshold=skin)` updates inside the loop
-  (`lax.cond` on the same skin/2 test). Fast on GPU.
+- "cells" (default): the compact half list of `_pairlist` over cell-ordered particles (each
+  pair once, ±F scattered).
+- "jax-md": `jax_md.partition.neighbor_list` (dense format, each pair twice), for comparison.
 
-Overflow (a particle with more neighbours than the list's width) is detected outside the
-jitted loop: "host" widens the list before resuming; "device" reallocates a wider list and
-reruns the chunk from its start.
+Overflow (more pairs, or a wider window, than the list's capacity) stops the loop; the list is
+reallocated outside jit with a margin and the steps since the last log row are run again from
+their start, so no step ever uses a truncated list and the trajectory is the same as with a
+list that was large enough from the start.
 """
 
 import dataclasses
@@ -28,11 +26,14 @@ from tqdm import tqdm
 
 from .._io import atomic_file, refuse_existing
 from ..errors import InputError
-from . import _observables, _rigid
+from . import _observables, _pairlist, _rigid
 from ._integrator import DPDState, DPDSystem, dpd, neighbor_list_fns, predict_positions
 from ._traj import TrajectoryWriter
 
-_THERMO_KEYS = ("temperature", "pressure", "energy", "body_temperature")
+_POLICIES = ("cells", "jax-md")
+_PAIRLIST_FIELDS = ("perm", "inv", "i", "j", "n_pairs", "reference", "need_window", "need_pairs",
+                    "overflow")
+_build_list = jax.jit(_pairlist.build, static_argnums=(0, 1))
 
 
 def host_neighbor_idx(positions, box, cutoff, width=None, capacity=1.1):
@@ -58,32 +59,36 @@ def host_neighbor_idx(positions, box, cutoff, width=None, capacity=1.1):
 
 
 class Simulation:
-    """Drives a `DPDSystem` from a `DPDState`: `run`, `save`, `load`, thermodynamic log.
+    """Drives a `DPDSystem` from a `DPDState`: `run`, `record`, `save`, `load`, thermodynamic log.
 
     Arguments:
         system: the `DPDSystem`.
         state: a `DPDState` from `dpd(system)[0]` (or `Simulation.start`).
         skin: Verlet skin, length (list cut-off r_c + skin).
-        policy: "host", "device" or "auto" (host on CPU, device otherwise).
-        capacity: width margin of the neighbour list over the fullest row.
+        policy: "cells" (default; "auto" means the same) or "jax-md".
+        capacity: margin of a (re)allocated list over what it must hold; the list shrinks back
+            when the system needs markedly less (after equilibration, say).
     """
 
-    def __init__(self, system: DPDSystem, state: DPDState, skin=0.3, policy="auto", capacity=1.1,
+    def __init__(self, system: DPDSystem, state: DPDState, skin=0.3, policy="cells", capacity=1.05,
                  _neighbors=None):
-        if policy == "auto":
-            policy = "host" if jax.default_backend() == "cpu" else "device"
-        if policy not in ("host", "device"):
-            raise InputError(f"policy: expected 'host', 'device' or 'auto', got {policy!r}")
+        policy = "cells" if policy == "auto" else policy
+        if policy not in _POLICIES:
+            raise InputError(f"policy: expected one of {', '.join(_POLICIES)}, got {policy!r}")
+        if not skin > 0:
+            raise InputError(f"skin: must be > 0, got {skin}")
         self.system, self.state = system, state
         self.skin, self.policy, self.capacity = float(skin), policy, float(capacity)
         self.rebuilds = 0
         self.log: list[dict] = []
         self._init_fn, self._apply_fn = dpd(system)
-        self._disp, _ = system.space()
-        self._cutoff = float(system.table.r_cut) + self.skin
-        if policy == "device":
-            self._allocate, self._update = neighbor_list_fns(system, self.skin, capacity)
+        cutoff = float(system.table.r_cut) + self.skin
+        self._grid = _pairlist.Grid.make(system.box, cutoff)
+        self._cap = _pairlist.estimate_capacity(self._grid, system.n, capacity)
+        if policy == "jax-md":
+            self._allocate, self._update = neighbor_list_fns(system, self.skin, max(capacity, 1.25))
         self._neighbors = _neighbors
+        self._thermo_keys = None
         self._compiled = {}
         self._predict = jax.jit(lambda s: predict_positions(system, s))
         self._momentum = jax.jit(lambda s: jnp.linalg.norm(_observables.momentum(system, s)))
@@ -91,91 +96,99 @@ class Simulation:
     @classmethod
     def start(cls, system: DPDSystem, key, positions, velocity=None, body_centre=None, **kw):
         """Build the first neighbour list, initialise the state and return a `Simulation`."""
-        probe = cls(system, None, **kw)
+        sim = cls(system, None, **kw)
         R = jnp.asarray(positions, system.dtype)
-        probe._neighbors = probe._build(R)
-        probe.state = jax.jit(probe._init_fn)(key, R, probe._idx(), velocity, body_centre)
-        probe._neighbors = probe._build(probe._predict(probe.state))
-        return probe
+        sim._neighbors = sim._build(R)
+        sim.state = jax.jit(sim._init_fn)(key, R, sim._idx(), velocity, body_centre)
+        sim._neighbors = sim._build(sim._predict(sim.state))
+        sim._refit()
+        return sim
 
     def _idx(self):
-        return self._neighbors["idx"] if self.policy == "host" else self._neighbors.idx
+        return self._neighbors if self.policy == "cells" else self._neighbors.idx
 
     def _build(self, R, width=None):
-        if self.policy == "host":
-            old = None if self._neighbors is None else self._neighbors["idx"].shape[1]
-            idx, _ = host_neighbor_idx(R, self.system.box, self._cutoff, width or old, self.capacity)
-            return {"idx": idx, "reference": jnp.asarray(R)}
-        return self._allocate(R, extra_capacity=width or 0)
+        """A list valid at R, grown until it does not overflow."""
+        if self.policy == "jax-md":
+            return self._allocate(R, extra_capacity=width or 0)
+        while True:
+            nl = _build_list(self._grid, self._cap, R)
+            if not bool(nl.overflow):
+                return nl
+            self._grow(nl)
 
-    def _thermo_zero(self):
-        keys = _THERMO_KEYS if self.system.body is not None else _THERMO_KEYS[:3]
-        return {k: jnp.zeros((), jnp.float64) for k in keys}
+    def _grow(self, nl):
+        self._cap = self._cap.grown(int(nl.need_window), int(nl.need_pairs), self.capacity)
+
+    def _refit(self):
+        """Shrink the list to what the system needs now, when that is markedly cheaper."""
+        nl = self._neighbors
+        if self.policy == "cells" and self._cap.oversized(int(nl.need_window), int(nl.need_pairs),
+                                                          self.capacity):
+            self._cap = _pairlist.Capacity.fitted(int(nl.need_window), int(nl.need_pairs),
+                                                  self.capacity)
+            self._neighbors = self._build(nl.reference)
 
     def _accumulate(self, sums, state):
         obs = _observables.thermo(self.system, state)
         return {k: sums[k] + obs[k] for k in sums}
 
-    def _segment_host(self):
-        if "host" not in self._compiled:
-            half2 = (0.5 * self.skin) ** 2
-            disp = jax.vmap(self._disp)
+    def _thermo_zero(self):
+        if self._thermo_keys is None:  # thermo's own column order, for the log
+            self._thermo_keys = list(_observables.thermo(self.system, self.state))
+        return {k: jnp.zeros((), jnp.float64) for k in self._thermo_keys}
 
-            def segment(state, idx, ref, n_max, sums):
-                def ok(carry):
-                    s, k, _ = carry
-                    d = disp(predict_positions(self.system, s), ref.astype(s.position.dtype))
-                    return (k < n_max) & (jnp.max(jnp.sum(d * d, axis=1)) < half2)
+    def _segment(self):
+        """The compiled loop: up to n steps, rebuilding when needed; stops early on overflow."""
+        key = (self.policy, self._cap)
+        if key not in self._compiled:
+            system, grid, cap, skin = self.system, self._grid, self._cap, self.skin
+            update = self._update if self.policy == "jax-md" else None
 
-                def body(carry):
-                    s, k, acc = carry
-                    s = self._apply_fn(s, idx)
-                    return s, k + 1, self._accumulate(acc, s)
+            def refresh(s, nl):
+                R = predict_positions(system, s)
+                if update is not None:
+                    new = update(R, nl)
+                    return new, new.did_buffer_overflow.astype(bool), jnp.zeros((), jnp.int64)
+                stale = _pairlist.moved_too_far(nl, R, system.box, skin)
+                new = jax.lax.cond(stale, lambda: _pairlist.build(grid, cap, R), lambda: nl)
+                return new, new.overflow, stale.astype(jnp.int64)
 
-                return jax.lax.while_loop(ok, body, (state, jnp.zeros((), jnp.int64), sums))
+            def segment(state, nl, n, sums):
+                def go(c):
+                    return (c[2] < n) & ~c[5]
 
-            self._compiled["host"] = jax.jit(segment)
-        return self._compiled["host"]
+                def body(c):
+                    s, nb, k, acc, rebuilt, _ = c
+                    nb, overflow, fresh = refresh(s, nb)
+                    s = self._apply_fn(s, nb if update is None else nb.idx)
+                    return s, nb, k + 1, self._accumulate(acc, s), rebuilt + fresh, overflow
 
-    def _chunk_device(self):
-        if "device" not in self._compiled:
-            def chunk(state, nbrs, n, sums):
-                def body(_, carry):
-                    s, nb, acc = carry
-                    nb = self._update(predict_positions(self.system, s), nb)
-                    s = self._apply_fn(s, nb.idx)
-                    return s, nb, self._accumulate(acc, s)
+                zero = jnp.zeros((), jnp.int64)
+                s, nb, k, acc, rebuilt, overflow = jax.lax.while_loop(
+                    go, body, (state, nl, zero, sums, zero, jnp.zeros((), bool)))
+                return s, nb, acc, rebuilt, overflow
 
-                return jax.lax.fori_loop(0, n, body, (state, nbrs, sums))
-
-            self._compiled["device"] = jax.jit(chunk)
-        return self._compiled["device"]
+            self._compiled[key] = jax.jit(segment)
+        return self._compiled[key]
 
     def _advance(self, n):
         """Advance exactly n steps; return the per-step thermo sums."""
-        sums = self._thermo_zero()
-        if self.policy == "host":
-            done = 0
-            seg = self._segment_host()
-            while done < n:
-                nb = self._neighbors
-                self.state, k, sums = seg(self.state, nb["idx"], nb["reference"],
-                                          jnp.asarray(n - done, jnp.int64), sums)
-                done += int(k)
-                if done < n:
-                    self._neighbors = self._build(self._predict(self.state))
-                    self.rebuilds += 1
-            return sums
-        chunk = self._chunk_device()
-        start, start_sums = self.state, sums
+        start, start_nl = self.state, self._neighbors
         while True:
-            state, nbrs, sums = chunk(start, self._neighbors, jnp.asarray(n), start_sums)
-            if not bool(nbrs.did_buffer_overflow):
-                self.state, self._neighbors = state, nbrs
+            state, nl, sums, rebuilt, overflow = self._segment()(
+                start, start_nl, jnp.asarray(n, jnp.int64), self._thermo_zero())
+            if not bool(overflow):
+                self.state, self._neighbors = state, nl
+                self.rebuilds += int(rebuilt)
+                self._refit()
                 return sums
-            self._neighbors = self._build(self._predict(start),
-                                          width=max(1, self._neighbors.max_occupancy // 4))
-            self.rebuilds += 1
+            if self.policy == "jax-md":
+                start_nl = self._allocate(start_nl.reference_position,
+                                          extra_capacity=max(1, start_nl.max_occupancy // 4))
+            else:
+                self._grow(nl)
+                start_nl = self._build(start_nl.reference)
 
     def run(self, n_steps, thermo_every=100, trajectory=None, trajectory_every=None,
             type_names=None, force=False, progress=False):
@@ -191,8 +204,8 @@ class Simulation:
 
         Returns:
             The new log rows (also appended to `self.log`): dicts with step, time, the block
-            means of temperature, pressure, energy (and body_temperature), momentum norm, and
-            rebuilds (host: list rebuilds; device: overflow reallocations) in the block.
+            means of every column of `thermo` (temperature, pressure, energy, ...), momentum
+            norm, and rebuilds ("cells": list rebuilds in the block; "jax-md": 0).
         """
         if n_steps % thermo_every:
             raise InputError(f"n_steps={n_steps}: must be a multiple of thermo_every={thermo_every}")
@@ -208,7 +221,7 @@ class Simulation:
                 sums = self._advance(thermo_every)
                 step = int(self.state.step)
                 row = {"step": step, "time": step * self.system.dt}
-                row.update({k: float(sums[k]) / thermo_every for k in _THERMO_KEYS if k in sums})
+                row.update({k: float(v) / thermo_every for k, v in sums.items()})
                 row["momentum"] = float(self._momentum(self.state))
                 row["rebuilds"] = self.rebuilds - rebuilds
                 rows.append(row)
@@ -217,6 +230,24 @@ class Simulation:
                 bar.update(thermo_every)
         self.log.extend(rows)
         return rows
+
+    def record(self, n_frames, every, progress=False):
+        """Advance `n_frames × every` steps, keeping positions and velocities in memory.
+
+        Returns a dict of NumPy arrays: step (F,), time (F,), position (F, N, 3) and velocity
+        (F, N, 3), one frame after every `every` steps (no file round trip). The log gets one
+        row per frame, as `run(every, thermo_every=every)` would.
+        """
+        n = self.system.n
+        frames = {"step": np.zeros(n_frames, np.int64), "time": np.zeros(n_frames),
+                  "position": np.zeros((n_frames, n, 3)), "velocity": np.zeros((n_frames, n, 3))}
+        for f in tqdm(range(n_frames), disable=not progress, unit="frame"):
+            self.run(every, thermo_every=every)
+            frames["step"][f] = int(self.state.step)
+            frames["time"][f] = frames["step"][f] * self.system.dt
+            frames["position"][f] = np.asarray(self.state.position)
+            frames["velocity"][f] = np.asarray(self.state.velocity)
+        return frames
 
     def write_log(self, path, force=False):
         """Write the thermodynamic log as CSV (atomically)."""
@@ -231,11 +262,11 @@ class Simulation:
         """Checkpoint state + neighbour list to an .npz, so `load` resumes bit-identically."""
         refuse_existing(path, force)
         arrays = {f"state.{k}": np.asarray(v) for k, v in _flat_state(self.state).items()}
-        if self.policy == "host":
-            arrays["nbr.idx"] = np.asarray(self._neighbors["idx"])
-            arrays["nbr.reference"] = np.asarray(self._neighbors["reference"])
+        nb = self._neighbors
+        if self.policy == "cells":
+            arrays.update({f"nbr.{k}": np.asarray(getattr(nb, k)) for k in _PAIRLIST_FIELDS})
+            arrays["meta.capacity"] = np.asarray([self._cap.window, self._cap.pairs])
         else:
-            nb = self._neighbors
             arrays["nbr.idx"] = np.asarray(nb.idx)
             arrays["nbr.reference"] = np.asarray(nb.reference_position)
             arrays["nbr.cell_capacity"] = np.asarray(-1 if nb.cell_list_capacity is None
@@ -249,7 +280,7 @@ class Simulation:
             fh.write(buf.getvalue())
 
     @classmethod
-    def load(cls, path, system: DPDSystem, capacity=1.1):
+    def load(cls, path, system: DPDSystem, capacity=1.05):
         """Resume from a checkpoint written by `save` for the same `system`."""
         try:
             z = dict(np.load(path, allow_pickle=False))
@@ -260,11 +291,15 @@ class Simulation:
         state = _unflat_state({k[6:]: v for k, v in z.items() if k.startswith("state.")}, system)
         sim = cls(system, state, skin=float(z["meta.skin"]), policy=str(z["meta.policy"]),
                   capacity=capacity)
-        idx = jnp.asarray(z["nbr.idx"])
-        ref = jnp.asarray(z["nbr.reference"])
-        if sim.policy == "host":
-            sim._neighbors = {"idx": idx, "reference": ref}
+        if sim.policy == "cells":
+            if any(f"nbr.{k}" not in z for k in _PAIRLIST_FIELDS):
+                raise InputError(f"{path}: not a checkpoint of this jaxcilia version's DPD engine "
+                                 "(no cell pair list); restart the run from its positions")
+            sim._neighbors = _pairlist.PairList(*(jnp.asarray(z[f"nbr.{k}"]) for k in _PAIRLIST_FIELDS))
+            sim._cap = _pairlist.Capacity(*(int(c) for c in z["meta.capacity"]))
         else:
+            ref = jnp.asarray(z["nbr.reference"])
+            idx = jnp.asarray(z["nbr.idx"])
             nb = sim._allocate(ref)
             cap = int(z["nbr.cell_capacity"])
             sim._neighbors = dataclasses.replace(
