@@ -109,9 +109,9 @@ def _breakdown(sim, reps=20):
         return jax.lax.fori_loop(0, reps, lambda k, acc: acc + _pairlist.build(
             grid, cap, R + 1e-9 * k).n_pairs, jnp.zeros((), jnp.int32))
 
-    def force_loop(R, V, nl):
-        return jax.lax.fori_loop(0, reps, lambda k, acc: acc + force(
-            R, V, st.step + k, st.seed, nl)[1], jnp.zeros(()))
+    def force_loop(R, V, nl):  # inputs vary with k, so nothing is hoisted out of the loop
+        return jax.lax.fori_loop(0, reps, lambda k, acc: acc + jnp.sum(force(
+            R + 1e-12 * k, V, st.step + k, st.seed, nl)[0]), jnp.zeros((), R.dtype))
 
     out = {}
     for name, fn, args in (("rebuild", jax.jit(rebuild_loop), (st.position,)),
@@ -127,7 +127,10 @@ def jax_rate(n, steps, skin, dtype, policy):
     box = (n / 3.0) ** (1 / 3)
     system, R = D.groot_warren_fluid(box, dtype=dtype)
     sim = D.Simulation.start(system, jax.random.key(0), R, skin=skin, policy=policy)
-    sim.run(100, thermo_every=100)
+    compiled = -1
+    while compiled != len(sim._compiled):  # equilibrate until the list has its size (no compiles)
+        compiled = len(sim._compiled)
+        sim.run(100, thermo_every=100)
     rebuilds = sim.rebuilds
     wall, cpu = timed(lambda: sim.run(steps, thermo_every=steps))
     per = steps / max(sim.rebuilds - rebuilds, 1)

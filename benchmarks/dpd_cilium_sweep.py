@@ -106,11 +106,12 @@ def _water(a):
     model = cgmodel.build(c, cgmodel.CGConfig(base="fixed", n_segments=3, solvent="dpd"))
     run = cgmodel.TipRun(model, jax.random.key(0))
     run.sample(100, a.every)
-    t0 = time.time()
+    t0, c0 = time.time(), time.process_time()
     tips, _ = run.sample(a.samples, a.every, chunk=100, progress=True)
     msd, se = (v * float(model.units.length_um) ** 2 for v in cgmodel.msd_inf_blocks(tips, a.blocks))
     expected = float(stochastic.msd_inf_passive(2 * k_cil, kT))
-    print(f"DPD water, N = {model.n} particles, {a.samples * a.every} steps in {time.time() - t0:.0f} s: "
+    print(f"DPD water, N = {model.n} particles, {a.samples * a.every} steps in {time.time() - t0:.0f} s "
+          f"({time.process_time() - c0:.0f} CPU-s): "
           f"MSD∞ = {msd:.4g} ± {se:.2g} µm², 2k_BT/(k_cil + k_T) = {expected:.4g} µm², "
           f"ratio {msd / expected:.3f} ± {se / expected:.3f}")
 

@@ -108,3 +108,15 @@ def test_float32_forces_and_run():
     assert sim.state.position.dtype == jnp.float32
     assert abs(rows[-1]["temperature"] - ref_rows[-1]["temperature"]) < 0.05
     assert rows[-1]["momentum"] < 1e-3
+
+
+def test_record_keeps_frames_in_memory_like_run():
+    rec, ref = start(), start()
+    frames = rec.record(3, every=10)
+    assert frames["position"].shape == (3, rec.system.n, 3)
+    assert list(frames["step"]) == [10, 20, 30]
+    np.testing.assert_allclose(frames["time"], [0.4, 0.8, 1.2])
+    ref.run(30, thermo_every=10)
+    assert np.array_equal(frames["position"][-1], ref.state.position)
+    assert np.array_equal(frames["velocity"][-1], ref.state.velocity)
+    assert [r["step"] for r in rec.log] == [10, 20, 30]

@@ -10,8 +10,9 @@ m = 1). The cilium builder (issue 7) maps them to pN, µm, s.
 Building blocks
 ---------------
 - `PairTable(a, gamma, kT, r_cut)`: per-type (T, T) tables a_ij, γ_ij; σ_ij² = 2γ_ij k_BT.
-- `dpd_pair_forces(...)`: conservative + dissipative + random forces, the random θ_ij = θ_ji from
-  a counter-based hash of (seed, step, i, j), so F_ij = −F_ji bit for bit.
+- `dpd_pair_forces(...)`: conservative + dissipative + random forces over a dense list, the
+  random θ_ij = θ_ji from a counter-based hash of (seed, step, i, j), so F_ij = −F_ji bit for
+  bit; `_pairlist.pair_forces` is the same physics over the compact half list (each pair once).
 - Bonded / external energy terms, each `term(R, displacement_fn) -> energy`, composed by listing
   them in `DPDSystem.bonded` (their force is −∇ of the sum, by autodiff): `HarmonicBonds`,
   `CosineAngles` (K = `bending_stiffness(l_p, b, kT)`, exact ⟨cos θ⟩ = `mean_cos_bending`),
@@ -28,12 +29,15 @@ Simulating
     state = init_fn(key, R, idx)               # DPDState: position, velocity, force, virial, ...
     state = apply_fn(state, idx)               # one modified velocity-Verlet step (λ = system.lam)
 
-`idx` is a dense (N, M) neighbour array valid for `predict_positions(system, state)`.
-`Simulation` manages it (Verlet skin, rebuild only when a particle has moved skin/2,
-overflow handled outside jit; "host" k-d-tree rebuilds on CPU, `jax_md.partition` on GPU):
+`idx` is a neighbour list valid for `predict_positions(system, state)`: a `PairList` (the
+compact half list of `_pairlist`, built inside jit) or a dense (N, M) index array.
+`Simulation` manages it: the list is rebuilt inside the compiled loop whenever a particle has
+moved skin/2 since it was built; capacities grow on overflow (outside jit, the steps redone)
+and shrink back when the system needs markedly less:
 
     sim = Simulation.start(system, key, R, skin=0.3)
     rows = sim.run(10_000, thermo_every=100, trajectory="traj.xyz", progress=True)
+    frames = sim.record(100, every=10)         # positions and velocities in memory
     sim.save("ckpt.npz"); sim = Simulation.load("ckpt.npz", system)   # bit-identical resume
     sim.write_log("thermo.csv")
 
@@ -42,6 +46,7 @@ Observables: `kinetic_temperature`, `pressure` (full pair virial), `momentum`, `
 trajectories are extended XYZ (`TrajectoryWriter`, `read_extxyz`).
 `system.dtype = jnp.float32` runs positions/velocities/forces in float32 with float64
 virial, energy and thermo sums (see benchmarks/dpd.py for the measured trade-off).
+`host_neighbor_idx` builds a dense list with a periodic k-d tree: a reference for tests.
 """
 
 from ._build import groot_warren_fluid
@@ -69,13 +74,14 @@ from ._observables import (
     unwrap,
 )
 from ._pair import PairResult, PairTable, dpd_pair_forces
+from ._pairlist import PairList
 from ._rigid import BodyState, RigidSphere, sphere_of_beads
 from ._run import Simulation, host_neighbor_idx
 from ._traj import TrajectoryWriter, extxyz_frame, read_extxyz
 
 __all__ = [
     "BodyState", "CosineAngles", "DPDState", "DPDSystem", "Dihedrals", "HarmonicBonds",
-    "HarmonicWall", "PairResult", "PairTable", "RigidSphere", "Simulation", "Tethers",
+    "HarmonicWall", "PairList", "PairResult", "PairTable", "RigidSphere", "Simulation", "Tethers",
     "TrajectoryWriter", "TriangleAreas", "bending_stiffness", "dihedral_angle", "dpd",
     "dpd_pair_forces", "extxyz_frame", "force_fn", "groot_warren_fluid", "host_neighbor_idx",
     "kinetic_temperature", "mean_cos_bending", "mean_square_displacement", "momentum",
