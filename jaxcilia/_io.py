@@ -1,12 +1,64 @@
-"""Output hygiene shared by every writer: refuse to overwrite without force, write atomically."""
+"""Output safety shared by every writer (INTERFACES.md: `--force` replaces only jaxcilia's own files).
+
+- `claim(path, force, inputs=...)`, held by a command from its first check to its last write:
+  refuses an output that is or holds one of the run's inputs, takes the output's lock (a
+  second run into it gets "output in use"), removes temporaries left by a killed run, and
+  refuses an existing output without `force` (a folder even with it, unless jaxcilia wrote it).
+- `atomic_file`, `atomic_dir`: write a temporary beside the target and rename it on success;
+  the temporary is removed on every failure, SIGINT and SIGTERM included (`signals_raise`).
+
+A folder jaxcilia writes holds `MARKER`, listing the files it wrote there; `--force` replaces
+or removes only those, never the folder's other contents.
+"""
 
 import contextlib
+import fcntl
+import json
 import os
 import pathlib
+import re
 import shutil
+import signal
 import tempfile
 
 from .errors import InputError
+
+MARKER = ".jaxcilia-output.json"
+_TMP = ".jaxcilia-tmp"
+_LOCK = ".jaxcilia-lock"
+_held: dict[str, list] = {}  # realpath → [fd, depth]: locks this process holds (reentrant)
+_signal: list[int] = []  # the signal that interrupted this run, if any
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived (`signals_raise`); not an `Exception`, so nothing swallows it."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise(signum, frame):
+    _signal.append(signum)
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def signals_raise():
+    """Turn SIGINT/SIGTERM into `Interrupted` for the block, so cleanups run (main thread only)."""
+    _signal.clear()
+    old = {s: signal.signal(s, _raise) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+def check_interrupt():
+    """Raise `Interrupted` if a signal came, even one whose exception was swallowed (a gc callback)."""
+    if _signal:
+        raise Interrupted(_signal[0])
 
 
 def _umask() -> int:
@@ -15,46 +67,267 @@ def _umask() -> int:
     return mask
 
 
-def refuse_existing(path: str | os.PathLike, force: bool) -> pathlib.Path:
-    """Return `path` as a Path; raise `InputError` if it exists and `force` is false."""
-    path = pathlib.Path(path)
-    if path.exists() and not force:
+def _real(path) -> pathlib.Path:
+    return pathlib.Path(os.path.realpath(os.path.abspath(path)))
+
+
+def _same(a: pathlib.Path, b: pathlib.Path) -> bool:
+    if _real(a) == _real(b):
+        return True
+    try:
+        return os.path.samefile(a, b)  # hard links
+    except OSError:
+        return False
+
+
+def refuse_inputs(output, inputs, what: str = "output") -> None:
+    """Raise `InputError` if `output` is one of `inputs` or a folder holding one."""
+    out = _real(output)
+    for item in inputs:
+        if item is None:
+            continue
+        real = _real(item)
+        if _same(pathlib.Path(output), pathlib.Path(item)):
+            raise InputError(f"{output}: {what} is the input {item}; choose another path")
+        if out in real.parents:
+            raise InputError(f"{output}: {what} folder holds the input {item}; choose another folder")
+
+
+def _make_parents(folder: pathlib.Path) -> list[pathlib.Path]:
+    """Create `folder` and its missing parents; return those created (outermost first)."""
+    missing = []
+    while not folder.exists():
+        missing.append(folder)
+        folder = folder.parent
+    for f in reversed(missing):
+        f.mkdir(exist_ok=True)
+    return list(reversed(missing))
+
+
+def _remove_empty(folders):
+    for f in reversed(folders):
+        with contextlib.suppress(OSError):
+            f.rmdir()
+
+
+def _stale(path: pathlib.Path) -> list[pathlib.Path]:
+    """Temporaries of `path` left by a killed run (ours, and older releases' `.NAME.xxxxxxxx.tmp`)."""
+    pattern = re.compile(rf"\.{re.escape(path.name)}\.[A-Za-z0-9_]{{8}}(\.jaxcilia-tmp|\.tmp)\Z")
+    try:
+        names = os.listdir(path.parent)
+    except OSError:
+        return []
+    return [path.parent / n for n in names if pattern.match(n)]
+
+
+def _clean_stale(path: pathlib.Path):
+    for tmp in _stale(path):
+        if tmp.is_dir() and not tmp.is_symlink():
+            if (tmp / MARKER).is_file():
+                shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def _locked(path: pathlib.Path):
+    """Hold the lock of output `path` (`.NAME.jaxcilia-lock` beside it; reentrant in a process).
+
+    The parent folders are created if missing and removed again if the block fails.
+    """
+    key = str(_real(path))
+    if key in _held:
+        _held[key][1] += 1
+        try:
+            yield
+        finally:
+            _held[key][1] -= 1
+        return
+    made = _make_parents(path.parent)
+    lock = path.parent / f".{path.name}{_LOCK}"
+    try:
+        while True:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise InputError(f"{path}: output in use by another jaxcilia run (lock {lock.name})") from None
+            try:
+                if os.stat(lock).st_ino == os.fstat(fd).st_ino:
+                    break
+            except FileNotFoundError:
+                pass
+            os.close(fd)  # the holder removed the lock file as we opened it: take a fresh one
+        _held[key] = [fd, 1]
+        try:
+            _clean_stale(path)
+            yield
+        finally:
+            del _held[key]
+            with contextlib.suppress(OSError):
+                lock.unlink()
+            os.close(fd)
+    except BaseException:
+        _remove_empty(made)
+        raise
+
+
+def owned_files(folder: pathlib.Path) -> list[str] | None:
+    """The files jaxcilia wrote in `folder` (its `MARKER`), or None if it is not a jaxcilia folder."""
+    try:
+        files = json.loads((pathlib.Path(folder) / MARKER).read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        return None
+    return [f for f in files if not pathlib.PurePosixPath(f).is_absolute() and ".." not in f.split("/")]
+
+
+def _check_target(path: pathlib.Path, force: bool, folder: bool):
+    if not (path.exists() or path.is_symlink()):
+        return
+    if folder:
+        if not path.is_dir():
+            raise InputError(f"{path}: exists and is not a folder; choose another output folder")
+        if not force:
+            raise InputError(f"{path}: output exists; pass --force to overwrite")
+        if owned_files(path) is None and any(path.iterdir()):
+            raise InputError(
+                f"{path}: folder was not written by jaxcilia (no {MARKER}); --force replaces only "
+                "jaxcilia's own outputs: choose a new folder"
+            )
+        return
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; give a file name")
+    if not force:
         raise InputError(f"{path}: output exists; pass --force to overwrite")
+
+
+def refuse_existing(path: str | os.PathLike, force: bool, folder: bool = False) -> pathlib.Path:
+    """Return `path` as a Path; raise `InputError` if it exists and `force` is false, or if it
+    is of the wrong kind (a folder for a file, a file or a foreign folder for a folder)."""
+    path = pathlib.Path(path)
+    _check_target(path, force, folder)
     return path
+
+
+@contextlib.contextmanager
+def claim(path, force: bool, *, inputs=(), folder: bool = False, what: str = "output"):
+    """Hold output `path` for a whole command (see the module docstring); yields it as a Path."""
+    path = pathlib.Path(path)
+    refuse_inputs(path, inputs, what)
+    with _locked(path):
+        _check_target(path, force, folder)
+        yield path
+
+
+def _write_marker(folder: pathlib.Path, files):
+    text = json.dumps({"written_by": "jaxcilia", "files": sorted(set(files))}, indent=1)
+    tmp = folder / f"{MARKER}.{os.getpid()}{_TMP}"
+    tmp.write_text(text + "\n")
+    os.replace(tmp, folder / MARKER)
 
 
 @contextlib.contextmanager
 def atomic_file(path: str | os.PathLike, mode: str = "w"):
     """Open a temporary file beside `path`; rename it onto `path` only if the block succeeds."""
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        with open(tmp, mode) as fh:
-            yield fh
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the user's usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise
+    with _locked(path):
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP)
+        os.close(fd)
+        try:
+            with open(tmp, mode) as fh:
+                yield fh
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the user's usual mode
+            check_interrupt()
+            os.replace(tmp, path)
+        except BaseException:
+            pathlib.Path(tmp).unlink(missing_ok=True)
+            raise
+
+
+def _files(folder: pathlib.Path) -> list[str]:
+    return sorted(
+        p.relative_to(folder).as_posix() for p in folder.rglob("*")
+        if not p.is_dir() and p.name != MARKER and not p.name.endswith((_TMP, _LOCK))
+    )
+
+
+def _commit_into(tmp: pathlib.Path, path: pathlib.Path, files: list[str]):
+    """Move `files` from `tmp` into the existing jaxcilia folder `path`, removing only the files
+    it listed before; a file there that jaxcilia did not write refuses the whole commit."""
+    old = owned_files(path) or []
+    for f in files:
+        target, parent = path / f, (path / f).parent
+        while parent != path:
+            if parent.exists() and not parent.is_dir():
+                raise InputError(f"{parent}: in the way of output {f} and not written by jaxcilia; nothing written")
+            parent = parent.parent
+        if (target.exists() or target.is_symlink()) and f not in old:
+            raise InputError(f"{target}: exists and was not written by jaxcilia; move it away (nothing written)")
+    _write_marker(path, [*old, *files])  # a crash mid-commit leaves every file listed as ours
+    for f in files:
+        (path / f).parent.mkdir(parents=True, exist_ok=True)
+        os.replace(tmp / f, path / f)
+    for f in set(old) - set(files):
+        target = path / f
+        if target.is_file() or target.is_symlink():
+            target.unlink()
+        parent = target.parent
+        while parent != path:  # folders emptied of our files (figures/)
+            with contextlib.suppress(OSError):
+                parent.rmdir()
+            parent = parent.parent
+    _write_marker(path, files)
 
 
 @contextlib.contextmanager
 def atomic_dir(path: str | os.PathLike, force: bool):
-    """Yield a temporary directory beside `path`; it replaces `path` only if the block succeeds.
+    """Yield a temporary folder beside `path`; its files land in `path` only if the block succeeds.
 
-    Refuses an existing `path` unless `force` (checked before any work is done).
+    A new `path` is the renamed temporary folder; an existing one (with `force`, and only a
+    jaxcilia folder) gets the new files and loses the ones jaxcilia wrote there before, nothing
+    else. Refused as in `refuse_existing(path, force, folder=True)`, checked before any work.
     """
-    path = refuse_existing(path, force)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = pathlib.Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
-    try:
-        yield tmp
-        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
-        if path.exists():
-            shutil.rmtree(path) if path.is_dir() else path.unlink()
-        os.replace(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    path = pathlib.Path(path)
+    with _locked(path):
+        _check_target(path, force, folder=True)
+        tmp = pathlib.Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP))
+        try:
+            _write_marker(tmp, [])  # marks the temporary as ours for `_clean_stale`
+            yield tmp
+            check_interrupt()
+            files = _files(tmp)
+            _check_target(path, force, folder=True)
+            if path.exists():
+                _commit_into(tmp, path, files)
+            else:
+                _write_marker(tmp, files)
+                os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
+                os.rename(tmp, path)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+_scope: list[contextlib.ExitStack] = []
+
+
+@contextlib.contextmanager
+def command_scope():
+    """The CLI's scope for `hold`: outputs claimed in it stay locked until the command ends."""
+    with contextlib.ExitStack() as stack:
+        _scope.append(stack)
+        try:
+            yield
+        finally:
+            _scope.pop()
+
+
+def hold(path, force: bool, *, inputs=(), folder: bool = False, what: str = "output") -> pathlib.Path:
+    """`claim(path, ...)` until the end of the current `command_scope` (just its checks outside one)."""
+    if not _scope:
+        path = pathlib.Path(path)
+        refuse_inputs(path, inputs, what)
+        return refuse_existing(path, force, folder)
+    return _scope[-1].enter_context(claim(path, force, inputs=inputs, folder=folder, what=what))

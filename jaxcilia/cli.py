@@ -1,11 +1,13 @@
 """The `jaxcilia` command line (INTERFACES.md). Each subpackage registers its own commands."""
 
+import errno
 import importlib
 import os
 import sys
 
 import typer
 
+from . import _io
 from .errors import InputError
 
 app = typer.Typer(
@@ -37,25 +39,67 @@ for _name in _COMMAND_MODULES:
     importlib.import_module(_name).register(app, simulate_app)
 
 
+def _one_line(text) -> str:
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+_SYSTEM_ERRNOS = {errno.ENOSPC: "disk full", errno.EROFS: "read-only", errno.EACCES: "permission denied",
+                  errno.EPERM: "permission denied", errno.EDQUOT: "disk quota exceeded"}
+
+
+def _system_error(err: OSError) -> str | None:
+    """One line for a refused write (full disk, read-only, no permission), or None for other errors."""
+    text = _one_line(err)
+    if err.errno in _SYSTEM_ERRNOS:
+        where = err.filename or "output"
+        return f"cannot write {where}: {err.strerror or _SYSTEM_ERRNOS[err.errno]}; nothing written"
+    for code, words in ((errno.ENOSPC, "No space left"), (errno.EROFS, "Read-only file system")):
+        if words in text:  # HDF5 reports errno only in its message
+            return f"cannot write output: {words.lower()} ({text[:200]}); nothing written"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; an `InputError` becomes one line on stderr and exit status 2."""
+    """Run the CLI; every failure is one line on stderr (`jaxcilia: error: ...`).
+
+    Exit 2: bad input or option (`InputError`, usage errors); 1: the system refused a write
+    (full disk, read-only, no permission) or an unexpected error (JAXCILIA_DEBUG=1 shows the
+    traceback); 130/143: interrupted by SIGINT/SIGTERM. Nothing is written on any of these.
+    """
     _setup_jax()
     try:
-        code = app(args=argv, standalone_mode=False)
+        with _io.signals_raise(), _io.command_scope():
+            code = app(args=argv, standalone_mode=False)
+            _io.check_interrupt()  # a Ctrl-C whose exception a callback swallowed
     except InputError as err:
-        print(f"jaxcilia: error: {err}", file=sys.stderr)
+        print(f"jaxcilia: error: {_one_line(err)}", file=sys.stderr)
         return 2
+    except _io.Interrupted as err:
+        print(f"jaxcilia: interrupted ({err}); nothing written", file=sys.stderr)
+        return 128 + err.signum
     except typer.Exit as err:
         return err.exit_code
     except SystemExit as err:
         return err.code if isinstance(err.code, int) else 1
-    except Exception as err:  # click usage errors carry their own exit code
-        code = getattr(err, "exit_code", None)
-        if code is None:
+    except OSError as err:
+        line = _system_error(err)
+        if line is None or os.environ.get("JAXCILIA_DEBUG"):
             raise
-        if hasattr(err, "show"):
-            err.show()
-        return code
+        print(f"jaxcilia: error: {line}", file=sys.stderr)
+        return 1
+    except Exception as err:
+        code = getattr(err, "exit_code", None)
+        if code is not None and hasattr(err, "format_message"):  # click usage errors
+            if type(err).__name__ == "NoArgsIsHelpError":
+                err.show()
+            else:
+                print(f"jaxcilia: error: {_one_line(err.format_message())} (see --help)", file=sys.stderr)
+            return code
+        if code is not None or os.environ.get("JAXCILIA_DEBUG"):
+            raise
+        print(f"jaxcilia: error: unexpected {type(err).__name__}: {_one_line(err)[:300]} "
+              "(JAXCILIA_DEBUG=1 shows the traceback; please report it)", file=sys.stderr)
+        return 1
     return code if isinstance(code, int) else 0
 
 

@@ -1,5 +1,6 @@
 """`jaxcilia analyze`: trace files or a manifest → cohort CSV (INTERFACES.md)."""
 
+import contextlib
 import math
 import pathlib
 import sys
@@ -7,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .._io import atomic_dir, atomic_file, refuse_existing
+from .._io import atomic_dir, atomic_file, hold, refuse_inputs
 from ..errors import InputError
 
 EXIT_NOT_CONVERGED = 3
@@ -57,11 +58,14 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from .cohort import PSDOptions, analyze_traces
         from .fit import FitOptions
 
-        refuse_existing(output, force)
-        if plots is not None:
-            refuse_existing(plots, force)
         if not traces and manifest is None:
             raise InputError("analyze: give trace files or --manifest")
+        _check_options(window_tau, detrend, f_diode_hz, alpha_diode, seed)
+        inputs = [*(traces or []), manifest, *(_manifest_traces(manifest) if manifest is not None else [])]
+        hold(output, force, inputs=inputs)
+        if plots is not None:
+            refuse_inputs(plots, [output], "--plots")
+            hold(plots, force, inputs=inputs, folder=True, what="--plots")
         options = FitOptions(model=model, se_method=se_method, window_tau=window_tau, seed=seed)
         psd = PSDOptions(f_diode_hz=f_diode_hz, alpha_diode=alpha_diode, fit_diode=fit_diode)
         kept = [] if plots is not None else None
@@ -69,16 +73,36 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
             traces or None, manifest=manifest, axis=axis, options=options, psd_options=psd,
             detrend_degree=detrend, progress=True, keep=kept,
         )
-        if plots is not None:
-            from .plots import write_trace_figures
+        with atomic_dir(plots, force) if plots is not None else contextlib.nullcontext() as tmp:
+            if plots is not None:
+                from .plots import write_trace_figures
 
-            with atomic_dir(plots, force) as tmp:
                 write_trace_figures(kept, tmp, model)
-        with atomic_file(output) as fh:
-            table.to_csv(fh, index=False)
+            with atomic_file(output) as fh:  # both written before either is renamed into place
+                table.to_csv(fh, index=False)
         flagged = table[table["status"] != "ok"]
         for _, row in flagged.iterrows():
             print(f"jaxcilia: warning: {row['trace_file']}: {row['status']}", file=sys.stderr)
         if len(flagged):
             # SystemExit, not typer.Exit: click returns (not raises) Exit codes when not standalone.
             raise SystemExit(EXIT_NOT_CONVERGED)
+
+
+def _manifest_traces(manifest) -> list[str]:
+    from .io import read_manifest
+
+    return [row["trace_file"] for row in read_manifest(manifest)]
+
+
+def _check_options(window_tau, detrend, f_diode_hz, alpha_diode, seed):
+    """Refuse option values outside their physical range (exit 2), naming the option."""
+    if not (math.isfinite(window_tau) and 1.0 <= window_tau <= 1000.0):
+        raise InputError(f"option --window-tau: {window_tau:g} is outside 1–1000 relaxation times τ")
+    if detrend is not None and not 0 <= detrend <= 5:
+        raise InputError(f"option --detrend: degree {detrend} is outside 0–5")
+    if not (f_diode_hz > 0 and not math.isnan(f_diode_hz)):
+        raise InputError(f"option --f-diode-hz: must be positive (inf: no diode filter), got {f_diode_hz:g}")
+    if not 0.0 < alpha_diode <= 1.0:
+        raise InputError(f"option --alpha-diode: the unfiltered fraction α must be in (0, 1], got {alpha_diode:g}")
+    if not 0 <= seed < 2**32:
+        raise InputError(f"option --seed: must be in 0–2³²−1, got {seed}")

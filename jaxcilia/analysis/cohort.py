@@ -17,6 +17,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from .. import _plausible as plausible
 from .. import units
 from ..errors import InputError
 from .fit import AxisFit, FitOptions, fit_axis
@@ -241,6 +242,7 @@ def analyze_traces(
     from tqdm import tqdm
 
     items = _sources(sources, manifest)
+    _refuse_repeats(items)
     rows, seen = [], {}
     for path, row in tqdm(items, desc="analyze", unit="trace", disable=not progress):
         trace = read_trace(path, row)
@@ -252,5 +254,19 @@ def analyze_traces(
         rows.append(result.row)
         if keep is not None:
             keep.append(result)
+        plausible.distinct_labels(trace.path, "field treatment", [r["treatment"] for r in rows])
     return pd.DataFrame(rows, columns=list(COHORT_COLUMNS))
 
+
+def _refuse_repeats(items):
+    """The same trace file (by identity: other spellings and links included) listed twice is refused."""
+    seen = {}
+    for path, _ in items:
+        try:
+            st = os.stat(path)
+        except OSError:
+            continue  # `read_trace` names it
+        key = (st.st_dev, st.st_ino)
+        if key in seen:
+            raise InputError(f"{path}: trace listed twice in one run (first as {seen[key]})")
+        seen[key] = path

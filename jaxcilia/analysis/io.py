@@ -34,6 +34,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from .. import _plausible as plausible
 from .._io import atomic_file, refuse_existing
 from ..errors import InputError
 from ..units import EXPERIMENT_TEMPERATURE_C
@@ -133,6 +134,9 @@ def _text(value) -> str:
     return str(np.asarray(value).item()) if isinstance(value, np.ndarray) else str(value)
 
 
+_GUARD = {"sample_rate_hz": plausible.sample_rate_hz, "length_um": plausible.length_um}
+
+
 def _clean_metadata(where: str, raw: Mapping) -> dict:
     """Validate and coerce metadata; absent keys are dropped. Raises `InputError` naming the field."""
     meta = {}
@@ -141,9 +145,9 @@ def _clean_metadata(where: str, raw: Mapping) -> dict:
         if _missing(value):
             continue
         if key in ("sample_rate_hz", "length_um"):
-            meta[key] = _float(where, key, value, positive=True)
+            meta[key] = _GUARD[key](where, f"field {key}", _float(where, key, value, positive=True))
         elif key == "temperature_c":
-            meta[key] = _float(where, key, value, positive=False)
+            meta[key] = plausible.temperature_c(where, f"field {key}", _float(where, key, value, positive=False))
         elif key == "qpd_sensitivity_um":
             meta[key] = _sensitivity(where, value)
         elif key == "quadrant_order":
@@ -298,6 +302,7 @@ def read_trace(path: str | os.PathLike, manifest_row: Mapping | None = None) -> 
         xy_um = np.asarray(normalised_signal(array, order)) * np.asarray(beta)
     else:
         xy_um = array
+    plausible.positions_um(where, key, xy_um, from_volts=key == "qpd")
     return Trace(
         path=where,
         xy_um=xy_um,

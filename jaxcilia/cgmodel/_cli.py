@@ -28,18 +28,25 @@ def _simulate_dpd(
     import jax
     import numpy as np
 
+    from .. import _plausible as plausible
     from .. import params
-    from .._io import refuse_existing
+    from .._io import hold
     from ._builder import CGConfig, build
     from ._run import TipRun, write_tip_trace
 
-    refuse_existing(output, force)
+    hold(output, force, inputs=[checkpoint])
+    if checkpoint is not None:
+        hold(checkpoint, force or resume, what="--checkpoint")  # rewritten as the run goes
     if resume and checkpoint is None:
         raise InputError("--resume: needs --checkpoint PATH")
     if resume and not checkpoint.exists():
         raise InputError(f"{checkpoint}: checkpoint does not exist (drop --resume to start afresh)")
     if samples < 1 or every < 1 or checkpoint_every < 1:
         raise InputError("--samples, --every and --checkpoint-every must be positive")
+    if length_um > 0:  # a non-positive length is named by `Geometry`
+        plausible.length_um("simulate dpd", "option --length-um", length_um)
+    if basal_body_temperature_K is not None:
+        plausible.temperature_k("simulate dpd", "option --basal-body-temperature-K", basal_body_temperature_K)
     try:
         fluid = params.Fluid()
         cilium = params.Cilium(

@@ -52,10 +52,10 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         Exit 0 when converged, 3 when the run finished but failed its convergence checks.
         """
-        from .._io import refuse_existing
+        from .._io import hold
         from .fitting import fit
 
-        refuse_existing(output, force)
+        hold(output, force, inputs=[cohort], folder=True)
         result = fit(
             cohort, model, reference=reference, chains=chains, warmup=warmup, samples=samples, seed=seed,
             msd_error=_msd_error(msd_error), length_sigma_um=length_sigma_um, session_effect=session_effect,

@@ -13,6 +13,7 @@ import pathlib
 import numpy as np
 import pandas as pd
 
+from .. import _plausible as plausible
 from ..errors import InputError
 
 REQUIRED = ("cilium_id", "treatment", "length_um", "msd_inf_um2")
@@ -121,7 +122,7 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None, m
         row = {
             "cilium_id": _label(where, "cilium_id", rec["cilium_id"]),
             "treatment": _label(where, "treatment", rec["treatment"]),
-            "length_um": _positive(where, "length_um", rec["length_um"]),
+            "length_um": plausible.length_um(where, "length_um", _positive(where, "length_um", rec["length_um"])),
             "msd_inf_um2": _plausible_msd(where, _positive(where, "msd_inf_um2", rec["msd_inf_um2"])),
         }
         if has_se:
@@ -136,9 +137,17 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None, m
     if len(dup):
         line = int(dup.index[0]) + 2
         raise InputError(f"{name} line {line}: cilium_id {dup.iloc[0]!r} is repeated")
+    if "trace_file" in table:
+        files = table["trace_file"][table["trace_file"] != ""]
+        dup = files[files.duplicated()]
+        if len(dup):
+            raise InputError(f"{name} line {int(dup.index[0]) + 2}: trace_file {dup.iloc[0]!r} is listed twice")
     present = list(dict.fromkeys(table["treatment"]))
+    plausible.distinct_labels(name, "treatment", present)
     if reference not in present:
-        raise InputError(f"{name}: reference group {reference!r} not in treatment column (have {', '.join(present)})")
+        near = [g for g in present if " ".join(g.split()).casefold() == " ".join(reference.split()).casefold()]
+        hint = f"; did you mean --reference {near[0]!r}?" if near else ""
+        raise InputError(f"{name}: reference group {reference!r} not in treatment column (have {', '.join(present)}){hint}")
     counts = table["treatment"].value_counts()
     small = counts[counts < min_per_group]
     if len(small):

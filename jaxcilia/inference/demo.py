@@ -2,7 +2,7 @@
 
 import pathlib
 
-from .._io import atomic_dir
+from .._io import atomic_dir, hold
 from ..errors import InputError
 from .fitting import fit
 
@@ -21,6 +21,7 @@ def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare
     traces = sorted(p for p in data.glob("*") if p.suffix.lower() in TRACE_SUFFIXES)
     if not traces:
         raise InputError(f"{data}: no trace files ({', '.join(TRACE_SUFFIXES)}); run scripts/make_bundled_data.py")
+    hold(output, force, inputs=[data, *traces], folder=True)
     with atomic_dir(output, force) as tmp:
         print(f"analysing {len(traces)} raw QPD traces in {data} (synthetic, see data/README.md)")
         cohort = analyze_traces(traces, progress=progress)

@@ -382,7 +382,10 @@ class Fit:
 
     @classmethod
     def load(cls, directory) -> "Fit":
-        """Read a `Fit` back from the directory `save` wrote (needs posterior.nc and lsq.csv)."""
+        """Read a `Fit` back from the directory `save` wrote (needs posterior.nc and lsq.csv).
+
+        Raises `InputError` naming the file for a missing, truncated or foreign side file.
+        """
         directory = pathlib.Path(directory)
         nc, lsq_csv = directory / "posterior.nc", directory / "lsq.csv"
         for p in (nc, lsq_csv):
@@ -391,20 +394,40 @@ class Fit:
         try:
             idata = az.from_netcdf(str(nc), engine="h5netcdf")
             meta = json.loads(idata.posterior.attrs["jaxcilia"])
-        except (OSError, KeyError, ValueError) as err:
-            raise InputError(f"{nc}: not a jaxcilia posterior ({err})") from None
-        cohort = read_cohort(pd.read_csv(io.StringIO(meta["cohort_csv"]), dtype=str, keep_default_na=False),
-                             reference=meta["reference"], name=str(nc))
-        comparison = None if meta["comparison"] is None else pd.read_json(io.StringIO(meta["comparison"]), orient="split")
-        return cls(
-            idata, cohort, ModelSettings(**meta["settings"]), _sampler_settings(meta["sampler"]),
-            base_from_dict(meta["base"]), pd.read_csv(lsq_csv), comparison, meta["others"], meta["info"],
-        )
+            cohort = read_cohort(pd.read_csv(io.StringIO(meta["cohort_csv"]), dtype=str, keep_default_na=False),
+                                 reference=meta["reference"], name=str(nc))
+            comparison = None if meta["comparison"] is None else pd.read_json(io.StringIO(meta["comparison"]), orient="split")
+            settings, sampler = ModelSettings(**meta["settings"]), _sampler_settings(meta["sampler"])
+            base, others, info = base_from_dict(meta["base"]), meta["others"], meta["info"]
+        except InputError:
+            raise
+        except Exception as err:  # h5py/netCDF/JSON errors of a truncated or foreign file
+            raise InputError(f"{nc}: not a readable jaxcilia posterior ({type(err).__name__}: {err})") from None
+        try:
+            lsq_table = pd.read_csv(lsq_csv)
+        except Exception as err:
+            raise InputError(f"{lsq_csv}: not a readable CSV table ({type(err).__name__}: {err})") from None
+        absent = [c for c in lsq.COLUMNS if c not in lsq_table.columns]
+        if absent:
+            raise InputError(f"{lsq_csv}: missing column(s) {', '.join(absent)}; is it a `jaxcilia fit` lsq.csv?")
+        return cls(idata, cohort, settings, sampler, base, lsq_table, comparison, others, info)
 
 
 def _sampler_settings(d: dict) -> SamplerSettings:
     """`SamplerSettings` from a saved dict; keys of older releases (`chain_method`) are dropped."""
     return SamplerSettings(**{f.name: d[f.name] for f in dataclasses.fields(SamplerSettings) if f.name in d})
+
+
+MSD_ERROR_MAX = 2.0
+"""Largest σ of log MSD∞ taken as meant (a factor e² per σ); 10 is a percentage typed for 0.1."""
+LENGTH_SIGMA_MAX_UM = 5.0
+"""Largest length measurement error σ_L, µm (a primary cilium is ~1–15 µm long)."""
+SAMPLER_RANGES = {
+    "chains": (2, 1024, " (R̂ compares chains)"),
+    "warmup": (1, 10**6, ""),
+    "samples": (10, 10**6, " (the convergence checks need 10 draws per chain)"),
+    "seed": (0, 2**32 - 1, ""),
+}
 
 
 def _validate(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings):
@@ -418,11 +441,16 @@ def _validate(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings)
         raise InputError(f"--msd-error {settings.msd_error!r}: must be positive")
     if settings.session_effect and not cohort.sessions:
         raise InputError("--session-effect: the cohort has no session column")
-    if not settings.length_sigma_um > 0:
-        raise InputError(f"--length-sigma-um {settings.length_sigma_um!r}: must be positive")
-    for field in ("chains", "warmup", "samples"):
-        if getattr(sampler, field) < 1:
-            raise InputError(f"--{field} must be at least 1, got {getattr(sampler, field)}")
+    if not isinstance(settings.msd_error, str) and not settings.msd_error <= MSD_ERROR_MAX:
+        hint = f" (looks like a percentage: {settings.msd_error:g} % is {settings.msd_error / 100:g})" if settings.msd_error >= 5 else ""
+        raise InputError(f"--msd-error {settings.msd_error!r}: σ of log MSD∞ above {MSD_ERROR_MAX:g} is implausible{hint}")
+    if not 0 < settings.length_sigma_um <= LENGTH_SIGMA_MAX_UM:
+        hint = " (looks like nm: give µm)" if settings.length_sigma_um > 50 else ""
+        raise InputError(f"--length-sigma-um {settings.length_sigma_um!r}: must be in (0, {LENGTH_SIGMA_MAX_UM:g}] µm{hint}")
+    for field, (lo, hi, why) in SAMPLER_RANGES.items():
+        value = getattr(sampler, field)
+        if not lo <= value <= hi:
+            raise InputError(f"--{field} must be in {lo}–{hi:g}{why}, got {value}")
 
 
 def compare_variants(idatas: dict) -> pd.DataFrame:

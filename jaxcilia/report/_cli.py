@@ -13,10 +13,15 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help="overwrite an existing report"),
     ):
         """Re-render report.html from DIR/posterior.nc and DIR/lsq.csv (exit 3 if that fit had not converged)."""
+        from .._io import hold
         from ..inference.fitting import Fit
+        from .html import is_own_report
 
         fit = Fit.load(directory)
-        path = fit.report(output or directory / "report.html", force=force)
+        target = output or directory / "report.html"
+        in_place = output is None and is_own_report(target)  # re-rendering its own report needs no --force
+        hold(target, force or in_place, inputs=[directory / "posterior.nc", directory / "lsq.csv"])
+        path = fit.report(target, force=True)
         print(f"wrote {path}")
         if not fit.converged:
             print("NOT CONVERGED: see the report's Diagnostics")

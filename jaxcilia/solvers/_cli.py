@@ -6,7 +6,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from .._io import atomic_dir, refuse_existing
+from .. import _plausible as plausible
+from .._io import atomic_dir, hold
 from ..errors import InputError
 
 _TRACE_SUFFIXES = (".h5", ".hdf5", ".npz", ".csv", ".tdms")
@@ -46,6 +47,9 @@ def _cilium(command, length_um, k_trap, theta_bb, G_over_Ez, J, alpha, drag, tem
         raise InputError(f"simulate {command}: option --drag-per-length-pN-s-per-um2: give it or --drag-model {drag_model}, not both")
     if drag_frequency_hz is not None and not (drag_frequency_hz > 0 and math.isfinite(drag_frequency_hz)):
         raise InputError(f"simulate {command}: option --drag-frequency-hz: must be positive, got {drag_frequency_hz}")
+    if length_um > 0:  # a non-positive length is named by `Geometry`
+        plausible.length_um(f"simulate {command}", "option --length-um", length_um)
+    plausible.temperature_c(f"simulate {command}", "option --temperature-c", temperature_c)
     try:
         c = Cilium(
             geometry=Geometry(length_um=length_um),
@@ -79,6 +83,7 @@ def _detector(command, sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
 def _n_samples(command, duration_s, sample_rate_hz, n_traces) -> int:
     if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
         raise InputError(f"simulate {command}: option --sample-rate-hz: must be positive, got {sample_rate_hz}")
+    plausible.sample_rate_hz(f"simulate {command}", "option --sample-rate-hz", sample_rate_hz)
     n = int(round(duration_s * sample_rate_hz))
     if not (math.isfinite(duration_s) and n >= 2):
         raise InputError(f"simulate {command}: option --duration-s: need at least 2 samples, got {duration_s} s")
@@ -217,7 +222,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         from ._langevin import simulate_tip
 
-        refuse_existing(output, force)
+        hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
         c = _cilium("langevin", length_um, k_trap, theta_bb, g_over_ez, j_rot, 0.0, drag, temperature_c, drag_model, drag_frequency_hz)
         det = _detector("langevin", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         n = _n_samples("langevin", duration_s, sample_rate_hz, n_traces)
@@ -271,7 +276,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         from ._beam import simulate_beam
 
-        refuse_existing(output, force)
+        hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
         c = _cilium("beam", length_um, k_trap, theta_bb, g_over_ez, j_rot, alpha, drag, temperature_c, drag_model, drag_frequency_hz)
         det = _detector("beam", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         n = _n_samples("beam", duration_s, sample_rate_hz, n_traces)

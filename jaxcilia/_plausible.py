@@ -1,0 +1,96 @@
+"""Physical ranges of user-given values, like the MSD∞ guard (`inference.cohort.PLAUSIBLE_MSD_UM2`).
+
+A value outside its range is taken as a unit mistake and refused with an `InputError` that
+names the likely mistake ("looks like nm"), never passed on to a fit that would collapse.
+"""
+
+import math
+
+import numpy as np
+
+from .errors import InputError
+
+LENGTH_UM = (0.2, 100.0)
+"""A cilium length, µm (primary cilia are ~1–15 µm; 5000 is nm, 0.005 is mm)."""
+TEMPERATURE_C = (0.0, 100.0)
+"""A bath temperature, °C (liquid water; 310 is kelvin)."""
+TEMPERATURE_K_MIN = 200.0
+"""The least (effective) temperature in kelvin taken as meant; 39 is °C. No upper bound: an
+effective basal-body temperature may be many times the bath's (SPEC §5)."""
+SAMPLE_RATE_HZ = (10.0, 1e8)
+"""A QPD sample rate, Hz (10 is kHz; above 100 MHz no detector samples)."""
+POSITION_RMS_UM = (1e-5, 5.0)
+"""The rms tip excursion per axis about its mean, µm: the trap's linear range is ~0.3 µm, so
+more than 5 is nm (or β in nm per unit); under 0.01 nm is m."""
+
+
+def _where(where: str, field: str) -> str:
+    return f"{where}: {field}" if where else field
+
+
+def length_um(where: str, field: str, x: float) -> float:
+    lo, hi = LENGTH_UM
+    if not (x > 0 and math.isfinite(x)):
+        raise InputError(f"{_where(where, field)} = {x:g}: a cilium length must be positive, µm")
+    if not lo <= x <= hi:
+        hint = " (looks like nm: divide by 1000)" if x > hi else " (looks like mm or m: give µm)"
+        raise InputError(f"{_where(where, field)} = {x:g} is implausible for a cilium length in µm (expected {lo:g}–{hi:g}){hint}")
+    return x
+
+
+def temperature_c(where: str, field: str, x: float) -> float:
+    lo, hi = TEMPERATURE_C
+    if not lo <= x <= hi:
+        hint = " (looks like kelvin: subtract 273.15)" if 200 <= x <= 400 else " (water is not liquid there)"
+        raise InputError(f"{_where(where, field)} = {x:g} is implausible for a bath temperature in °C (expected {lo:g}–{hi:g}){hint}")
+    return x
+
+
+def temperature_k(where: str, field: str, x: float) -> float:
+    if not (x >= TEMPERATURE_K_MIN and math.isfinite(x)):
+        hint = " (looks like °C: add 273.15)" if 0 <= x < 110 else ""
+        raise InputError(f"{_where(where, field)} = {x:g} is implausible for a temperature in K (expected ≥ {TEMPERATURE_K_MIN:g}){hint}")
+    return x
+
+
+def sample_rate_hz(where: str, field: str, x: float) -> float:
+    lo, hi = SAMPLE_RATE_HZ
+    if not (x > 0 and math.isfinite(x)):
+        raise InputError(f"{_where(where, field)} = {x:g}: a sample rate must be positive, Hz")
+    if not lo <= x <= hi:
+        hint = " (looks like kHz: give Hz)" if x < lo else " (no QPD samples that fast)"
+        raise InputError(f"{_where(where, field)} = {x:g} is implausible for a sample rate in Hz (expected {lo:g}–{hi:g}){hint}")
+    return x
+
+
+def positions_um(where: str, field: str, xy_um: np.ndarray, from_volts: bool) -> np.ndarray:
+    """Refuse a trace with a constant axis or an rms excursion outside `POSITION_RMS_UM`."""
+    lo, hi = POSITION_RMS_UM
+    rms = np.std(xy_um, axis=0)
+    for name, r in zip("xy", rms):
+        if r == 0:
+            raise InputError(f"{where}: field {field}: axis {name} is constant (no fluctuations: a stuck or saturated detector?)")
+        if not lo <= r <= hi:
+            unit = ("qpd_sensitivity_um looks like nm per unit: give µm" if from_volts else "looks like nm: give µm") \
+                if r > hi else ("qpd_sensitivity_um looks like m per unit: give µm" if from_volts else "looks like m: give µm")
+            raise InputError(
+                f"{where}: field {field}: rms excursion of axis {name} = {r:g} µm is implausible for a trapped tip "
+                f"(expected {lo:g}–{hi:g} µm; {unit})"
+            )
+    return xy_um
+
+
+def _key(label: str) -> str:
+    return " ".join(label.split()).casefold()
+
+
+def distinct_labels(where: str, field: str, labels) -> None:
+    """Refuse two labels that differ only in case or spacing ("Taxol" and "taxol")."""
+    seen: dict[str, str] = {}
+    for label in labels:
+        first = seen.setdefault(_key(label), label)
+        if first != label:
+            raise InputError(
+                f"{where}: {field} {label!r} and {first!r} differ only in case or spacing; "
+                "spell them the same (or make them different groups on purpose)"
+            )
