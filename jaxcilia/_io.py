@@ -229,6 +229,13 @@ def _write_marker(folder: pathlib.Path, files):
     os.replace(tmp, folder / MARKER)
 
 
+def _named(err: OSError, path: pathlib.Path) -> OSError:
+    """`err` naming the output `path` when the failed write did not say which file it was."""
+    if (err.filename is None or _TMP in str(err.filename)) and err.errno is not None:
+        return type(err)(err.errno, err.strerror or os.strerror(err.errno), str(path))
+    return err
+
+
 @contextlib.contextmanager
 def atomic_file(path: str | os.PathLike, mode: str = "w"):
     """Open a temporary file beside `path`; rename it onto `path` only if the block succeeds."""
@@ -242,6 +249,9 @@ def atomic_file(path: str | os.PathLike, mode: str = "w"):
             os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the user's usual mode
             check_interrupt()
             os.replace(tmp, path)
+        except OSError as err:
+            pathlib.Path(tmp).unlink(missing_ok=True)
+            raise _named(err, path) from None
         except BaseException:
             pathlib.Path(tmp).unlink(missing_ok=True)
             raise
@@ -296,7 +306,10 @@ def atomic_dir(path: str | os.PathLike, force: bool):
         tmp = pathlib.Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP))
         try:
             _write_marker(tmp, [])  # marks the temporary as ours for `_clean_stale`
-            yield tmp
+            try:
+                yield tmp
+            except OSError as err:
+                raise _named(err, path) from None
             check_interrupt()
             files = _files(tmp)
             _check_target(path, force, folder=True)

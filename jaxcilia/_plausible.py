@@ -17,8 +17,8 @@ TEMPERATURE_C = (0.0, 100.0)
 TEMPERATURE_K_MIN = 200.0
 """The least (effective) temperature in kelvin taken as meant; 39 is °C. No upper bound: an
 effective basal-body temperature may be many times the bath's (SPEC §5)."""
-SAMPLE_RATE_HZ = (10.0, 1e8)
-"""A QPD sample rate, Hz (10 is kHz; above 100 MHz no detector samples)."""
+SAMPLE_RATE_HZ = (100.0, 1e8)
+"""A QPD sample rate, Hz (10 is kHz: a trapped tip relaxes in ~1 ms; above 100 MHz no detector samples)."""
 POSITION_RMS_UM = (1e-5, 5.0)
 """The rms tip excursion per axis about its mean, µm: the trap's linear range is ~0.3 µm, so
 more than 5 is nm (or β in nm per unit); under 0.01 nm is m."""
@@ -66,9 +66,9 @@ def sample_rate_hz(where: str, field: str, x: float) -> float:
 def positions_um(where: str, field: str, xy_um: np.ndarray, from_volts: bool) -> np.ndarray:
     """Refuse a trace with a constant axis or an rms excursion outside `POSITION_RMS_UM`."""
     lo, hi = POSITION_RMS_UM
-    rms = np.std(xy_um, axis=0)
-    for name, r in zip("xy", rms):
-        if r == 0:
+    rms, span = np.std(xy_um, axis=0), np.ptp(xy_um, axis=0)
+    for name, r, d in zip("xy", rms, span):
+        if d == 0:
             raise InputError(f"{where}: field {field}: axis {name} is constant (no fluctuations: a stuck or saturated detector?)")
         if not lo <= r <= hi:
             unit = ("qpd_sensitivity_um looks like nm per unit: give µm" if from_volts else "looks like nm: give µm") \

@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         line = _system_error(err)
         if line is None or os.environ.get("JAXCILIA_DEBUG"):
             raise
-        print(f"jaxcilia: error: {line}", file=sys.stderr)
+        print(f"jaxcilia: error: {_one_line(line)}", file=sys.stderr)
         return 1
     except Exception as err:
         code = getattr(err, "exit_code", None)

@@ -4,6 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from jaxcilia._io import MARKER, owned_files
 from jaxcilia.analysis import analyze_traces, write_manifest, write_trace
 from jaxcilia.cli import main
 from test_analysis_calibration import KBT, ou_traces
@@ -45,7 +46,8 @@ def test_analyze_manifest_writes_cohort_and_plots(tmp_path, manifest, traces):
     truth = 2 * KBT / K_PN_PER_UM
     assert np.all(np.abs(cohort["msd_inf_um2"] - truth) < 4 * cohort["msd_inf_se_um2"])
     np.testing.assert_allclose(cohort["k_eff_pN_per_um"], 2 * KBT / cohort["msd_inf_um2"], rtol=1e-12)
-    assert sorted(p.name for p in plots.iterdir()) == ["c0.png", "c1.png", "c2.png"]
+    assert sorted(p.name for p in plots.iterdir()) == [MARKER, "c0.png", "c1.png", "c2.png"]
+    assert owned_files(plots) == ["c0.png", "c1.png", "c2.png"]
     # The Python API gives the same rows as the command line.
     again = analyze_traces(manifest)
     np.testing.assert_allclose(again["msd_inf_um2"], cohort["msd_inf_um2"], rtol=1e-12)

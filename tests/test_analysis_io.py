@@ -127,15 +127,16 @@ def test_manifest_errors_name_row_and_field(tmp_path):
 
 
 def test_writer_refuses_to_overwrite_and_bad_input(tmp_path):
-    path = write_trace(tmp_path / "t.npz", xy_um=np.ones((4, 2)), metadata={"sample_rate_hz": 1.0})
+    xy = 0.02 * np.random.default_rng(0).standard_normal((4, 2))
+    path = write_trace(tmp_path / "t.npz", xy_um=np.ones((4, 2)), metadata={"sample_rate_hz": 1e4})
     with pytest.raises(InputError, match="exists"):
-        write_trace(path, xy_um=np.ones((4, 2)), metadata={"sample_rate_hz": 1.0})
-    write_trace(path, xy_um=np.zeros((4, 2)), metadata={"sample_rate_hz": 1.0}, force=True)
-    np.testing.assert_array_equal(read_trace(path).xy_um, 0.0)
+        write_trace(path, xy_um=np.ones((4, 2)), metadata={"sample_rate_hz": 1e4})
+    write_trace(path, xy_um=xy, metadata={"sample_rate_hz": 1e4}, force=True)
+    np.testing.assert_array_equal(read_trace(path).xy_um, xy)
     with pytest.raises(InputError, match="exactly one of qpd or xy_um"):
-        write_trace(tmp_path / "u.npz", metadata={"sample_rate_hz": 1.0})
+        write_trace(tmp_path / "u.npz", metadata={"sample_rate_hz": 1e4})
     with pytest.raises(InputError, match="unknown metadata field"):
-        write_trace(tmp_path / "u.npz", xy_um=np.ones((4, 2)), metadata={"sample_rate_hz": 1.0, "colour": "red"})
+        write_trace(tmp_path / "u.npz", xy_um=np.ones((4, 2)), metadata={"sample_rate_hz": 1e4, "colour": "red"})
     assert not (tmp_path / "u.npz").exists()
 
 

@@ -1,6 +1,5 @@
 """`jaxcilia analyze`: trace files or a manifest → cohort CSV (INTERFACES.md)."""
 
-import contextlib
 import math
 import pathlib
 import sys
@@ -73,13 +72,13 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
             traces or None, manifest=manifest, axis=axis, options=options, psd_options=psd,
             detrend_degree=detrend, progress=True, keep=kept,
         )
-        with atomic_dir(plots, force) if plots is not None else contextlib.nullcontext() as tmp:
+        with atomic_file(output) as fh:  # both written before either is renamed into place
+            table.to_csv(fh, index=False)
             if plots is not None:
                 from .plots import write_trace_figures
 
-                write_trace_figures(kept, tmp, model)
-            with atomic_file(output) as fh:  # both written before either is renamed into place
-                table.to_csv(fh, index=False)
+                with atomic_dir(plots, force) as tmp:  # renamed first: it is the one that may refuse
+                    write_trace_figures(kept, tmp, model)
         flagged = table[table["status"] != "ok"]
         for _, row in flagged.iterrows():
             print(f"jaxcilia: warning: {row['trace_file']}: {row['status']}", file=sys.stderr)

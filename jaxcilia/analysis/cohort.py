@@ -244,7 +244,7 @@ def analyze_traces(
     items = _sources(sources, manifest)
     _refuse_repeats(items)
     rows, seen = [], {}
-    for path, row in tqdm(items, desc="analyze", unit="trace", disable=not progress):
+    for path, row in tqdm(items, desc="analyze", unit="trace", disable=None if progress else True):
         trace = read_trace(path, row)
         _require_cohort_fields(trace)
         if trace.cilium_id in seen:

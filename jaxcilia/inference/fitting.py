@@ -359,7 +359,7 @@ class Fit:
 
         self.summary().to_csv(directory / "summary.csv", index=False)
         self.lsq.to_csv(directory / "lsq.csv", index=False)
-        self._attach_attrs().to_netcdf(str(directory / "posterior.nc"), engine="h5netcdf")
+        (directory / "posterior.nc").write_bytes(_netcdf_bytes(self._attach_attrs()))
         pngs = figures.render_png(self)
         (directory / "figures").mkdir()
         for name, png in pngs.items():
@@ -411,6 +411,17 @@ class Fit:
         if absent:
             raise InputError(f"{lsq_csv}: missing column(s) {', '.join(absent)}; is it a `jaxcilia fit` lsq.csv?")
         return cls(idata, cohort, settings, sampler, base, lsq_table, comparison, others, info)
+
+
+def _netcdf_bytes(idata) -> bytes:
+    """`idata` as the netCDF-4 file `InferenceData.to_netcdf` writes (zlib-compressed numbers),
+    built in memory: HDF5 writing straight to a full disk crashes the process (issue 14)."""
+    tree = idata.to_datatree()
+    encoding = {
+        node.path: {name: {"zlib": True} for name, v in node.variables.items() if v.dtype.kind in "biufc"}
+        for node in tree.subtree if node.variables
+    }
+    return bytes(tree.to_netcdf(engine="h5netcdf", encoding=encoding))
 
 
 def _sampler_settings(d: dict) -> SamplerSettings:

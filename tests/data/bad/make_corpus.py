@@ -12,6 +12,7 @@ from nptdms import ChannelObject, GroupObject, RootObject, TdmsWriter
 
 HERE = pathlib.Path(__file__).resolve().parent
 N = 2000
+N_GOOD = 4000
 RATE_HZ = 10_000.0
 
 
@@ -34,6 +35,27 @@ def _h5(name, qpd, **attrs):
         for k, v in meta.items():
             if v is not None:
                 f.attrs[k] = v
+
+
+def _ou_xy(n, seed, rms_um=0.02, tau_s=5e-4):
+    """Two independent Ornstein–Uhlenbeck axes (a trapped tip), µm."""
+    rng = np.random.default_rng(seed)
+    a = np.exp(-1.0 / (RATE_HZ * tau_s))
+    xi = rng.standard_normal((n, 2)) * rms_um * np.sqrt(1 - a * a)
+    xy = np.empty((n, 2))
+    xy[0] = rng.standard_normal(2) * rms_um
+    for i in range(1, n):
+        xy[i] = a * xy[i - 1] + xi[i]
+    return xy
+
+
+def _h5_xy(name, xy, **attrs):
+    meta = dict(sample_rate_hz=RATE_HZ, cilium_id=name, treatment="untreated", length_um=5.0)
+    meta.update(attrs)
+    with h5py.File(HERE / f"{name}.h5", "w") as f:
+        f.create_dataset("xy_um", data=xy)
+        for k, v in meta.items():
+            f.attrs[k] = v
 
 
 def _cohort(name, rows, header="cilium_id,treatment,length_um,msd_inf_um2,msd_inf_se_um2"):
@@ -80,6 +102,22 @@ def main():
     _cohort("one_cilium_group", good + ["h0,hif_inhibitor,4.0,5.3e-4,4e-5"])
     _cohort("msd_in_nm2", _good_rows() + [f"t{i},taxol,{3.0 + i},530.0,40.0" for i in range(3)])
     _cohort("unknown_reference", good)
+    # issue 14: units, labels and repeats, checked like MSD∞ already is
+    xy = _ou_xy(N_GOOD, 1)
+    _h5_xy("good_trace", xy)  # the one valid trace: process tests and "listed twice"
+    _h5_xy("good_trace_b", _ou_xy(N_GOOD, 2), cilium_id="good_trace_b", treatment="Untreated")
+    _h5_xy("constant_trace", np.full((N, 2), 0.1))
+    _h5_xy("positions_in_nm", 1000 * xy[:N])
+    _h5("sensitivity_in_nm", q, qpd_sensitivity_um=500.0)
+    _h5_xy("length_in_nm", xy[:N], length_um=5000.0)
+    _h5_xy("temperature_in_kelvin", xy[:N], temperature_c=312.15)
+    _h5_xy("sample_rate_absurd", xy[:N], sample_rate_hz=1e12)
+    _h5_xy("sample_rate_in_khz", xy[:N], sample_rate_hz=10.0)
+    _cohort("length_in_nm", _good_rows() + [f"t{i},taxol,{3000.0 + 1000 * i},5.3e-4,4e-5" for i in range(3)])
+    _cohort("treatment_case", good + ["t3,Taxol,4.0,5.3e-4,4e-5"])
+    _cohort("trace_listed_twice", [f"{r},a{i}.h5" for i, r in enumerate(good[:-1])] + [f"{good[-1]},a0.h5"],
+            header="cilium_id,treatment,length_um,msd_inf_um2,msd_inf_se_um2,trace_file")
+    _cohort("good_cohort", good)
 
 
 if __name__ == "__main__":
