@@ -80,16 +80,19 @@ def _same(a: pathlib.Path, b: pathlib.Path) -> bool:
         return False
 
 
+def same_or_inside(item, folder) -> bool:
+    """Whether `item` is `folder` (links and other spellings included) or lies inside it."""
+    return _same(pathlib.Path(item), pathlib.Path(folder)) or _real(folder) in _real(item).parents
+
+
 def refuse_inputs(output, inputs, what: str = "output") -> None:
     """Raise `InputError` if `output` is one of `inputs` or a folder holding one."""
-    out = _real(output)
     for item in inputs:
         if item is None:
             continue
-        real = _real(item)
         if _same(pathlib.Path(output), pathlib.Path(item)):
             raise InputError(f"{output}: {what} is the input {item}; choose another path")
-        if out in real.parents:
+        if same_or_inside(item, output):
             raise InputError(f"{output}: {what} folder holds the input {item}; choose another folder")
 
 
@@ -147,7 +150,10 @@ def _locked(path: pathlib.Path):
     lock = path.parent / f".{path.name}{_LOCK}"
     try:
         while True:
-            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+            except OSError as err:  # read-only, no permission: name the output, not our lock
+                raise type(err)(err.errno, err.strerror, str(path)) from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:

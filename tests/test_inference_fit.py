@@ -1,9 +1,14 @@
 """`fit` end to end on a small synthetic cohort: summary schema, recovery of the identified
 trap stiffness, identification verdicts, saved outputs, reload, CLI exit codes."""
 
+import shutil
+
 import numpy as np
 import pandas as pd
 import pytest
+from test_output_safety import _digest, _leftovers, _run, small_fs  # noqa: F401 (a fixture)
+
+from jaxcilia import _io
 
 from jaxcilia.cli import main
 from jaxcilia.errors import InputError
@@ -123,10 +128,71 @@ def test_cli_fit_exit_codes_and_report(cohort_csv, tmp_path, capsys):
     assert (code == 3) == ("NOT CONVERGED" in (out / "report.html").read_text())
     assert main(args) == 2
     assert "--force" in capsys.readouterr().err
-    assert main(["report", str(out)]) == 2
+    assert main(["report", str(out)]) == code  # re-renders its own report in place
     assert main(["report", str(out), "--force"]) == code
     bad = tmp_path / "bad.csv"
     bad.write_text("cilium_id,treatment,length_um,msd_inf_um2\na,untreated,-3,5e-4\n")
     assert main(["fit", str(bad), "-o", str(tmp_path / "x")]) == 2
     assert "line 2: length_um" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+# --- issue 14: a fit folder's files are the only ones --force and `report` touch ---------
+
+
+@pytest.fixture(scope="module")
+def saved(result, tmp_path_factory):
+    out = tmp_path_factory.mktemp("saved") / "fit"
+    result.save(out)
+    return out, 0 if result.converged else 3
+
+
+def test_force_keeps_the_users_files_in_a_fit_folder(saved, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(saved[0], out)
+    (out / "cohort.csv").write_text("the user's copy\n")
+    (out / "figures" / "sketch.png").write_bytes(b"mine")
+    owned = _io.owned_files(out)
+    assert {"report.html", "summary.csv", "posterior.nc", "lsq.csv"} <= set(owned)
+    Fit.load(out).save(out, force=True)
+    assert (out / "cohort.csv").read_text() == "the user's copy\n"
+    assert (out / "figures" / "sketch.png").read_bytes() == b"mine"
+    assert _io.owned_files(out) == owned and _leftovers(tmp_path) == []
+
+
+def test_report_rerenders_in_place_and_refuses_a_foreign_report(saved, tmp_path, capsys):
+    out = tmp_path / "out"
+    shutil.copytree(saved[0], out)
+    others = {p: d for p, d in _digest(out).items() if p.name != "report.html"}
+    assert main(["report", str(out)]) == saved[1]  # its own report: no --force needed
+    assert "<title>jaxcilia report" in (out / "report.html").read_text()
+    assert {p: d for p, d in _digest(out).items() if p.name != "report.html"} == others
+    capsys.readouterr()
+    (out / "report.html").write_text("<html>my notes</html>\n")
+    before = _digest(out)
+    _run(["report", out], capsys, 2, "--force")
+    assert _digest(out) == before
+
+
+@pytest.mark.parametrize("side, damage", [
+    ("posterior.nc", "truncate"), ("posterior.nc", "text"), ("lsq.csv", "empty"), ("lsq.csv", "columns"),
+])
+def test_corrupt_side_file_is_one_line(side, damage, saved, tmp_path, capsys):
+    out = tmp_path / "out"
+    shutil.copytree(saved[0], out)
+    path = out / side
+    data = path.read_bytes()
+    path.write_bytes({"truncate": data[: len(data) // 2], "text": b"not a netcdf file\n", "empty": b"",
+                      "columns": b"a,b\n1,2\n"}[damage])
+    before = _digest(out)
+    _run(["report", out], capsys, 2, side)
+    assert _digest(out) == before
+
+
+def test_full_disk_fit_output_is_one_line(saved, small_fs, capsys):
+    """`posterior.nc` is built in memory: HDF5 writing onto a full disk crashed (exit 139)."""
+    with pytest.raises(OSError, match="No space left"):
+        Fit.load(saved[0]).save(small_fs / "out")
+    assert list(small_fs.iterdir()) == []
+    _run(["report", saved[0], "-o", small_fs / "r.html"], capsys, 1, "No space left on device")
+    assert list(small_fs.iterdir()) == []

@@ -7,7 +7,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from .._io import atomic_dir, atomic_file, hold, refuse_inputs
+from .. import _io
+from .._io import atomic_dir, atomic_file, hold
 from ..errors import InputError
 
 EXIT_NOT_CONVERGED = 3
@@ -63,7 +64,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         inputs = [*(traces or []), manifest, *(_manifest_traces(manifest) if manifest is not None else [])]
         hold(output, force, inputs=inputs)
         if plots is not None:
-            refuse_inputs(plots, [output], "--plots")
+            if _io.same_or_inside(output, plots):
+                raise InputError(f"{plots}: --plots must not be, or hold, the -o output {output}")
             hold(plots, force, inputs=inputs, folder=True, what="--plots")
         options = FitOptions(model=model, se_method=se_method, window_tau=window_tau, seed=seed)
         psd = PSDOptions(f_diode_hz=f_diode_hz, alpha_diode=alpha_diode, fit_diode=fit_diode)
