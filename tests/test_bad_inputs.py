@@ -70,6 +70,11 @@ SIMULATE_OPTIONS = [
     (["beam", "--sample-rate-hz", "10"], "looks like kHz"),
     (["dpd", "--basal-body-temperature-K", "39"], "looks like °C"),
     (["dpd", "--length-um", "5000"], "looks like nm"),
+    (["langevin", "--k-trap-pN-per-um", "15500"], "looks like pN/m"),
+    (["langevin", "--G-over-Ez", "3"], "--G-over-Ez"),
+    (["beam", "--qpd-sensitivity-um", "500"], "looks like nm"),
+    (["beam", "--n-nodes", "100000"], "--n-nodes"),
+    (["langevin", "--duration-s", "1e6"], "memory"),
 ]
 
 

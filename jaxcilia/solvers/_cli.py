@@ -80,6 +80,25 @@ def _detector(command, sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         raise _option_error(command, err) from None
 
 
+MAX_SAMPLES = 5e7
+"""Most samples per run (all traces): 5e7 × 6 float64 columns (x, y, four quadrants) is 2.4 GB."""
+_RANGES = {  # option: (least, most, likely mistake beyond the most)
+    "--k-trap-pN-per-um": (0.0, 1e4, "an optical trap is ~0.1–1000 pN/µm; looks like pN/m"),
+    "--G-over-Ez": (0.0, 1.0, "a shear modulus below the Young's modulus: G/E_z ≤ 1"),
+    "--qpd-sensitivity-um": (1e-4, 100.0, "β is µm per unit signal; looks like nm"),
+    "--n-nodes": (2, 2000, "a finer mesh changes nothing but the run time"),
+}
+
+
+def _in_ranges(command: str, **values):
+    """Refuse an option outside its physical range, naming it and the likely mistake."""
+    for option, value in values.items():
+        lo, hi, hint = _RANGES[option]
+        size = abs(value) if option == "--qpd-sensitivity-um" else value
+        if not lo <= size <= hi:
+            raise InputError(f"simulate {command}: option {option}: {value:g} is outside {lo:g}–{hi:g} ({hint})")
+
+
 def _n_samples(command, duration_s, sample_rate_hz, n_traces) -> int:
     if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
         raise InputError(f"simulate {command}: option --sample-rate-hz: must be positive, got {sample_rate_hz}")
@@ -89,6 +108,9 @@ def _n_samples(command, duration_s, sample_rate_hz, n_traces) -> int:
         raise InputError(f"simulate {command}: option --duration-s: need at least 2 samples, got {duration_s} s")
     if n_traces < 1:
         raise InputError(f"simulate {command}: option --n-traces: must be >= 1, got {n_traces}")
+    if n * n_traces > MAX_SAMPLES:
+        raise InputError(f"simulate {command}: option --duration-s: {n_traces} × {n} samples exceed {MAX_SAMPLES:g} "
+                         "(memory); shorten --duration-s or lower --n-traces / --sample-rate-hz")
     return n
 
 
@@ -223,6 +245,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from ._langevin import simulate_tip
 
         hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
+        _in_ranges("langevin", **{"--k-trap-pN-per-um": k_trap, "--G-over-Ez": g_over_ez, "--qpd-sensitivity-um": sensitivity})
         c = _cilium("langevin", length_um, k_trap, theta_bb, g_over_ez, j_rot, 0.0, drag, temperature_c, drag_model, drag_frequency_hz)
         det = _detector("langevin", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         n = _n_samples("langevin", duration_s, sample_rate_hz, n_traces)
@@ -277,6 +300,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from ._beam import simulate_beam
 
         hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
+        _in_ranges("beam", **{"--k-trap-pN-per-um": k_trap, "--G-over-Ez": g_over_ez, "--qpd-sensitivity-um": sensitivity,
+                              "--n-nodes": n_nodes})
         c = _cilium("beam", length_um, k_trap, theta_bb, g_over_ez, j_rot, alpha, drag, temperature_c, drag_model, drag_frequency_hz)
         det = _detector("beam", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         n = _n_samples("beam", duration_s, sample_rate_hz, n_traces)
