@@ -19,6 +19,7 @@ import pathlib
 import re
 import shutil
 import signal
+import sys
 import tempfile
 
 from .errors import InputError
@@ -45,12 +46,19 @@ def _raise(signum, frame):
 
 @contextlib.contextmanager
 def signals_raise():
-    """Turn SIGINT/SIGTERM into `Interrupted` for the block, so cleanups run (main thread only)."""
+    """Turn SIGINT/SIGTERM into `Interrupted` for the block, so cleanups run (main thread only).
+
+    An `Interrupted` that Python swallows (raised in a gc or weakref callback) is not printed:
+    the signal is remembered and `check_interrupt` raises it again before the next commit.
+    """
     _signal.clear()
     old = {s: signal.signal(s, _raise) for s in (signal.SIGINT, signal.SIGTERM)}
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda u: None if isinstance(u.exc_value, Interrupted) else hook(u)
     try:
         yield
     finally:
+        sys.unraisablehook = hook
         for s, handler in old.items():
             signal.signal(s, handler)
 

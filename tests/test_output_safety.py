@@ -231,7 +231,7 @@ def test_killed_run_leaves_nothing_the_next_run_trips_on(traces, tmp_path):
     assert {**_digest(traces), **_digest(out / ".cohort.csv.notes.txt")} == before
 
 
-def test_swallowed_ctrl_c_still_stops_the_write(tmp_path):
+def test_swallowed_ctrl_c_still_stops_the_write(tmp_path, capsys):
     """A KeyboardInterrupt raised inside a gc callback is "ignored" by Python (issue 14's
     `_xla_gc_callback`); the signal is remembered and the commit refuses."""
     fired = []
@@ -252,6 +252,7 @@ def test_swallowed_ctrl_c_still_stops_the_write(tmp_path):
         finally:
             gc.callbacks.remove(callback)
     assert fired and list(tmp_path.iterdir()) == []
+    assert capsys.readouterr().err == ""  # not "Exception ignored in ..."
 
 
 # --- full and read-only disks --------------------------------------------------------------
@@ -287,3 +288,20 @@ def test_read_only_target_is_one_line(small_fs, capsys):
     _run(["analyze", TRACE, "-o", small_fs / "cohort.csv", "--force"], capsys, 1, "Read-only file system")
     _run(["fit", COHORT, "-o", small_fs / "fit", *TINY_FIT], capsys, 1, "Read-only file system")
     assert _digest(small_fs) == before
+
+
+def test_unwritable_target_is_one_line(tmp_path, capsys):
+    """EACCES (a folder without write permission); root writes anyway, so it is skipped there
+    and covered by the read-only mount above."""
+    if os.geteuid() == 0:
+        pytest.skip("root is not refused by permissions")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    (locked / "cohort.csv").write_text("an earlier cohort\n")
+    before = _digest(locked)
+    locked.chmod(0o555)
+    try:
+        _run(["analyze", TRACE, "-o", locked / "cohort.csv", "--force"], capsys, 1, "Permission denied")
+    finally:
+        locked.chmod(0o755)
+    assert _digest(locked) == before
