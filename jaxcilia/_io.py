@@ -110,9 +110,15 @@ def _make_parents(folder: pathlib.Path) -> list[pathlib.Path]:
     while not folder.exists():
         missing.append(folder)
         folder = folder.parent
-    for f in reversed(missing):
-        f.mkdir(exist_ok=True)
-    return list(reversed(missing))
+    made = []
+    try:
+        for f in reversed(missing):
+            f.mkdir()
+            made.append(f)
+    except BaseException:
+        _remove_empty(made)
+        raise
+    return made
 
 
 def _remove_empty(folders):
@@ -285,7 +291,7 @@ def _commit_into(tmp: pathlib.Path, path: pathlib.Path, files: list[str]):
     for f in files:
         target, parent = path / f, (path / f).parent
         while parent != path:
-            if parent.exists() and not parent.is_dir():
+            if parent.is_symlink() or (parent.exists() and not parent.is_dir()):
                 raise InputError(f"{parent}: in the way of output {f} and not written by jaxcilia; nothing written")
             parent = parent.parent
         if (target.exists() or target.is_symlink()) and f not in old:
