@@ -74,7 +74,8 @@ def test_plots_folder_holding_the_traces_is_refused(traces, tmp_path, capsys):
     assert _digest(tmp_path) == before and not (tmp_path / "cohort.csv").exists()
 
 
-@pytest.mark.parametrize("case", ["trace", "manifest", "cohort", "cohort-in-dir", "plots-is-output"])
+@pytest.mark.parametrize("case", ["trace", "manifest", "cohort", "cohort-in-dir", "plots-is-output", "demo-data",
+                                  "checkpoint-is-output"])
 def test_output_that_is_or_holds_an_input_is_refused(case, traces, tmp_path, capsys):
     trace = traces / TRACE.name
     manifest = tmp_path / "manifest.csv"
@@ -88,24 +89,31 @@ def test_output_that_is_or_holds_an_input_is_refused(case, traces, tmp_path, cap
         "cohort": (["fit", tmp_path / "c.csv", "-o", tmp_path / "c.csv", *TINY_FIT], "is the input"),
         "cohort-in-dir": (["fit", tmp_path / "d" / "c.csv", "-o", tmp_path / "d", *TINY_FIT], "holds the input"),
         "plots-is-output": (["analyze", trace, "-o", tmp_path / "x", "--plots", tmp_path / "x"], "--plots must not be"),
+        "demo-data": (["demo", "-o", tmp_path, "--data", traces], "holds the input"),
+        "checkpoint-is-output": (["simulate", "dpd", "-o", tmp_path / "x.npz", "--checkpoint", tmp_path / "x.npz"],
+                                 "is the input"),
     }[case]
     before = _digest(tmp_path)
     _run([*args, "--force"], capsys, 2, name)
     assert _digest(tmp_path) == before and not (tmp_path / "x").exists()
 
 
-@pytest.mark.parametrize("case", ["foreign-folder", "file-as-folder", "folder-as-file"])
+@pytest.mark.parametrize("case", ["foreign-folder", "file-as-folder", "folder-as-file", "simulate-folder",
+                                  "checkpoint"])
 def test_force_never_replaces_what_jaxcilia_did_not_write(case, tmp_path, capsys):
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep\n")
     (tmp_path / "paper.txt").write_text("keep too\n")
     args, name = {
-        "foreign-folder": (["fit", COHORT, "-o", tmp_path / "mine", *TINY_FIT], "not written by jaxcilia"),
-        "file-as-folder": (["fit", COHORT, "-o", tmp_path / "paper.txt", *TINY_FIT], "not a folder"),
-        "folder-as-file": (["analyze", TRACE, "-o", tmp_path / "mine"], "is a folder"),
+        "foreign-folder": (["fit", COHORT, "-o", tmp_path / "mine", *TINY_FIT, "--force"], "not written by jaxcilia"),
+        "file-as-folder": (["fit", COHORT, "-o", tmp_path / "paper.txt", *TINY_FIT, "--force"], "not a folder"),
+        "folder-as-file": (["analyze", TRACE, "-o", tmp_path / "mine", "--force"], "is a folder"),
+        "simulate-folder": (["simulate", "langevin", "-o", tmp_path / "mine", "--n-traces", "2", "--force"],
+                            "not written by jaxcilia"),
+        "checkpoint": (["simulate", "dpd", "-o", tmp_path / "t.h5", "--checkpoint", tmp_path / "paper.txt"], "--force"),
     }[case]
     before = _digest(tmp_path)
-    _run([*args, "--force"], capsys, 2, name)
+    _run(args, capsys, 2, name)
     assert _digest(tmp_path) == before
 
 

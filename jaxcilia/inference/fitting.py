@@ -348,7 +348,8 @@ class Fit:
 
     def save(self, directory, force: bool = False) -> pathlib.Path:
         """Write `report.html`, `summary.csv`, `posterior.nc`, `lsq.csv` and `figures/` atomically
-        to `directory` (refused if it exists, unless `force`)."""
+        to `directory` (refused if it exists, unless `force`; `force` replaces only the files
+        jaxcilia wrote there, and only in a folder it made: `jaxcilia._io.atomic_dir`)."""
         with atomic_dir(directory, force) as tmp:
             self.write_outputs(tmp)
         return pathlib.Path(directory)
