@@ -21,6 +21,7 @@ import shutil
 import signal
 import sys
 import tempfile
+import threading
 
 from .errors import InputError
 
@@ -52,6 +53,9 @@ def signals_raise():
     the signal is remembered and `check_interrupt` raises it again before the next commit.
     """
     _signal.clear()
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread may set handlers; an embedding program keeps its own
+        return
     old = {s: signal.signal(s, _raise) for s in (signal.SIGINT, signal.SIGTERM)}
     hook = sys.unraisablehook
     sys.unraisablehook = lambda u: None if isinstance(u.exc_value, Interrupted) else hook(u)
