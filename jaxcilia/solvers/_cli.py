@@ -6,7 +6,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from .._io import atomic_dir, refuse_existing
+from .. import _plausible as plausible
+from .._io import atomic_dir, hold
 from ..errors import InputError
 
 _TRACE_SUFFIXES = (".h5", ".hdf5", ".npz", ".csv", ".tdms")
@@ -46,6 +47,9 @@ def _cilium(command, length_um, k_trap, theta_bb, G_over_Ez, J, alpha, drag, tem
         raise InputError(f"simulate {command}: option --drag-per-length-pN-s-per-um2: give it or --drag-model {drag_model}, not both")
     if drag_frequency_hz is not None and not (drag_frequency_hz > 0 and math.isfinite(drag_frequency_hz)):
         raise InputError(f"simulate {command}: option --drag-frequency-hz: must be positive, got {drag_frequency_hz}")
+    if length_um > 0:  # a non-positive length is named by `Geometry`
+        plausible.length_um(f"simulate {command}", "option --length-um", length_um)
+    plausible.temperature_c(f"simulate {command}", "option --temperature-c", temperature_c)
     try:
         c = Cilium(
             geometry=Geometry(length_um=length_um),
@@ -76,14 +80,37 @@ def _detector(command, sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         raise _option_error(command, err) from None
 
 
+MAX_SAMPLES = 5e7
+"""Most samples per run (all traces): 5e7 × 6 float64 columns (x, y, four quadrants) is 2.4 GB."""
+_RANGES = {  # option: (least, most, likely mistake beyond the most)
+    "--k-trap-pN-per-um": (0.0, 1e4, "an optical trap is ~0.1–1000 pN/µm; looks like pN/m"),
+    "--G-over-Ez": (0.0, 1.0, "a shear modulus below the Young's modulus: G/E_z ≤ 1"),
+    "--qpd-sensitivity-um": (1e-4, 100.0, "β is µm per unit signal; looks like nm"),
+    "--n-nodes": (2, 2000, "a finer mesh changes nothing but the run time"),
+}
+
+
+def _in_ranges(command: str, **values):
+    """Refuse an option outside its physical range, naming it and the likely mistake."""
+    for option, value in values.items():
+        lo, hi, hint = _RANGES[option]
+        size = abs(value) if option == "--qpd-sensitivity-um" else value
+        if not lo <= size <= hi:
+            raise InputError(f"simulate {command}: option {option}: {value:g} is outside {lo:g}–{hi:g} ({hint})")
+
+
 def _n_samples(command, duration_s, sample_rate_hz, n_traces) -> int:
     if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
         raise InputError(f"simulate {command}: option --sample-rate-hz: must be positive, got {sample_rate_hz}")
+    plausible.sample_rate_hz(f"simulate {command}", "option --sample-rate-hz", sample_rate_hz)
     n = int(round(duration_s * sample_rate_hz))
     if not (math.isfinite(duration_s) and n >= 2):
         raise InputError(f"simulate {command}: option --duration-s: need at least 2 samples, got {duration_s} s")
     if n_traces < 1:
         raise InputError(f"simulate {command}: option --n-traces: must be >= 1, got {n_traces}")
+    if n * n_traces > MAX_SAMPLES:
+        raise InputError(f"simulate {command}: option --duration-s: {n_traces} × {n} samples exceed {MAX_SAMPLES:g} "
+                         "(memory); shorten --duration-s or lower --n-traces / --sample-rate-hz")
     return n
 
 
@@ -217,7 +244,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         from ._langevin import simulate_tip
 
-        refuse_existing(output, force)
+        hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
+        _in_ranges("langevin", **{"--k-trap-pN-per-um": k_trap, "--G-over-Ez": g_over_ez, "--qpd-sensitivity-um": sensitivity})
         c = _cilium("langevin", length_um, k_trap, theta_bb, g_over_ez, j_rot, 0.0, drag, temperature_c, drag_model, drag_frequency_hz)
         det = _detector("langevin", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         n = _n_samples("langevin", duration_s, sample_rate_hz, n_traces)
@@ -271,7 +299,9 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         from ._beam import simulate_beam
 
-        refuse_existing(output, force)
+        hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
+        _in_ranges("beam", **{"--k-trap-pN-per-um": k_trap, "--G-over-Ez": g_over_ez, "--qpd-sensitivity-um": sensitivity,
+                              "--n-nodes": n_nodes})
         c = _cilium("beam", length_um, k_trap, theta_bb, g_over_ez, j_rot, alpha, drag, temperature_c, drag_model, drag_frequency_hz)
         det = _detector("beam", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         n = _n_samples("beam", duration_s, sample_rate_hz, n_traces)
