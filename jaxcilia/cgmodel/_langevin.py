@@ -80,4 +80,6 @@ def langevin_step(model: CGCilium, state: DPDState) -> DPDState:
     if system.body is not None:
         bs = _rigid.body_second_half(system.body, bs, F, dt)
         v = v.at[system.body.members].set(_rigid.bead_velocities(system.body, bs))
-    return DPDState(x, v, F, jnp.zeros_like(state.virial), energy, step, state.seed, bs)
+    return DPDState(position=x, velocity=v, force=F, virial=jnp.zeros_like(state.virial),
+                    stress=jnp.zeros_like(state.stress), energy=energy, step=step, seed=state.seed,
+                    body=bs)

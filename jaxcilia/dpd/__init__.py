@@ -25,7 +25,7 @@ Simulating
 ----------
     system = DPDSystem(PairTable(25.0, 4.5), box=L, species=s, inv_mass=jnp.ones(N), dt=0.04)
     init_fn, apply_fn = dpd(system)            # the pure functions
-    state = init_fn(key, R, idx)               # DPDState: position, velocity, force, virial, ...
+    state = init_fn(key, R, idx)               # DPDState: position, velocity, force, stress, ...
     state = apply_fn(state, idx)               # one modified velocity-Verlet step (λ = system.lam)
 
 `idx` is a dense (N, M) neighbour array valid for `predict_positions(system, state)`.
@@ -37,8 +37,12 @@ overflow handled outside jit; "host" k-d-tree rebuilds on CPU, `jax_md.partition
     sim.save("ckpt.npz"); sim = Simulation.load("ckpt.npz", system)   # bit-identical resume
     sim.write_log("thermo.csv")
 
-Observables: `kinetic_temperature`, `pressure` (full pair virial), `momentum`, `thermo`,
-`radial_distribution`, `self_diffusion`; `groot_warren_fluid` builds the reference fluid;
+Observables: `kinetic_temperature`, `pressure` and `pressure_tensor` (every virial: pair,
+bonded, tether, wall, rigid body), `momentum`, `thermo` (with the tensor's six components);
+from a run's series, each with a block standard error: `block_average`, `green_kubo_viscosity`,
+`cosine_shear_viscosity` (with a `CosineForce` drive), `radial_distribution_se` (any bins),
+`self_diffusion_se` (stated fit window). `DPDSystem.external` takes a body force f(R, t)
+(`ConstantForce`, `CosineForce`, or any Module). `groot_warren_fluid` builds the reference fluid;
 trajectories are extended XYZ (`TrajectoryWriter`, `read_extxyz`).
 `system.dtype = jnp.float32` runs positions/velocities/forces in float32 with float64
 virial, energy and thermo sums (see benchmarks/dpd.py for the measured trade-off).
@@ -55,16 +59,26 @@ from ._bonded import (
     bending_stiffness,
     dihedral_angle,
     mean_cos_bending,
+    term_virial,
     triangle_area,
 )
+from ._external import ConstantForce, CosineForce
 from ._integrator import DPDState, DPDSystem, dpd, force_fn, predict_positions
 from ._observables import (
+    autocorrelation,
+    block_average,
+    cosine_shear_viscosity,
+    green_kubo_viscosity,
     kinetic_temperature,
+    kinetic_tensor,
     mean_square_displacement,
     momentum,
     pressure,
+    pressure_tensor,
     radial_distribution,
+    radial_distribution_se,
     self_diffusion,
+    self_diffusion_se,
     thermo,
     unwrap,
 )
@@ -74,11 +88,13 @@ from ._run import Simulation, host_neighbor_idx
 from ._traj import TrajectoryWriter, extxyz_frame, read_extxyz
 
 __all__ = [
-    "BodyState", "CosineAngles", "DPDState", "DPDSystem", "Dihedrals", "HarmonicBonds",
-    "HarmonicWall", "PairResult", "PairTable", "RigidSphere", "Simulation", "Tethers",
-    "TrajectoryWriter", "TriangleAreas", "bending_stiffness", "dihedral_angle", "dpd",
-    "dpd_pair_forces", "extxyz_frame", "force_fn", "groot_warren_fluid", "host_neighbor_idx",
-    "kinetic_temperature", "mean_cos_bending", "mean_square_displacement", "momentum",
-    "predict_positions", "pressure", "radial_distribution", "read_extxyz", "self_diffusion",
-    "sphere_of_beads", "thermo", "triangle_area", "unwrap",
+    "BodyState", "ConstantForce", "CosineAngles", "CosineForce", "DPDState", "DPDSystem",
+    "Dihedrals", "HarmonicBonds", "HarmonicWall", "PairResult", "PairTable", "RigidSphere",
+    "Simulation", "Tethers", "TrajectoryWriter", "TriangleAreas", "autocorrelation",
+    "bending_stiffness", "block_average", "cosine_shear_viscosity", "dihedral_angle", "dpd",
+    "dpd_pair_forces", "extxyz_frame", "force_fn", "green_kubo_viscosity", "groot_warren_fluid",
+    "host_neighbor_idx", "kinetic_temperature", "kinetic_tensor", "mean_cos_bending",
+    "mean_square_displacement", "momentum", "predict_positions", "pressure", "pressure_tensor",
+    "radial_distribution", "radial_distribution_se", "read_extxyz", "self_diffusion",
+    "self_diffusion_se", "sphere_of_beads", "term_virial", "thermo", "triangle_area", "unwrap",
 ]

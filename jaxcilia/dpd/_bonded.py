@@ -4,6 +4,16 @@ Each term is an equinox Module called as `term(R, displacement_fn) -> energy` (a
 its particle indices as integer arrays, so terms compose by listing them and differentiate with
 `jax.grad`. `internal` says whether a term conserves total momentum (it depends on
 relative positions only). Energies are in the engine's units (k_BT = 1 in Groot–Warren reduced units).
+
+Virial (`term_virial`): a term that reaches positions only through `displacement_fn` has the
+virial tensor W = −(∂U/∂ε)ᵀ at ε = 0 under the homogeneous strain d → (I + ε)d of every
+displacement it asks for (positions and box deformed together), by autodiff. For an internal term
+that is Σ_k r_k ⊗ F_k over its (unwrapped) particles, for a bond r_ij ⊗ f_ij. For `Tethers` it
+is Σ (r_i − anchor_i) ⊗ F_i: each trap acts as a pair between the bead and its anchor, LAMMPS's
+convention for `fix spring/self`. Thompson, Plimpton & Mattson (2009, J Chem Phys 131:154107)
+derive both forms for many-body terms under periodic boundaries, as LAMMPS tallies them. A term with
+other position dependence supplies `virial(R, displacement_fn)` itself (`HarmonicWall`), or it
+has none (it counts as zero).
 """
 
 from typing import ClassVar
@@ -25,6 +35,23 @@ def _norm(x):
 
 def _f(x, R):
     return jnp.asarray(x, dtype=R.dtype)
+
+
+def strained(displacement_fn, strain):
+    """The displacement function of the strained system, d → (I + ε) d."""
+    deform = jnp.eye(3, dtype=strain.dtype) + strain
+    return lambda a, b: displacement_fn(a, b) @ deform.T
+
+
+def term_virial(term, R, displacement_fn):
+    """Virial tensor (3, 3) Σ r ⊗ F of one term (module docstring), in R's dtype.
+
+    W_ab = −∂U/∂ε_ba of the strained system, or the term's own `virial` when it has one.
+    """
+    if hasattr(term, "virial"):
+        return term.virial(R, displacement_fn)
+    zero = jnp.zeros((3, 3), R.dtype)
+    return -jax.grad(lambda e: term(R, strained(displacement_fn, e)))(zero).T
 
 
 class HarmonicBonds(eqx.Module):
@@ -145,10 +172,23 @@ class HarmonicWall(eqx.Module):
     offset: Float[Array, ""]
     k: Float[Array, ""]
 
-    def __call__(self, R, displacement_fn):
+    def _depth(self, R):
         n = self.normal.astype(R.dtype) / _norm(self.normal.astype(R.dtype))
-        depth = jnp.maximum(_f(self.offset, R) - R[self.indices] @ n, 0.0)
+        return jnp.maximum(_f(self.offset, R) - R[self.indices] @ n, 0.0), n
+
+    def __call__(self, R, displacement_fn):
+        depth, _ = self._depth(R)
         return 0.5 * _f(self.k, R) * jnp.sum(depth * depth)
+
+    def virial(self, R, displacement_fn):
+        """Σ (r_i − p_i) ⊗ F_i = −k Σ depth² n̂ ⊗ n̂, p_i the foot of r_i on the wall plane.
+
+        The wall acts as a pair between the particle and its nearest point on the plane
+        n̂·r = offset, as LAMMPS's `fix wall/harmonic` tallies it (force times the signed
+        particle–wall distance).
+        """
+        depth, n = self._depth(R)
+        return -_f(self.k, R) * jnp.sum(depth * depth) * jnp.outer(n, n)
 
 
 def bending_stiffness(persistence_length, bond_length, kT=1.0):

@@ -25,6 +25,7 @@ with jax.numpy_dtype_promotion("standard"):
     from jax_md import partition, space
 
 from . import _rigid
+from ._bonded import term_virial
 from ._pair import PairTable, dpd_pair_forces
 from ._rng import step_key
 
@@ -42,6 +43,11 @@ class DPDSystem(eqx.Module):
         bonded: tuple of energy terms from `_bonded` (bonds, angles, dihedrals, tethers, walls).
         body: an optional `RigidSphere`.
         dtype: float dtype of positions, velocities and forces (sums are always float64).
+        external: an optional body force, a Module called as `external(R, t) -> (N, 3)` force
+            added to every step's F (t = step·dt, the time of the force evaluation), e.g.
+            `ConstantForce` or `CosineForce`. It is not an energy term and is not in the virial
+            (LAMMPS's `fix addforce` default: the virial Σ r_i ⊗ f_i of a body force in a
+            periodic box depends on the origin); it makes the system non-momentum-conserving.
     """
 
     table: PairTable
@@ -53,6 +59,7 @@ class DPDSystem(eqx.Module):
     bonded: tuple = ()
     body: _rigid.RigidSphere | None = None
     dtype: type = eqx.field(static=True, default=jnp.float64)
+    external: eqx.Module | None = None
 
     def __check_init__(self):
         n = self.species.shape[0]
@@ -74,9 +81,11 @@ class DPDSystem(eqx.Module):
 
     @property
     def momentum_conserving(self) -> bool:
-        """True when nothing but pair forces and bonds act (no fixed beads, body, tethers, walls)."""
+        """True when nothing but pair forces and bonds act (no fixed beads, body, tethers, walls,
+        external force)."""
         no_fixed = bool(np.all(np.asarray(self.inv_mass) > 0))
-        return all(t.internal for t in self.bonded) and self.body is None and no_fixed
+        return (all(t.internal for t in self.bonded) and self.body is None and no_fixed
+                and self.external is None)
 
     @property
     def dof(self) -> int:
@@ -116,15 +125,17 @@ def neighbor_list_fns(system, skin, capacity):
 class DPDState(eqx.Module):
     """Dynamic state: positions, velocities, forces at the current step, and what they imply.
 
-    `virial` is Σ_pairs r_ij·F_ij of the pair forces (all three kinds), `energy` the
-    conservative pair + bonded energy, both of the current force evaluation; `seed` fixes the
-    pair and body noise of every step through a counter-based hash.
+    `stress` is the virial tensor W = Σ r ⊗ F (3, 3, float64) of the current force evaluation:
+    pair (C + D + R) + bonded (`_bonded.term_virial`: bonds, angles, ..., tethers, walls) + the
+    rigid body's (`_rigid.body_virial`); `virial` = trace W. `energy` is the conservative pair +
+    bonded energy; `seed` fixes the pair and body noise of every step through a counter-based hash.
     """
 
     position: Float[Array, "N 3"]
     velocity: Float[Array, "N 3"]
     force: Float[Array, "N 3"]
     virial: Float[Array, ""]
+    stress: Float[Array, "3 3"]
     energy: Float[Array, ""]
     step: Int[Array, ""]
     seed: Int[Array, ""]
@@ -132,7 +143,11 @@ class DPDState(eqx.Module):
 
 
 def force_fn(system: DPDSystem):
-    """`force(R, V, step, seed, idx) -> (F, virial, energy)`: pair + bonded forces."""
+    """`force(R, V, step, seed, idx) -> (F, stress, energy)`: pair + bonded + external forces.
+
+    `stress` is the (3, 3) float64 virial tensor of the pair and bonded forces (`DPDState`); the
+    rigid body's part needs the body state and is added by the integrator.
+    """
     disp, _ = system.space()
     table = system.table.astype(system.dtype)
     box = jnp.asarray(system.box, system.dtype)
@@ -144,12 +159,16 @@ def force_fn(system: DPDSystem):
         pair = dpd_pair_forces(table, box, R, V, system.species, idx,
                                step_key(seed, step), system.dt)
         F = pair.force
-        energy = pair.energy
+        energy, stress = pair.energy, pair.stress
         if system.bonded:
             e_b, g = jax.value_and_grad(bonded_energy)(R)
             F = F - g
             energy = energy + e_b.astype(energy.dtype)
-        return F, pair.virial, energy
+            w_b = sum(term_virial(t, R, disp) for t in system.bonded)
+            stress = stress + w_b.astype(stress.dtype)
+        if system.external is not None:
+            F = F + system.external(R, step.astype(jnp.float64) * system.dt).astype(F.dtype)
+        return F, stress, energy
 
     return force
 
@@ -203,8 +222,8 @@ def dpd(system: DPDSystem):
             R, V = _place_body(system, R, V, bs)
         seed = jax.random.randint(ks, (), 0, 2**31 - 1, dtype=jnp.int64)
         step = jnp.zeros((), jnp.int64)
-        F, vir, e = force(R, V, step, seed, idx)
-        return DPDState(R, V, F, vir, e, step, seed, bs)
+        F, w, e = force(R, V, step, seed, idx)
+        return _state(system, R, V, F, w, e, step, seed, bs)
 
     def apply_fn(state: DPDState, idx) -> DPDState:
         a = state.force * inv_m[:, None]
@@ -216,11 +235,19 @@ def dpd(system: DPDSystem):
             bs = _rigid.body_first_half(system.body, state.body, state.force, dt,
                                         _body_key(state.seed, step))
             R, V_pred = _place_body(system, R, V_pred, bs)
-        F, vir, e = force(R, V_pred, step, state.seed, idx)
+        F, w, e = force(R, V_pred, step, state.seed, idx)
         V = state.velocity + 0.5 * dt * (a + F * inv_m[:, None])
         if system.body is not None:
             bs = _rigid.body_second_half(system.body, bs, F, dt)
             V = V.at[system.body.members].set(_rigid.bead_velocities(system.body, bs))
-        return DPDState(R, V, F, vir, e, step, state.seed, bs)
+        return _state(system, R, V, F, w, e, step, state.seed, bs)
 
     return init_fn, apply_fn
+
+
+def _state(system, R, V, F, stress, energy, step, seed, bs):
+    """A `DPDState`, the body's virial added to the stress of the force evaluation."""
+    if bs is not None:
+        stress = stress + _rigid.body_virial(system.body, bs, F)
+    return DPDState(position=R, velocity=V, force=F, virial=jnp.trace(stress), stress=stress,
+                    energy=energy, step=step, seed=seed, body=bs)

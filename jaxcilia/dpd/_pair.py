@@ -63,11 +63,17 @@ class PairTable(eqx.Module):
 
 
 class PairResult(eqx.Module):
-    """Per-particle pair force (N, 3), pair virial Σ_pairs r_ij·F_ij and conservative energy."""
+    """Per-particle pair force (N, 3), pair virial Σ_pairs r_ij·F_ij, its tensor and energy.
+
+    `stress` is the pair virial tensor Σ_pairs r_ij ⊗ F_ij (r_ij = r_i − r_j minimum image,
+    F_ij the C + D + R force on i from j), symmetric since pair forces are central;
+    trace(stress) = virial to round-off. Both are summed in the acc dtype.
+    """
 
     force: Float[Array, "N 3"]
     virial: Float[Array, ""]
     energy: Float[Array, ""]
+    stress: Float[Array, "3 3"]
 
 
 def _per_pair(table, s_i, s_j):
@@ -121,7 +127,12 @@ def dpd_pair_forces(table: PairTable, box, R, V, species, idx, key, dt,
     rdotv = (dr[0] * dv[0] + dr[1] * dv[1] + dr[2] * dv[2]) / r
     f_mag = a * w - gamma * w * w * rdotv + sigma * w * theta / jnp.sqrt(dt)
     f_over_r = f_mag / r
-    force = jnp.stack([jnp.sum(f_over_r * d, axis=1) for d in dr], axis=1)
+    f = [f_over_r * d for d in dr]
+    force = jnp.stack([jnp.sum(fa, axis=1) for fa in f], axis=1)
     virial = 0.5 * jnp.sum((f_mag * r).astype(acc_dtype))
     energy = 0.25 * jnp.sum((a * rc * w * w).astype(acc_dtype))
-    return PairResult(force, virial, energy)
+    w_ab = {(a_, b_): 0.5 * jnp.sum((dr[a_] * f[b_]).astype(acc_dtype))
+            for a_ in range(3) for b_ in range(a_, 3)}
+    stress = jnp.stack([jnp.stack([w_ab[min(a_, b_), max(a_, b_)] for b_ in range(3)])
+                        for a_ in range(3)])
+    return PairResult(force, virial, energy, stress)

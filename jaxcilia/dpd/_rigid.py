@@ -106,6 +106,20 @@ def force_torque(body: RigidSphere, bs: BodyState, force):
     return jnp.sum(f, axis=0), jnp.sum(jnp.cross(bead_arms(body, bs), f), axis=0)
 
 
+def body_virial(body: RigidSphere, bs: BodyState, force):
+    """The body's virial correction −Σ_k (Q b_k) ⊗ f_k (3, 3, float64), f_k the force on bead k.
+
+    Molecular (centre-of-mass) convention for a rigid body (Allen & Tildesley 2017, Computer
+    Simulation of Liquids, §2.4): the forces on the beads act at the centre X, so with the atomic
+    Σ r_k ⊗ f_k already in the pair and bonded virials, the arm part is taken off. This removes
+    the body's internal pair forces exactly (they are balanced by the rigid constraint), and the
+    body's kinetic part is M V ⊗ V (`_observables.kinetic_tensor`). The body's own thermostat
+    forces are a bath, left out like a fix langevin's in LAMMPS.
+    """
+    arms = bead_arms(body, bs).astype(jnp.float64)
+    return -arms.T @ force[body.members].astype(jnp.float64)
+
+
 def body_first_half(body: RigidSphere, bs: BodyState, force, dt, key):
     """B-A-O-A of BAOAB: half kick with the old force, drift, exact OU step, drift."""
     dtype = bs.position.dtype

@@ -283,8 +283,8 @@ class _Null:
 
 
 def _flat_state(state: DPDState):
-    out = {k: getattr(state, k) for k in ("position", "velocity", "force", "virial", "energy",
-                                         "step", "seed")}
+    out = {k: getattr(state, k) for k in ("position", "velocity", "force", "virial", "stress",
+                                         "energy", "step", "seed")}
     if state.body is not None:
         out.update({f"body.{k}": getattr(state.body, k)
                     for k in ("position", "rotation", "velocity", "omega")})
@@ -292,9 +292,16 @@ def _flat_state(state: DPDState):
 
 
 def _unflat_state(d, system: DPDSystem):
+    """The state of a checkpoint; one written before `stress` existed loads with a NaN stress.
+
+    The stress only reports the last force evaluation (the dynamics never read it), so the
+    resumed run is unchanged and the first step it takes fills it in.
+    """
     body = None
     if system.body is not None:
         body = _rigid.BodyState(*(jnp.asarray(d[f"body.{k}"])
                                   for k in ("position", "rotation", "velocity", "omega")))
-    return DPDState(*(jnp.asarray(d[k]) for k in ("position", "velocity", "force", "virial",
-                                                  "energy", "step", "seed")), body)
+    fields = {k: jnp.asarray(d[k]) for k in ("position", "velocity", "force", "virial", "energy",
+                                             "step", "seed")}
+    stress = jnp.asarray(d["stress"]) if "stress" in d else jnp.full((3, 3), jnp.nan)
+    return DPDState(**fields, stress=stress, body=body)
