@@ -50,17 +50,20 @@ def brute_force(table, R, V, species, key, dt):
     F = np.zeros((n, 3))
     np.add.at(F, i, f)
     np.add.at(F, j, -f)
-    return F, np.sum(mag * r), np.sum(0.5 * a * rc * w**2)
+    return F, np.sum(mag * r), np.sum(0.5 * a * rc * w**2), d.T @ f
 
 
 def test_forces_match_independent_pair_loop(two_type):
     table, R, V, species, idx = two_type
     key = step_key(7, 11)
     got = pair_forces(table, BOX, R, V, species, idx, key, 0.04)
-    F, virial, energy = brute_force(table, R, V, species, key, 0.04)
+    F, virial, energy, stress = brute_force(table, R, V, species, key, 0.04)
     np.testing.assert_allclose(got.force, F, rtol=1e-11, atol=1e-11)
     np.testing.assert_allclose(float(got.virial), virial, rtol=1e-12)
     np.testing.assert_allclose(float(got.energy), energy, rtol=1e-12)
+    np.testing.assert_allclose(got.stress, stress, rtol=1e-12, atol=1e-12 * abs(virial))
+    assert got.stress.dtype == jnp.float64
+    assert float(jnp.trace(got.stress)) == pytest.approx(float(got.virial), rel=1e-13)
 
 
 def test_net_force_is_zero_to_round_off(two_type):
