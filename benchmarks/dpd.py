@@ -2,6 +2,7 @@
 
     python benchmarks/dpd.py validate [--box 8] [--steps 20000]
     python benchmarks/dpd.py speed [--sizes 3000 32000] [--steps 200] [--skins 0.3 0.6 1.0]
+    python benchmarks/dpd.py viscosity [--box 5] [--steps 10000] [--nemd-steps 10000] [--amplitude 0.2]
 
 `validate` prints ⟨T⟩, P (full virial), g(r) first peak and D against Groot & Warren (1997)
 for dt = 0.01 and 0.04 (ρ = 3, a = 25, γ = 4.5, k_BT = 1, λ = 0.5), with block standard errors.
@@ -178,6 +179,51 @@ def speed(sizes, steps, skins, policy):
             print("LAMMPS not importable: pip install 'jaxcilia[bench]'", flush=True)
 
 
+def off_diagonal_series(sim, steps):
+    """Per-step (pxy, pxz, pyz) of `D.thermo` over `steps` steps, shape (steps, 3)."""
+    names = ("pxy", "pxz", "pyz")
+    obs = jax.jit(lambda s: jnp.stack([D.thermo(sim.system, s)[k] for k in names]))
+    out = np.empty((steps, 3))
+    for k in range(steps):
+        sim.run(1, thermo_every=1)
+        out[k] = np.asarray(obs(sim.state))
+    return out
+
+
+def viscosity(box, dt, steps, nemd_steps, amplitude, t_cut, n_blocks):
+    """Green–Kubo η from the per-step off-diagonal pressure tensor, against cosine-shear NEMD."""
+    system, R = D.groot_warren_fluid(box, dt=dt)
+    sim = D.Simulation.start(system, jax.random.key(3), R, skin=0.6)
+    sim.run(int(10 / dt), thermo_every=int(10 / dt))
+    p = off_diagonal_series(sim, steps)
+    eta, se, t, running = D.green_kubo_viscosity(p, dt, system.volume, float(system.table.kT),
+                                                 t_cut, n_blocks)
+    print(f"N={system.n} L={box} dt={dt}: Green–Kubo over {steps} steps ({steps * dt:g} time units), "
+          f"t_cut={t_cut}, {n_blocks} blocks")
+    for tc in (0.0, 0.2, 0.5, 1.0, 2.0, 3.0):
+        if tc <= t_cut:
+            print(f"  running integral eta(t={tc:g}) = {running[int(round(tc / dt))]:.4f}")
+    print(f"  eta_GK   = {eta:.4f} ± {se:.4f}", flush=True)
+    drive = D.CosineForce(amplitude, box)
+    sheared = D.DPDSystem(system.table, box=system.box, species=system.species,
+                          inv_mass=system.inv_mass, dt=dt, external=drive)
+    sim = D.Simulation.start(sheared, jax.random.key(4), R, skin=0.6)
+    rise = 3.0 * 3.0 * box**2 / (4 * np.pi**2 * 0.85)  # 3 decay times ρL²/(4π²η) of the profile
+    sim.run(int(10 / dt + rise / dt) // 10 * 10, thermo_every=10)
+    every, xs, vs, temps = 10, [], [], []
+    for _ in range(nemd_steps // every):
+        temps.append(sim.run(every, thermo_every=every)[-1]["temperature"])
+        xs.append(np.asarray(sim.state.position))
+        vs.append(np.asarray(sim.state.velocity))
+    eta_n, se_n, v0, v0_se = D.cosine_shear_viscosity(np.array(xs), np.array(vs), box, amplitude,
+                                                      n_blocks)
+    print(f"  cosine NEMD A={amplitude} over {nemd_steps} steps: v0 = {v0:.4f} ± {v0_se:.4f} "
+          f"(max shear rate {2 * np.pi / box * v0:.3f}), <T> = {np.mean(temps):.4f}")
+    print(f"  eta_NEMD = {eta_n:.4f} ± {se_n:.4f}")
+    print(f"  eta_GK / eta_NEMD = {eta / eta_n:.3f} ± {np.hypot(se / eta_n, eta * se_n / eta_n**2):.3f}",
+          flush=True)
+
+
 def main():
     jax.config.update("jax_enable_x64", True)
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -190,9 +236,19 @@ def main():
     s.add_argument("--steps", type=int, default=200)
     s.add_argument("--skins", type=float, nargs="+", default=[0.3, 0.6, 1.0])
     s.add_argument("--policy", default="auto")
+    e = sub.add_parser("viscosity")
+    e.add_argument("--box", type=float, default=5.0)
+    e.add_argument("--dt", type=float, default=0.04)
+    e.add_argument("--steps", type=int, default=10000)
+    e.add_argument("--nemd-steps", type=int, default=10000)
+    e.add_argument("--amplitude", type=float, default=0.2)
+    e.add_argument("--t-cut", type=float, default=2.0)
+    e.add_argument("--blocks", type=int, default=10)
     a = p.parse_args()
     if a.mode == "validate":
         validate(a.box, a.steps)
+    elif a.mode == "viscosity":
+        viscosity(a.box, a.dt, a.steps, a.nemd_steps, a.amplitude, a.t_cut, a.blocks)
     else:
         speed(a.sizes, a.steps, a.skins, a.policy)
 
