@@ -47,7 +47,7 @@ def test_bonded_dimers_against_direct_bond_sum():
     assert float(state.virial) == pytest.approx(float(np.sum(d * f_j)), rel=1e-12)
 
 
-def test_chain_with_angles_and_dihedrals_against_unwrapped_atomic_virial():
+def test_chain_with_angles_dihedrals_areas_against_unwrapped_atomic_virial():
     """A chain crossing the box: strain derivative = Σ_k x_k ⊗ F_k over the unwrapped chain."""
     rng = np.random.default_rng(1)
     n = 12
@@ -57,7 +57,9 @@ def test_chain_with_angles_and_dihedrals_against_unwrapped_atomic_virial():
     terms = (D.HarmonicBonds(jnp.asarray(np.stack([np.arange(n - 1), np.arange(1, n)], 1)), 80.0, 0.5),
              D.CosineAngles(jnp.asarray(np.stack([np.arange(n - 2), np.arange(1, n - 1),
                                                   np.arange(2, n)], 1)), 3.0),
-             D.Dihedrals(jnp.asarray(np.stack([np.arange(n - 3) + s for s in range(4)], 1)), 1.5, 0.4))
+             D.Dihedrals(jnp.asarray(np.stack([np.arange(n - 3) + s for s in range(4)], 1)), 1.5, 0.4),
+             D.TriangleAreas(jnp.asarray(np.stack([np.arange(n - 2) + s for s in range(3)], 1)),
+                             5.0, 0.1))
     state = stress_of(system_with(terms, n), np.mod(x, BOX))
     free = lambda a, b: a - b  # noqa: E731
     F = -jax.grad(lambda y: sum(t(y, free) for t in terms))(jnp.asarray(x))
