@@ -131,8 +131,8 @@ def dpd_pair_forces(table: PairTable, box, R, V, species, idx, key, dt,
     force = jnp.stack([jnp.sum(fa, axis=1) for fa in f], axis=1)
     virial = 0.5 * jnp.sum((f_mag * r).astype(acc_dtype))
     energy = 0.25 * jnp.sum((a * rc * w * w).astype(acc_dtype))
-    w_ab = {(a_, b_): 0.5 * jnp.sum((dr[a_] * f[b_]).astype(acc_dtype))
-            for a_ in range(3) for b_ in range(a_, 3)}
+    w_ab = {(a_, b_): 0.5 * jnp.sum(jnp.sum((dr[a_] * f[b_]).astype(acc_dtype), axis=1))
+            for a_ in range(3) for b_ in range(a_, 3)}  # row sums first: they fuse with the force's
     stress = jnp.stack([jnp.stack([w_ab[min(a_, b_), max(a_, b_)] for b_ in range(3)])
                         for a_ in range(3)])
     return PairResult(force, virial, energy, stress)
