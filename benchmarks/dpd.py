@@ -35,6 +35,21 @@ list entry) over a full dense list, which holds ~5× more entries than LAMMPS's 
 (a half list with scatter-add measured slower on XLA CPU); and at dt = 0.04 a skin of 0.3
 is crossed every step (LAMMPS rebuilds every step too), so a k-d-tree rebuild each step or two.
 float32 buys 1.2–1.3× on CPU (the rebuild stays float64 in numpy).
+
+`viscosity` measures the shear viscosity of the same fluid two ways in one run: Green–Kubo from
+the per-step off-diagonal pressure tensor (pxy, pxz, pyz of `thermo`, every virial included;
+`green_kubo_viscosity`, trapezoid to t_cut, block errors), and periodic-shear NEMD with a
+`CosineForce` drive f_x = A cos(2πz/L) (Hess 2002; `cosine_shear_viscosity`).
+Measured 2026-12-16, same box, shared load ~12, dt = 0.04, N = 375 (L = 5):
+
+    viscosity --steps 40000 --nemd-steps 20000 --amplitude 0.1 --t-cut 3
+      GK running integral eta(t): 0.765 (t=0.2), 0.813 (0.5), 0.869 (1), 0.866 (2), 0.855 (3)
+      eta_GK   = 0.855 ± 0.036 (t_cut = 3, 10 blocks of 160 time units)
+      eta_NEMD = 0.812 ± 0.015 (A = 0.1, v0 = 0.234 ± 0.004, max shear rate 0.29, <T> = 1.037)
+      eta_GK / eta_NEMD = 1.05 ± 0.05
+    defaults (--steps 10000 --nemd-steps 10000 --amplitude 0.2 --t-cut 2):
+      eta_GK = 0.900 ± 0.071, eta_NEMD = 0.814 ± 0.016 (shear rate 0.59, <T> = 1.076), ratio 1.11 ± 0.09
+    NEMD at A = 0.1 over 10000 steps: 0.818 ± 0.022 (no shear thinning resolved between A = 0.1 and 0.2)
 """
 
 import argparse
@@ -180,7 +195,12 @@ def speed(sizes, steps, skins, policy):
 
 
 def off_diagonal_series(sim, steps):
-    """Per-step (pxy, pxz, pyz) of `D.thermo` over `steps` steps, shape (steps, 3)."""
+    """Per-step (pxy, pxz, pyz) of `D.thermo` over `steps` steps, shape (steps, 3).
+
+    One `run(1)` per step, read from the state (the log keeps only its own columns for now);
+    the same series is `sim.run(steps, thermo_every=1)`'s columns once the log carries every
+    key of `thermo`.
+    """
     names = ("pxy", "pxz", "pyz")
     obs = jax.jit(lambda s: jnp.stack([D.thermo(sim.system, s)[k] for k in names]))
     out = np.empty((steps, 3))
