@@ -148,3 +148,24 @@ def test_checkpoint_without_stress_still_loads(tmp_path):
     old.run(10, thermo_every=10)
     assert np.array_equal(old.state.position, straight.state.position)
     assert np.array_equal(old.state.stress, straight.state.stress)
+
+
+def test_ideal_gas_of_dimers_has_the_molecular_pressure():
+    """100 harmonic dimers with a = 0 (DPD thermostat only): the bond virial theorem
+    ⟨r·∇U⟩ = 3k_BT per bond gives P = (dof − 3·n_bonds)k_BT/(3V) ≈ n_mol k_BT — half the
+    pressure without the bond virial. dt = 0.01 and ω dt = 0.06 keep the Verlet bias ≪ 1 %."""
+    box, m = 4.0, 100
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0, box, (m, 3))
+    R = jnp.asarray(np.concatenate([a, np.mod(a + 0.3 * rng.normal(size=(m, 3)), box)]))
+    bonds = D.HarmonicBonds(jnp.asarray(np.stack([np.arange(m), np.arange(m, 2 * m)], 1)), 20.0, 0.5)
+    system = D.DPDSystem(D.PairTable(0.0, 4.5), box=box, species=jnp.zeros(2 * m, jnp.int32),
+                         inv_mass=jnp.ones(2 * m), dt=0.01, bonded=(bonds,))
+    sim = D.Simulation.start(system, jax.random.key(1), R, skin=0.5)
+    sim.run(500, thermo_every=50)
+    rows = sim.run(4000, thermo_every=10)
+    P, se = D.block_average([r["pressure"] for r in rows])
+    T = np.mean([r["temperature"] for r in rows])
+    expected = (system.dof - 3 * m) * T / (3 * box**3)
+    assert abs(P - expected) < 4 * se + 0.01 * expected
+    assert se < 0.05 * expected
