@@ -13,10 +13,10 @@ BOX = 5.0
 NO_PAIRS = D.PairTable(0.0, 0.0)  # a = γ = 0: the pair forces (and their virial) vanish exactly
 
 
-def system_with(bonded=(), n=None, body=None, inv_mass=None, table=NO_PAIRS, species=None):
-    return D.DPDSystem(table, box=BOX, species=jnp.zeros(n, jnp.int32) if species is None else species,
+def system_with(bonded=(), n=None, body=None, inv_mass=None, table=NO_PAIRS, external=None):
+    return D.DPDSystem(table, box=BOX, species=jnp.zeros(n, jnp.int32),
                        inv_mass=jnp.ones(n) if inv_mass is None else inv_mass, dt=0.01,
-                       bonded=bonded, body=body)
+                       bonded=bonded, body=body, external=external)
 
 
 def stress_of(system, R, body_centre=None):
@@ -108,8 +108,9 @@ def test_pure_fluid_stress_trace_is_the_pair_virial(fluid_state):
 
 
 def test_rigid_body_internal_forces_leave_no_virial():
-    """A body of mutually repelling beads: its internal pair virial is cancelled by the body term;
-    a tether on one bead then acts at the centre: W = (X − anchor) ⊗ F."""
+    """A body of mutually repelling beads: its internal pair virial is cancelled by the body term
+    (and a body force, outside the virial, adds none); a tether on one bead then acts at the
+    centre: W = (X − anchor) ⊗ F."""
     offsets = D.sphere_of_beads(20, 0.6)
     n = 20
     body = D.RigidSphere(jnp.arange(n), offsets, jnp.asarray(1.0), jnp.asarray(1.0),
@@ -117,7 +118,8 @@ def test_rigid_body_internal_forces_leave_no_virial():
     centre = jnp.array([4.8, 0.1, 2.5])  # beads wrap across the boundary
     R = np.mod(np.asarray(centre + offsets), BOX)
     table = D.PairTable(25.0, 4.5)
-    plain = system_with(n=n, body=body, inv_mass=jnp.zeros(n), table=table)
+    plain = system_with(n=n, body=body, inv_mass=jnp.zeros(n), table=table,
+                        external=D.ConstantForce([0.3, -2.0, 1.0]))
     state = stress_of(plain, R, body_centre=centre)
     idx, _ = D.host_neighbor_idx(R, BOX, 1.3)
     pair = D.dpd_pair_forces(table, BOX, state.position, state.velocity, plain.species, idx,

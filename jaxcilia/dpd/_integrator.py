@@ -143,10 +143,12 @@ class DPDState(eqx.Module):
 
 
 def force_fn(system: DPDSystem):
-    """`force(R, V, step, seed, idx) -> (F, stress, energy)`: pair + bonded + external forces.
+    """`force(R, V, step, seed, idx, body_state=None) -> (F, stress, energy)`.
 
-    `stress` is the (3, 3) float64 virial tensor of the pair and bonded forces (`DPDState`); the
-    rigid body's part needs the body state and is added by the integrator.
+    F is the pair + bonded + external force; `stress` the (3, 3) float64 virial tensor of the
+    pair and bonded forces plus the rigid body's correction (`DPDState`), which needs the body's
+    state at R (`body_state`, required when the system has a body). The external force is in F
+    only, not in the stress.
     """
     disp, _ = system.space()
     table = system.table.astype(system.dtype)
@@ -155,9 +157,8 @@ def force_fn(system: DPDSystem):
     def bonded_energy(R):
         return sum((t(R, disp) for t in system.bonded), jnp.zeros((), R.dtype))
 
-    def force(R, V, step, seed, idx):
-        pair = dpd_pair_forces(table, box, R, V, system.species, idx,
-                               step_key(seed, step), system.dt)
+    def force(R, V, step, seed, idx, body_state=None):
+        pair = dpd_pair_forces(table, box, R, V, system.species, idx, step_key(seed, step), system.dt)
         F = pair.force
         energy, stress = pair.energy, pair.stress
         if system.bonded:
@@ -166,6 +167,10 @@ def force_fn(system: DPDSystem):
             energy = energy + e_b.astype(energy.dtype)
             w_b = sum(term_virial(t, R, disp) for t in system.bonded)
             stress = stress + w_b.astype(stress.dtype)
+        if system.body is not None:
+            if body_state is None:
+                raise ValueError("force_fn: a system with a rigid body needs its body_state")
+            stress = stress + _rigid.body_virial(system.body, body_state, F)
         if system.external is not None:
             F = F + system.external(R, step.astype(jnp.float64) * system.dt).astype(F.dtype)
         return F, stress, energy
@@ -222,8 +227,8 @@ def dpd(system: DPDSystem):
             R, V = _place_body(system, R, V, bs)
         seed = jax.random.randint(ks, (), 0, 2**31 - 1, dtype=jnp.int64)
         step = jnp.zeros((), jnp.int64)
-        F, w, e = force(R, V, step, seed, idx)
-        return _state(system, R, V, F, w, e, step, seed, bs)
+        F, w, e = force(R, V, step, seed, idx, bs)
+        return _state(R, V, F, w, e, step, seed, bs)
 
     def apply_fn(state: DPDState, idx) -> DPDState:
         a = state.force * inv_m[:, None]
@@ -235,19 +240,17 @@ def dpd(system: DPDSystem):
             bs = _rigid.body_first_half(system.body, state.body, state.force, dt,
                                         _body_key(state.seed, step))
             R, V_pred = _place_body(system, R, V_pred, bs)
-        F, w, e = force(R, V_pred, step, state.seed, idx)
+        F, w, e = force(R, V_pred, step, state.seed, idx, bs)
         V = state.velocity + 0.5 * dt * (a + F * inv_m[:, None])
         if system.body is not None:
             bs = _rigid.body_second_half(system.body, bs, F, dt)
             V = V.at[system.body.members].set(_rigid.bead_velocities(system.body, bs))
-        return _state(system, R, V, F, w, e, step, state.seed, bs)
+        return _state(R, V, F, w, e, step, state.seed, bs)
 
     return init_fn, apply_fn
 
 
-def _state(system, R, V, F, stress, energy, step, seed, bs):
-    """A `DPDState`, the body's virial added to the stress of the force evaluation."""
-    if bs is not None:
-        stress = stress + _rigid.body_virial(system.body, bs, F)
+def _state(R, V, F, stress, energy, step, seed, bs):
+    """A `DPDState`; its scalar virial is the trace of the stress."""
     return DPDState(position=R, velocity=V, force=F, virial=jnp.trace(stress), stress=stress,
                     energy=energy, step=step, seed=seed, body=bs)
