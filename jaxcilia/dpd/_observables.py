@@ -21,9 +21,14 @@ from ._rigid import body_kinetic_temperature
 _TENSOR_COMPONENTS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 
 
-def _twice_kinetic(system: DPDSystem, state: DPDState):
+def _masses(system: DPDSystem):
+    """Masses of the mobile particles, 0 for fixed ones and body beads."""
     inv_m = system.inv_mass
-    m = jnp.where(inv_m > 0, 1.0 / jnp.where(inv_m > 0, inv_m, 1.0), 0.0)
+    return jnp.where(inv_m > 0, 1.0 / jnp.where(inv_m > 0, inv_m, 1.0), 0.0)
+
+
+def _twice_kinetic(system: DPDSystem, state: DPDState):
+    m = _masses(system)
     v2 = jnp.sum(state.velocity.astype(jnp.float64) ** 2, axis=1)
     return jnp.sum(m * v2)
 
@@ -35,8 +40,7 @@ def kinetic_temperature(system: DPDSystem, state: DPDState):
 
 def kinetic_tensor(system: DPDSystem, state: DPDState):
     """K = Σ m v ⊗ v (3, 3) of the mobile particles, plus M V ⊗ V of the rigid body (its centre)."""
-    inv_m = system.inv_mass
-    m = jnp.where(inv_m > 0, 1.0 / jnp.where(inv_m > 0, inv_m, 1.0), 0.0)
+    m = _masses(system)
     v = state.velocity.astype(jnp.float64)
     k = (m[:, None] * v).T @ v
     if system.body is not None:
@@ -61,8 +65,7 @@ def pressure(system: DPDSystem, state: DPDState):
 
 def momentum(system: DPDSystem, state: DPDState):
     """Total momentum (3,) of the mobile particles plus the rigid body."""
-    inv_m = system.inv_mass
-    m = jnp.where(inv_m > 0, 1.0 / jnp.where(inv_m > 0, inv_m, 1.0), 0.0)
+    m = _masses(system)
     p = jnp.sum(m[:, None] * state.velocity.astype(jnp.float64), axis=0)
     if system.body is not None:
         p = p + system.body.mass * state.body.velocity.astype(jnp.float64)
