@@ -50,6 +50,13 @@ Measured 2026-12-16, same box, shared load ~12, dt = 0.04, N = 375 (L = 5):
     defaults (--steps 10000 --nemd-steps 10000 --amplitude 0.2 --t-cut 2):
       eta_GK = 0.900 ± 0.071, eta_NEMD = 0.814 ± 0.016 (shear rate 0.59, <T> = 1.076), ratio 1.11 ± 0.09
     NEMD at A = 0.1 over 10000 steps: 0.818 ± 0.022 (no shear thinning resolved between A = 0.1 and 0.2)
+    --box 6 --steps 20000 --nemd-steps 10000 --amplitude 0.07 (N = 648):
+      eta_GK = 0.887 ± 0.026, eta_NEMD = 0.796 ± 0.024 (shear rate 0.25), ratio 1.11 ± 0.05
+    --box 8 --steps 10000 --nemd-steps 10000 --amplitude 0.05 (N = 1536):
+      eta_GK = 0.731 ± 0.047, eta_NEMD = 0.844 ± 0.015 (shear rate 0.23), ratio 0.87 ± 0.06
+    Over the three boxes: eta_GK = 0.853 ± 0.019, eta_NEMD = 0.823 ± 0.010 (inverse-variance means),
+    ratio 1.04 ± 0.03. The three GK values scatter more than their 10-block errors (chi² ≈ 8.5 on
+    2 dof), so read those errors as optimistic by ~2×; NEMD measures η(k = 2π/L), GK η(k → 0).
 """
 
 import argparse
