@@ -2,6 +2,7 @@
 
     python benchmarks/dpd.py validate [--box 8] [--steps 20000]
     python benchmarks/dpd.py speed [--sizes 3000 32000] [--steps 200] [--skins 0.3 0.6 1.0]
+    python benchmarks/dpd.py viscosity [--box 5] [--steps 10000] [--nemd-steps 10000] [--amplitude 0.2]
 
 `validate` prints ⟨T⟩, P (full virial), g(r) first peak and D against Groot & Warren (1997)
 for dt = 0.01 and 0.04 (ρ = 3, a = 25, γ = 4.5, k_BT = 1, λ = 0.5), with block standard errors.
@@ -34,6 +35,28 @@ list entry) over a full dense list, which holds ~5× more entries than LAMMPS's 
 (a half list with scatter-add measured slower on XLA CPU); and at dt = 0.04 a skin of 0.3
 is crossed every step (LAMMPS rebuilds every step too), so a k-d-tree rebuild each step or two.
 float32 buys 1.2–1.3× on CPU (the rebuild stays float64 in numpy).
+
+`viscosity` measures the shear viscosity of the same fluid two ways in one run: Green–Kubo from
+the per-step off-diagonal pressure tensor (pxy, pxz, pyz of `thermo`, every virial included;
+`green_kubo_viscosity`, trapezoid to t_cut, block errors), and periodic-shear NEMD with a
+`CosineForce` drive f_x = A cos(2πz/L) (Hess 2002; `cosine_shear_viscosity`).
+Measured 2026-12-16, same box, shared load ~12, dt = 0.04, N = 375 (L = 5):
+
+    viscosity --steps 40000 --nemd-steps 20000 --amplitude 0.1 --t-cut 3
+      GK running integral eta(t): 0.765 (t=0.2), 0.813 (0.5), 0.869 (1), 0.866 (2), 0.855 (3)
+      eta_GK   = 0.855 ± 0.036 (t_cut = 3, 10 blocks of 160 time units)
+      eta_NEMD = 0.812 ± 0.015 (A = 0.1, v0 = 0.234 ± 0.004, max shear rate 0.29, <T> = 1.037)
+      eta_GK / eta_NEMD = 1.05 ± 0.05
+    defaults (--steps 10000 --nemd-steps 10000 --amplitude 0.2 --t-cut 2):
+      eta_GK = 0.900 ± 0.071, eta_NEMD = 0.814 ± 0.016 (shear rate 0.59, <T> = 1.076), ratio 1.11 ± 0.09
+    NEMD at A = 0.1 over 10000 steps: 0.818 ± 0.022 (no shear thinning resolved between A = 0.1 and 0.2)
+    --box 6 --steps 20000 --nemd-steps 10000 --amplitude 0.07 (N = 648):
+      eta_GK = 0.887 ± 0.026, eta_NEMD = 0.796 ± 0.024 (shear rate 0.25), ratio 1.11 ± 0.05
+    --box 8 --steps 10000 --nemd-steps 10000 --amplitude 0.05 (N = 1536):
+      eta_GK = 0.731 ± 0.047, eta_NEMD = 0.844 ± 0.015 (shear rate 0.23), ratio 0.87 ± 0.06
+    Over the three boxes: eta_GK = 0.853 ± 0.019, eta_NEMD = 0.823 ± 0.010 (inverse-variance means),
+    ratio 1.04 ± 0.03. The three GK values scatter more than their 10-block errors (chi² ≈ 8.5 on
+    2 dof), so read those errors as optimistic by ~2×; NEMD measures η(k = 2π/L), GK η(k → 0).
 """
 
 import argparse
@@ -218,6 +241,56 @@ def speed(sizes, steps, skins, policy, device):
             print("LAMMPS not importable: pip install 'jaxcilia[bench]'", flush=True)
 
 
+def off_diagonal_series(sim, steps):
+    """Per-step (pxy, pxz, pyz) of `D.thermo` over `steps` steps, shape (steps, 3).
+
+    One `run(1)` per step, read from the state (the log keeps only its own columns for now);
+    the same series is `sim.run(steps, thermo_every=1)`'s columns once the log carries every
+    key of `thermo`.
+    """
+    names = ("pxy", "pxz", "pyz")
+    obs = jax.jit(lambda s: jnp.stack([D.thermo(sim.system, s)[k] for k in names]))
+    out = np.empty((steps, 3))
+    for k in range(steps):
+        sim.run(1, thermo_every=1)
+        out[k] = np.asarray(obs(sim.state))
+    return out
+
+
+def viscosity(box, dt, steps, nemd_steps, amplitude, t_cut, n_blocks):
+    """Green–Kubo η from the per-step off-diagonal pressure tensor, against cosine-shear NEMD."""
+    system, R = D.groot_warren_fluid(box, dt=dt)
+    sim = D.Simulation.start(system, jax.random.key(3), R, skin=0.6)
+    sim.run(int(10 / dt), thermo_every=int(10 / dt))
+    p = off_diagonal_series(sim, steps)
+    eta, se, t, running = D.green_kubo_viscosity(p, dt, system.volume, float(system.table.kT),
+                                                 t_cut, n_blocks)
+    print(f"N={system.n} L={box} dt={dt}: Green–Kubo over {steps} steps ({steps * dt:g} time units), "
+          f"t_cut={t_cut}, {n_blocks} blocks")
+    for tc in (0.0, 0.2, 0.5, 1.0, 2.0, 3.0):
+        if tc <= t_cut:
+            print(f"  running integral eta(t={tc:g}) = {running[int(round(tc / dt))]:.4f}")
+    print(f"  eta_GK   = {eta:.4f} ± {se:.4f}", flush=True)
+    drive = D.CosineForce(amplitude, box)
+    sheared = D.DPDSystem(system.table, box=system.box, species=system.species,
+                          inv_mass=system.inv_mass, dt=dt, external=drive)
+    sim = D.Simulation.start(sheared, jax.random.key(4), R, skin=0.6)
+    rise = 3.0 * 3.0 * box**2 / (4 * np.pi**2 * 0.85)  # 3 decay times ρL²/(4π²η) of the profile
+    sim.run(int(10 / dt + rise / dt) // 10 * 10, thermo_every=10)
+    every, xs, vs, temps = 10, [], [], []
+    for _ in range(nemd_steps // every):
+        temps.append(sim.run(every, thermo_every=every)[-1]["temperature"])
+        xs.append(np.asarray(sim.state.position))
+        vs.append(np.asarray(sim.state.velocity))
+    eta_n, se_n, v0, v0_se = D.cosine_shear_viscosity(np.array(xs), np.array(vs), box, amplitude,
+                                                      n_blocks)
+    print(f"  cosine NEMD A={amplitude} over {nemd_steps} steps: v0 = {v0:.4f} ± {v0_se:.4f} "
+          f"(max shear rate {2 * np.pi / box * v0:.3f}), <T> = {np.mean(temps):.4f}")
+    print(f"  eta_NEMD = {eta_n:.4f} ± {se_n:.4f}")
+    print(f"  eta_GK / eta_NEMD = {eta / eta_n:.3f} ± {np.hypot(se / eta_n, eta * se_n / eta_n**2):.3f}",
+          flush=True)
+
+
 def main():
     jax.config.update("jax_enable_x64", True)
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -232,9 +305,19 @@ def main():
     s.add_argument("--policy", default="cells", choices=["cells", "jax-md"])
     s.add_argument("--device", default="auto", choices=["auto", "cpu", "gpu"],
                    help="gpu: run jaxcilia on the accelerator (rates by wall clock); auto detects it")
+    e = sub.add_parser("viscosity")
+    e.add_argument("--box", type=float, default=5.0)
+    e.add_argument("--dt", type=float, default=0.04)
+    e.add_argument("--steps", type=int, default=10000)
+    e.add_argument("--nemd-steps", type=int, default=10000)
+    e.add_argument("--amplitude", type=float, default=0.2)
+    e.add_argument("--t-cut", type=float, default=2.0)
+    e.add_argument("--blocks", type=int, default=10)
     a = p.parse_args()
     if a.mode == "validate":
         validate(a.box, a.steps)
+    elif a.mode == "viscosity":
+        viscosity(a.box, a.dt, a.steps, a.nemd_steps, a.amplitude, a.t_cut, a.blocks)
     else:
         device = a.device if a.device != "auto" else ("gpu" if jax.default_backend() == "gpu" else "cpu")
         speed(a.sizes, a.steps, a.skins, a.policy, device)

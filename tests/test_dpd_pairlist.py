@@ -67,10 +67,12 @@ def test_half_list_forces_match_the_pair_loop(box):
     _, nl = complete_list(box, 1.1 + 0.3, R)
     key = step_key(7, 11)
     got = jax.jit(_pairlist.pair_forces)(table, jnp.asarray(box), R, V, species, nl, key, 0.04)
-    F, virial, energy = brute_force(table, R, V, species, key, 0.04, box=box)
+    F, virial, energy, stress = brute_force(table, R, V, species, key, 0.04, box=box)
     np.testing.assert_allclose(got.force, F, rtol=1e-11, atol=1e-11)
     np.testing.assert_allclose(float(got.virial), virial, rtol=1e-12)
     np.testing.assert_allclose(float(got.energy), energy, rtol=1e-12)
+    np.testing.assert_allclose(got.stress, stress, rtol=1e-11, atol=1e-12 * abs(virial))
+    np.testing.assert_allclose(float(jnp.trace(got.stress)), virial, rtol=1e-12)
     scale = float(jnp.max(jnp.abs(got.force)))
     assert float(jnp.max(jnp.abs(jnp.sum(got.force, axis=0)))) < 1e-13 * scale * n
 

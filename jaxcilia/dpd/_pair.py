@@ -63,11 +63,17 @@ class PairTable(eqx.Module):
 
 
 class PairResult(eqx.Module):
-    """Per-particle pair force (N, 3), pair virial Σ_pairs r_ij·F_ij and conservative energy."""
+    """Per-particle pair force (N, 3), pair virial Σ_pairs r_ij·F_ij, its tensor and energy.
+
+    `stress` is the pair virial tensor Σ_pairs r_ij ⊗ F_ij (r_ij = r_i − r_j minimum image,
+    F_ij the C + D + R force on i from j), symmetric since pair forces are central;
+    trace(stress) = virial to round-off. Both are summed in the acc dtype.
+    """
 
     force: Float[Array, "N 3"]
     virial: Float[Array, ""]
     energy: Float[Array, ""]
+    stress: Float[Array, "3 3"]
 
 
 def _per_pair(table, s_i, s_j):
@@ -117,10 +123,11 @@ def dpd_pair_forces(table: PairTable, box, R, V, species, idx, key, dt,
     rdotv = (dr[0] * dv[0] + dr[1] * dv[1] + dr[2] * dv[2]) / r
     f_mag, e_pair = pair_force_magnitude(table, species[:, None], species[j], w, rdotv, theta, dt)
     f_over_r = f_mag / r
-    force = jnp.stack([jnp.sum(f_over_r * d, axis=1) for d in dr], axis=1)
+    f = [f_over_r * d for d in dr]
+    force = jnp.stack([jnp.sum(fa, axis=1) for fa in f], axis=1)
     virial = 0.5 * jnp.sum((f_mag * r).astype(acc_dtype))
     energy = 0.5 * jnp.sum(e_pair.astype(acc_dtype))
-    return PairResult(force, virial, energy)
+    return PairResult(force, virial, energy, pair_stress(dr, f, acc_dtype, 0.5))
 
 
 def pair_force_magnitude(table: PairTable, s_i, s_j, w, rdotv, theta, dt):
@@ -133,3 +140,13 @@ def pair_force_magnitude(table: PairTable, s_i, s_j, w, rdotv, theta, dt):
     sigma = jnp.sqrt(2.0 * gamma * table.kT)
     f_mag = a * w - gamma * w * w * rdotv + sigma * w * theta / jnp.sqrt(dt)
     return f_mag, 0.5 * a * table.r_cut * w * w
+
+
+def pair_stress(dr, f, acc_dtype, weight):
+    """weight · Σ r_ij ⊗ F_ij (3, 3) from the components dr[a], f[b] over the pairs of a list
+    (weight ½ for a full list, which holds each pair twice; rows summed first, as the forces)."""
+    def total(x):
+        return jnp.sum(jnp.sum(x.astype(acc_dtype), axis=-1)) if x.ndim > 1 else jnp.sum(x.astype(acc_dtype))
+
+    w_ab = {(a, b): weight * total(dr[a] * f[b]) for a in range(3) for b in range(a, 3)}
+    return jnp.stack([jnp.stack([w_ab[min(a, b), max(a, b)] for b in range(3)]) for a in range(3)])

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from ._pair import PairResult, PairTable, minimum_image, pair_force_magnitude
+from ._pair import PairResult, PairTable, minimum_image, pair_force_magnitude, pair_stress
 from ._rng import pair_noise
 
 _HALF_COLUMNS = ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1))
@@ -249,10 +249,10 @@ def pair_forces(table: PairTable, box, R, V, species, nl: PairList, key, dt,
     theta = pair_noise(key, orig[a_], orig[b_], R.dtype)
     rdotv = (dr[0] * dv[0] + dr[1] * dv[1] + dr[2] * dv[2]) / r
     f_mag, energy_ij = pair_force_magnitude(table, s_sorted[a_], s_sorted[b_], w, rdotv, theta, dt)
-    f_over_r = f_mag / r
-    Fs = jnp.stack([jax.ops.segment_sum(f_over_r * x, a_, n + 1, indices_are_sorted=True)
-                    - jax.ops.segment_sum(f_over_r * x, b_, n + 1) for x in dr], axis=1)
+    f = [(f_mag / r) * x for x in dr]
+    Fs = jnp.stack([jax.ops.segment_sum(fx, a_, n + 1, indices_are_sorted=True)
+                    - jax.ops.segment_sum(fx, b_, n + 1) for fx in f], axis=1)
     force = Fs[:n][nl.inv]
     virial = jnp.sum((f_mag * r).astype(acc_dtype))
     energy = jnp.sum(energy_ij.astype(acc_dtype))
-    return PairResult(force, virial, energy)
+    return PairResult(force, virial, energy, pair_stress(dr, f, acc_dtype, 1.0))
