@@ -84,8 +84,8 @@ def test_trajectory_and_log_outputs(tmp_path):
         sim.run(20, thermo_every=20, trajectory=path)
     sim.write_log(tmp_path / "thermo.csv")
     head = (tmp_path / "thermo.csv").read_text().splitlines()
-    assert head[0].split(",") == ["step", "time", "temperature", "pressure", "energy", "momentum",
-                                  "rebuilds"]
+    assert head[0].split(",") == ["step", "time", "temperature", "pressure", "energy", "pxx", "pyy",
+                                  "pzz", "pxy", "pxz", "pyz", "momentum", "rebuilds"]
     assert len(head) == 1 + len(sim.log)
     with pytest.raises(InputError, match="multiple"):
         sim.run(30, thermo_every=20)

@@ -289,12 +289,14 @@ class Simulation:
         if "state.position" not in z or z["state.position"].shape != (system.n, 3):
             raise InputError(f"{path}: checkpoint does not match a system of {system.n} particles")
         state = _unflat_state({k[6:]: v for k, v in z.items() if k.startswith("state.")}, system)
-        sim = cls(system, state, skin=float(z["meta.skin"]), policy=str(z["meta.policy"]),
-                  capacity=capacity)
+        policy = str(z.get("meta.policy", ""))
+        if policy not in _POLICIES:
+            raise InputError(f"{path}: written by an older jaxcilia DPD engine (neighbour policy "
+                             f"{policy!r}); restart the run from its positions")
+        sim = cls(system, state, skin=float(z["meta.skin"]), policy=policy, capacity=capacity)
         if sim.policy == "cells":
             if any(f"nbr.{k}" not in z for k in _PAIRLIST_FIELDS):
-                raise InputError(f"{path}: not a checkpoint of this jaxcilia version's DPD engine "
-                                 "(no cell pair list); restart the run from its positions")
+                raise InputError(f"{path}: not a DPD checkpoint (no pair list)")
             sim._neighbors = _pairlist.PairList(*(jnp.asarray(z[f"nbr.{k}"]) for k in _PAIRLIST_FIELDS))
             sim._cap = _pairlist.Capacity(*(int(c) for c in z["meta.capacity"]))
         else:
