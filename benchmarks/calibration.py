@@ -34,6 +34,7 @@ from numpyro.infer.util import initialize_model  # noqa: E402
 from scipy import stats  # noqa: E402
 
 import jaxcilia as jc  # noqa: E402, F401
+from jaxcilia import sharding  # noqa: E402
 from jaxcilia.inference import fit  # noqa: E402
 from jaxcilia.inference.diagnostics import verdict  # noqa: E402
 from jaxcilia.inference.model import ModelSettings, cohort_model  # noqa: E402
@@ -46,21 +47,31 @@ TRUTH = {("all", "k_T_pN_per_um"): PAPER_K_T_PN_PER_UM,
 
 
 def recovery(seeds, warmup: int, samples: int, *, n_per_group: int = 25, msd_sigma_log: float = 0.1) -> pd.DataFrame:
-    """One row per (cohort, parameter): the truth, the posterior's 5/50/95 % and mean, and the fit's gates."""
-    rows = []
-    for seed in seeds:
+    """One row per (cohort, parameter): the truth, the posterior's 5/50/95 % and mean, and the fit's gates.
+
+    In a multi-process run (`jaxcilia.sharding.join`) the cohorts are split over the processes,
+    each fitting its own alone (`sharding.process_local`), and the rows are gathered."""
+    seeds = list(seeds)
+
+    def one(i):
+        seed = seeds[i]
         df = simulate_cohort(np.random.default_rng(1000 + seed), n_per_group=n_per_group, msd_sigma_log=msd_sigma_log)
-        f = fit(df, warmup=warmup, samples=samples, compare=False, progress_bar=False, seed=seed,
-                msd_error=msd_sigma_log)
+        with sharding.process_local():
+            f = fit(df, warmup=warmup, samples=samples, compare=False, progress_bar=False, seed=seed,
+                    msd_error=msd_sigma_log)
         s = f.summary().set_index(["group", "parameter"])
         divergences = int(f.idata.sample_stats["diverging"].values.sum())
         contraction = f.contraction().set_index(["group", "parameter"]).contraction
-        for (g, p), v in TRUTH.items():
-            r = s.loc[(g, p)]
-            rows.append(dict(seed=seed, group=g, parameter=p, truth=v, mean=r["mean"], q05=r["q05"], q50=r["q50"],
-                             q95=r["q95"], contraction=contraction[(g, p)], converged=f.converged,
-                             divergences=divergences))
         print(f"  cohort {seed}: {time.strftime('%H:%M:%S')}", flush=True)
+        return [dict(seed=seed, group=g, parameter=p, truth=v, mean=s.loc[(g, p)]["mean"], q05=s.loc[(g, p)]["q05"],
+                     q50=s.loc[(g, p)]["q50"], q95=s.loc[(g, p)]["q95"], contraction=contraction[(g, p)],
+                     converged=f.converged, divergences=divergences) for (g, p), v in TRUTH.items()]
+
+    rows = []
+    for outcome in sharding.map_objects(one, len(seeds)):
+        if isinstance(outcome, Exception):
+            raise outcome
+        rows += outcome
     return pd.DataFrame(rows)
 
 
@@ -121,7 +132,10 @@ def sbc(n_draws: int, warmup: int, samples: int, thin: int, n_per_group: int, se
             return {n: z[n][::thin] for n in names}, div.sum()
 
         t = time.perf_counter()
-        draws, divergences = jax.jit(jax.vmap(one))(jax.random.split(k_run, n_draws), truth["msd_inf_um2"], lengths)
+        keys, run = jax.random.split(k_run, n_draws), jax.jit(jax.vmap(one))
+        # the draws are split over the processes of a multi-process run and gathered
+        draws, divergences = sharding.map_processes(
+            lambda i: run(keys[i], truth["msd_inf_um2"][i], lengths[i]), n_draws)
         jax.block_until_ready(draws)
     print(f"\nSBC: {n_draws} prior draws, {samples} draws/fit thinned by {thin}, "
           f"{time.perf_counter() - t:.0f} s, {int(divergences.sum())} divergences in total, "
@@ -164,15 +178,22 @@ def main():
     ap.add_argument("--append", action="store_true", help="add to (or, for seeds run again, replace rows of) out/recovery_<tag>.csv")
     ap.add_argument("--quick", action="store_true", help="fewer NUTS iterations (say so when quoting results)")
     args = ap.parse_args()
+    sharding.join()  # a multi-process run, where the environment describes one (README, Scale-out)
     OUT.mkdir(exist_ok=True)
     warm, samp = (200, 200) if args.quick else (500, 500)
     if args.sbc_draws:
         ranks, labels, n_post = sbc(args.sbc_draws, warmup=warm, samples=2 * samp, thin=4, n_per_group=10)
-        plot_sbc(ranks, labels, n_post, OUT / "calibration_sbc_ranks.png")
+        if sharding.is_writer():  # only process 0 of a multi-process run writes
+            plot_sbc(ranks, labels, n_post, OUT / "calibration_sbc_ranks.png")
     if args.cohorts:
         path = OUT / f"recovery_{args.tag}.csv"
         seeds = range(args.first_seed, args.first_seed + args.cohorts)
+        t = time.perf_counter()
         table = recovery(seeds, warm, samp, n_per_group=args.n_per_group, msd_sigma_log=args.msd_sigma_log)
+        print(f"recovery: {args.cohorts} cohorts in {time.perf_counter() - t:.1f} s on {sharding.process_count()} "
+              f"process(es)", flush=True)
+        if not sharding.is_writer():
+            return
         if args.append and path.exists():
             table = pd.concat([pd.read_csv(path), table], ignore_index=True).drop_duplicates(["seed", "group", "parameter"], keep="last")
         table.to_csv(path, index=False)

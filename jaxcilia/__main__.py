@@ -25,9 +25,14 @@ def use_every_core():
 
 def run() -> int:
     use_every_core()
-    from .cli import main
+    from .sharding import run_joined  # a multi-process run, where the environment describes one
 
-    return main()
+    def main():
+        from .cli import main
+
+        return main()
+
+    return run_joined(main)
 
 
 if __name__ == "__main__":

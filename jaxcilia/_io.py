@@ -1,4 +1,5 @@
-"""Output hygiene shared by every writer: refuse to overwrite without force, write atomically."""
+"""Output hygiene shared by every writer: refuse to overwrite without force, write atomically;
+in a multi-process run only process 0 writes (the others write to scratch, then delete it)."""
 
 import contextlib
 import os
@@ -6,6 +7,7 @@ import pathlib
 import shutil
 import tempfile
 
+from . import sharding
 from .errors import InputError
 
 
@@ -16,17 +18,32 @@ def _umask() -> int:
 
 
 def refuse_existing(path: str | os.PathLike, force: bool) -> pathlib.Path:
-    """Return `path` as a Path; raise `InputError` if it exists and `force` is false."""
+    """Return `path` as a Path; raise `InputError` if it exists and `force` is false.
+
+    In a multi-process run every process must call it alike: process 0 (the writer) looks and
+    every process raises or not by its verdict (`sharding.from_writer`)."""
     path = pathlib.Path(path)
-    if path.exists() and not force:
+    if not force and sharding.from_writer(path.exists()):
         raise InputError(f"{path}: output exists; pass --force to overwrite")
     return path
+
+
+@contextlib.contextmanager
+def _scratch(path: pathlib.Path, directory: bool):
+    """What a process other than the writer of a multi-process run writes into: a scratch file
+    or directory outside `path`'s folder, deleted afterwards (`sharding.is_writer`)."""
+    with tempfile.TemporaryDirectory(prefix="jaxcilia-scratch-") as scratch:
+        yield pathlib.Path(scratch) / path.name if not directory else pathlib.Path(scratch)
 
 
 @contextlib.contextmanager
 def atomic_file(path: str | os.PathLike, mode: str = "w"):
     """Open a temporary file beside `path`; rename it onto `path` only if the block succeeds."""
     path = pathlib.Path(path)
+    if not sharding.is_writer():
+        with _scratch(path, False) as scratch, open(scratch, mode) as fh:
+            yield fh
+        return
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
@@ -47,6 +64,10 @@ def atomic_dir(path: str | os.PathLike, force: bool):
     Refuses an existing `path` unless `force` (checked before any work is done).
     """
     path = refuse_existing(path, force)
+    if not sharding.is_writer():
+        with _scratch(path, True) as scratch:
+            yield scratch
+        return
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = pathlib.Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
     try:

@@ -1,21 +1,33 @@
-"""Scale-out through JAX's own sharding: one mesh axis over every device, no scheduler.
+"""Scale-out through JAX's own runtime: one mesh axis over a process's devices, items over processes.
 
-Batched work in jaxcilia (many traces, many solver trajectories, parameter sweeps) has a
-leading batch axis. `shard_batch` places that axis across all devices of a 1-D
-`jax.sharding.Mesh`; `jax.jit` then partitions the computation (GSPMD), so the same
-program runs on one CPU, several GPUs, or several hosts, and gives the same numbers.
+Batched work in jaxcilia (many traces, many solver trajectories, parameter sweeps, chains)
+has a leading batch axis. Within a process, `map_batch` splits that axis over the process's
+devices (`shard_map` on a 1-D `jax.sharding.Mesh`). Across the processes of a
+`jax.distributed` run (several hosts, or several processes on one), `map_processes` gives each
+process a contiguous share of the items, runs the single-process code on it, and gathers the
+results with `jax.experimental.multihost_utils.process_allgather`, so that every process ends
+with the whole, identical result. Every item draws from its own key, so the numbers do not
+depend on the number of processes or devices. No compiled program spans processes: the only
+cross-process traffic is the gather (and small agreements on errors and on existing outputs).
 
-Several hosts are not supported yet. `initialize_distributed()` joins the processes (with
-`JAX_COORDINATOR_ADDRESS=host0:1234 JAX_NUM_PROCESSES=N JAX_PROCESS_ID=i`, before any JAX
-computation) and `jax.devices()` then lists every host's devices, but jaxcilia's batched steps
-read their results back on each process (`np.asarray`), which an array spanning other hosts'
-devices does not allow; they would need `jax.experimental.multihost_utils.process_allgather`.
+`run_joined` (the `jaxcilia` command's entry point) joins a multi-process run from the
+environment — `JAX_COORDINATOR_ADDRESS` with `JAX_NUM_PROCESSES` and `JAX_PROCESS_ID`, or a
+Slurm (`srun`) or Open MPI job of several tasks, which JAX detects — before any computation,
+with bounded timeouts, and turns the distributed runtime's abort (a process that could not join,
+or died) into one line on stderr and exit status `FAILED_EXIT`. Only process 0 writes outputs
+(`is_writer`, used by `jaxcilia._io`).
 
 Testing on one CPU: `XLA_FLAGS=--xla_force_host_platform_device_count=2` gives two host
-devices.
+devices; two or more local processes with `JAX_COORDINATOR_ADDRESS=127.0.0.1:<port>`.
 """
 
+import contextlib
+import contextvars
 import os
+import pickle
+import signal
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -23,34 +35,206 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 BATCH_AXIS = "batch"
+FAILED_EXIT = 4
+"""Exit status of a process whose multi-process run failed (a process could not join, or died)."""
+JOIN_TIMEOUT_S = 120
+"""Default seconds to wait for every process to join (`JAXCILIA_JOIN_TIMEOUT_S`)."""
+HEARTBEAT_TIMEOUT_S = 30
+"""Default seconds after which a silent process counts as dead (`JAXCILIA_HEARTBEAT_TIMEOUT_S`)."""
+_CHILD = "JAXCILIA_JOINED_CHILD"
+_LOCAL = contextvars.ContextVar("jaxcilia_process_local", default=False)
 
 
-def initialize_distributed() -> bool:
-    """Call `jax.distributed.initialize()` when `JAX_COORDINATOR_ADDRESS` is set.
+def _env_int(var: str, default: int | None = None) -> int | None:
+    value = os.environ.get(var)
+    if value is None:
+        return default
+    try:
+        return int(value)
+    except ValueError:
+        raise SystemExit(f"jaxcilia: error: {var} must be an integer, got {value!r}") from None
 
-    Returns whether it did. The process count and this process's index come from
-    `JAX_NUM_PROCESSES` and `JAX_PROCESS_ID` (JAX itself reads only the address), or, where
-    those are unset, from a cluster JAX detects itself (Slurm, Open MPI). Call it before any
-    JAX computation. (A first step only: see the module docstring.)
+
+def joining() -> bool:
+    """Whether the environment asks for a multi-process run: `JAX_COORDINATOR_ADDRESS` is set, or
+    this is one task of a Slurm step (`srun`) or Open MPI job of several tasks."""
+    return bool(os.environ.get("JAX_COORDINATOR_ADDRESS")) or any(
+        (_env_int(var) or 1) > 1 for var in ("SLURM_STEP_NUM_TASKS", "OMPI_COMM_WORLD_SIZE"))
+
+
+def join() -> bool:
+    """Join the multi-process run the environment describes (`joining`); returns whether it did.
+
+    The process count and this process's index come from `JAX_NUM_PROCESSES` and
+    `JAX_PROCESS_ID` (JAX itself reads only the address), or, where those are unset, from the
+    cluster JAX detects (Slurm, Open MPI). Every process must join within
+    `JAXCILIA_JOIN_TIMEOUT_S` (default `JOIN_TIMEOUT_S`), and a process silent for
+    `JAXCILIA_HEARTBEAT_TIMEOUT_S` (default `HEARTBEAT_TIMEOUT_S`) counts as dead; either
+    failure aborts the survivors (see `run_joined`). Call it before any JAX computation.
     """
-    address = os.environ.get("JAX_COORDINATOR_ADDRESS")
-    if not address:
+    if not joining():
         return False
-    numbers = {}
-    for name, var in (("num_processes", "JAX_NUM_PROCESSES"), ("process_id", "JAX_PROCESS_ID")):
-        value = os.environ.get(var)
-        if value is not None:
-            try:
-                numbers[name] = int(value)
-            except ValueError:
-                raise ValueError(f"{var} must be an integer, got {value!r}") from None
-    jax.distributed.initialize(address, **numbers)
+    numbers = {name: _env_int(var) for name, var in (("num_processes", "JAX_NUM_PROCESSES"),
+                                                     ("process_id", "JAX_PROCESS_ID"))}
+    heartbeat = _env_int("JAXCILIA_HEARTBEAT_TIMEOUT_S", HEARTBEAT_TIMEOUT_S)
+    try:
+        jax.distributed.initialize(
+            os.environ.get("JAX_COORDINATOR_ADDRESS"), **{k: v for k, v in numbers.items() if v is not None},
+            initialization_timeout=_env_int("JAXCILIA_JOIN_TIMEOUT_S", JOIN_TIMEOUT_S),
+            heartbeat_timeout_seconds=heartbeat, shutdown_timeout_seconds=heartbeat)
+    except (ValueError, RuntimeError) as err:  # e.g. no coordinator address and no cluster detected
+        raise SystemExit(f"jaxcilia: error: cannot join the multi-process run: {err}".splitlines()[0]) from None
     return True
 
 
+def run_joined(main) -> int:
+    """`main()`, joined first to the multi-process run the environment describes (`joining`).
+
+    A distributed run is supervised: this process starts itself again as a child that joins
+    and runs `main`, and waits. JAX's distributed runtime aborts a process (SIGABRT, after its
+    own log lines) when another process cannot join or dies; the supervisor then prints one line,
+    `jaxcilia: error: process i of N: ...`, and returns `FAILED_EXIT`. Outputs are written
+    atomically by process 0 only, so a failed run leaves none.
+    """
+    if not joining():
+        return main()
+    if os.environ.get(_CHILD):
+        join()
+        return main()
+    child = subprocess.Popen([sys.executable, *sys.orig_argv[1:]], env=os.environ | {_CHILD: "1"})
+    signal.signal(signal.SIGTERM, lambda signum, _: child.send_signal(signum))
+    while True:
+        try:
+            code = child.wait()
+            break
+        except KeyboardInterrupt:  # the child, in the same process group, got the SIGINT too
+            continue
+    if code >= 0:
+        return code
+    where = next((os.environ[v] for v in ("JAX_PROCESS_ID", "SLURM_PROCID", "OMPI_COMM_WORLD_RANK") if v in os.environ), "?")
+    count = next((os.environ[v] for v in ("JAX_NUM_PROCESSES", "SLURM_STEP_NUM_TASKS", "OMPI_COMM_WORLD_SIZE")
+                  if v in os.environ), "?")
+    print(f"jaxcilia: error: process {where} of {count}: the multi-process run failed ({signal.Signals(-code).name}):"
+          " a process could not join or died (see the messages above); no output was written", file=sys.stderr)
+    return FAILED_EXIT
+
+
+def process_count() -> int:
+    """Processes sharing the batched work: `jax.process_count()` in a `jax.distributed` run, else 1
+    (and 1 inside `process_local`). Starts no backend when not distributed."""
+    return jax.process_count() if jax.distributed.is_initialized() and not _LOCAL.get() else 1
+
+
+def process_index() -> int:
+    """This process's index among `process_count()` (0 when there is one)."""
+    return jax.process_index() if process_count() > 1 else 0
+
+
+def is_writer() -> bool:
+    """Whether this process writes outputs: process 0 (or any process inside `process_local`)."""
+    return process_index() == 0
+
+
+@contextlib.contextmanager
+def process_local():
+    """Within the block this process works alone: `map_processes` splits nothing and every
+    process writes its own outputs (for a driver that splits its own work over processes, e.g.
+    one cohort per process)."""
+    token = _LOCAL.set(True)
+    try:
+        yield
+    finally:
+        _LOCAL.reset(token)
+
+
+def allgather_objects(obj) -> list:
+    """Every process's picklable `obj`, in process order (one item when there is one process)."""
+    if process_count() == 1:
+        return [obj]
+    from jax.experimental.multihost_utils import process_allgather
+
+    data = np.frombuffer(pickle.dumps(obj), np.uint8)
+    sizes = np.asarray(process_allgather(np.asarray(data.size, np.int64))).reshape(-1)
+    padded = np.zeros(int(sizes.max()), np.uint8)
+    padded[: data.size] = data
+    everything = np.asarray(process_allgather(padded))
+    return [pickle.loads(row[:size].tobytes()) for row, size in zip(everything, sizes)]
+
+
+def from_writer(value):
+    """Process 0's picklable `value` on every process (the writer's view, e.g. of an output path)."""
+    return allgather_objects(value)[0]
+
+
+def _portable(err: BaseException) -> BaseException:
+    try:
+        return pickle.loads(pickle.dumps(err))
+    except Exception:
+        return RuntimeError(f"{type(err).__name__}: {err}")
+
+
+def _raise_first(errors: list):
+    """Raise the first error of any process on every process (its own error where it has one)."""
+    failed = [e for e in errors if e is not None]
+    if failed:
+        raise failed[0]
+
+
+def share(n: int) -> np.ndarray:
+    """This process's items of 0 … n − 1: a contiguous block of ⌈n / processes⌉, padded (where the
+    items run out) by repeating the last item, so every process holds the same count."""
+    count = process_count()
+    per = -(-n // count)
+    start = process_index() * per
+    return np.minimum(np.arange(start, start + per), n - 1)
+
+
+def map_processes(fn, n: int):
+    """`fn(np.arange(n))` with the items split over the processes: each runs `fn(indices)` on its
+    `share(n)` and the results (a pytree of arrays with a leading item axis) are gathered
+    (`process_allgather`), so every process returns the whole result, as NumPy arrays.
+
+    `fn` must treat each item independently (its own key, its own data). With one process this
+    is just `fn(np.arange(n))`. An exception on any process is raised on every process.
+    """
+    if process_count() == 1 or n == 0:
+        return fn(np.arange(n))
+    from jax.experimental.multihost_utils import process_allgather
+
+    try:
+        out, error = jax.tree.map(np.asarray, fn(share(n))), None
+    except Exception as err:
+        out, error = None, _portable(err)
+    _raise_first(allgather_objects(error))
+    return jax.tree.map(lambda a: a[:n], process_allgather(out, tiled=True))
+
+
+def map_objects(fn, n: int, wrap=lambda items: items) -> list:
+    """`[fn(i) for i in range(n)]` with the items split over the processes and the (picklable)
+    results gathered, in order, on every process. Each process stops at its first exception; the
+    list then holds that exception in its item's place, and `None` for the items not reached
+    (later items of that process): the caller raises in item order. `wrap` wraps the iteration
+    over this process's items (e.g. a progress bar)."""
+    own = range(n) if process_count() == 1 or n == 0 else sorted(set(share(n).tolist()))
+    results = []
+    for i in wrap(own):
+        try:
+            results.append(fn(i))
+        except Exception as err:
+            results.append(_portable(err) if process_count() > 1 else err)
+            break
+    if process_count() == 1 or n == 0:
+        return results + [None] * (n - len(results))
+    gathered = [None] * n
+    for items, values in allgather_objects((list(own), results)):
+        for i, value in zip(items, values):
+            gathered[i] = value
+    return gathered
+
+
 def batch_mesh(devices=None) -> Mesh:
-    """A 1-D mesh named `"batch"` over `devices` (default: all devices of all processes)."""
-    devices = jax.devices() if devices is None else list(devices)
+    """A 1-D mesh named `"batch"` over `devices` (default: this process's devices)."""
+    devices = jax.local_devices() if devices is None else list(devices)
     return Mesh(np.asarray(devices), (BATCH_AXIS,))
 
 
@@ -89,9 +273,9 @@ def replicate(x, mesh: Mesh | None = None):
 
 
 def divisor_mesh(n: int) -> Mesh:
-    """A batch mesh over the most devices (in `jax.devices()` order) whose number divides `n`:
-    a batch of n splits over it without padding."""
-    devices = jax.devices()
+    """A batch mesh over the most of this process's devices (in `jax.local_devices()` order)
+    whose number divides `n`: a batch of n splits over it without padding."""
+    devices = jax.local_devices()
     return batch_mesh(devices[: max(d for d in range(1, len(devices) + 1) if n % d == 0)])
 
 

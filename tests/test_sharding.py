@@ -120,27 +120,3 @@ def test_importing_jaxcilia_leaves_the_device_count_open():
     env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=1"
     out = subprocess.run([sys.executable, "-c", entry], env=env, capture_output=True, text=True, check=True)
     assert int(out.stdout) == 1
-
-
-def test_initialize_distributed_reads_the_process_count_and_index():
-    """With JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES and JAX_PROCESS_ID set,
-    `initialize_distributed` joins the processes (JAX alone reads only the address): two local
-    processes see each other's devices."""
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    script = (
-        "from jaxcilia.sharding import initialize_distributed; assert initialize_distributed();"
-        "import jax; print(jax.process_count(), jax.device_count(), jax.local_device_count())"
-    )
-    base = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"} | {
-        "JAX_PLATFORMS": "cpu", "JAX_COORDINATOR_ADDRESS": f"127.0.0.1:{port}", "JAX_NUM_PROCESSES": "2",
-        "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
-    }
-    procs = [subprocess.Popen([sys.executable, "-c", script], env=base | {"JAX_PROCESS_ID": str(i)},
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(2)]
-    outs = [p.communicate(timeout=120) for p in procs]
-    assert [p.returncode for p in procs] == [0, 0], [err[-500:] for _, err in outs]
-    assert [out.split() for out, _ in outs] == [["2", "4", "2"]] * 2

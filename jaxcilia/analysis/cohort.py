@@ -240,17 +240,28 @@ def analyze_traces(
     import pandas as pd
     from tqdm import tqdm
 
+    from .. import sharding
+
     items = _sources(sources, manifest)
-    rows, seen = [], {}
-    for path, row in tqdm(items, desc="analyze", unit="trace", disable=not progress):
-        trace = read_trace(path, row)
+
+    def one(i):
+        trace = read_trace(*items[i])
         _require_cohort_fields(trace)
-        if trace.cilium_id in seen:
-            raise InputError(f"{trace.path}: field cilium_id: {trace.cilium_id!r} already used by {seen[trace.cilium_id]}")
-        seen[trace.cilium_id] = trace.path
         result = analyze_trace(trace, axis=axis, options=options, psd_options=psd_options, detrend_degree=detrend_degree)
-        rows.append(result.row)
+        return result if keep is not None or sharding.process_count() == 1 else result.row
+
+    # the traces are split over the processes of a multi-process run and the rows gathered
+    wrap = lambda own: tqdm(own, desc="analyze", unit="trace", disable=not progress or not sharding.is_writer())
+    rows, seen = [], {}
+    for outcome in sharding.map_objects(one, len(items), wrap):
+        if isinstance(outcome, Exception):
+            raise outcome
+        result = outcome if isinstance(outcome, TraceAnalysis) else None
+        row = outcome.row if result is not None else outcome
+        if row["cilium_id"] in seen:
+            raise InputError(f"{row['trace_file']}: field cilium_id: {row['cilium_id']!r} already used by {seen[row['cilium_id']]}")
+        seen[row["cilium_id"]] = row["trace_file"]
+        rows.append(row)
         if keep is not None:
             keep.append(result)
     return pd.DataFrame(rows, columns=list(COHORT_COLUMNS))
-

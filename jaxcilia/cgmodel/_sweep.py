@@ -3,7 +3,8 @@
 Every length is built with the same topology (`CGConfig.n_segments` bonds per doublet), so
 the runs — lengths × basal-body temperatures — stack into one batched model that `jax.vmap`
 integrates in lock step; with several devices the batch axis is sharded over them
-(`jax.sharding.NamedSharding` on a 1-D mesh "runs"). Implicit solvent only (DPD water has
+(`jax.sharding.NamedSharding` on a 1-D mesh "runs"), and the runs are split over the processes
+of a multi-process run (`jaxcilia.sharding.map_processes`). Implicit solvent only (DPD water has
 per-run neighbour lists).
 """
 
@@ -17,6 +18,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
+from .. import sharding
 from ..errors import InputError
 from ..models import stochastic
 from ..params import Cilium
@@ -57,7 +59,7 @@ def stack(models):
 
 
 def _shard(tree, n_runs):
-    devices = jax.devices()
+    devices = jax.local_devices()
     if len(devices) < 2 or n_runs % len(devices):
         return tree
     sharding = NamedSharding(Mesh(np.asarray(devices), ("runs",)), PartitionSpec("runs"))
@@ -93,21 +95,26 @@ def sweep(base: Cilium, lengths_um, T_bb_K, config: CGConfig = CGConfig(), n_sam
     models = [build(eqx.tree_at(lambda c: (c.geometry.length_um, c.basal_body.temperature_K), base,
                                 (jnp.asarray(L), jnp.asarray(T))), config) for L, T in runs]
     keys = jax.random.split(jax.random.key(seed), len(runs))
-    batch = _shard(stack(models), len(runs))
-    states = _shard(stack([init_state(m, k) for m, k in zip(models, keys)]), len(runs))
-    tips, temps = [], []
     total = burn_in + n_samples
-    with tqdm(total=total, disable=not progress, unit="sample") as bar:
-        done = 0
-        while done < total:
-            n = min(chunk, total - done)
-            states, t, b = _batched(batch, states, n, every)
-            tips.append(np.asarray(t))
-            temps.append(np.asarray(b))
-            done += n
-            bar.update(n)
-    tips = np.concatenate(tips, axis=1)[:, burn_in:]
-    temps = np.concatenate(temps, axis=1)[:, burn_in:]
+
+    def integrate(items):
+        """Tip and basal-body temperature samples of the runs `items` (this process's share)."""
+        batch = _shard(stack([models[i] for i in items]), len(items))
+        states = _shard(stack([init_state(models[i], keys[i]) for i in items]), len(items))
+        tips, temps = [], []
+        with tqdm(total=total, disable=not progress or not sharding.is_writer(), unit="sample") as bar:
+            done = 0
+            while done < total:
+                n = min(chunk, total - done)
+                states, t, b = _batched(batch, states, n, every)
+                tips.append(np.asarray(t))
+                temps.append(np.asarray(b))
+                done += n
+                bar.update(n)
+        return np.concatenate(tips, axis=1)[:, burn_in:], np.concatenate(temps, axis=1)[:, burn_in:]
+
+    # the runs are split over the processes of a multi-process run and gathered (`sharding`)
+    tips, temps = sharding.map_processes(integrate, len(runs))
     r_c = np.asarray([float(m.units.length_um) for m in models])
     stats = np.asarray([msd_inf_blocks(t, n_blocks) for t in tips]) * r_c[:, None] ** 2
     k_cil = np.asarray([float(m.units.stiffness_pN_per_um_of(m.k_cilium)) for m in models])

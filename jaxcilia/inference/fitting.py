@@ -25,6 +25,7 @@ import pandas as pd
 from numpyro import handlers
 
 from .. import params as P
+from .. import sharding
 from .._io import atomic_dir
 from ..errors import InputError
 from . import diagnostics, lsq, population
@@ -112,7 +113,8 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     Every step runs a function of `sampler.py` (or `integrated_log_likelihood`) compiled once per
     model structure, with the cohort's arrays as arguments: a second fit of a same-shaped cohort
     in the same process compiles nothing. The chains start uniform in (−2, 2) on the
-    unconstrained scale, their latent lengths at the measured ones, and are split over as
+    unconstrained scale, their latent lengths at the measured ones, and are split over the
+    processes of a multi-process run (`sharding.map_processes`) and, within a process, over as
     many devices as divide their number (`sharding.divisor_mesh`).
     """
     variant = population.get_variant(settings.variant)
@@ -124,8 +126,12 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     chains, n = sampler.chains, sampler.samples
     with jax.numpy_dtype_promotion("standard"):  # numpyro's NUTS divides float by int sums
         z0 = initial_points(k_init, data, key=key, chains=chains)
-        run = run_nuts(jax.random.split(k_run, chains), z0, data, key=key, warmup=sampler.warmup, samples=n,
-                       target_accept=sampler.target_accept, progress_bar=sampler.progress_bar)
+        keys = jax.random.split(k_run, chains)
+        # the chains are split over the processes of a multi-process run and gathered (`sharding`)
+        run = sharding.map_processes(
+            lambda i: run_nuts(keys[i], jax.tree.map(lambda z: z[i], z0), data, key=key, warmup=sampler.warmup,
+                               samples=n, target_accept=sampler.target_accept,
+                               progress_bar=sampler.progress_bar and sharding.is_writer()), chains)
     flat_z = {k: v.reshape(chains * n, *v.shape[2:]) for k, v in run["z"].items()}
     flat = constrain(flat_z, data, key=key)
     posterior = {k: np.asarray(v).reshape(chains, n, *v.shape[1:]) for k, v in flat.items()}
@@ -354,8 +360,12 @@ class Fit:
         return pathlib.Path(directory)
 
     def write_outputs(self, directory: pathlib.Path):
-        """Write the output files into the existing (temporary) `directory`; see `save`."""
+        """Write the output files into the existing (temporary) `directory`; see `save`. Only
+        process 0 of a multi-process run writes (the others' `directory` is scratch)."""
         from ..report import figures, write_report
+
+        if not sharding.is_writer():
+            return
 
         self.summary().to_csv(directory / "summary.csv", index=False)
         self.lsq.to_csv(directory / "lsq.csv", index=False)

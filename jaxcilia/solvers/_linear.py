@@ -18,10 +18,11 @@ import functools
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
 from .. import _x64  # noqa: F401
-from ..sharding import BATCH_AXIS, batch_mesh, map_batch, padded_size
+from ..sharding import BATCH_AXIS, batch_mesh, map_batch, map_processes, padded_size
 
 
 class AbstractLinearSDE(eqx.Module):
@@ -132,9 +133,10 @@ def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int,
     stiffness. Path i draws its Gaussian increments from its own key `fold_in(key, i)`,
     block of intervals by block, inside the compiled update, and discards them: memory is
     O(block·n_paths·n), not O(n_samples·n); only the output (n_paths, n_samples) is kept.
-    The paths are split over all devices (`jaxcilia.sharding.map_batch`), each device
-    drawing its own paths' increments; since a path depends only on its own key, the
-    numbers do not depend on the device count.
+    The paths are split over the processes of a multi-process run and gathered
+    (`jaxcilia.sharding.map_processes`), and over each process's devices
+    (`jaxcilia.sharding.map_batch`), each device drawing its own paths' increments; since a
+    path depends only on its own key, the numbers do not depend on the device or process count.
 
     Arguments:
         system: the linear SDE.
@@ -153,15 +155,22 @@ def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int,
     phi, noise, start = _prepare(system, dt_s)
     chunk = max(1, _BLOCK // (n_paths * noise.shape[0]))
     mesh = batch_mesh()
-    keys = _path_keys(key, padded_size(n_paths, mesh))
-    state = _start(keys, start, mesh)
-    out = jnp.zeros((keys.shape[0], n_samples), jnp.float64, device=NamedSharding(mesh, PartitionSpec(BATCH_AXIS)))
-    for index, first in enumerate(range(0, n_samples, chunk)):
-        state, ys = _advance(state, keys, jnp.asarray(index), phi, noise, observable, forcing, chunk, mesh)
-        out = _write(out, ys[:, : n_samples - first], first)
-        if progress is not None:
-            progress(min(first + chunk, n_samples))
-    return out[:n_paths] if keys.shape[0] > n_paths else out
+    keys = _path_keys(key, n_paths)
+
+    def paths(items):
+        """The paths `items` (this process's share), padded to a multiple of its devices."""
+        padded = np.concatenate([items, np.full(padded_size(len(items), mesh) - len(items), items[-1])])
+        own = keys[padded]
+        state = _start(own, start, mesh)
+        out = jnp.zeros((own.shape[0], n_samples), jnp.float64, device=NamedSharding(mesh, PartitionSpec(BATCH_AXIS)))
+        for index, first in enumerate(range(0, n_samples, chunk)):
+            state, ys = _advance(state, own, jnp.asarray(index), phi, noise, observable, forcing, chunk, mesh)
+            out = _write(out, ys[:, : n_samples - first], first)
+            if progress is not None:
+                progress(min(first + chunk, n_samples))
+        return out[: len(items)] if own.shape[0] > len(items) else out
+
+    return map_processes(paths, n_paths)
 
 
 _BLOCK = 2**20
