@@ -64,14 +64,14 @@ def _env(devices: int, **extra) -> dict:
                   "JAXCILIA_CACHE_DIR": str(ROOT / ".jax_cache"), "PYTHONPATH": str(ROOT)} | extra
 
 
-def _launch(command: list[str], processes: int, devices: int, cwd, **extra) -> list[subprocess.Popen]:
-    """`processes` local processes of `command` joined through a fresh port; each in its own
-    session, so that a test can kill one with its children."""
+def _launch(command: list[str], processes: int, devices: int, cwd, started=None, **extra) -> list[subprocess.Popen]:
+    """Local processes of `command` (`started` of the `processes`, default all) joined through a
+    fresh port; each in its own session, so that a test can kill one with its children."""
     port = _free_port()
     joined = {"JAX_COORDINATOR_ADDRESS": f"127.0.0.1:{port}", "JAX_NUM_PROCESSES": str(processes)}
     return [subprocess.Popen(command, cwd=cwd, env=_env(devices, **joined, JAX_PROCESS_ID=str(i), **extra),
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-            for i in range(processes)]
+            for i in (range(processes) if started is None else range(started))]
 
 
 def _finish(procs, limit_s=LIMIT_S) -> list[tuple[int, str, str]]:
@@ -97,9 +97,9 @@ def _script(processes: int, devices: int, tmp_path) -> dict:
     else:
         results = _finish(_launch(command, processes, devices, tmp_path))
     assert [r[0] for r in results] == [0] * processes, [r[2][-1500:] for r in results]
-    printed = [r[1].strip() for r in results]
-    assert all(not p for p in printed[1:]), "only process 0 reports"
-    return json.loads(printed[0].splitlines()[-1])
+    reports = [[line for line in r[1].splitlines() if line.startswith("{")] for r in results]
+    assert len(reports[0]) == 1 and not any(reports[1:]), "only process 0 reports"
+    return json.loads(reports[0][0])
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +138,7 @@ def test_a_process_that_cannot_join_fails_in_bounded_time(tmp_path):
     """One of two processes started: it gives up after JAXCILIA_JOIN_TIMEOUT_S with one clear
     line and exit status FAILED_EXIT, and writes nothing."""
     command = [sys.executable, "-m", "jaxcilia", "fit", COHORT, "-o", "out", "--no-compare"]
-    procs = _launch(command, 2, 1, tmp_path, JAXCILIA_JOIN_TIMEOUT_S="3")[:1]
+    procs = _launch(command, 2, 1, tmp_path, started=1, JAXCILIA_JOIN_TIMEOUT_S="3")
     (code, _, err), = _finish(procs, 120)
     assert code == FAILED_EXIT, err[-1500:]
     assert err.strip().splitlines()[-1].startswith("jaxcilia: error: process 0 of 2: the multi-process run failed")
