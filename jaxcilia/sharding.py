@@ -76,11 +76,11 @@ def join() -> bool:
         return False
     numbers = {name: _env_int(var) for name, var in (("num_processes", "JAX_NUM_PROCESSES"),
                                                      ("process_id", "JAX_PROCESS_ID"))}
-    try:
+    try:  # JAX's own shutdown timeout (300 s) stays: the others wait there while process 0 writes
         jax.distributed.initialize(
             os.environ.get("JAX_COORDINATOR_ADDRESS"), **{k: v for k, v in numbers.items() if v is not None},
             initialization_timeout=_env_int("JAXCILIA_JOIN_TIMEOUT_S", JOIN_TIMEOUT_S),
-            heartbeat_timeout_seconds=_env_int("JAXCILIA_HEARTBEAT_TIMEOUT_S", HEARTBEAT_TIMEOUT_S))  # JAX's shutdown timeout (300 s) covers process 0's writing
+            heartbeat_timeout_seconds=_env_int("JAXCILIA_HEARTBEAT_TIMEOUT_S", HEARTBEAT_TIMEOUT_S))
     except (ValueError, RuntimeError) as err:  # e.g. no coordinator address and no cluster detected
         raise SystemExit(f"jaxcilia: error: cannot join the multi-process run: {err}".splitlines()[0]) from None
     return True
