@@ -147,7 +147,8 @@ def process_local():
 
 
 def allgather_objects(obj) -> list:
-    """Every process's picklable `obj`, in process order (one item when there is one process)."""
+    """Every process's picklable `obj`, in process order (one item when there is one process):
+    two `process_allgather` calls, of the pickles' sizes and of the padded pickles."""
     if process_count() == 1:
         return [obj]
     from jax.experimental.multihost_utils import process_allgather
@@ -173,7 +174,7 @@ def _portable(err: BaseException) -> BaseException:
 
 
 def _raise_first(errors: list):
-    """Raise the first error of any process on every process (its own error where it has one)."""
+    """Raise the first process's error, if any process has one, on every process alike."""
     failed = [e for e in errors if e is not None]
     if failed:
         raise failed[0]
@@ -191,21 +192,20 @@ def share(n: int) -> np.ndarray:
 def map_processes(fn, n: int):
     """`fn(np.arange(n))` with the items split over the processes: each runs `fn(indices)` on its
     `share(n)` and the results (a pytree of arrays with a leading item axis) are gathered
-    (`process_allgather`), so every process returns the whole result, as NumPy arrays.
+    (`allgather_objects`), so every process returns the whole result, as NumPy arrays.
 
     `fn` must treat each item independently (its own key, its own data). With one process this
     is just `fn(np.arange(n))`. An exception on any process is raised on every process.
     """
     if process_count() == 1 or n == 0:
         return fn(np.arange(n))
-    from jax.experimental.multihost_utils import process_allgather
-
     try:
-        out, error = jax.tree.map(np.asarray, fn(share(n))), None
+        payload = None, jax.tree.map(np.asarray, fn(share(n)))
     except Exception as err:
-        out, error = None, _portable(err)
-    _raise_first(allgather_objects(error))
-    return jax.tree.map(lambda a: a[:n], process_allgather(out, tiled=True))
+        payload = _portable(err), None
+    gathered = allgather_objects(payload)  # one gather for the whole pytree and the errors
+    _raise_first([error for error, _ in gathered])
+    return jax.tree.map(lambda *parts: np.concatenate(parts)[:n], *[out for _, out in gathered])
 
 
 def map_objects(fn, n: int, wrap=lambda items: items) -> list:

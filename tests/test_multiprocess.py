@@ -16,6 +16,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -69,23 +70,32 @@ def _launch(command: list[str], processes: int, devices: int, cwd, started=None,
     fresh port; each in its own session, so that a test can kill one with its children."""
     port = _free_port()
     joined = {"JAX_COORDINATOR_ADDRESS": f"127.0.0.1:{port}", "JAX_NUM_PROCESSES": str(processes)}
-    return [subprocess.Popen(command, cwd=cwd, env=_env(devices, **joined, JAX_PROCESS_ID=str(i), **extra),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-            for i in (range(processes) if started is None else range(started))]
+    procs = []
+    for i in range(processes) if started is None else range(started):
+        # files, not pipes: a process blocked on a full pipe would stall the others' collectives
+        out, err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
+        procs.append(subprocess.Popen(command, cwd=cwd, env=_env(devices, **joined, JAX_PROCESS_ID=str(i), **extra),
+                                      stdout=out, stderr=err, text=True, start_new_session=True))
+        procs[-1].logs = out, err
+    return procs
 
 
 def _finish(procs, limit_s=LIMIT_S) -> list[tuple[int, str, str]]:
     """Wait for every process (killing all of them, with their children, past `limit_s`)."""
-    deadline, results = time.monotonic() + limit_s, []
+    deadline = time.monotonic() + limit_s
     try:
         for p in procs:
-            out, err = p.communicate(timeout=max(1.0, deadline - time.monotonic()))
-            results.append((p.returncode, out, err))
+            p.wait(timeout=max(1.0, deadline - time.monotonic()))
     finally:
         for p in procs:
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)
-                p.communicate()
+                p.wait()
+    results = []
+    for p in procs:
+        for log in p.logs:
+            log.seek(0)
+        results.append((p.returncode, p.logs[0].read(), p.logs[1].read()))
     return results
 
 
@@ -157,7 +167,7 @@ def test_a_process_that_dies_stops_the_others_without_output(tmp_path):
     finally:
         os.killpg(procs[1].pid, signal.SIGKILL)
     (code, _, err), = _finish(procs[:1], 180)
-    procs[1].communicate()
+    procs[1].wait()
     assert code == FAILED_EXIT, err[-1500:]
     assert err.strip().splitlines()[-1].startswith("jaxcilia: error: process 0 of 2: the multi-process run failed")
     assert list(tmp_path.iterdir()) == []
