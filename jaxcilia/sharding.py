@@ -23,6 +23,7 @@ devices; two or more local processes with `JAX_COORDINATOR_ADDRESS=127.0.0.1:<po
 
 import contextlib
 import contextvars
+import itertools
 import os
 import pickle
 import signal
@@ -41,7 +42,10 @@ JOIN_TIMEOUT_S = 120
 """Default seconds to wait for every process to join (`JAXCILIA_JOIN_TIMEOUT_S`)."""
 HEARTBEAT_TIMEOUT_S = 30
 """Default seconds after which a silent process counts as dead (`JAXCILIA_HEARTBEAT_TIMEOUT_S`)."""
+GATHER_WAIT_S = 7 * 24 * 3600
+"""How long a process waits at a gather for the others to finish their shares."""
 _CHILD = "JAXCILIA_JOINED_CHILD"
+_GATHERS = itertools.count()
 _LOCAL = contextvars.ContextVar("jaxcilia_process_local", default=False)
 
 
@@ -151,8 +155,12 @@ def allgather_objects(obj) -> list:
     two `process_allgather` calls, of the pickles' sizes and of the padded pickles."""
     if process_count() == 1:
         return [obj]
+    from jax._src import distributed
     from jax.experimental.multihost_utils import process_allgather
 
+    # Gloo gives up on a collective after 30 s; a process that finished its share early waits
+    # here instead, at a barrier of the coordination service (heartbeats still catch a dead one).
+    distributed.global_state.client.wait_at_barrier(f"jaxcilia-gather-{next(_GATHERS)}", GATHER_WAIT_S * 1000)
     data = np.frombuffer(pickle.dumps(obj), np.uint8)
     sizes = np.asarray(process_allgather(np.asarray(data.size, np.int64))).reshape(-1)
     padded = np.zeros(int(sizes.max()), np.uint8)
