@@ -9,6 +9,10 @@
 
 A folder jaxcilia writes holds `MARKER`, listing the files it wrote there; `--force` replaces
 or removes only those, never the folder's other contents.
+
+In a multi-process run (`sharding`) only process 0 writes: it alone takes locks and looks at
+the targets, every process refuses or not by its verdict, and the others write into scratch
+space that is deleted afterwards.
 """
 
 import contextlib
@@ -23,6 +27,7 @@ import sys
 import tempfile
 import threading
 
+from . import sharding
 from .errors import InputError
 
 MARKER = ".jaxcilia-output.json"
@@ -156,6 +161,9 @@ def _locked(path: pathlib.Path):
 
     The parent folders are created if missing and removed again if the block fails.
     """
+    if not sharding.is_writer():  # only the writer of a multi-process run touches the target
+        yield
+        return
     key = str(_real(path))
     if key in _held:
         _held[key][1] += 1
@@ -208,24 +216,31 @@ def owned_files(folder: pathlib.Path) -> list[str] | None:
     return [f for f in files if not pathlib.PurePosixPath(f).is_absolute() and ".." not in f.split("/")]
 
 
-def _check_target(path: pathlib.Path, force: bool, folder: bool):
+def _target_problem(path: pathlib.Path, force: bool, folder: bool) -> str | None:
     if not (path.exists() or path.is_symlink()):
-        return
+        return None
     if folder:
         if not path.is_dir():
-            raise InputError(f"{path}: exists and is not a folder; choose another output folder")
+            return f"{path}: exists and is not a folder; choose another output folder"
         if not force:
-            raise InputError(f"{path}: output exists; pass --force to overwrite")
+            return f"{path}: output exists; pass --force to overwrite"
         if owned_files(path) is None and any(path.iterdir()):
-            raise InputError(
-                f"{path}: folder was not written by jaxcilia (no {MARKER}); --force replaces only "
-                "jaxcilia's own outputs: choose a new folder"
-            )
-        return
+            return (f"{path}: folder was not written by jaxcilia (no {MARKER}); --force replaces "
+                    "only jaxcilia's own outputs: choose a new folder")
+        return None
     if path.is_dir():
-        raise InputError(f"{path}: is a folder; give a file name")
+        return f"{path}: is a folder; give a file name"
     if not force:
-        raise InputError(f"{path}: output exists; pass --force to overwrite")
+        return f"{path}: output exists; pass --force to overwrite"
+    return None
+
+
+def _check_target(path: pathlib.Path, force: bool, folder: bool):
+    """Raise the writer's verdict on `path` (every process of a multi-process run must call it)."""
+    problem = _target_problem(path, force, folder) if sharding.is_writer() else None
+    problem = sharding.from_writer(problem) if sharding.process_count() > 1 else problem
+    if problem:
+        raise InputError(problem)
 
 
 def refuse_existing(path: str | os.PathLike, force: bool, folder: bool = False) -> pathlib.Path:
@@ -261,9 +276,20 @@ def _named(err: OSError, path: pathlib.Path) -> OSError:
 
 
 @contextlib.contextmanager
+def _scratch():
+    """Where a process other than the writer of a multi-process run writes: deleted afterwards."""
+    with tempfile.TemporaryDirectory(prefix="jaxcilia-scratch-") as scratch:
+        yield pathlib.Path(scratch)
+
+
+@contextlib.contextmanager
 def atomic_file(path: str | os.PathLike, mode: str = "w"):
     """Open a temporary file beside `path`; rename it onto `path` only if the block succeeds."""
     path = pathlib.Path(path)
+    if not sharding.is_writer():
+        with _scratch() as scratch, open(scratch / path.name, mode) as fh:
+            yield fh
+        return
     with _locked(path):
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP)
         os.close(fd)
@@ -325,6 +351,11 @@ def atomic_dir(path: str | os.PathLike, force: bool):
     else. Refused as in `refuse_existing(path, force, folder=True)`, checked before any work.
     """
     path = pathlib.Path(path)
+    if not sharding.is_writer():
+        _check_target(path, force, folder=True)
+        with _scratch() as scratch:
+            yield scratch
+        return
     with _locked(path):
         _check_target(path, force, folder=True)
         tmp = pathlib.Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP))
