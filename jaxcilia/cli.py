@@ -18,7 +18,7 @@ simulate_app = typer.Typer(help="Synthetic traces and trajectories from the forw
 app.add_typer(simulate_app, name="simulate")
 
 # Modules that define `register(app, simulate_app)`.
-_COMMAND_MODULES: list[str] = ["jaxcilia.analysis._cli", "jaxcilia.inference._cli", "jaxcilia.report._cli", "jaxcilia.solvers._cli", "jaxcilia.cgmodel._cli"]
+_COMMAND_MODULES: list[str] = ["jaxcilia.analysis._cli", "jaxcilia.inference._cli", "jaxcilia.inference._design_cli", "jaxcilia.report._cli", "jaxcilia.solvers._cli", "jaxcilia.cgmodel._cli"]
 
 
 def _setup_jax():

@@ -1,0 +1,77 @@
+"""`jaxcilia design`: what a planned study can identify (`inference.design`)."""
+
+import pathlib
+
+import typer
+
+from ..errors import InputError
+
+
+def _pair(field: str, text: str) -> tuple[float, float]:
+    try:
+        a, b = (float(x) for x in text.split(","))
+    except ValueError:
+        raise InputError(f"--{field} {text!r}: two numbers separated by a comma") from None
+    return a, b
+
+
+def _effects(groups: dict, reference: str, effects: list[str]) -> dict:
+    """Apply GROUP:PARAMETER:FACTOR (truth = reference's value × factor) to the true values."""
+    out = {g: dict(v) for g, v in groups.items()}
+    for text in effects:
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise InputError(f"--effect {text!r}: write GROUP:PARAMETER:FACTOR, e.g. taxol:G_over_Ez:0.5")
+        g, p, f = parts
+        if g not in out:
+            raise InputError(f"--effect {text!r}: no group {g!r} (have {', '.join(out)})")
+        if p not in out[reference]:
+            raise InputError(f"--effect {text!r}: no parameter {p!r} (have {', '.join(out[reference])})")
+        try:
+            factor = float(f)
+        except ValueError:
+            raise InputError(f"--effect {text!r}: FACTOR must be a number") from None
+        out[g][p] = out[reference][p] * factor
+    return out
+
+
+def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
+    @app.command("design")
+    def design_command(
+        output: pathlib.Path = typer.Option(..., "-o", "--output", help="output CSV (one row per parameter and contrast)"),
+        groups: str = typer.Option("untreated,taxol,hif_inhibitor", "--groups", help="groups, reference first (true values: the paper's, SPEC §6)"),
+        n_per_group: int = typer.Option(25, "--n-per-group", help="cilia per group"),
+        k_T: float = typer.Option(15.5, "--k-T-pN-per-um", help="trap stiffness, pN/µm"),
+        length_range: str = typer.Option("2,10", "--length-range-um", help="uniform length range LOW,HIGH, µm"),
+        length_sigma_um: float = typer.Option(0.3, "--length-sigma-um", help="length measurement error σ_L, µm"),
+        msd_sigma_log: float = typer.Option(0.1, "--msd-sigma-log", help="relative MSD∞ error beyond the recording statistics"),
+        duration_s: float = typer.Option(None, "--duration-s", help="recording time per cilium, s (adds the analysis' error model)"),
+        sample_rate_hz: float = typer.Option(1e4, "--sample-rate-hz", help="samples per second"),
+        model: str = typer.Option("shell-bb", "--model", help="classical | generalized | shell | shell-bb"),
+        effect: list[str] = typer.Option([], "--effect", help="GROUP:PARAMETER:FACTOR, the treated truth = reference × FACTOR (repeatable)"),
+        k_T_calibration_sd_log: float = typer.Option(None, "--k-T-calibration-sd-log", help="sd of log k_T from a bead calibration"),
+        force: bool = typer.Option(False, "--force", help="overwrite an existing output file"),
+    ):
+        """Expected posterior sd (log), contraction and verdict per parameter, and P(detect) per contrast, of a planned study."""
+        from .._io import atomic_file, refuse_existing
+        from . import design as D
+        from .synthetic import PAPER_VALUES
+
+        refuse_existing(output, force)
+        names = [g.strip() for g in groups.split(",") if g.strip()]
+        if not names:
+            raise InputError("--groups: at least one group")
+        unknown = [g for g in names if g not in PAPER_VALUES]
+        if unknown and model in ("shell", "shell-bb"):
+            raise InputError(f"--groups: no assumed true values for {unknown[0]!r}; known: {', '.join(PAPER_VALUES)} "
+                             "(use jc.design in Python for other groups)")
+        truth = _effects({g: PAPER_VALUES[g] for g in names}, names[0], effect)
+        d = D.Design(groups=truth, n_per_group=n_per_group, k_T_pN_per_um=k_T, length_um=_pair("length-range-um", length_range),
+                     length_sigma_um=length_sigma_um, msd_sigma_log=msd_sigma_log, duration_s=duration_s,
+                     sample_rate_hz=sample_rate_hz, variant=model, reference=names[0], k_T_calibration_sd_log=k_T_calibration_sd_log)
+        table = D.design(d)
+        with atomic_file(output, "w") as fh:
+            table.to_csv(fh, index=False)
+        params = table[~table.parameter.str.startswith("ratio_vs_")]
+        counts = params.verdict.str.split(":").str[0].value_counts()
+        print(f"wrote {output}: {len(params)} parameters, " + ", ".join(f"{n} {v}" for v, n in counts.items()))
