@@ -362,7 +362,7 @@ def _expected(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: floa
         m = p @ t
         dev = t[None] - m[:, None]
         cov = jnp.einsum("rq,rqi,rqj->rij", p, dev, dev)
-        below = (t < 0) + 0.5 * (t == 0)  # (Q, |K|): the truth sits at t = 0
+        below = jnp.where(t < 0, 1.0, jnp.where(t == 0, 0.5, 0.0))  # (Q, |K|): the truth sits at t = 0
         return m, cov, p @ below
 
     out = [grid_moments(jnp.array([0]))]

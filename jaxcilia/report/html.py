@@ -142,8 +142,13 @@ def render(fit, pngs: dict[str, bytes] | None = None) -> str:
     """The report as an HTML string; `pngs` from `figures.render_png` (made here when None)."""
     from . import figures
 
+    from ._design_advice import advice
+
     pngs = figures.render_png(fit) if pngs is None else pngs
+    design_lines, design_rows = advice(fit)
     context = dict(
+        design_lines=design_lines,
+        design_rows=design_rows,
         converged=fit.converged,
         variant=fit.variant,
         groups=fit.cohort.groups,
