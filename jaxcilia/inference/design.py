@@ -65,8 +65,9 @@ from .model import LENGTH_PRIORS, PRIORS, ModelSettings, cohort_model
 from .sampler import LENGTH_SITE
 from .synthetic import PAPER_K_T_PN_PER_UM, PAPER_VALUES
 
-MSD_REL_SE_PREFACTOR = 1.52
-"""a in σ_rec = a·√(τ/T): fitted to 400 OU axes per duration, T/τ = 1e3–3e4 (benchmarks/design.py --calibrate)."""
+MSD_REL_SE_PREFACTOR = 1.68
+"""a in σ_rec = a·√(τ/T): fitted to the scatter of fit_axis on 60 OU axes at each of T/τ = 1e3–3e4 and
+τ = 4, 16 samples (benchmarks/design.py --calibrate; free exponent −0.46; sample-variance theory √2)."""
 QUAD_NODES = 16
 """Gauss quadrature nodes of the length distribution per group."""
 LEVEL = 0.9
@@ -75,10 +76,16 @@ _Z = float(stats.norm.ppf(0.5 + LEVEL / 2))
 OBSERVED = ("length_obs_um", "msd_inf_um2")
 COHORTS = 16
 """Simulated cohorts (data noise drawn per quadrature node) over which the posterior is averaged."""
-GRID_POINTS = 61
+NEWTON_STEPS = 3
+"""Newton steps re-optimising log k_T at each grid point of a group's parameters."""
+MAX_NEWTON_STEP = 0.2
+"""Largest Newton step, standardised units of k_T (0.3 in log k_T)."""
+GRID_POINTS = 31
 GRID_HALF_WIDTH = 4.5
-"""Per group, the expected posterior of its own parameters is evaluated on a grid of
-`GRID_POINTS` per axis over ±min(4.5, 8 Laplace sds) standardised units."""
+"""Per group, the posterior of its own parameters is evaluated on a product grid whose axes
+join `GRID_POINTS` nodes over ±min(4.5, 8 Laplace sds) and `GRID_POINTS` − 1 over the prior's
+±4.5 sds (standardised units), so that both a sharp peak and a flat tail into the prior (a
+saturating parameter) are resolved; trapezoid weights."""
 FIT_WINDOW_TAU = 10.0
 """The analysis fits lags up to 10 τ (`analysis.fit.FitOptions.window_tau`)."""
 
@@ -256,6 +263,12 @@ def _site_terms(flat_g, latent, unravel, data, key):
     return glob, pop, obs
 
 
+def _trapezoid_weights(x):
+    """Trapezoid-rule weights of the sorted nodes x."""
+    gaps = jnp.diff(x)
+    return 0.5 * (jnp.concatenate([gaps, jnp.zeros(1)]) + jnp.concatenate([jnp.zeros(1), gaps]))
+
+
 def _ravel(sites: dict):
     """Flatten {site: value} in insertion order; returns (vector, inverse)."""
     names = list(sites)
@@ -339,33 +352,44 @@ def _expected(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: floa
     eps = jax.random.normal(jax.random.PRNGKey(0), (COHORTS, *loc0.shape))
     noise = eps * jnp.sqrt(w) / scales  # a node standing for w cilia carries noise of sd s/√w
 
-    def grid_moments(K):
+    e0 = jnp.zeros_like(flat).at[0].set(1.0)
+
+    def grid_moments(K, refine_k_T=True):
         """Per simulated cohort, the mean, covariance and the truth's marginal CDF of the
         posterior on a grid over the coordinates K, the other parameters and the latent lengths
         following their conditional means (Laplace)."""
         SK = S[jnp.ix_(K, K)]
         V = S[:, K] @ jnp.linalg.inv(SK)  # (P, |K|): response of every parameter to a move of K
         half = jnp.minimum(GRID_HALF_WIDTH, 8.0 * jnp.sqrt(jnp.diag(SK)))
-        axes = [h * jnp.linspace(-1.0, 1.0, GRID_POINTS) for h in half]
+        wide = jnp.linspace(-GRID_HALF_WIDTH, GRID_HALF_WIDTH, GRID_POINTS - 1)
+        axes = [jnp.sort(jnp.concatenate([h * jnp.linspace(-1.0, 1.0, GRID_POINTS), wide])) for h in half]
+        weights = [_trapezoid_weights(a) for a in axes]
         t = jnp.stack([a.reshape(-1) for a in jnp.meshgrid(*axes, indexing="ij")], axis=1)  # (Q, |K|)
+        area = functools.reduce(jnp.multiply, jnp.meshgrid(*weights, indexing="ij")).reshape(-1)
 
         def value(tk):
             dg = V @ tk
-            fg, l = flat + dg, latent - (B @ dg) / d
-            loc = locs(fg, l)
-            return expected_log_joint(fg, l), jnp.sum(noise * (loc - loc0), axis=(1, 2))
+            at = lambda u: (flat + dg + u * e0, latent - (B @ (dg + u * e0)) / d)
+            h = lambda u: expected_log_joint(*at(u))
+            u = jnp.zeros(())
+            for _ in range(0 if refine_k_T is False else NEWTON_STEPS):  # k_T re-optimised: its linear
+                g1, g2 = jax.grad(h)(u), jax.grad(jax.grad(h))(u)  # response fails where k_cil → 0
+                step = jnp.clip(-g1 / jnp.minimum(g2, -1e-12), -MAX_NEWTON_STEP, MAX_NEWTON_STEP)
+                u = u + jnp.where(jnp.isfinite(step), step, 0.0)
+            fg, l = at(u)
+            return expected_log_joint(fg, l), jnp.sum(noise * (locs(fg, l) - loc0), axis=(1, 2))
 
         f, r = jax.lax.map(value, t, batch_size=GRID_POINTS)
         f = f[None, :] + r.T - base_value  # (COHORTS, Q)
-        p = jnp.exp(f - jnp.max(f, axis=1, keepdims=True))
-        p = p / jnp.sum(p, axis=1, keepdims=True)  # a uniform grid whose edges hold no mass
+        p = jnp.exp(f - jnp.max(f, axis=1, keepdims=True)) * area
+        p = p / jnp.sum(p, axis=1, keepdims=True)
         m = p @ t
         dev = t[None] - m[:, None]
         cov = jnp.einsum("rq,rqi,rqj->rij", p, dev, dev)
         below = jnp.where(t < 0, 1.0, jnp.where(t == 0, 0.5, 0.0))  # (Q, |K|): the truth sits at t = 0
         return m, cov, p @ below
 
-    out = [grid_moments(jnp.array([0]))]
+    out = [grid_moments(jnp.array([0]), refine_k_T=False)]
     out += [grid_moments(jnp.array([1 + j * G + g for j in range(P_g)])) for g in range(G)]
     means, covs, cdfs = (list(x) for x in zip(*out))
     return dict(S=S, I=info, g=prior_grad, theta=flat, grid_mean=means, grid_cov=covs, grid_cdf=cdfs)
