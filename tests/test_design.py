@@ -36,14 +36,14 @@ def test_information_matches_hand_derived_fisher():
     info = np.array([[entry(i, j) for j in range(2)] for i in range(2)])
     s = np.array([PRIORS["k_T_pN_per_um"].sigma_log, PRIORS["EI_pN_um2"].sigma_log])
     cov = np.linalg.inv(info * np.outer(s, s) + np.eye(2)) * np.outer(s, s)  # log scale, prior N(0, 1) in z
-    t = D.design(CLASSICAL).set_index("parameter")
+    t = D.design(CLASSICAL, method="laplace").set_index("parameter")
     np.testing.assert_allclose(t.loc["k_T_pN_per_um", "laplace_sd_log"], math.sqrt(cov[0, 0]), rtol=1e-3)
     np.testing.assert_allclose(t.loc["EI_pN_um2", "laplace_sd_log"], math.sqrt(cov[1, 1]), rtol=1e-3)
 
 
 def test_laplace_sd_halves_with_four_times_the_cilia():
     small, large = D.evaluate_many([dataclasses.replace(CLASSICAL, n_per_group=400.0),
-                                    dataclasses.replace(CLASSICAL, n_per_group=1600.0)])
+                                    dataclasses.replace(CLASSICAL, n_per_group=1600.0)], method="laplace")
     ratio = large.laplace_sd_log / small.laplace_sd_log
     np.testing.assert_allclose(ratio, 0.5, rtol=0.01)
 
@@ -85,7 +85,8 @@ def test_bad_fields_are_refused_by_name(field, value):
 
 def test_cli_writes_csv_and_refuses_to_overwrite(tmp_path, capsys):
     out = tmp_path / "design.csv"
-    args = ["design", "-o", str(out), "--groups", "untreated,taxol", "--n-per-group", "10", "--effect", "taxol:G_over_Ez:0.5"]
+    args = ["design", "-o", str(out), "--groups", "untreated,taxol", "--n-per-group", "10", "--effect", "taxol:G_over_Ez:0.5",
+            "--method", "laplace"]
     assert main(args) == 0
     table = pd.read_csv(out)
     assert set(table.parameter) >= {"k_T_pN_per_um", "G_over_Ez", "ratio_vs_untreated:G_over_Ez"}

@@ -47,3 +47,13 @@ def test_banner_when_a_gate_fails(result):
     failed.__dict__["checks"] = [diagnostics.Check("divergences", 3, 0, False, "3 divergent transitions; needs 0")]
     text = render(failed, pngs={})
     assert "NOT CONVERGED" in text and "did NOT converge (divergences)" in text
+
+
+def test_design_advice_for_unidentified_parameters(result, html):
+    """Every weakly or not identified parameter gets a sentence in the design section."""
+    weak = result.contraction()
+    weak = weak[weak.contraction < diagnostics.IDENTIFIED]
+    assert len(weak)
+    section = html.split("What design would identify it", 1)[1].split("<h2>", 1)[0]
+    for r in weak.itertuples():
+        assert f"{r.parameter} ({r.group})" in section

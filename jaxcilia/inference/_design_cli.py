@@ -50,6 +50,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         model: str = typer.Option("shell-bb", "--model", help="classical | generalized | shell | shell-bb"),
         effect: list[str] = typer.Option([], "--effect", help="GROUP:PARAMETER:FACTOR, the treated truth = reference × FACTOR (repeatable)"),
         k_T_calibration_sd_log: float = typer.Option(None, "--k-T-calibration-sd-log", help="sd of log k_T from a bead calibration"),
+        method: str = typer.Option("grid", "--method", help="grid (validated against NUTS) | laplace (fast, optimistic)"),
         force: bool = typer.Option(False, "--force", help="overwrite an existing output file"),
     ):
         """Expected posterior sd (log), contraction and verdict per parameter, and P(detect) per contrast, of a planned study."""
@@ -69,7 +70,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         d = D.Design(groups=truth, n_per_group=n_per_group, k_T_pN_per_um=k_T, length_um=_pair("length-range-um", length_range),
                      length_sigma_um=length_sigma_um, msd_sigma_log=msd_sigma_log, duration_s=duration_s,
                      sample_rate_hz=sample_rate_hz, variant=model, reference=names[0], k_T_calibration_sd_log=k_T_calibration_sd_log)
-        table = D.design(d)
+        table = D.design(d, method=method)
         with atomic_file(output, "w") as fh:
             table.to_csv(fh, index=False)
         params = table[~table.parameter.str.startswith("ratio_vs_")]

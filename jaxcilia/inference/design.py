@@ -452,7 +452,11 @@ def _marginals(design: Design, moments: dict):
 def _frame(design: Design, moments: dict) -> pd.DataFrame:
     """The design table from the moments of `_expected` (one design, NumPy arrays)."""
     S = np.asarray(moments["S"])
-    mean, var, covered = _marginals(design, moments)
+    if "grid_mean" in moments:
+        mean, var, covered = _marginals(design, moments)
+    else:  # Laplace only: one Gaussian posterior centred on the truth, coverage not predicted
+        n = len(_labels(design))
+        mean, var, covered = np.zeros((1, n)), np.diag(S)[None, :n], np.full((1, n), np.nan)
     labels = _labels(design)
     index = {lab: i for i, lab in enumerate(labels)}
     rows = []
@@ -479,17 +483,25 @@ def _frame(design: Design, moments: dict) -> pd.DataFrame:
                              laplace_sd_log=sig * math.sqrt(S[a, a] + S[b, b] - 2 * S[a, b]),
                              contraction=1 - sd_mean**2 / (2 * sig**2), verdict="",
                              bias_log=sig * float(np.mean(mean[:, a] - mean[:, b])),
-                             coverage_90=float(np.mean(np.abs(m - effect) < _Z * sd)),
-                             p_detect=float(np.mean(np.abs(m) > _Z * sd))))
+                             coverage_90=float(np.mean(np.abs(m - effect) < _Z * sd)) if "grid_mean" in moments else np.nan,
+                             p_detect=float(np.mean(np.abs(m) > _Z * sd)) if "grid_mean" in moments
+                             else float(stats.norm.sf(_Z - effect / sd[0]) + stats.norm.cdf(-_Z - effect / sd[0]))))
     return pd.DataFrame(rows)
 
 
-def design(design: Design | None = None, *, base: Cilium | None = None, **fields) -> pd.DataFrame:
+METHODS = ("grid", "laplace")
+
+
+def design(design: Design | None = None, *, base: Cilium | None = None, method: str = "grid", **fields) -> pd.DataFrame:
     """The expected outcome of fitting a planned study (module docstring).
 
     Arguments:
         design: a `Design` (default: the paper's study), or its fields as keywords.
         base: the `Cilium` tree with the fixed physics.
+        method: "grid" (default: per-group grid posteriors over simulated cohorts, validated
+            against NUTS) or "laplace" (the Gaussian at the truth only: fast, overconfident
+            where a parameter's likelihood flattens; no coverage, p_detect assumes a
+            data-dominated posterior).
 
     Returns:
         one row per free parameter (`group`, `parameter`, `truth`, `prior_sd_log`,
@@ -503,27 +515,33 @@ def design(design: Design | None = None, *, base: Cilium | None = None, **fields
     d = dataclasses.replace(design or Design(), **fields) if fields else (design or Design())
     base = Cilium() if base is None else base
     validate(d, base)
-    moments = _expected(_inputs(d, base), base, variant_name=d.variant, length_sigma_um=float(d.length_sigma_um))
+    if method not in METHODS:
+        raise InputError(f"design method {method!r}: choose one of {', '.join(METHODS)}")
+    moments = _expected(_inputs(d, base), base, variant_name=d.variant, length_sigma_um=float(d.length_sigma_um),
+                        grid=method == "grid")
     return _frame(d, jax.tree.map(np.asarray, moments))
 
 
-def _moments_many(designs: list[Design], base: Cilium) -> dict:
+def _moments_many(designs: list[Design], base: Cilium, grid: bool = True) -> dict:
     """Stacked `_expected` moments of designs of one structure, one vmapped call."""
     first = designs[0]
     if any((d.variant, tuple(d.group_names), d.length_sigma_um, d.length_distribution)
            != (first.variant, tuple(first.group_names), first.length_sigma_um, first.length_distribution) for d in designs):
         raise InputError("designs evaluated together must share variant, groups, length_sigma_um and length_distribution")
     x = jax.tree.map(lambda *a: jnp.stack(a), *[_inputs(d, base) for d in designs])
-    run = jax.vmap(lambda xi: _expected(xi, base, variant_name=first.variant, length_sigma_um=float(first.length_sigma_um)))
+    run = jax.vmap(lambda xi: _expected(xi, base, variant_name=first.variant, length_sigma_um=float(first.length_sigma_um),
+                                        grid=grid))
     return jax.tree.map(np.asarray, run(x))
 
 
-def evaluate_many(designs: list[Design], base: Cilium | None = None) -> list[pd.DataFrame]:
+def evaluate_many(designs: list[Design], base: Cilium | None = None, method: str = "grid") -> list[pd.DataFrame]:
     """`design` of many designs of one structure (variant, groups, σ_L), vmapped in one call."""
     base = Cilium() if base is None else base
     for d in designs:
         validate(d, base)
-    many = _moments_many(designs, base)
+    if method not in METHODS:
+        raise InputError(f"design method {method!r}: choose one of {', '.join(METHODS)}")
+    many = _moments_many(designs, base, grid=method == "grid")
     return [_frame(d, _pick(many, i)) for i, d in enumerate(designs)]
 
 

@@ -3,7 +3,10 @@
 At the fit's own values (posterior medians), measured length range, σ_L and MSD∞ error,
 `inference.design` scans trap stiffness × cilia per group (`K_T_PN_PER_UM` × `N_PER_GROUP`)
 and names, per weak or unidentified parameter, the smallest cohort (then the k_T nearest the
-fitted one) whose expected contraction reaches the identified mark.
+fitted one) whose expected contraction reaches the identified mark. The scan uses the Laplace
+approximation (`method="laplace"`, fast enough for a report); it is optimistic where a
+likelihood flattens, so the advice is a lower bound on the cohort needed — check the named
+design with `jaxcilia design` (grid method).
 """
 
 import dataclasses
@@ -50,7 +53,7 @@ def advice(fit) -> tuple[list[str], list[dict]]:
     d0 = fitted_design(fit)
     grid = [(k, n) for n in N_PER_GROUP for k in sorted(K_T_PN_PER_UM, key=lambda k: abs(np.log(k / d0.k_T_pN_per_um)))]
     designs = [dataclasses.replace(d0, k_T_pN_per_um=k, n_per_group=float(n)) for k, n in grid]
-    tables = [t.set_index(["group", "parameter"]).contraction for t in D.evaluate_many(designs, fit.base)]
+    tables = [t.set_index(["group", "parameter"]).contraction for t in D.evaluate_many(designs, fit.base, method="laplace")]
     lines, rows = [], []
     for r in weak.itertuples():
         hit = next(((k, n, t[(r.group, r.parameter)]) for (k, n), t in zip(grid, tables)
