@@ -12,7 +12,7 @@
 3. `--map`: contraction against k_T × cilia per group at the paper's values, detection limits
    and the recommended design under a budget; out/design_contraction_map.png, out/design_limits.csv.
 
-Usage: python benchmarks/design.py [--cohorts 3] [--warmup 300] [--samples 300] [--calibrate] [--map]
+Usage: python benchmarks/design.py [--cohorts 3] [--chains 2] [--warmup 300] [--samples 300] [--calibrate] [--map]
 """
 
 import argparse
@@ -82,13 +82,13 @@ def calibrate(n_axes: int):
     return a
 
 
-def validate(cohorts: int, warmup: int, samples: int) -> pd.DataFrame:
+def validate(cohorts: int, warmup: int, samples: int, chains: int) -> pd.DataFrame:
     rows = []
     for name, d in DESIGNS.items():
         pred = D.design(d).set_index(["group", "parameter"])
         for seed in range(cohorts):
             df = D.simulate(d, np.random.default_rng(seed + 100))
-            f = jc.fit(df, chains=2, warmup=warmup, samples=samples, compare=False, progress_bar=False, seed=seed, msd_error="se")
+            f = jc.fit(df, chains=chains, warmup=warmup, samples=samples, compare=False, progress_bar=False, seed=seed, msd_error="se")
             s = f.summary().set_index(["group", "parameter"])
             for r in f.contraction().itertuples():
                 p = pred.loc[(r.group, r.parameter)]
@@ -141,6 +141,7 @@ def contraction_figure(table: pd.DataFrame, path):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cohorts", type=int, default=3)
+    ap.add_argument("--chains", type=int, default=2)
     ap.add_argument("--warmup", type=int, default=300)
     ap.add_argument("--samples", type=int, default=300)
     ap.add_argument("--calibrate", action="store_true")
@@ -163,7 +164,7 @@ def main():
         print(f"recommended: {best.n_per_group}/group, k_T {best.k_T_pN_per_um:.3g} pN/µm, lengths {best.length_um[0]:.3g}–"
               f"{best.length_um[1]:.3g} µm, {best.duration_s:.3g} s each")
     if args.cohorts:
-        t = validate(args.cohorts, args.warmup, args.samples)
+        t = validate(args.cohorts, args.warmup, args.samples, args.chains)
         t.to_csv(OUT / "design_validation.csv", index=False)
         report_validation(t)
 

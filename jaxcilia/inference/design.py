@@ -77,9 +77,9 @@ OBSERVED = ("length_obs_um", "msd_inf_um2")
 COHORTS = 16
 """Simulated cohorts (data noise drawn per quadrature node) over which the posterior is averaged."""
 NEWTON_STEPS = 3
-"""Newton steps re-optimising log k_T at each grid point of a group's parameters."""
+"""Newton steps re-optimising log k_T and the latent log lengths at each grid point of a group's parameters."""
 MAX_NEWTON_STEP = 0.2
-"""Largest Newton step, standardised units of k_T (0.3 in log k_T)."""
+"""Largest Newton step (standardised units of k_T, 0.3 in log k_T; log length)."""
 GRID_POINTS = 31
 GRID_HALF_WIDTH = 4.5
 """Per group, the posterior of its own parameters is evaluated on a product grid whose axes
@@ -263,6 +263,12 @@ def _site_terms(flat_g, latent, unravel, data, key):
     return glob, pop, obs
 
 
+def _newton(grad, curvature):
+    """A guarded Newton step towards a maximum: −grad/curvature, clipped to ±`MAX_NEWTON_STEP`."""
+    step = jnp.clip(-grad / jnp.minimum(curvature, -1e-12), -MAX_NEWTON_STEP, MAX_NEWTON_STEP)
+    return jnp.where(jnp.isfinite(step), step, 0.0)
+
+
 def _trapezoid_weights(x):
     """Trapezoid-rule weights of the sorted nodes x."""
     gaps = jnp.diff(x)
@@ -369,14 +375,13 @@ def _expected(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: floa
 
         def value(tk):
             dg = V @ tk
-            at = lambda u: (flat + dg + u * e0, latent - (B @ (dg + u * e0)) / d)
-            h = lambda u: expected_log_joint(*at(u))
-            u = jnp.zeros(())
-            for _ in range(0 if refine_k_T is False else NEWTON_STEPS):  # k_T re-optimised: its linear
-                g1, g2 = jax.grad(h)(u), jax.grad(jax.grad(h))(u)  # response fails where k_cil → 0
-                step = jnp.clip(-g1 / jnp.minimum(g2, -1e-12), -MAX_NEWTON_STEP, MAX_NEWTON_STEP)
-                u = u + jnp.where(jnp.isfinite(step), step, 0.0)
-            fg, l = at(u)
+            fg, l = flat + dg, latent - (B @ dg) / d
+            for _ in range(NEWTON_STEPS if refine_k_T else 0):  # k_T and the latent lengths re-optimised:
+                h = lambda u: expected_log_joint(fg + u * e0, l)  # their linear response fails where k_cil → 0
+                g1, g2 = jax.grad(h)(0.0), jax.grad(jax.grad(h))(0.0)
+                fg = fg + e0 * _newton(g1, g2)
+                gl = lambda x: jax.grad(expected_log_joint, argnums=1)(fg, x)
+                l = l + _newton(gl(l), jax.jvp(gl, (l,), (jnp.ones_like(l),))[1])  # diagonal in the lengths
             return expected_log_joint(fg, l), jnp.sum(noise * (locs(fg, l) - loc0), axis=(1, 2))
 
         f, r = jax.lax.map(value, t, batch_size=GRID_POINTS)
@@ -584,7 +589,8 @@ DETECT_POWER = 0.8
 """A contrast is detected when its 90 % interval excludes 1 with this probability."""
 
 
-def contraction_map(design: Design, k_T_grid=K_T_GRID_PN_PER_UM, n_grid=N_GRID, base: Cilium | None = None) -> pd.DataFrame:
+def contraction_map(design: Design, k_T_grid=K_T_GRID_PN_PER_UM, n_grid=N_GRID, base: Cilium | None = None,
+                    method: str = "grid") -> pd.DataFrame:
     """Expected contraction of every free parameter over trap stiffness × cilia per group.
 
     Returns a long table: k_T_pN_per_um, n_per_group, group, parameter, contraction, verdict.
@@ -593,7 +599,7 @@ def contraction_map(design: Design, k_T_grid=K_T_GRID_PN_PER_UM, n_grid=N_GRID, 
     validate(design, base)
     grid = [(k, n) for k in k_T_grid for n in n_grid]
     designs = [dataclasses.replace(design, k_T_pN_per_um=float(k), n_per_group=float(n)) for k, n in grid]
-    many = _moments_many(designs, base)
+    many = _moments_many(designs, base, grid=method == "grid")
     frames = [_frame(d, _pick(many, i)).assign(k_T_pN_per_um=float(k), n_per_group=int(n))
               for i, (d, (k, n)) in enumerate(zip(designs, grid))]
     table = pd.concat(frames, ignore_index=True)
@@ -614,14 +620,16 @@ def _first_crossing(values, scores, threshold):
 
 
 def detection_limits(design: Design, k_T_grid=(1.0, 3.0, 10.0, 30.0), n_grid=(10, 25, 50, 100, 200), group: str | None = None,
-                     base: Cilium | None = None) -> pd.DataFrame:
+                     base: Cilium | None = None, method: str = "laplace") -> pd.DataFrame:
     """Smallest θ_bb a design identifies, and smallest G/E_z effect it detects, per k_T × cilia per group.
 
     θ_bb: the reference group's θ_bb at which its expected contraction first reaches the weak
     (0.1) and the identified (0.9) thresholds, scanning 1e-9–1e-2 µm⁴/pN. G/E_z effect: the
     smallest fold change of `group`'s G/E_z below the reference's (default: the second group)
     whose 90 % interval excludes 1 with probability `DETECT_POWER`, scanning 1–1000-fold.
-    NaN where nothing in the scan reaches the mark.
+    NaN where nothing in the scan reaches the mark. `method` as in `design` (default "laplace":
+    the scans are ~60 designs per cell; the Laplace limits are optimistic where a likelihood
+    flattens, i.e. lower bounds).
     """
     base = Cilium() if base is None else base
     validate(design, base)
@@ -640,7 +648,7 @@ def detection_limits(design: Design, k_T_grid=(1.0, 3.0, 10.0, 30.0), n_grid=(10
                 j = labels.index((ref, "theta_bb_um4_per_pN"))
                 scan = [dataclasses.replace(d, groups={**d.groups, ref: {**d.groups[ref], "theta_bb_um4_per_pN": float(t)}})
                         for t in thetas]
-                many = _moments_many(scan, base)
+                many = _moments_many(scan, base, grid=method == "grid")
                 c = [_frame(s, _pick(many, i)).contraction.iloc[j] for i, s in enumerate(scan)]
                 row["theta_bb_weak_um4_per_pN"] = _first_crossing(thetas, c, diagnostics.WEAK)
                 row["theta_bb_identified_um4_per_pN"] = _first_crossing(thetas, c, diagnostics.IDENTIFIED)
@@ -648,7 +656,7 @@ def detection_limits(design: Design, k_T_grid=(1.0, 3.0, 10.0, 30.0), n_grid=(10
                 g_ref = d.groups[ref]["G_over_Ez"]
                 scan = [dataclasses.replace(d, groups={**d.groups, group: {**d.groups[group], "G_over_Ez": g_ref / f}})
                         for f in folds]
-                many = _moments_many(scan, base)
+                many = _moments_many(scan, base, grid=method == "grid")
                 power = [_frame(s, _pick(many, i)).set_index(["group", "parameter"])
                          .loc[(group, f"ratio_vs_{ref}:G_over_Ez"), "p_detect"] for i, s in enumerate(scan)]
                 row[f"G_over_Ez_fold_detected_{group}"] = _first_crossing(folds, np.asarray(power), DETECT_POWER)
