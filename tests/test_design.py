@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from scipy import integrate, signal
+from scipy import integrate, signal, stats
 
 from jaxcilia.analysis import FitOptions, fit_axis
 from jaxcilia.cli import main
@@ -16,6 +16,9 @@ from jaxcilia.inference import design as D
 from jaxcilia.inference.model import PRIORS
 from jaxcilia.params import Cilium
 
+CALIBRATION_REL_SE = 0.014
+"""Relative uncertainty of `MSD_REL_SE_PREFACTOR`: the spread of a over the 8 calibration points
+(200 axes each) of benchmarks/design.py --calibrate, divided by √8."""
 CLASSICAL = D.Design(groups={"a": {"EI_pN_um2": 30.0}}, n_per_group=40, k_T_pN_per_um=2.0, length_um=(3.0, 9.0),
                      length_sigma_um=1e-4, variant="classical")
 
@@ -55,8 +58,9 @@ def test_identified_where_data_dominate_and_grid_agrees_with_laplace():
 
 
 def test_error_model_prefactor_on_fresh_ou_traces():
-    """200 OU axes, T = 4000 τ: the relative scatter of fit_axis MSD∞ is a·√(τ/T) within 3 sd
-    of a sample sd (1/√(2·199) ≈ 5 %)."""
+    """200 OU axes, T = 4000 τ: the relative scatter s of fit_axis MSD∞ is a·√(τ/T) within 3
+    combined sds: the sample's own, √((κ − 1)/(4n)) with its kurtosis κ (the estimates are not
+    normal), and the calibration's (`CALIBRATION_REL_SE`)."""
     tau, n_axes, ratio = 4.0, 200, 4000
     rng = np.random.default_rng(20261216)
     c = math.exp(-1.0 / tau)
@@ -65,7 +69,9 @@ def test_error_model_prefactor_on_fresh_ou_traces():
     x = signal.lfilter([1.0], [1.0, -c], noise, axis=-1) * 0.01
     est = np.array([fit_axis(a, 1.0, FitOptions(n_boot=2, n_subsets=2)).msd_inf_um2 for a in x]) / 2e-4
     predicted = float(D.msd_rel_sigma(tau, ratio * tau, 0.0))
-    assert abs(np.std(est, ddof=1) / predicted - 1) < 3 / math.sqrt(2 * (n_axes - 1))
+    kurtosis = stats.kurtosis(est, fisher=False)
+    se = math.hypot(math.sqrt((kurtosis - 1) / (4 * n_axes)), CALIBRATION_REL_SE)
+    assert abs(np.std(est, ddof=1) / predicted - 1) < 3 * se
 
 
 def test_simulate_follows_the_design():
