@@ -69,51 +69,6 @@ MSD_REL_SE_PREFACTOR = 1.61
 """a in σ_rec = a·√(τ/T): fitted to the scatter of fit_axis on 200 OU axes at each of T/τ = 1e3,
 3e3, 1e4, 3e4 and τ = 4, 16 samples (benchmarks/design.py --calibrate: a = 1.605 ± 1.4 %; a free
 power law gives the exponent −0.485; the sample variance's theory is √2)."""
-QUAD_NODES` nodes: Legendre for a uniform range, Hermite for a log-normal),
-which is why `n_per_group` is a continuous weight and designs of any size share one compiled
-function, vmapped over many designs (`evaluate_many`). µ_L, τ_L are set to their pseudo-true
-values (the mean and sd of log L under the design's distribution). The posterior covariance of
-the standardised parameters is S = (P₀ + I)⁻¹; in this linear-Gaussian limit a posterior mean
-m scatters over cohorts as N(θ + S·∇log p₀(θ), S·I·S), which gives the predicted 90 % coverage
-and the detection probability of a contrast. Everything here is checked against real NUTS fits
-of simulated cohorts by `benchmarks/design.py`.
-
-**MSD∞ error versus recording time.** The relative error of one cilium's MSD∞ is
-σᵢ² = σ_extra² + (a·√(τᵢ/T))², T the recording duration, τᵢ = γ₀Lᵢ/k_eff(Lᵢ) the tip's
-relaxation time (eq 7's drag γ = γ₀L; γ₀ from `Cilium`), a = `MSD_REL_SE_PREFACTOR`, fitted by
-`benchmarks/design.py --calibrate` to the scatter of `analysis.fit_axis` estimates on exact OU
-traces (`tests/test_design.py` checks it on fresh traces); σ_extra (default 0.1, the fits'
-default) is every error beyond the recording's statistics (drift, calibration, biology). A
-recording shorter than the analysis' fit window needs (`analysis.fit.fit_window`: 2·20 blocks
-of the largest lag, 10 τ or 8 samples) is refused.
-"""
-
-import dataclasses
-import functools
-import math
-from collections.abc import Mapping
-
-import jax
-import jax.numpy as jnp
-import numpy as np
-import pandas as pd
-from numpyro import handlers
-from numpyro.distributions import biject_to
-from scipy import stats
-
-from .. import _x64  # noqa: F401
-from ..analysis.fit import MIN_BLOCKS
-from ..errors import InputError
-from ..models import hydro
-from ..params import Cilium
-from . import diagnostics, population
-from .model import LENGTH_PRIORS, PRIORS, ModelSettings, cohort_model
-from .sampler import LENGTH_SITE
-from .synthetic import PAPER_K_T_PN_PER_UM, PAPER_VALUES
-
-MSD_REL_SE_PREFACTOR = 1.68
-"""a in σ_rec = a·√(τ/T): fitted to the scatter of fit_axis on 60 OU axes at each of T/τ = 1e3–3e4 and
-τ = 4, 16 samples (benchmarks/design.py --calibrate; free exponent −0.46; sample-variance theory √2)."""
 QUAD_NODES = 16
 """Gauss quadrature nodes of the length distribution per group."""
 LEVEL = 0.9
