@@ -627,7 +627,9 @@ def detection_limits(design: Design, k_T_grid=(1.0, 3.0, 10.0, 30.0), n_grid=(10
     θ_bb: the reference group's θ_bb at which its expected contraction first reaches the weak
     (0.1) and the identified (0.9) thresholds, scanning 1e-9–1e-2 µm⁴/pN. G/E_z effect: the
     smallest fold change of `group`'s G/E_z below the reference's (default: the second group)
-    whose 90 % interval excludes 1 with probability `DETECT_POWER`, scanning 1–1000-fold.
+    whose 90 % interval excludes 1 with probability `DETECT_POWER` while the treated G/E_z is
+    at least weakly identified (a tiny G/E_z makes k_cil vanish, and an "effect" as wide as
+    the prior is not a detection), scanning 1.05–1000-fold.
     NaN where nothing in the scan reaches the mark. `method` as in `design` (default "laplace":
     the scans are ~60 designs per cell; the Laplace limits are optimistic where a likelihood
     flattens, i.e. lower bounds).
@@ -638,7 +640,7 @@ def detection_limits(design: Design, k_T_grid=(1.0, 3.0, 10.0, 30.0), n_grid=(10
     ref = design.reference_group
     group = group or (design.group_names[1] if len(design.group_names) > 1 else None)
     thetas = np.geomspace(1e-9, 1e-2, 29)
-    folds = np.geomspace(1.0, 1000.0, 31)[1:]
+    folds = np.geomspace(1.05, 1000.0, 40)
     labels = _labels(design)
     rows = []
     for k in k_T_grid:
@@ -658,8 +660,9 @@ def detection_limits(design: Design, k_T_grid=(1.0, 3.0, 10.0, 30.0), n_grid=(10
                 scan = [dataclasses.replace(d, groups={**d.groups, group: {**d.groups[group], "G_over_Ez": g_ref / f}})
                         for f in folds]
                 many = _moments_many(scan, base, grid=method == "grid")
-                power = [_frame(s, _pick(many, i)).set_index(["group", "parameter"])
-                         .loc[(group, f"ratio_vs_{ref}:G_over_Ez"), "p_detect"] for i, s in enumerate(scan)]
+                frames = [_frame(s, _pick(many, i)).set_index(["group", "parameter"]) for i, s in enumerate(scan)]
+                power = [f.loc[(group, f"ratio_vs_{ref}:G_over_Ez"), "p_detect"]
+                         if f.loc[(group, "G_over_Ez"), "contraction"] >= diagnostics.WEAK else 0.0 for f in frames]
                 row[f"G_over_Ez_fold_detected_{group}"] = _first_crossing(folds, np.asarray(power), DETECT_POWER)
             rows.append(row)
     return pd.DataFrame(rows)
