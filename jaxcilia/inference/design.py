@@ -26,11 +26,19 @@ cilia of a group is n·E_L[Iᵢ(L)]: the expectation over the length distributio
 Gauss quadrature (`QUAD_NODES` nodes: Legendre for a uniform range, Hermite for a log-normal),
 which is why `n_per_group` is a continuous weight and designs of any size share one compiled
 function, vmapped over many designs (`evaluate_many`). µ_L, τ_L are set to their pseudo-true
-values (the mean and sd of log L under the design's distribution). The posterior covariance of
-the standardised parameters is S = (P₀ + I)⁻¹; in this linear-Gaussian limit a posterior mean
-m scatters over cohorts as N(θ + S·∇log p₀(θ), S·I·S), which gives the predicted 90 % coverage
-and the detection probability of a contrast. Everything here is checked against real NUTS fits
-of simulated cohorts by `benchmarks/design.py`.
+values (the mean and sd of log L under the design's distribution). S = (P₀ + I)⁻¹ is the Laplace
+posterior covariance (`method="laplace"`, column `laplace_sd_log`).
+
+**Grid posteriors over simulated cohorts (default, `method="grid"`).** The Laplace Gaussian is
+overconfident where a likelihood flattens — a small G/E_z makes k_cil vanish beside k_T, and
+the posterior grows a tail into the prior. So per group its own parameters are put on a grid
+(trapezoid weights; axes over ±8 Laplace sds joined with the prior's ±4.5 sds), the other
+parameters follow their Laplace conditional means, log k_T and the latent log lengths are
+re-optimised by guarded Newton steps at each point, and the log density is the expected one
+plus the data noise of `COHORTS` simulated cohorts (a quadrature node standing for w cilia
+carries noise of sd s/√w). Posterior sd, contraction, 90 % coverage of the truth and the
+detection probability of a contrast (its groups' grid posteriors combined as Gaussians) are
+averaged over those cohorts. `benchmarks/design.py` checks them against real NUTS fits.
 
 **MSD∞ error versus recording time.** The relative error of one cilium's MSD∞ is
 σᵢ² = σ_extra² + (a·√(τᵢ/T))², T the recording duration, τᵢ = γ₀Lᵢ/k_eff(Lᵢ) the tip's
