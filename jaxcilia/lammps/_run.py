@@ -1,0 +1,245 @@
+"""Runner: the exported cilium on LAMMPS, in-process (one rank) or under mpiexec (several).
+
+`simulate` samples the tip centroid and the kinetic temperatures of the basal body and the bath
+every `every` steps (`fix ave/time` into a text file, one row per sample), writes a LAMMPS
+restart file every `checkpoint_every` samples, and resumes from it. One rank runs through the
+`lammps` Python module in this process; several run the `lmp` executable of the same wheel
+under the `mpiexec` of the `mpich` wheel, with the same commands written as a script.
+
+Checkpoint layout for `checkpoint=PATH`: PATH (the restart file, replaced atomically),
+PATH.data and PATH.in (the exported system and the last script), and PATH.tips.<step>.txt
+(the samples of the segment that started at <step>). On resume, the samples up to the restart
+file's step are kept and the run continues from it with fresh seeds (seed + step).
+"""
+
+import ctypes
+import dataclasses
+import glob
+import importlib.metadata
+import os
+import pathlib
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..cgmodel._builder import CGCilium
+from ..errors import InputError
+from ._export import export
+
+_PROGRESS = re.compile(r"^JAXCILIA_SAMPLES (\d+)")
+
+
+def _mpi_libdir():
+    """The directory of libmpi.so.12 from the mpich wheel, or None."""
+    try:
+        for f in importlib.metadata.files("mpich") or ():
+            if f.name.startswith("libmpi.so"):
+                return str(f.locate().parent)
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    return None
+
+
+def lammps_instance(log="none"):
+    """A `lammps.lammps` object (screen off), after loading the mpich wheel's libmpi.
+
+    Raises:
+        InputError: the `lammps` or `mpich` package is missing.
+    """
+    libdir = _mpi_libdir()
+    try:
+        if libdir is not None:
+            ctypes.CDLL(os.path.join(libdir, "libmpi.so.12"), mode=ctypes.RTLD_GLOBAL)
+        import lammps
+    except (ImportError, OSError) as e:
+        raise InputError("engine lammps: needs the lammps and mpich packages "
+                         f"(pip install 'jaxcilia[lammps]'): {e}") from e
+    return lammps.lammps(cmdargs=["-screen", "none", "-log", str(log), "-nocite"])
+
+
+def _executables():
+    """(mpiexec, lmp binary, environment) for a multi-rank run."""
+    import lammps
+
+    lmp = pathlib.Path(lammps.__file__).parent / "lmp"
+    mpiexec = pathlib.Path(sys.prefix) / "bin" / "mpiexec"
+    libdir = _mpi_libdir()
+    if not lmp.exists() or not mpiexec.exists() or libdir is None:
+        raise InputError("ranks: a multi-rank run needs the lmp executable of the lammps wheel and the "
+                         "mpiexec of the mpich wheel in this environment")
+    env = dict(os.environ)
+    env["LD_LIBRARY_PATH"] = ":".join(p for p in (libdir, env.get("LD_LIBRARY_PATH", "")) if p)
+    return str(mpiexec), str(lmp), env
+
+
+@dataclasses.dataclass(frozen=True)
+class LammpsRun:
+    """Samples of a LAMMPS run (DPD units).
+
+    Attributes:
+        tips: (n, 3) tip-centroid displacement from the trap centre, r_c.
+        body_kT: (n,) basal-body kinetic temperature (6 degrees of freedom), k_BT of the bath
+            (0 without a body).
+        bath_kT: (n,) kinetic temperature of the mobile beads outside the body (the water in
+            DPD water), k_BT.
+        steps: (n,) the LAMMPS step of each sample.
+        dropped: our terms that LAMMPS left out (`Export.dropped`).
+    """
+
+    tips: np.ndarray
+    body_kT: np.ndarray
+    bath_kT: np.ndarray
+    steps: np.ndarray
+    dropped: tuple[str, ...]
+
+
+def _read_samples(pattern, up_to):
+    """Rows (step, x, y, z, T_bb, T_bath) of every segment file, each after its own start step."""
+    rows = []
+    for path in glob.glob(pattern):
+        start = int(path.rsplit(".", 2)[-2])
+        z = np.loadtxt(path, comments="#", ndmin=2)
+        if z.size:
+            rows.append(z[(z[:, 0] > start) & (z[:, 0] <= up_to)])
+    if not rows:
+        return np.zeros((0, 6))
+    z = np.concatenate(rows)
+    z = z[np.argsort(z[:, 0], kind="stable")]
+    return z[np.concatenate([[True], np.diff(z[:, 0]) > 0])]
+
+
+def _restart_step(path):
+    lmp = lammps_instance()
+    try:
+        lmp.command("atom_style molecular")
+        lmp.command(f"read_restart {path}")
+        return int(lmp.extract_global("ntimestep"))
+    except Exception as e:
+        raise InputError(f"{path}: not a LAMMPS restart file of this model ({e})") from e
+    finally:
+        lmp.close()
+
+
+def _check(n_samples, every, ranks, checkpoint_every):
+    for name, value in (("n_samples", n_samples), ("every", every), ("ranks", ranks),
+                        ("checkpoint_every", checkpoint_every)):
+        if int(value) != value or value < 1:
+            raise InputError(f"{name}: must be a positive integer, got {value!r}")
+
+
+def simulate(model: CGCilium, n_samples: int, every: int, *, seed: int = 1, ranks: int = 1,
+             checkpoint=None, checkpoint_every: int = 500, resume: bool = False, force: bool = False,
+             progress: bool = False, timeout_s: float | None = None) -> LammpsRun:
+    """Run `model` on LAMMPS and return `n_samples` samples taken `every` steps apart.
+
+    Arguments:
+        model: from `jaxcilia.cgmodel.build`.
+        n_samples, every: samples to return and steps between them.
+        seed: positive LAMMPS seed (thermostats and DPD noise).
+        ranks: MPI ranks (1: in this process through the Python module; more: mpiexec).
+        checkpoint: restart-file path (module docstring), or None for a temporary directory.
+        checkpoint_every: samples between restart files.
+        resume: continue from `checkpoint`.
+        force: allow replacing an existing `checkpoint` when not resuming.
+        progress: show a progress bar.
+        timeout_s: wall-clock limit of a multi-rank run (None: none).
+
+    Raises:
+        InputError: a bad argument (named), a missing or foreign checkpoint, missing packages.
+        RuntimeError: LAMMPS failed (its last lines of output are in the message).
+    """
+    _check(n_samples, every, ranks, checkpoint_every)
+    if resume and checkpoint is None:
+        raise InputError("resume: needs a checkpoint path")
+    tmp = None
+    if checkpoint is None:
+        tmp = tempfile.TemporaryDirectory(prefix="jaxcilia-lammps-")
+        checkpoint = pathlib.Path(tmp.name) / "cilium.restart"
+    checkpoint = pathlib.Path(checkpoint)
+    if resume and not checkpoint.exists():
+        raise InputError(f"{checkpoint}: checkpoint does not exist (drop resume to start afresh)")
+    if not resume and checkpoint.exists() and not force:
+        raise InputError(f"{checkpoint}: checkpoint exists; resume it, or pass --force to start afresh")
+    try:
+        start = _restart_step(checkpoint) if resume else 0
+        pattern = f"{glob.escape(str(checkpoint))}.tips.*.txt"
+        if not resume:
+            for old in glob.glob(pattern):
+                os.remove(old)
+        prior = _read_samples(pattern, start)
+        ex = export(model, seed=seed + start)
+        data = pathlib.Path(f"{checkpoint}.data")
+        if not resume:
+            data.write_text(ex.data)
+        tips_file = f"{checkpoint}.tips.{start}.txt"
+        tbb = "c_tbb" if model.system.body is not None else "v_tbb"
+        source = f"read_restart {checkpoint}" if resume else f"read_data {data}"
+        head = ex.setup(source)
+        if not resume:
+            head.append(f"velocity free create {float(model.system.table.kT)!r} {seed} dist gaussian mom no rot no")
+        head += ex.dynamics + ex.observe + [
+            f"fix samples all ave/time {every} 1 {every} c_tipc[1] c_tipc[2] c_tipc[3] {tbb} c_tbath "
+            f"file {tips_file}", "thermo_style custom step temp pe", "thermo 0"]
+        chunks, left = [], n_samples - len(prior)
+        while left > 0:
+            chunks.append(min(checkpoint_every, left))
+            left -= chunks[-1]
+        runner = _in_process if ranks == 1 else _mpiexec
+        with tqdm(total=n_samples, initial=len(prior), disable=not progress, unit="sample") as bar:
+            runner(head, chunks, every, checkpoint, bar, ranks=ranks, timeout_s=timeout_s)
+        rows = _read_samples(pattern, np.inf)[:n_samples]
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    return LammpsRun(tips=rows[:, 1:4] - ex.anchor, body_kT=rows[:, 4], bath_kT=rows[:, 5],
+                     steps=rows[:, 0].astype(np.int64), dropped=ex.dropped)
+
+
+def _in_process(head, chunks, every, checkpoint, bar, **_):
+    lmp = lammps_instance()
+    try:
+        lmp.commands_list(head)
+        for n in chunks:
+            lmp.command(f"run {n * every}")
+            lmp.command(f"write_restart {checkpoint}.tmp")
+            os.replace(f"{checkpoint}.tmp", checkpoint)
+            bar.update(n)
+    except Exception as e:
+        raise RuntimeError(f"LAMMPS failed: {e}") from e
+    finally:
+        lmp.close()
+
+
+def _mpiexec(head, chunks, every, checkpoint, bar, *, ranks, timeout_s):
+    mpiexec, lmp, env = _executables()
+    body = []
+    for k, n in enumerate(chunks):
+        body += [f"run {n * every}", f"write_restart {checkpoint}.tmp",
+                 f"shell mv {checkpoint}.tmp {checkpoint}", f'print "JAXCILIA_SAMPLES {n}"']
+    script = pathlib.Path(f"{checkpoint}.in")
+    script.write_text("\n".join(head + body) + "\n")
+    cmd = [mpiexec, "-n", str(ranks), lmp, "-in", str(script), "-log", f"{checkpoint}.log", "-nocite"]
+    tail = []
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env) as proc:
+        watchdog = threading.Timer(timeout_s, proc.kill) if timeout_s is not None else None
+        if watchdog is not None:
+            watchdog.start()
+        try:
+            for line in proc.stdout:
+                tail = (tail + [line.rstrip()])[-20:]
+                m = _PROGRESS.match(line)
+                if m:
+                    bar.update(int(m.group(1)))
+            proc.wait()
+        finally:
+            if watchdog is not None:
+                watchdog.cancel()
+    if watchdog is not None and not watchdog.is_alive() and proc.returncode == -9:
+        raise RuntimeError(f"LAMMPS under mpiexec ran past {timeout_s} s")
+    if proc.returncode != 0:
+        raise RuntimeError(f"LAMMPS under mpiexec failed (exit {proc.returncode}):\n" + "\n".join(tail))
