@@ -23,6 +23,8 @@ def _simulate_dpd(
     checkpoint_every: int = typer.Option(500, help="Samples between checkpoints."),
     resume: bool = typer.Option(False, "--resume", help="Continue from --checkpoint."),
     force: bool = typer.Option(False, "--force", help="Overwrite existing output."),
+    engine: str = typer.Option("jax", help="'jax' (our engine) or 'lammps' (the exported system on LAMMPS; --checkpoint is then its restart file)."),
+    ranks: int = typer.Option(1, help="MPI ranks of an --engine lammps run (1: in-process; more: mpiexec)."),
 ):
     """Simulate a trapped coarse-grained cilium (SPEC §5) and write its tip trace (units: µm, s, K)."""
     import jax
@@ -50,7 +52,19 @@ def _simulate_dpd(
     except ValueError as e:
         raise InputError(str(e)) from e
     config = CGConfig(n_segments=segments, solvent=solvent, base=base, persistence_um=persistence_um)
+    if engine not in ("jax", "lammps"):
+        raise InputError(f"--engine: expected 'jax' or 'lammps', got {engine!r}")
+    if ranks < 1 or (ranks > 1 and engine != "lammps"):
+        raise InputError(f"--ranks: must be ≥ 1, and > 1 only with --engine lammps (got {ranks})")
     model = build(cilium, config)
+    if engine == "lammps":
+        from ..lammps import simulate
+
+        out = simulate(model, samples, every, seed=seed + 1, ranks=ranks, checkpoint=checkpoint,
+                       checkpoint_every=checkpoint_every, resume=resume, force=force, progress=True)
+        write_tip_trace(output, model, out.tips, every, cilium_id=output.stem, force=force)
+        typer.echo(f"wrote {output} ({samples} samples on LAMMPS, {ranks} rank(s), L = {length_um:g} µm)", err=True)
+        return
     key = jax.random.key(seed)
     if resume:
         run, done = TipRun.load(checkpoint, model, key)
