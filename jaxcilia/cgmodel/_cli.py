@@ -25,6 +25,7 @@ def _simulate_dpd(
     force: bool = typer.Option(False, "--force", help="Overwrite existing output."),
     engine: str = typer.Option("jax", help="'jax' (our engine) or 'lammps' (the exported system on LAMMPS; --checkpoint is then its restart file)."),
     ranks: int = typer.Option(1, help="MPI ranks of an --engine lammps run (1: in-process; more: mpiexec)."),
+    launcher: str = typer.Option(None, help="MPI launcher before the rank count, e.g. 'srun --mpi=pmi2 -n' (default: the mpich wheel's 'mpiexec -n')."),
 ):
     """Simulate a trapped coarse-grained cilium (SPEC §5) and write its tip trace (units: µm, s, K)."""
     import jax
@@ -61,7 +62,8 @@ def _simulate_dpd(
         from ..lammps import simulate
 
         out = simulate(model, samples, every, seed=seed + 1, ranks=ranks, checkpoint=checkpoint,
-                       checkpoint_every=checkpoint_every, resume=resume, force=force, progress=True)
+                       checkpoint_every=checkpoint_every, resume=resume, force=force, progress=True,
+                       launcher=launcher)
         write_tip_trace(output, model, out.tips, every, cilium_id=output.stem, force=force)
         typer.echo(f"wrote {output} ({samples} samples on LAMMPS, {ranks} rank(s), L = {length_um:g} µm)", err=True)
         return

@@ -58,7 +58,8 @@ class Export:
     """The exported system (returned by `export`).
 
     Attributes:
-        data: the data file's text (atoms, masses, topology; coefficients live in the script).
+        data: the data file's text (atoms, masses, initial velocities, topology; coefficients
+            live in the script).
         force_field: commands after `read_data`/`read_restart`: styles, coefficients, groups,
             and the energy fixes (tethers, walls).
         dynamics: integrators and thermostats (seeded from `seed`).
@@ -210,6 +211,8 @@ def export(model: CGCilium, seed: int = 0) -> Export:
                 for row in idx:
                     k += 1
                     lines.append(f"{k} {ctype} " + " ".join(str(int(a) + 1) for a in row))
+    V = _velocities(model, mass, free, seed)
+    lines += ["", "Velocities", ""] + [f"{i + 1} {float(a)!r} {float(b)!r} {float(c)!r}" for i, (a, b, c) in enumerate(V)]
     data = "\n".join(lines) + "\n"
 
     if body is not None:
@@ -268,6 +271,25 @@ def export(model: CGCilium, seed: int = 0) -> Export:
     return ex
 
 
+def _velocities(model, mass, free, seed):
+    """Initial velocities as our engine draws them: Maxwell at the bath k_BT for free beads, and
+    the body's V, ω at its own k_BT_b (isotropic inertia) carried rigidly by its beads."""
+    rng = np.random.default_rng(seed)
+    V = np.zeros((model.n, 3))
+    kT = float(model.system.table.kT)
+    V[free] = rng.normal(size=(free.size, 3)) * np.sqrt(kT / mass[free])[:, None]
+    body = model.system.body
+    if body is not None:
+        members = np.asarray(body.members)
+        kTb, m = float(body.kT), float(body.bead_mass)
+        offsets = np.asarray(model.positions)[members] - np.asarray(model.positions)[members].mean(axis=0)
+        inertia = (2.0 / 3.0) * m * float(np.sum(offsets**2))
+        v = rng.normal(size=3) * np.sqrt(kTb / (m * members.size))
+        w = rng.normal(size=3) * np.sqrt(kTb / inertia)
+        V[members] = v + np.cross(w, offsets)
+    return V
+
+
 def _wall(t, term: HarmonicWall, seen):
     normal = np.asarray(term.normal, dtype=np.float64)
     normal = normal / np.linalg.norm(normal)
@@ -286,13 +308,13 @@ def _wall(t, term: HarmonicWall, seen):
         f"fix_modify wall{t} energy yes"]
 
 
-def write(ex: Export, directory, name="cilium", *, seed_source=None):
-    """Write `<name>.data` and `in.<name>` (a standalone script: `lmp -in in.<name> -var steps N`)."""
+def write(ex: Export, directory, name="cilium"):
+    """Write `<name>.data` and `in.<name>` (a standalone script: `lmp -in in.<name> -var steps N`,
+    or `mpirun -np 64 lmp …`); returns their paths. `simulate` writes its own, with sampling."""
     directory = pathlib.Path(directory)
     data = directory / f"{name}.data"
     data.write_text(ex.data)
     script = directory / f"in.{name}"
-    lines = (ex.setup(f"read_data {data.name}") + [f"velocity free create 1.0 {12345} dist gaussian mom no rot no"]
-             + ex.dynamics + ex.observe + ["thermo 1000", "run ${steps}"])
+    lines = (ex.setup(f"read_data {data.name}") + ex.dynamics + ex.observe + ["thermo 1000", "run ${steps}"])
     script.write_text("\n".join(lines) + "\n")
     return data, script

@@ -19,6 +19,7 @@ import importlib.metadata
 import os
 import pathlib
 import re
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -62,19 +63,22 @@ def lammps_instance(log="none"):
     return lammps.lammps(cmdargs=["-screen", "none", "-log", str(log), "-nocite"])
 
 
-def _executables():
-    """(mpiexec, lmp binary, environment) for a multi-rank run."""
+def _executables(launcher):
+    """(launcher argv, lmp binary, environment) for a multi-rank run."""
     import lammps
 
     lmp = pathlib.Path(lammps.__file__).parent / "lmp"
     mpiexec = pathlib.Path(sys.prefix) / "bin" / "mpiexec"
     libdir = _mpi_libdir()
-    if not lmp.exists() or not mpiexec.exists() or libdir is None:
-        raise InputError("ranks: a multi-rank run needs the lmp executable of the lammps wheel and the "
-                         "mpiexec of the mpich wheel in this environment")
+    if launcher is None and not mpiexec.exists():
+        raise InputError("ranks: a multi-rank run needs the mpiexec of the mpich wheel in this environment "
+                         "(or a launcher, e.g. 'srun --mpi=pmi2')")
+    if not lmp.exists() or libdir is None:
+        raise InputError("ranks: a multi-rank run needs the lmp executable of the lammps wheel and mpich")
     env = dict(os.environ)
     env["LD_LIBRARY_PATH"] = ":".join(p for p in (libdir, env.get("LD_LIBRARY_PATH", "")) if p)
-    return str(mpiexec), str(lmp), env
+    argv = shlex.split(launcher) if launcher is not None else [str(mpiexec), "-n"]
+    return argv, str(lmp), env
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,7 +138,7 @@ def _check(n_samples, every, ranks, checkpoint_every):
 
 def simulate(model: CGCilium, n_samples: int, every: int, *, seed: int = 1, ranks: int = 1,
              checkpoint=None, checkpoint_every: int = 500, resume: bool = False, force: bool = False,
-             progress: bool = False, timeout_s: float | None = None) -> LammpsRun:
+             progress: bool = False, timeout_s: float | None = None, launcher: str | None = None) -> LammpsRun:
     """Run `model` on LAMMPS and return `n_samples` samples taken `every` steps apart.
 
     Arguments:
@@ -148,6 +152,8 @@ def simulate(model: CGCilium, n_samples: int, every: int, *, seed: int = 1, rank
         force: allow replacing an existing `checkpoint` when not resuming.
         progress: show a progress bar.
         timeout_s: wall-clock limit of a multi-rank run (None: none).
+        launcher: the MPI launcher up to its rank count, e.g. "srun --mpi=pmi2 -n" or
+            "mpirun -np" (default: the mpich wheel's "mpiexec -n"); the rank count follows it.
 
     Raises:
         InputError: a bad argument (named), a missing or foreign checkpoint, missing packages.
@@ -179,10 +185,7 @@ def simulate(model: CGCilium, n_samples: int, every: int, *, seed: int = 1, rank
         tips_file = f"{checkpoint}.tips.{start}.txt"
         tbb = "c_tbb" if model.system.body is not None else "v_tbb"
         source = f"read_restart {checkpoint}" if resume else f"read_data {data}"
-        head = ex.setup(source)
-        if not resume:
-            head.append(f"velocity free create {float(model.system.table.kT)!r} {seed} dist gaussian mom no rot no")
-        head += ex.dynamics + ex.observe + [
+        head = ex.setup(source) + ex.dynamics + ex.observe + [
             f"fix samples all ave/time {every} 1 {every} c_tipc[1] c_tipc[2] c_tipc[3] {tbb} c_tbath "
             f"file {tips_file}", "thermo_style custom step temp pe", "thermo 0"]
         chunks, left = [], n_samples - len(prior)
@@ -191,7 +194,7 @@ def simulate(model: CGCilium, n_samples: int, every: int, *, seed: int = 1, rank
             left -= chunks[-1]
         runner = _in_process if ranks == 1 else _mpiexec
         with tqdm(total=n_samples, initial=len(prior), disable=not progress, unit="sample") as bar:
-            runner(head, chunks, every, checkpoint, bar, ranks=ranks, timeout_s=timeout_s)
+            runner(head, chunks, every, checkpoint, bar, ranks=ranks, timeout_s=timeout_s, launcher=launcher)
         rows = _read_samples(pattern, np.inf)[:n_samples]
     finally:
         if tmp is not None:
@@ -215,15 +218,15 @@ def _in_process(head, chunks, every, checkpoint, bar, **_):
         lmp.close()
 
 
-def _mpiexec(head, chunks, every, checkpoint, bar, *, ranks, timeout_s):
-    mpiexec, lmp, env = _executables()
+def _mpiexec(head, chunks, every, checkpoint, bar, *, ranks, timeout_s, launcher):
+    argv, lmp, env = _executables(launcher)
     body = []
     for k, n in enumerate(chunks):
         body += [f"run {n * every}", f"write_restart {checkpoint}.tmp",
                  f"shell mv {checkpoint}.tmp {checkpoint}", f'print "JAXCILIA_SAMPLES {n}"']
     script = pathlib.Path(f"{checkpoint}.in")
     script.write_text("\n".join(head + body) + "\n")
-    cmd = [mpiexec, "-n", str(ranks), lmp, "-in", str(script), "-log", f"{checkpoint}.log", "-nocite"]
+    cmd = [*argv, str(ranks), lmp, "-in", str(script), "-log", f"{checkpoint}.log", "-nocite"]
     tail = []
     with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env) as proc:
         watchdog = threading.Timer(timeout_s, proc.kill) if timeout_s is not None else None

@@ -1,0 +1,167 @@
+"""The coarse-grained cilium on LAMMPS against our engine, and LAMMPS's parallel efficiency.
+
+    python benchmarks/lammps_cilium.py validate [--samples-jax 4000] [--samples-lammps 20000]
+    python benchmarks/lammps_cilium.py water [--samples 600]
+    python benchmarks/lammps_cilium.py areas [--samples 4000]
+    python benchmarks/lammps_cilium.py scale [--steps 400]
+
+`validate` (implicit solvent, L = 3 µm, 4 segments, whole cell): kinetic temperatures of the bath
+and of the basal body, tip MSD∞ (x, y pooled; block se) and relaxation time τ (eq 13 fit per
+axis, `jaxcilia.analysis.fit_axis`, subsets se) on both engines, with the closed form
+2k_BT/(k_cilium + k_T). `water` does the same in DPD water (a short run; our engine is the slow
+one there). `areas` measures, on our engine, what dropping the triangle-area term (which LAMMPS
+lacks) does to the tip statistics. `scale` times LAMMPS on the default whole-cell system in DPD
+water (L = 5 µm) at 1 and 2 MPI ranks (the parallel efficiency) and our engine on the same
+system, and prints their ratio. The first fifth of every run is discarded (the bath starts with
+its kinetic energy only, at rest positions).
+"""
+
+import argparse
+import time
+
+import jax
+import numpy as np
+
+import jaxcilia as jc
+from jaxcilia import cgmodel, lammps
+from jaxcilia.analysis import FitOptions, fit_axis
+from jaxcilia.dpd import TriangleAreas
+
+
+def _model(L, solvent, segments=4, **config):
+    return cgmodel.build(jc.params.Cilium(geometry=jc.params.Geometry(length_um=L)),
+                         cgmodel.CGConfig(solvent=solvent, n_segments=segments, **config))
+
+
+def _mean_se(x, n_blocks=10):
+    x = np.asarray(x, dtype=np.float64)
+    b = x[: len(x) // n_blocks * n_blocks].reshape(n_blocks, -1).mean(axis=1)
+    return float(np.mean(x)), float(np.std(b, ddof=1) / np.sqrt(n_blocks))
+
+
+def _tip_stats(model, tips, every):
+    """MSD∞ (r_c², block se) and τ (in samples, mean of the two axes' fits ± se)."""
+    msd, se = cgmodel.msd_inf_blocks(tips)
+    dt_s = 1.0 / cgmodel.sample_rate_hz(model, every)
+    fits = [fit_axis(np.asarray(model.units.length_um_of(tips[:, a])), dt_s,
+                     FitOptions(window_tau=5.0, se_method="subsets")) for a in (0, 1)]
+    tau = np.array([f.tau_s for f in fits]) / dt_s
+    tau_se = np.array([f.tau_se_s for f in fits]) / dt_s
+    return msd, se, float(np.mean(tau)), float(np.sqrt(np.sum(tau_se**2)) / 2)
+
+
+def _jax_run(model, n, every, seed=0, chunk=100):
+    """Our engine: tips, body k_BT per sample, bath k_BT at the end of each chunk."""
+    run = cgmodel.TipRun(model, jax.random.key(seed))
+    inv = np.asarray(model.system.inv_mass)
+    bath = inv > 0
+    if model.solvent == "dpd":
+        bath &= np.asarray(model.system.species) == 0
+    tips, body, temps = [], [], []
+    for _ in range(n // chunk):
+        t, b = run.sample(chunk, every, chunk=chunk)
+        tips.append(t)
+        body.append(b)
+        v = np.asarray((run.state if run.sim is None else run.sim.state).velocity)[bath]
+        temps.append(float(np.sum(v**2 / inv[bath][:, None]) / (3 * v.shape[0])))
+    return np.concatenate(tips), np.concatenate(body), np.asarray(temps)
+
+
+def _report(name, model, every, tips, body, bath, wall):
+    k = len(tips) // 5
+    msd, se, tau, tau_se = _tip_stats(model, tips[k:], every)
+    tb, tb_se = _mean_se(body[k:])
+    bt, bt_se = _mean_se(bath[len(bath) // 5:])
+    print(f"  {name:7s} {len(tips):6d} samples  T_bath {bt:.4f} ± {bt_se:.4f}  T_bb {tb:.4f} ± {tb_se:.4f}  "
+          f"MSD∞ {msd:.6f} ± {se:.6f} r_c²  τ {tau:.2f} ± {tau_se:.2f} samples  ({wall:.0f} s)", flush=True)
+    return msd, se, tau, tau_se
+
+
+def _compare(model, every, n_jax, n_lammps, seed):
+    print(f"  N = {model.n}, dt = {float(model.dt):.4g} τ, every = {every}; closed-form MSD∞ "
+          f"2/(k_cil + k_T) = {2.0 / (float(model.k_cilium) + float(model.k_trap)):.6f} r_c²; "
+          f"LAMMPS/ours rotational friction of the body = "
+          f"{lammps.export(model, seed=1).rotational_friction_ratio:.3f}", flush=True)
+    t0 = time.perf_counter()
+    out = lammps.simulate(model, n_lammps, every, seed=seed + 1)
+    a = _report("LAMMPS", model, every, out.tips, out.body_kT, out.bath_kT, time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    tips, body, bath = _jax_run(model, n_jax, every, seed)
+    b = _report("jax", model, every, tips, body, bath, time.perf_counter() - t0)
+    print(f"  difference / combined se: MSD∞ {(a[0] - b[0]) / np.hypot(a[1], b[1]):+.2f}, "
+          f"τ {(a[2] - b[2]) / np.hypot(a[3], b[3]):+.2f}", flush=True)
+
+
+def validate(args):
+    print("== implicit solvent, L = 3 µm, whole cell", flush=True)
+    _compare(_model(3.0, "implicit"), 20, args.samples_jax, args.samples_lammps, 0)
+
+
+def water(args):
+    print("== DPD water, L = 3 µm, whole cell", flush=True)
+    _compare(_model(3.0, "dpd"), 10, args.samples, args.samples, 0)
+
+
+def areas(args):
+    print("== our engine: with and without the triangle-area term (implicit, L = 3 µm)", flush=True)
+    model = _model(3.0, "implicit")
+    import equinox as eqx
+
+    dropped = eqx.tree_at(lambda m: m.system.bonded, model,
+                          tuple(t for t in model.system.bonded if not isinstance(t, TriangleAreas)))
+    res = []
+    for name, m in (("with", model), ("without", dropped)):
+        t0 = time.perf_counter()
+        tips, body, bath = _jax_run(m, args.samples, 20, seed=0)
+        res.append(_report(name, m, 20, tips, body, bath, time.perf_counter() - t0))
+    (a, sa, t, st), (b, sb, u, su) = res
+    print(f"  without/with: MSD∞ {b / a:.4f} ({(b - a) / np.hypot(sa, sb):+.2f} se), "
+          f"τ {u / t:.4f} ({(u - t) / np.hypot(st, su):+.2f} se)", flush=True)
+
+
+def scale(args):
+    print("== LAMMPS on the default whole-cell system in DPD water (L = 5 µm, 8 segments)", flush=True)
+    model = cgmodel.build(jc.params.Cilium(), cgmodel.CGConfig(solvent="dpd"))
+    print(f"  N = {model.n} particles, box {float(model.system.box):.2f} r_c", flush=True)
+    rates = {}
+    for ranks in (1, 2):
+        lammps.simulate(model, 1, 10, seed=1, ranks=ranks, timeout_s=600)  # start-up and setup
+        t0 = time.perf_counter()
+        lammps.simulate(model, args.steps // 10 + 1, 10, seed=1, ranks=ranks, timeout_s=600)
+        wall = time.perf_counter() - t0
+        rates[ranks] = args.steps / wall
+        print(f"  LAMMPS {ranks} rank(s): {rates[ranks]:.1f} steps/s ({model.n * rates[ranks] / 1e6:.3f} M "
+              f"particle-steps/s, wall clock incl. setup)", flush=True)
+    print(f"  parallel efficiency at 2 ranks: {rates[2] / (2 * rates[1]):.3f}", flush=True)
+    run = cgmodel.TipRun(model, jax.random.key(0))
+    run.sample(2, 10)
+    t0 = time.perf_counter()
+    n = max(args.steps // 40, 1)
+    run.sample(n, 10)
+    ours = n * 10 / (time.perf_counter() - t0)
+    print(f"  our engine: {ours:.1f} steps/s; ratio ours / LAMMPS 1 rank = {ours / rates[1]:.3f}", flush=True)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="what")
+    v = sub.add_parser("validate")
+    v.add_argument("--samples-jax", type=int, default=4000)
+    v.add_argument("--samples-lammps", type=int, default=20000)
+    w = sub.add_parser("water")
+    w.add_argument("--samples", type=int, default=600)
+    a = sub.add_parser("areas")
+    a.add_argument("--samples", type=int, default=4000)
+    s = sub.add_parser("scale")
+    s.add_argument("--steps", type=int, default=400)
+    args = p.parse_args()
+    steps = {"validate": validate, "water": water, "areas": areas, "scale": scale}
+    if args.what is None:  # `make bench`: every part at its defaults
+        for name, fn in steps.items():
+            fn(p.parse_args([name]))
+    else:
+        steps[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
