@@ -1,6 +1,6 @@
 """The coarse-grained cilium on LAMMPS against our engine, and LAMMPS's parallel efficiency.
 
-    python benchmarks/lammps_cilium.py validate [--samples-jax 4000] [--samples-lammps 20000]
+    python benchmarks/lammps_cilium.py validate [--samples-jax 16000] [--samples-lammps 80000]
     python benchmarks/lammps_cilium.py water [--samples 600]
     python benchmarks/lammps_cilium.py areas [--samples 4000]
     python benchmarks/lammps_cilium.py scale [--steps 400]
@@ -94,7 +94,7 @@ def _compare(model, every, n_jax, n_lammps, seed):
 
 def validate(args):
     print("== implicit solvent, L = 3 µm, whole cell", flush=True)
-    _compare(_model(3.0, "implicit"), 20, args.samples_jax, args.samples_lammps, 0)
+    _compare(_model(3.0, "implicit"), 5, args.samples_jax, args.samples_lammps, 0)
 
 
 def water(args):
@@ -146,8 +146,8 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="what")
     v = sub.add_parser("validate")
-    v.add_argument("--samples-jax", type=int, default=4000)
-    v.add_argument("--samples-lammps", type=int, default=20000)
+    v.add_argument("--samples-jax", type=int, default=16000)
+    v.add_argument("--samples-lammps", type=int, default=80000)
     w = sub.add_parser("water")
     w.add_argument("--samples", type=int, default=600)
     a = sub.add_parser("areas")
