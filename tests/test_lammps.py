@@ -162,3 +162,24 @@ def test_cli_engine_lammps_writes_a_trace_that_analyze_reads(tmp_path, capsys):
     assert main(args + ["--force", "--ranks", "0"]) == 2 and "--ranks" in capsys.readouterr().err
     assert main(args + ["--force", "--engine", "gromacs"]) == 2 and "--engine" in capsys.readouterr().err
     assert main(args[:-3] + ["--ranks", "2", "-o", str(out), "--force"]) == 2  # jax engine: one process
+
+
+def test_dpd_water_runs_and_thermalises_on_one_and_two_ranks(tmp_path):
+    """DPD water (pair_style dpd, periodic box): the bath holds k_BT = 1 on either rank count,
+    and the standalone script from `write` runs under the `lmp` executable."""
+    c = jc.params.Cilium(geometry=jc.params.Geometry(length_um=2.0))
+    model = cgmodel.build(c, cgmodel.CGConfig(solvent="dpd", base="fixed", n_segments=3))
+    for ranks in (1, 2):
+        out = lammps.simulate(model, 100, 10, seed=4, ranks=ranks, timeout_s=120)
+        assert np.all(np.isfinite(out.tips))
+        assert abs(np.mean(out.bath_kT[50:]) - 1.0) < 0.03  # ~2000 water beads, after the start-up heating
+    ex = lammps.export(model, seed=3)
+    _, script = lammps.write(ex, tmp_path)
+    lmp = lammps.lammps_instance()
+    try:
+        lmp.command(f"variable steps equal 20")
+        lmp.command(f"shell cd {tmp_path}")
+        lmp.file(str(script))
+        assert lmp.extract_global("ntimestep") == 20
+    finally:
+        lmp.close()
