@@ -1,7 +1,7 @@
 """The coarse-grained cilium on LAMMPS against our engine, and LAMMPS's parallel efficiency.
 
     python benchmarks/lammps_cilium.py validate [--samples-jax 16000] [--samples-lammps 80000]
-    python benchmarks/lammps_cilium.py water [--samples 600]
+    python benchmarks/lammps_cilium.py water [--samples-jax 1200] [--samples-lammps 4000]
     python benchmarks/lammps_cilium.py areas [--samples 4000]
     python benchmarks/lammps_cilium.py scale [--steps 400]
 
@@ -17,6 +17,7 @@ its kinetic energy only, at rest positions).
 """
 
 import argparse
+import math
 import time
 
 import jax
@@ -26,6 +27,7 @@ import jaxcilia as jc
 from jaxcilia import cgmodel, lammps
 from jaxcilia.analysis import FitOptions, fit_axis
 from jaxcilia.dpd import TriangleAreas
+from jaxcilia.errors import InputError
 
 
 def _model(L, solvent, segments=4, **config):
@@ -39,12 +41,16 @@ def _mean_se(x, n_blocks=10):
     return float(np.mean(x)), float(np.std(b, ddof=1) / np.sqrt(n_blocks))
 
 
-def _tip_stats(model, tips, every):
+def _tip_stats(model, tips, every, window_tau):
     """MSD∞ (r_c², block se) and τ (in samples, mean of the two axes' fits ± se)."""
     msd, se = cgmodel.msd_inf_blocks(tips)
     dt_s = 1.0 / cgmodel.sample_rate_hz(model, every)
-    fits = [fit_axis(np.asarray(model.units.length_um_of(tips[:, a])), dt_s,
-                     FitOptions(window_tau=5.0, se_method="subsets")) for a in (0, 1)]
+    try:
+        fits = [fit_axis(np.asarray(model.units.length_um_of(tips[:, a])), dt_s,
+                         FitOptions(window_tau=window_tau, se_method="subsets")) for a in (0, 1)]
+    except InputError as e:  # too short a run for the fit window
+        print(f"  (no τ: {e})")
+        return msd, se, math.nan, math.nan
     tau = np.array([f.tau_s for f in fits]) / dt_s
     tau_se = np.array([f.tau_se_s for f in fits]) / dt_s
     return msd, se, float(np.mean(tau)), float(np.sqrt(np.sum(tau_se**2)) / 2)
@@ -58,7 +64,7 @@ def _jax_run(model, n, every, seed=0, chunk=100):
     if model.solvent == "dpd":
         bath &= np.asarray(model.system.species) == 0
     tips, body, temps = [], [], []
-    for _ in range(n // chunk):
+    for _ in range(-(-n // chunk)):
         t, b = run.sample(chunk, every, chunk=chunk)
         tips.append(t)
         body.append(b)
@@ -67,9 +73,9 @@ def _jax_run(model, n, every, seed=0, chunk=100):
     return np.concatenate(tips), np.concatenate(body), np.asarray(temps)
 
 
-def _report(name, model, every, tips, body, bath, wall):
+def _report(name, model, every, tips, body, bath, wall, window_tau=5.0):
     k = len(tips) // 5
-    msd, se, tau, tau_se = _tip_stats(model, tips[k:], every)
+    msd, se, tau, tau_se = _tip_stats(model, tips[k:], every, window_tau)
     tb, tb_se = _mean_se(body[k:])
     bt, bt_se = _mean_se(bath[len(bath) // 5:])
     print(f"  {name:7s} {len(tips):6d} samples  T_bath {bt:.4f} ± {bt_se:.4f}  T_bb {tb:.4f} ± {tb_se:.4f}  "
@@ -77,17 +83,17 @@ def _report(name, model, every, tips, body, bath, wall):
     return msd, se, tau, tau_se
 
 
-def _compare(model, every, n_jax, n_lammps, seed):
+def _compare(model, every, n_jax, n_lammps, seed, window_tau=5.0):
     print(f"  N = {model.n}, dt = {float(model.dt):.4g} τ, every = {every}; closed-form MSD∞ "
           f"2/(k_cil + k_T) = {2.0 / (float(model.k_cilium) + float(model.k_trap)):.6f} r_c²; "
           f"LAMMPS/ours rotational friction of the body = "
           f"{lammps.export(model, seed=1).rotational_friction_ratio:.3f}", flush=True)
     t0 = time.perf_counter()
     out = lammps.simulate(model, n_lammps, every, seed=seed + 1)
-    a = _report("LAMMPS", model, every, out.tips, out.body_kT, out.bath_kT, time.perf_counter() - t0)
+    a = _report("LAMMPS", model, every, out.tips, out.body_kT, out.bath_kT, time.perf_counter() - t0, window_tau)
     t0 = time.perf_counter()
     tips, body, bath = _jax_run(model, n_jax, every, seed)
-    b = _report("jax", model, every, tips, body, bath, time.perf_counter() - t0)
+    b = _report("jax", model, every, tips, body, bath, time.perf_counter() - t0, window_tau)
     print(f"  difference / combined se: MSD∞ {(a[0] - b[0]) / np.hypot(a[1], b[1]):+.2f}, "
           f"τ {(a[2] - b[2]) / np.hypot(a[3], b[3]):+.2f}", flush=True)
 
@@ -99,7 +105,7 @@ def validate(args):
 
 def water(args):
     print("== DPD water, L = 3 µm, whole cell", flush=True)
-    _compare(_model(3.0, "dpd"), 10, args.samples, args.samples, 0)
+    _compare(_model(3.0, "dpd"), 10, args.samples_jax, args.samples_lammps, 0, window_tau=3.0)
 
 
 def areas(args):
@@ -149,7 +155,8 @@ def main():
     v.add_argument("--samples-jax", type=int, default=16000)
     v.add_argument("--samples-lammps", type=int, default=80000)
     w = sub.add_parser("water")
-    w.add_argument("--samples", type=int, default=600)
+    w.add_argument("--samples-jax", type=int, default=1200)
+    w.add_argument("--samples-lammps", type=int, default=4000)
     a = sub.add_parser("areas")
     a.add_argument("--samples", type=int, default=4000)
     s = sub.add_parser("scale")

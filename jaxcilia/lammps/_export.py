@@ -121,7 +121,7 @@ def _header(ex: "Export"):
             f"boundary {'p p p' if ex.periodic else 's s s'}"]
 
 
-def export(model: CGCilium, seed: int = 0) -> Export:
+def export(model: CGCilium, seed: int = 1) -> Export:
     """Translate `model` into LAMMPS (module docstring); nothing is written.
 
     Arguments:
@@ -131,7 +131,7 @@ def export(model: CGCilium, seed: int = 0) -> Export:
     Raises:
         InputError: a term LAMMPS cannot express (a dihedral φ0 other than 0 or π, a wall
             normal off the axes, tethers whose anchors are not the beads' data-file positions,
-            a bead in two tethers or walls, or beads of one type and different masses).
+            a bead in two tethers or walls) or a seed < 1.
     """
     if seed < 1:
         raise InputError(f"seed: LAMMPS needs a positive seed, got {seed}")
