@@ -13,7 +13,7 @@ time τ, mass k_BT·τ²/r_c²), so no number is converted. Term by term:
 | `TriangleAreas` ½k(A − A0)²/A0                | none (dropped)                                | see below |
 | DPD water: a_ij, γ_ij, σ² = 2γk_BT            | `pair_style dpd` (velocity Verlet = λ ½)      | exact force |
 | implicit solvent: BAOAB, friction ζ per bead  | `fix gjf` (Grønbech-Jensen–Farago, `vel vhalf`), damp m/ζ | same distribution |
-| `RigidSphere` BAOAB at T_bb, Γ_t, Γ_r         | `fix rigid/small … langevin T_bb T_bb M/Γ_t`  | see below |
+| `RigidSphere` BAOAB at T_bb, Γ_t, Γ_r         | `fix langevin T_bb T_bb M/Γ_t` on its beads + `fix rigid/small molecule` | see below |
 
 Where LAMMPS has no exact equivalent:
 
@@ -24,10 +24,13 @@ Where LAMMPS has no exact equivalent:
   order, so the term only stiffens the sheets' in-plane modes by a few per cent.
   `benchmarks/lammps_cilium.py` measures its effect on the tip statistics with our own engine
   (with the term and without).
-- **Basal-body thermostat.** `fix rigid/small … langevin` has one damping time t for both
-  translation and rotation (friction M/t and I_k/t about each principal axis). t = M/Γ_t
-  matches our translational friction exactly; the rotational friction is then I·Γ_t/M
-  instead of our Γ_r (`rotational_friction_ratio` reports the ratio). The body's temperature
+- **Basal-body thermostat.** A `fix langevin` at T_bb on the body's beads, summed by
+  `fix rigid/small` over the body, is a Langevin thermostat on the body with one damping time
+  t for translation and rotation (friction M/t, and I/t with the full inertia tensor I), as
+  is `fix rigid/small`'s own `langevin` keyword (not used: with it, in this build, a run
+  in a process where an earlier LAMMPS instance had run went to NaN coordinates reproducibly,
+  and the first instance did not; with `fix langevin` on the beads that does not happen). t = M/Γ_t matches our translational friction exactly; the rotational friction is then
+  I·Γ_t/M instead of our Γ_r (`rotational_friction_ratio` reports the ratio). The body's temperature
   T_bb (equipartition) does not depend on the frictions; its rotational relaxation does.
   LAMMPS also uses the body's full inertia tensor where ours uses its isotropic part.
 
@@ -255,8 +258,8 @@ def export(model: CGCilium, seed: int = 1) -> Export:
         inertia = (2.0 / 3.0) * float(body.bead_mass) * float(np.sum(np.asarray(body.offsets) ** 2))
         ratio = inertia * float(body.friction) / M / float(body.rot_friction)
         kTb = float(body.kT)
-        dyn.append(f"fix body body rigid/small molecule langevin {kTb!r} {kTb!r} {M / float(body.friction)!r} "
-                   f"{seed + 101}")
+        dyn += [f"fix bodybath body langevin {kTb!r} {kTb!r} {M / float(body.friction)!r} {seed + 101}",
+                "fix body body rigid/small molecule"]
     dyn.append(f"timestep {float(model.dt)!r}")
 
     obs = ["compute tipc tip com"]
