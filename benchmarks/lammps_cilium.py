@@ -14,6 +14,31 @@ lacks) does to the tip statistics. `scale` times LAMMPS on the default whole-cel
 water (L = 5 µm) at 1 and 2 MPI ranks (the parallel efficiency) and our engine on the same
 system, and prints their ratio. The first fifth of every run is discarded (the bath starts with
 its kinetic energy only, at rest positions).
+
+Measured 2026-12-16 on the project's 2-core CPU box, heavily shared (load average 11–17), CPU
+only, LAMMPS 2025.7.22 from PyPI (1 OpenMP thread), basal body thermostatted by `fix rigid/small
+… langevin` in these runs (the exporter now uses `fix langevin` on the body's beads, the same
+thermostat; see `jaxcilia/lammps/_export.py`):
+
+    validate (N = 202, every = 5 steps; closed form 2/(k_cil + k_T) = 0.002056 r_c²)
+              samples  T_bath            T_bb              MSD∞ (r_c²)            τ (samples)
+      LAMMPS  80000    0.9984 ± 0.0055   0.984 ± 0.024     0.002122 ± 0.000022    8.72 ± 0.15
+      ours    16000    0.938 ± 0.010     0.946 ± 0.052     0.002142 ± 0.000056    8.38 ± 0.33
+      difference / combined se: MSD∞ −0.33, τ +0.94  (every = 20: −0.08 and +1.70)
+    Our bath's kinetic temperature is low because BAOAB's full-step velocities carry an
+    O((ω dt)²) deficit at ω_max dt = 1 (its configurations are exact); GJF's half-step
+    velocities (LAMMPS, `vel vhalf`) do not.
+    areas (ours, 4000 samples, every 20): without/with the triangle-area term
+      MSD∞ 0.9938 (−0.16 se), τ 0.9907 (−0.12 se): no measurable effect on the tip.
+    water (N = 3723, every 10): LAMMPS 2000 samples, ours 500 (620 s: our engine is the slow one)
+      T_bath 0.9916 ± 0.0011 / 1.013; T_bb 0.636 ± 0.068 / 0.657 ± 0.067;
+      MSD∞ 0.00152 ± 0.00016 / 0.00252 ± 0.00042 r_c² (−2.2 se); τ not fitted (runs too short).
+      Both bodies are still far below T_bb = 1: the heavy body (mass 4.8e5, raised with the
+      structure's masses for the step) relaxes over ~10⁵ τ, longer than either run, so this
+      comparison is not yet at equilibrium.
+    scale (default whole cell in water, N = 9620): LAMMPS 34.5 steps/s on 1 rank, 26.4 on 2
+      (wall clock incl. start-up, 400 steps): parallel efficiency 0.38 on this loaded 2-core box;
+      our engine 2.7 steps/s (ours / LAMMPS 1 rank = 0.079).
 """
 
 import argparse
