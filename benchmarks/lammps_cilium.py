@@ -25,6 +25,8 @@ thermostat; see `jaxcilia/lammps/_export.py`):
       LAMMPS  80000    0.9984 ± 0.0055   0.984 ± 0.024     0.002122 ± 0.000022    8.72 ± 0.15
       ours    16000    0.938 ± 0.010     0.946 ± 0.052     0.002142 ± 0.000056    8.38 ± 0.33
       difference / combined se: MSD∞ −0.33, τ +0.94  (every = 20: −0.08 and +1.70)
+      LAMMPS with the body's `fix langevin` (40000 samples, seed 7): T_bath 1.0050 ± 0.0071,
+      T_bb 0.998 ± 0.043, MSD∞ 0.002198 ± 0.000039 (+0.8 se from ours)
     Our bath's kinetic temperature is low because BAOAB's full-step velocities carry an
     O((ω dt)²) deficit at ω_max dt = 1 (its configurations are exact); GJF's half-step
     velocities (LAMMPS, `vel vhalf`) do not.
