@@ -128,9 +128,11 @@ def _breakdown(sim, reps=20):
     st, grid, cap = sim.state, sim._grid, sim._cap
     force = force_fn(sim.system)
 
-    def rebuild_loop(R):
-        return jax.lax.fori_loop(0, reps, lambda k, acc: acc + _pairlist.build(
-            grid, cap, R + 1e-9 * k).n_pairs, jnp.zeros((), jnp.int32))
+    def rebuild_loop(R):  # every output used, so nothing of the build is dead code
+        def one(k, acc):
+            nl = _pairlist.build(grid, cap, R + 1e-9 * k)
+            return acc + jnp.sum(nl.i) + jnp.sum(nl.j) + jnp.sum(nl.inv) + nl.n_pairs
+        return jax.lax.fori_loop(0, reps, one, jnp.zeros((), jnp.int32))
 
     def force_loop(R, V, nl):  # inputs vary with k, so nothing is hoisted out of the loop
         return jax.lax.fori_loop(0, reps, lambda k, acc: acc + jnp.sum(force(

@@ -3,7 +3,10 @@
 Tolerances: 4 block standard errors of our own run, plus half the last printed digit of the
 reference (its own error bar is not published). D also allows the hydrodynamic finite-size
 shift between L = 5 and the reference box (Yeh–Hummer 2.837·k_BT/(6πηL), η ≈ 0.85 for this fluid:
-≈ 0.02). Longer runs: `python benchmarks/dpd.py validate`.
+≈ 0.02). The pressure at dt = 0.04 is checked against LAMMPS `pair_style dpd` in the same L = 5
+box (three seeds × 20 000 steps: 23.82–23.84, benchmarks/dpd.py) rather than Groot–Warren's
+23.85 from a larger box, with that spread as the reference's allowance. Longer runs:
+`python benchmarks/dpd.py validate`.
 """
 
 import jax
@@ -58,7 +61,7 @@ def test_temperature_vs_dt(run01, run04):
 def test_pressure_full_virial(run01, run04):
     P01, P04 = _col(run01[1], "pressure"), _col(run04[1], "pressure")
     assert abs(P01.mean() - 23.65) < 4 * block_se(P01) + 0.005
-    assert abs(P04.mean() - 23.85) < 4 * block_se(P04) + 0.005
+    assert abs(P04.mean() - 23.83) < 4 * block_se(P04) + 0.01
 
 
 def test_radial_distribution_first_peak(run04):
