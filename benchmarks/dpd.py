@@ -131,7 +131,7 @@ def _breakdown(sim, reps=20):
     def rebuild_loop(R):  # every output used, so nothing of the build is dead code
         def one(k, acc):
             nl = _pairlist.build(grid, cap, R + 1e-9 * k)
-            return acc + jnp.sum(nl.i) + jnp.sum(nl.j) + jnp.sum(nl.inv) + nl.n_pairs
+            return acc + jnp.sum(nl.i + nl.j, dtype=jnp.int32) + jnp.sum(nl.inv, dtype=jnp.int32)
         return jax.lax.fori_loop(0, reps, one, jnp.zeros((), jnp.int32))
 
     def force_loop(R, V, nl):  # inputs vary with k, so nothing is hoisted out of the loop

@@ -103,7 +103,10 @@ def run_joined(main) -> int:
         return main()
     if os.environ.get(_CHILD):
         join()
-        return main()
+        try:
+            return main()
+        finally:  # leave together: JAX's shutdown barrier gives up if the writer is still writing
+            allgather_objects(None)
     child = subprocess.Popen([sys.executable, *sys.orig_argv[1:]], env=os.environ | {_CHILD: "1"})
     signal.signal(signal.SIGTERM, lambda signum, _: child.send_signal(signum))
     while True:

@@ -152,7 +152,8 @@ def test_a_process_that_cannot_join_fails_in_bounded_time(tmp_path):
     (code, _, err), = _finish(procs, 120)
     assert code == FAILED_EXIT, err[-1500:]
     assert err.strip().splitlines()[-1].startswith("jaxcilia: error: process 0 of 2: the multi-process run failed")
-    assert list(tmp_path.iterdir()) == []
+    # no output; a killed writer may leave its lock file, which the next run takes over
+    assert [p for p in tmp_path.iterdir() if not p.name.endswith(".jaxcilia-lock")] == []
 
 
 def test_a_process_that_dies_stops_the_others_without_output(tmp_path):
@@ -170,4 +171,5 @@ def test_a_process_that_dies_stops_the_others_without_output(tmp_path):
     procs[1].wait()
     assert code == FAILED_EXIT, err[-1500:]
     assert err.strip().splitlines()[-1].startswith("jaxcilia: error: process 0 of 2: the multi-process run failed")
-    assert list(tmp_path.iterdir()) == []
+    # no output; a killed writer may leave its lock file, which the next run takes over
+    assert [p for p in tmp_path.iterdir() if not p.name.endswith(".jaxcilia-lock")] == []

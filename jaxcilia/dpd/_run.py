@@ -221,7 +221,7 @@ class Simulation:
                 sums = self._advance(thermo_every)
                 step = int(self.state.step)
                 row = {"step": step, "time": step * self.system.dt}
-                row.update({k: float(v) / thermo_every for k, v in sums.items()})
+                row.update({k: float(sums[k]) / thermo_every for k in self._thermo_keys})
                 row["momentum"] = float(self._momentum(self.state))
                 row["rebuilds"] = self.rebuilds - rebuilds
                 rows.append(row)
