@@ -367,7 +367,9 @@ def atomic_dir(path: str | os.PathLike, force: bool):
                 raise _named(err, path) from None
             check_interrupt()
             files = _files(tmp)
-            _check_target(path, force, folder=True)
+            problem = _target_problem(path, force, folder=True)  # again, writer only: no collective
+            if problem:
+                raise InputError(problem)
             if path.exists():
                 _commit_into(tmp, path, files)
             else:

@@ -69,6 +69,7 @@ from ..errors import InputError
 from ..models import hydro
 from ..params import Cilium
 from . import diagnostics, population
+from .cohort import _positive as cohort_positive
 from .model import LENGTH_PRIORS, PRIORS, ModelSettings, cohort_model
 from .sampler import LENGTH_SITE
 from .synthetic import PAPER_K_T_PN_PER_UM, PAPER_VALUES
@@ -148,13 +149,7 @@ class Design:
 
 
 def _positive(field: str, value) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"design field {field}: must be a positive number, got {value!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise InputError(f"design field {field}: must be a positive number, got {value!r}")
-    return x
+    return cohort_positive("design", f"field {field}", value)
 
 
 def validate(design: Design, base: Cilium | None = None) -> Design:
