@@ -235,10 +235,12 @@ def _target_problem(path: pathlib.Path, force: bool, folder: bool) -> str | None
     return None
 
 
-def _check_target(path: pathlib.Path, force: bool, folder: bool):
-    """Raise the writer's verdict on `path` (every process of a multi-process run must call it)."""
+def _check_target(path: pathlib.Path, force: bool, folder: bool, agree: bool):
+    """Raise the writer's verdict on `path`. With `agree`, every process of a multi-process run
+    must call it alike and raises by process 0's verdict; otherwise only the writer looks."""
     problem = _target_problem(path, force, folder) if sharding.is_writer() else None
-    problem = sharding.from_writer(problem) if sharding.process_count() > 1 else problem
+    if agree and sharding.process_count() > 1:
+        problem = sharding.from_writer(problem)
     if problem:
         raise InputError(problem)
 
@@ -247,7 +249,7 @@ def refuse_existing(path: str | os.PathLike, force: bool, folder: bool = False) 
     """Return `path` as a Path; raise `InputError` if it exists and `force` is false, or if it
     is of the wrong kind (a folder for a file, a file or a foreign folder for a folder)."""
     path = pathlib.Path(path)
-    _check_target(path, force, folder)
+    _check_target(path, force, folder, agree=not force)  # without force, every process calls it
     return path
 
 
@@ -257,7 +259,7 @@ def claim(path, force: bool, *, inputs=(), folder: bool = False, what: str = "ou
     path = pathlib.Path(path)
     refuse_inputs(path, inputs, what)
     with _locked(path):
-        _check_target(path, force, folder)
+        _check_target(path, force, folder, agree=True)
         yield path
 
 
@@ -352,12 +354,12 @@ def atomic_dir(path: str | os.PathLike, force: bool):
     """
     path = pathlib.Path(path)
     if not sharding.is_writer():
-        _check_target(path, force, folder=True)
+        _check_target(path, force, True, agree=not force)
         with _scratch() as scratch:
             yield scratch
         return
     with _locked(path):
-        _check_target(path, force, folder=True)
+        _check_target(path, force, True, agree=not force)
         tmp = pathlib.Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP))
         try:
             _write_marker(tmp, [])  # marks the temporary as ours for `_clean_stale`
