@@ -1,19 +1,22 @@
 """DPD engine: Groot–Warren validation at length, and speed against LAMMPS `pair_style dpd`.
 
     python benchmarks/dpd.py validate [--box 8] [--steps 20000]
-    python benchmarks/dpd.py speed [--sizes 3000 32000] [--steps 200] [--skins 0.3 0.6 1.0]
+    python benchmarks/dpd.py speed [--sizes 3000 32000] [--steps 200] [--skins 0.2 0.3 0.4]
+                                   [--policy cells|jax-md] [--device auto|cpu|gpu]
     python benchmarks/dpd.py viscosity [--box 5] [--steps 10000] [--nemd-steps 10000] [--amplitude 0.2]
 
 `validate` prints ⟨T⟩, P (full virial), g(r) first peak and D against Groot & Warren (1997)
 for dt = 0.01 and 0.04 (ρ = 3, a = 25, γ = 4.5, k_BT = 1, λ = 0.5), with block standard errors.
 `speed` prints particle-steps per second of jaxcilia.dpd (float64 and float32) and, when the
 `lammps` Python package imports, of LAMMPS on the same system, thread count and skin in the
-same run, with the ratio. Pin to one core for the single-core comparison: `taskset -c 0 ...`.
-Rates are per CPU-second of the process (XLA held to one thread), which stays meaningful on a
-shared machine; wall-clock rates are printed beside them.
+same run, with the ratio, and a breakdown of a step: one list rebuild and one force evaluation
+(each timed as 20 calls in one compiled loop), steps per rebuild, and the rest of the step
+(integration, thermo, loop). Rates are per CPU-second of the process (XLA held to one thread,
+run LAMMPS with OMP_NUM_THREADS=1), which stays meaningful on a shared machine; wall-clock
+rates are printed beside them. On an accelerator (`--device gpu`, detected by default)
+jaxcilia is rated by wall clock against LAMMPS on one CPU core.
 
-Measured 2026-12-14 on the project's 2-core CPU box, heavily shared (load average 8–12), CPU only
-(no GPU was lent to this task), `taskset -c 0`:
+Measured 2026-12-14 (old engine) on the project's 2-core CPU box, load average 8–12, CPU only:
 
     validate --box 5 --steps 8000 (N = 375)      dt = 0.01            dt = 0.04
       <T>                                        0.997 ± 0.005        1.032 ± 0.002
@@ -24,17 +27,33 @@ Measured 2026-12-14 on the project's 2-core CPU box, heavily shared (load averag
     float32: <T> = 1.031 / 1.028, P = 23.84 / 23.83 (same as float64 within error).
     LAMMPS pair_style dpd, same box, 20000 steps, three seeds: <T> = 1.025–1.031, P = 23.82–23.84
     (dt = 0.04); <T> = 1.003–1.007, P = 23.67–23.69 (dt = 0.01).
+    speed, host k-d-tree rebuilds, M particle-steps per CPU-s: N = 3000: f64 0.099, f32 0.125,
+    LAMMPS 0.525 (ratio 0.19 / 0.24); N = 32000: f64 0.069, f32 0.088, LAMMPS 0.531 (0.13 / 0.17).
 
-    speed --steps 60 --skins 0.3 0.6, M particle-steps per CPU-s (host k-d-tree rebuilds):
-      N        jaxcilia f64   jaxcilia f32   LAMMPS (1 core)   best ratio f64 / f32
-      3000     0.099          0.125          0.525             0.19 / 0.24
-      32000    0.069          0.088          0.531             0.13 / 0.17
+Measured 2026-12-16, compact half list built inside the compiled step (policy "cells"), quiet
+machine (load < 1 at the start), CPU only (no GPU was lent):
 
-Below the ≥ 1× target. What limits it: XLA's CPU gathers (~10–25 ns per element, six per
-list entry) over a full dense list, which holds ~5× more entries than LAMMPS's half list
-(a half list with scatter-add measured slower on XLA CPU); and at dt = 0.04 a skin of 0.3
-is crossed every step (LAMMPS rebuilds every step too), so a k-d-tree rebuild each step or two.
-float32 buys 1.2–1.3× on CPU (the rebuild stays float64 in numpy).
+    validate --box 5 --steps 8000               dt = 0.01            dt = 0.04
+      <T>                                        1.0018 ± 0.0047      1.0285 ± 0.0016
+      P (full virial)                            23.664 ± 0.020       23.829 ± 0.006
+      g(r) first peak                            1.169 at r = 0.870   1.159 at r = 0.870
+      D                                          0.286                0.299
+      LAMMPS, same box, same run: <T>, P         1.0052, 23.686       1.0244, 23.819
+
+    speed --sizes 3000 32000 --steps 100 --skins 0.3 0.4, M particle-steps per CPU-s
+    (ms per step: rebuild / force / rest; steps per rebuild):
+      N      skin  jaxcilia f64                   jaxcilia f32     LAMMPS
+      3000   0.3   0.575 (3.70 / 1.04 / 0.47; 1.0)  0.622            0.842
+      3000   0.4   0.596 (3.35 / 1.80 / 1.46; 1.9)  0.706            1.203
+      32000  0.3   0.438 (35.7 / 19.9 / 17.4; 1.0)  0.568            0.895
+      32000  0.4   0.391 (55.2 / 18.2 / 22.8; 1.35) 0.558            0.955
+      best vs best: N = 3000 f64 0.50, f32 0.59; N = 32000 f64 0.46, f32 0.59.
+
+Still below the ≥ 1× target. What limits it: the rebuild (about half the step, every step at
+dt = 0.04, skin 0.3, as in LAMMPS): ~160 padded window candidates per particle for ~14 real
+pairs (LAMMPS's bins test ~50, unpadded, in C), an XLA-CPU argsort of the cell keys (7–8 ms at
+32k) and the compaction (~12 ns per pair); then the force pass's fused gathers (~24 ns per list
+entry) and scatter (~5 ns per element).
 
 `viscosity` measures the shear viscosity of the same fluid two ways in one run: Green–Kubo from
 the per-step off-diagonal pressure tensor (pxy, pxz, pyz of `thermo`, every virial included;
