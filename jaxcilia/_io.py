@@ -1,4 +1,4 @@
-"""Output safety shared by every writer (INTERFACES.md: `--force` replaces only jaxcilia's own files).
+"""Output safety shared by every writer (README, "Command line": `--force` replaces only jaxcilia's own files).
 
 - `claim(path, force, inputs=...)`, held by a command from its first check to its last write:
   refuses an output that is or holds one of the run's inputs, takes the output's lock (a
@@ -137,8 +137,9 @@ def _remove_empty(folders):
 
 
 def _stale(path: pathlib.Path) -> list[pathlib.Path]:
-    """Temporaries of `path` left by a killed run (ours, and older releases' `.NAME.xxxxxxxx.tmp`)."""
-    pattern = re.compile(rf"\.{re.escape(path.name)}\.[A-Za-z0-9_]{{8}}(\.jaxcilia-tmp|\.tmp)\Z")
+    """Temporaries of `path` left by a killed run, by our own suffix. Older releases'
+    `.NAME.xxxxxxxx.tmp` are left alone: nothing proves that a file so named is ours."""
+    pattern = re.compile(rf"\.{re.escape(path.name)}\.[A-Za-z0-9_]{{8}}\.jaxcilia-tmp\Z")
     try:
         names = os.listdir(path.parent)
     except OSError:
@@ -198,7 +199,8 @@ def _locked(path: pathlib.Path):
         finally:
             del _held[key]
             with contextlib.suppress(OSError):
-                lock.unlink()
+                if os.fstat(fd).st_size == 0:  # our lock files are empty; never remove a user's file
+                    lock.unlink()
             os.close(fd)
     except BaseException:
         _remove_empty(made)

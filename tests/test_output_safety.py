@@ -231,12 +231,13 @@ def test_killed_run_leaves_nothing_the_next_run_trips_on(traces, tmp_path):
     stale = pathlib.Path(tempfile.mkdtemp(dir=out, prefix=".plots.", suffix=".jaxcilia-tmp"))
     (stale / _io.MARKER).write_text('{"files": []}')
     (stale / "c0.png").write_bytes(b"\0" * 2_000_000)
-    (out / ".cohort.csv.a1b2c3d4.tmp").write_bytes(b"\0" * 1000)  # an older release's temporary
-    before = {**_digest(traces), **_digest(out / ".cohort.csv.notes.txt")}
+    legacy = out / ".cohort.csv.a1b2c3d4.tmp"  # named like an older release's temporary: not provably ours
+    legacy.write_bytes(b"\0" * 1000)
+    before = {**_digest(traces), **_digest(out / ".cohort.csv.notes.txt"), **_digest(legacy)}
     assert main(["analyze", str(traces / TRACE.name), "-o", str(out / "cohort.csv"), "--plots", str(out / "plots")]) == 0
-    assert _leftovers(tmp_path) == []
-    assert sorted(p.name for p in out.iterdir()) == [".cohort.csv.notes.txt", "cohort.csv", "plots"]
-    assert {**_digest(traces), **_digest(out / ".cohort.csv.notes.txt")} == before
+    assert _leftovers(tmp_path) == [legacy.name]
+    assert sorted(p.name for p in out.iterdir()) == [legacy.name, ".cohort.csv.notes.txt", "cohort.csv", "plots"]
+    assert {**_digest(traces), **_digest(out / ".cohort.csv.notes.txt"), **_digest(legacy)} == before
 
 
 def test_swallowed_ctrl_c_still_stops_the_write(tmp_path, capsys):

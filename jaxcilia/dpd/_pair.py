@@ -84,8 +84,11 @@ def _per_pair(table, s_i, s_j):
 
 
 def minimum_image(d, box):
-    """d − L·round(d/L): the periodic minimum image, exactly odd in d (so F_ij = −F_ji bitwise)."""
-    return d - box * jnp.round(d / box)
+    """d − L·round(d/L): the periodic minimum image, exactly odd in d (so F_ij = −F_ji bitwise).
+
+    The division is a multiplication by 1/L (several times cheaper on CPU; still exactly odd).
+    """
+    return d - box * jnp.round(d * (1 / box))
 
 
 def dpd_pair_forces(table: PairTable, box, R, V, species, idx, key, dt,

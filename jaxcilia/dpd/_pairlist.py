@@ -133,11 +133,6 @@ def _wrap(t, count):
     return jnp.where(t >= count, t - count, t)
 
 
-def _image(d, box):
-    """Minimum image by a multiplication (cheaper than `minimum_image`'s division; exactly odd in d)."""
-    return d - box * jnp.round(d * (1 / box))
-
-
 def build(grid: Grid, cap: Capacity, R) -> PairList:
     """Build the half list of all pairs closer than `grid.cutoff` at positions R (N, 3)."""
     n = R.shape[0]
@@ -184,7 +179,7 @@ def build(grid: Grid, cap: Capacity, R) -> PairList:
     t = jnp.arange(n_words * _BITS, dtype=jnp.int32).reshape(n_words, _BITS)
     cand = base[..., None, None] + _wrap(first[..., None, None] + t, cnt[..., None, None])
     X32 = Xs.astype(jnp.float32)  # the skin absorbs float32 round-off in the list test
-    r2 = sum(_image(x[:, None, None, None] - x[cand], jnp.float32(box)) ** 2 for x in X32.T)
+    r2 = sum(minimum_image(x[:, None, None, None] - x[cand], jnp.float32(box)) ** 2 for x in X32.T)
     ok = (t < length[..., None, None]) & (r2 < jnp.float32((grid.cutoff + 1e-3) ** 2))
     words = jnp.sum(jnp.where(ok, jnp.uint32(1) << t.astype(jnp.uint32) % _BITS, jnp.uint32(0)),
                     axis=-1, dtype=jnp.uint32).reshape(-1)          # (N·C·words,)
@@ -239,7 +234,7 @@ def pair_forces(table: PairTable, box, R, V, species, nl: PairList, key, dt,
     orig = jnp.concatenate([nl.perm, jnp.array([n], nl.perm.dtype)])
     s_sorted = jnp.concatenate([species[nl.perm], jnp.zeros(1, species.dtype)])
     a_, b_ = nl.i, nl.j
-    dr = [_image(Rs[a_, c] - Rs[b_, c], box) for c in range(3)]
+    dr = [minimum_image(Rs[a_, c] - Rs[b_, c], box) for c in range(3)]
     dv = [Vs[a_, c] - Vs[b_, c] for c in range(3)]
     r2 = dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2]
     rc = table.r_cut

@@ -107,10 +107,10 @@ class Simulation:
     def _idx(self):
         return self._neighbors if self.policy == "cells" else self._neighbors.idx
 
-    def _build(self, R, width=None):
+    def _build(self, R):
         """A list valid at R, grown until it does not overflow."""
         if self.policy == "jax-md":
-            return self._allocate(R, extra_capacity=width or 0)
+            return self._allocate(R)
         while True:
             nl = _build_list(self._grid, self._cap, R)
             if not bool(nl.overflow):
