@@ -50,6 +50,13 @@ def _simulate_dpd(
         plausible.length_um("simulate dpd", "option --length-um", length_um)
     if basal_body_temperature_K is not None:
         plausible.temperature_k("simulate dpd", "option --basal-body-temperature-K", basal_body_temperature_K)
+    for option, value, low, high, hint in (
+            ("--k-T-pN-per-um", k_T_pN_per_um, 0.0, 1e4, "an optical trap is ~0.1–1000 pN/µm; looks like pN/m"),
+            ("--persistence-um", persistence_um, 0.0, 1e6, "microtubule doublets: ~10²–10⁴ µm; looks like nm"),
+            ("--segments", segments, 1, 200, "bonds per doublet; a few to a few tens"),
+            ("--ranks", ranks, 1, 100_000, "MPI ranks")):
+        if value is not None and not (low < value <= high if isinstance(value, float) else low <= value <= high):
+            raise InputError(f"simulate dpd: option {option}: {value} is outside {low:g}–{high:g} ({hint})")
     try:
         fluid = params.Fluid()
         cilium = params.Cilium(
