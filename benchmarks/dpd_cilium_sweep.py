@@ -23,6 +23,9 @@ Measured 2026-12-14 on the shared 2-core CPU (load average ≈ 8), defaults:
 - water (1953 particles, 30 000 steps, 870 s): MSD∞ / [2k_BT/(k_cil + k_T)] = 0.945 ± 0.089.
   Again 2026-12-14 (load ≈ 2), `water --samples 12000 --blocks 20` (240 000 steps, 2743 s):
   0.969 ± 0.037, within 5 % and 0.8σ from 1.
+- water again 2026-12-16 with the in-jit neighbour list (`jaxcilia.dpd._pairlist`), same
+  settings, load average 2–9: 240 000 steps in 1181 s wall (781 CPU-s for the process, 67 % of
+  a core; 2.3× faster in wall time than 2743 s at lower load): 1.038 ± 0.033, 1.2σ from 1.
 """
 
 import argparse

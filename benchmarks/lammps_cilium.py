@@ -130,9 +130,28 @@ def validate(args):
     _compare(_model(3.0, "implicit"), 5, args.samples_jax, args.samples_lammps, 0)
 
 
+def _body_damped(model, damp_tau):
+    """The same model with the basal body's thermostat damping time M/Γ_t = I/Γ_r set to `damp_tau` (τ).
+
+    The builder's Stokes friction gives the heavy body of the water model (mass ~5e5, raised with the
+    structure's masses for the step) M/Γ_t ~ 1e5 τ, longer than any affordable run; a stronger
+    thermostat changes neither engine's equilibrium, only how fast the body reaches it.
+    """
+    import equinox as eqx
+
+    body = model.system.body
+    return eqx.tree_at(lambda m: (m.system.body.friction, m.system.body.rot_friction), model,
+                       (body.mass / damp_tau, body.inertia / damp_tau))
+
+
 def water(args):
     print("== DPD water, L = 3 µm, whole cell", flush=True)
-    _compare(_model(3.0, "dpd"), 10, args.samples_jax, args.samples_lammps, 0, window_tau=3.0)
+    model = _model(3.0, "dpd")
+    if args.body_damp_tau:
+        print(f"  basal-body thermostat damping time M/Γ_t = I/Γ_r = {args.body_damp_tau:g} τ "
+              f"(builder's: {float(model.system.body.mass / model.system.body.friction):.3g} τ)", flush=True)
+        model = _body_damped(model, args.body_damp_tau)
+    _compare(model, args.every, args.samples_jax, args.samples_lammps, 0, window_tau=3.0)
 
 
 def areas(args):
@@ -184,6 +203,9 @@ def main():
     w = sub.add_parser("water")
     w.add_argument("--samples-jax", type=int, default=1200)
     w.add_argument("--samples-lammps", type=int, default=4000)
+    w.add_argument("--every", type=int, default=10)
+    w.add_argument("--body-damp-tau", type=float, default=None,
+                   help="basal-body thermostat damping time, τ (default: the builder's Stokes friction)")
     a = sub.add_parser("areas")
     a.add_argument("--samples", type=int, default=4000)
     s = sub.add_parser("scale")
