@@ -12,9 +12,23 @@ Generative story, per cilium i in group g(i):
   µ_L and τ_L, and the measured length is L_obs,i ~ N(L_i, σ_L). This is how a length
   measurement arises; it lets each group's length distribution (which a drug may change)
   shrink a noisy measurement towards the lengths typical of its group.
-- log MSD∞_obs,i ~ N(log MSD∞(L_i; k_T, x_g(i)), σ_i): multiplicative (log-normal) error,
-  σ_i fixed (default 10 %), learnt (`msd_sigma_log`), or from the per-row standard error,
-  σ_i = se_i/MSD∞_i.
+- the measured plateau, by `likelihood`:
+  - "se+extra" (what `fit` uses by default): MSD∞_obs,i ~ N(MSD∞(L_i; k_T, x_g(i)), σ_i²) with
+    σ_i² = se_i² + σ_extra²: each row's own standard error from trace analysis plus one learnt
+    extra scatter σ_extra (`msd_extra_sd_um2`, µm²) for what the recording statistics do not
+    hold (cilium-to-cilium variation, length and calibration errors). Its prior is weakly
+    informative, σ_extra ~ HalfNormal(`EXTRA_SD_SCALE` × the median measured MSD∞): an extra
+    scatter up to about the plateau itself.
+  - "fraction" (the older default): log MSD∞_obs,i ~ N(log MSD∞(L_i; ...), σ_i), a multiplicative
+    error with σ_i fixed (`msd_error`, default 0.1 = 10 %), learnt (`msd_error="learn"`,
+    `msd_sigma_log`) or from the per-row standard error (`msd_error="se"`, σ_i = se_i/MSD∞_i).
+- with `calibrated`, each session s has its own trap stiffness with the calibrated prior
+  log k_T,s ~ N(log k_cal,s, se_cal,s/k_cal,s) (`jaxcilia calibrate`); `k_T_pN_per_um` is then
+  the geometric mean of the session stiffnesses over the cilia, a cohort-typical value.
+- every prior can be replaced (`ModelSettings.priors`, `parse_prior`).
+
+Every positive parameter x also appears as `log10_x` (a deterministic site) for plots and
+summaries on a log scale.
 
 The physical parameters are sampled standardised (non-centred, `z_*` ~ N(0, 1)) and mapped to
 their scale by a `deterministic` site, which suits NUTS and makes a uniform initialisation in
@@ -28,12 +42,14 @@ The physics is `population.msd_inf`; this module only states distributions.
 import dataclasses
 import functools
 import math
+import re
 
 import jax
 import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
 
+from ..errors import InputError
 from ..params import Cilium
 from . import population
 
@@ -50,6 +66,20 @@ class LogNormalPrior:
     @property
     def loc(self) -> float:
         return math.log(self.median)
+
+    def text(self) -> str:
+        return f"lognormal(median {self.median:.3g}, σ_log {self.sigma_log:.3g})"
+
+
+@dataclasses.dataclass(frozen=True)
+class HalfNormalPrior:
+    """x ~ HalfNormal(scale) for a scale parameter (units of x); `why` says where it comes from."""
+
+    scale: float
+    why: str
+
+    def text(self) -> str:
+        return f"halfnormal(scale {self.scale:.3g})"
 
 
 PRIORS: dict[str, LogNormalPrior] = {
@@ -74,8 +104,14 @@ LENGTH_PRIORS = {
 """Per-group population of true lengths: µ_L ~ N(log 5 µm, 0.75) (primary cilia 1–20 µm), τ_L ~
 HalfNormal(0.5) (a group's lengths spread up to a few-fold)."""
 MSD_SIGMA_PRIOR = LogNormalPrior(0.1, 0.5, "multiplicative MSD∞ error: the paper's ~10 %, learnable")
-SESSION_TAU_SCALE = 0.1
-"""Half-normal scale of the session spread of log k_T (a 10 % calibration spread)."""
+EXTRA_SD_SCALE = 0.5
+"""σ_extra ~ HalfNormal(EXTRA_SD_SCALE × median measured MSD∞), µm² (the "se+extra" likelihood)."""
+SCALE_PRIORS: dict[str, HalfNormalPrior] = {
+    "msd_extra_sd_um2": HalfNormalPrior(
+        float("nan"), f"extra MSD∞ scatter, µm²: HalfNormal({EXTRA_SD_SCALE:g} × the cohort's median MSD∞) unless set"),
+    "session_sd_log_k_T": HalfNormalPrior(0.1, "session spread of log k_T (a 10 % calibration spread)"),
+}
+LIKELIHOODS = ("se+extra", "fraction")
 POOLING_TAU_SCALE = 1.0
 """Half-normal scale of the between-group spread of a log parameter under partial pooling."""
 
@@ -90,6 +126,10 @@ class ModelSettings:
         length_sigma_um: σ_L of the length measurement, µm (default 0.3, depth of focus).
         session_effect: per-session trap-stiffness random effect.
         pooling: partial pooling of the per-group log parameters.
+        likelihood: "fraction" (log-normal, σ from `msd_error`) or "se+extra" (normal,
+            σ² = se² + σ_extra²). The model's default is "fraction"; `fit`'s is "se+extra".
+        priors: ((name, `LogNormalPrior` | `HalfNormalPrior`), ...) replacing the defaults.
+        calibrated: per-session k_T with calibrated priors (data `k_T_cal_log`, `k_T_cal_sd_log`).
     """
 
     variant: str = population.DEFAULT_VARIANT
@@ -97,6 +137,13 @@ class ModelSettings:
     length_sigma_um: float = 0.3
     session_effect: bool = False
     pooling: bool = False
+    likelihood: str = "fraction"
+    priors: tuple = ()
+    calibrated: bool = False
+
+    def prior(self, name: str):
+        """The prior of `name`: the user's (`priors`) or the default."""
+        return dict(self.priors).get(name) or {**PRIORS, "msd_sigma_log": MSD_SIGMA_PRIOR, **SCALE_PRIORS}[name]
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -111,8 +158,13 @@ def _log_normal(name: str, prior: LogNormalPrior):
     return numpyro.deterministic(f"log_{name}", prior.loc + prior.sigma_log * z)
 
 
-def _group_parameter(name: str, n_groups: int, pooling: bool):
-    prior = PRIORS[name]
+def _positive(name: str, log_x):
+    """The deterministic sites `name` = exp(log x) and `log10_<name>`; returns x."""
+    numpyro.deterministic(f"log10_{name}", log_x / math.log(10.0))
+    return numpyro.deterministic(name, jnp.exp(log_x))
+
+
+def _group_parameter(name: str, n_groups: int, pooling: bool, prior: LogNormalPrior):
     if pooling:
         mu = _log_normal(f"mu_{name}", prior)
         tau = numpyro.sample(f"tau_log_{name}", dist.HalfNormal(POOLING_TAU_SCALE))
@@ -122,7 +174,7 @@ def _group_parameter(name: str, n_groups: int, pooling: bool):
     else:
         with numpyro.plate("group", n_groups):
             log_x = _log_normal(name, prior)
-    return numpyro.deterministic(name, jnp.exp(log_x))
+    return _positive(name, log_x)
 
 
 def cohort_model(
@@ -134,8 +186,12 @@ def cohort_model(
     settings: ModelSettings,
     base: Cilium,
     msd_rel_se=None,
+    msd_se_um2=None,
+    msd_extra_scale_um2=None,
     session_index=None,
     n_sessions: int = 0,
+    k_T_cal_log=None,
+    k_T_cal_sd_log=None,
 ):
     """numpyro model of MSD∞ and L across a cohort (see the module docstring).
 
@@ -147,21 +203,39 @@ def cohort_model(
         settings: `ModelSettings`.
         base: parameter tree with the fixed physics (k_BT, shell settings).
         msd_rel_se: (N,) per-row relative standard errors se/MSD∞ (needed when msd_error = "se").
-        session_index: (N,) int session of each cilium (needed with session_effect).
+        msd_se_um2: (N,) per-row standard errors, µm² (needed for the "se+extra" likelihood).
+        msd_extra_scale_um2: the default HalfNormal scale of σ_extra, µm² ("se+extra").
+        session_index: (N,) int session of each cilium (needed with session_effect or calibrated).
         n_sessions: number of sessions.
+        k_T_cal_log, k_T_cal_sd_log: (n_sessions,) log calibrated k_T and its sd (calibrated).
     """
     variant = population.get_variant(settings.variant)
-    k_T = numpyro.deterministic("k_T_pN_per_um", jnp.exp(_log_normal("k_T_pN_per_um", PRIORS["k_T_pN_per_um"])))
-    per_group = {name: _group_parameter(name, n_groups, settings.pooling) for name in variant.parameters}
-    if settings.session_effect:
-        tau_s = numpyro.sample("session_sd_log_k_T", dist.HalfNormal(SESSION_TAU_SCALE))
+    if settings.calibrated:
+        with numpyro.plate("session", n_sessions):
+            z = numpyro.sample("z_k_T_session", dist.Normal(0.0, 1.0))
+            log_k_s = numpyro.deterministic("log_k_T_session_pN_per_um", k_T_cal_log + k_T_cal_sd_log * z)
+            k_T_s = _positive("k_T_session_pN_per_um", log_k_s)
+        k_T_row = k_T_s[session_index]
+        _positive("k_T_pN_per_um", jnp.mean(log_k_s[session_index]))
+    else:
+        k_T = _positive("k_T_pN_per_um", _log_normal("k_T_pN_per_um", settings.prior("k_T_pN_per_um")))
+    per_group = {name: _group_parameter(name, n_groups, settings.pooling, settings.prior(name))
+                 for name in variant.parameters}
+    if settings.session_effect and not settings.calibrated:
+        tau_s = numpyro.sample("session_sd_log_k_T", dist.HalfNormal(settings.prior("session_sd_log_k_T").scale))
         with numpyro.plate("session", n_sessions):
             eta = numpyro.sample("z_session", dist.Normal(0.0, 1.0))
         k_T_row = k_T * jnp.exp(tau_s * eta[session_index])
-    else:
+    elif not settings.calibrated:
         k_T_row = k_T
-    if settings.msd_error == "learn":
-        sigma = numpyro.deterministic("msd_sigma_log", jnp.exp(_log_normal("msd_sigma_log", MSD_SIGMA_PRIOR)))
+    if settings.likelihood == "se+extra":
+        prior = settings.prior("msd_extra_sd_um2")
+        scale = msd_extra_scale_um2 if math.isnan(prior.scale) else prior.scale
+        z = numpyro.sample("z_msd_extra_sd", dist.HalfNormal(1.0))  # non-centred: unit scale for NUTS
+        extra = numpyro.deterministic("msd_extra_sd_um2", scale * z)
+        sigma = jnp.sqrt(msd_se_um2**2 + extra**2)
+    elif settings.msd_error == "learn":
+        sigma = _positive("msd_sigma_log", _log_normal("msd_sigma_log", settings.prior("msd_sigma_log")))
     elif settings.msd_error == "se":
         sigma = msd_rel_se
     else:
@@ -176,4 +250,58 @@ def cohort_model(
         numpyro.sample("length_obs_um", dist.Normal(length, settings.length_sigma_um), obs=length_obs_um)
         rows = {name: value[group_index] for name, value in per_group.items()}
         mean = _mean_msd_um2(variant.name, base, length, k_T_row, rows)
-        numpyro.sample("msd_inf_um2", dist.LogNormal(jnp.log(mean), sigma), obs=msd_obs_um2)
+        if settings.likelihood == "se+extra":
+            numpyro.sample("msd_inf_um2", dist.Normal(mean, sigma), obs=msd_obs_um2)
+        else:
+            numpyro.sample("msd_inf_um2", dist.LogNormal(jnp.log(mean), sigma), obs=msd_obs_um2)
+
+
+PRIOR_NAMES = (*PRIORS, "msd_sigma_log", *SCALE_PRIORS)
+"""Every parameter whose prior `--prior NAME=DIST(...)` may set."""
+_PRIOR_TEXT = re.compile(r"^\s*([A-Za-z0-9_]+)\s*=\s*([a-z]+)\s*\(([^()]*)\)\s*$")
+
+
+def parse_prior(text: str, option: str = "--prior"):
+    """`NAME=lognormal(median, sigma_log)` or `NAME=halfnormal(scale)` → (name, prior).
+
+    lognormal is for the positive physical parameters (k_T, θ_bb, G/E_z, EI, J, msd_sigma_log),
+    median in the parameter's units; halfnormal for the scales (`msd_extra_sd_um2` in µm²,
+    `session_sd_log_k_T`). Raises `InputError` (one line naming `option`) otherwise.
+    """
+    match = _PRIOR_TEXT.match(str(text))
+    if not match:
+        raise InputError(f"{option} {text!r}: write NAME=lognormal(median, sigma_log) or NAME=halfnormal(scale)")
+    name, family, args = match.groups()
+    if name not in PRIOR_NAMES:
+        raise InputError(f"{option} {text!r}: unknown parameter {name!r}; choose one of {', '.join(PRIOR_NAMES)}")
+    want = "halfnormal" if name in SCALE_PRIORS else "lognormal"
+    if family != want:
+        raise InputError(f"{option} {text!r}: {name} takes {want}(...), not {family!r}")
+    try:
+        values = [float(a) for a in args.split(",")]
+    except ValueError:
+        raise InputError(f"{option} {text!r}: the arguments must be numbers") from None
+    if len(values) != (1 if want == "halfnormal" else 2) or not all(math.isfinite(v) and v > 0 for v in values):
+        shape = "halfnormal(scale > 0)" if want == "halfnormal" else "lognormal(median > 0, sigma_log > 0)"
+        raise InputError(f"{option} {text!r}: expected {shape}")
+    why = f"set by the user ({option} {text.strip()})"
+    return name, (HalfNormalPrior(values[0], why) if want == "halfnormal" else LogNormalPrior(values[0], values[1], why))
+
+
+def prior_overrides(priors) -> tuple:
+    """User priors — a {name: text or prior}, or an iterable of "NAME=DIST(...)" texts — as the
+    `ModelSettings.priors` tuple (later entries win)."""
+    if not priors:
+        return ()
+    items = priors.items() if isinstance(priors, dict) else [(None, p) for p in priors]
+    out = {}
+    for name, value in items:
+        if isinstance(value, (LogNormalPrior, HalfNormalPrior)):
+            want = HalfNormalPrior if name in SCALE_PRIORS else LogNormalPrior
+            if name not in PRIOR_NAMES or not isinstance(value, want):
+                raise InputError(f"priors= {name!r}: give a {want.__name__} for one of {', '.join(PRIOR_NAMES)}")
+            out[name] = value
+        else:
+            key, prior = parse_prior(value if name is None else f"{name}={value}", "--prior" if name is None else "priors=")
+            out[key] = prior
+    return tuple(out.items())

@@ -23,7 +23,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .. import _x64  # noqa: F401
-from ..models import cantilever, cilium, stochastic
+from ..models import cantilever, cilium, shell, stochastic
 from ..params import Cilium
 
 LITERATURE_G_OVER_EZ = 4.28e-6
@@ -32,6 +32,15 @@ LITERATURE_G_OVER_EZ = 4.28e-6
 
 def _k_classical(base: Cilium, length_um, p: Mapping):
     return cantilever.k_classical(p["EI_pN_um2"], length_um)
+
+
+def _EI_constant(base: Cilium, length_um, p: Mapping):
+    return p["EI_pN_um2"] * jnp.ones_like(jnp.asarray(length_um, dtype=float))
+
+
+def _EI_shell(base: Cilium, length_um, p: Mapping):
+    material = eqx.tree_at(lambda s: s.G_over_Ez, base.shell, p["G_over_Ez"])
+    return shell.EI_axoneme_pN_um2(material, length_um, base.kbt_pN_um)
 
 
 def _k_generalized(base: Cilium, length_um, p: Mapping):
@@ -56,6 +65,8 @@ class Variant:
         reference_fixed: per-group parameters the paper holds fixed in the reference-group
             least-squares fit (G/E_z at the literature value for the shell variants).
         description: one line for reports.
+        bending_modulus: (base, length µm, {name: value}) → the cilium's EI, pN·µm² (the
+            constant EI of eqs 1a/1b; n·p(L)·k_BT of eqs 5, 6 for the shells).
     """
 
     name: str
@@ -63,6 +74,7 @@ class Variant:
     k_cilium: Callable
     reference_fixed: Mapping[str, float]
     description: str
+    bending_modulus: Callable = _EI_constant
 
     @property
     def active(self) -> bool:
@@ -87,6 +99,7 @@ VARIANTS: dict[str, Variant] = {
             _k_shell,
             {"G_over_Ez": LITERATURE_G_OVER_EZ},
             "axoneme of n orthotropic shells, length-dependent p(L), passive (eqs 5, 6)",
+            _EI_shell,
         ),
         Variant(
             "shell-bb",
@@ -94,10 +107,25 @@ VARIANTS: dict[str, Variant] = {
             _k_shell,
             {"G_over_Ez": LITERATURE_G_OVER_EZ},
             "orthotropic shells plus an active basal body (eqs 5–7)",
+            _EI_shell,
         ),
     )
 }
 DEFAULT_VARIANT = "shell-bb"
+MEANING: dict[str, str] = {
+    "k_T_pN_per_um": "trap stiffness: higher means a stiffer optical trap (not a property of the cilium).",
+    "G_over_Ez": ("shear-to-axial modulus ratio of the microtubule shells: higher G/E_z means the shells resist "
+                  "shear better, so p(L) comes closer to p∞ and the cilium is stiffer, most of all when it is short "
+                  "(eqs 5, 6)."),
+    "theta_bb_um4_per_pN": ("basal-body noise intensity: higher θ_bb means stronger active forcing at the base, so the "
+                            "tip fluctuates more (a larger MSD∞, eq 7); it is activity, not stiffness."),
+    "EI_pN_um2": "bending modulus: higher EI means a stiffer cilium (k_cil = 3EI/L³, eq 1a).",
+    "J_pN_um_per_rad": "rotary stiffness of the base: higher J means a stiffer anchoring (eq 1b).",
+    "cilium_k_pN_per_um": "the cilium's own tip stiffness at the reference length: higher means stiffer.",
+    "cilium_EI_pN_um2": "the cilium's bending modulus at the reference length: higher means stiffer.",
+    "cilium_persistence_length_um": "persistence length L_p = EI/k_BT at the reference length: higher means stiffer.",
+}
+"""What a higher value of each per-group quantity means physically (for reports)."""
 
 
 def get_variant(name: str) -> Variant:
@@ -124,3 +152,16 @@ def msd_inf(variant: Variant, base: Cilium, length_um, k_T_pN_per_um, params: Ma
     k_cil = variant.k_cilium(base, length_um, params)
     theta = params["theta_bb_um4_per_pN"] if variant.active else jnp.zeros_like(k_cil)
     return stochastic.msd_inf_active(k_cil, k_T_pN_per_um, length_um, theta, base.kbt_pN_um)
+
+
+def k_cilium_from_msd(msd_inf_um2, length_um, k_T_pN_per_um, theta_bb_um4_per_pN, kbt_pN_um):
+    """The cilium's tip stiffness that gives a measured plateau: eq 7 solved for k_cil, pN/µm.
+
+    MSD∞·(k_cil + k_T)·L = 2k_BT·L + k_cil²·θ_bb is a quadratic in k_cil; its root that tends to
+    the passive k_cil = 2k_BT/MSD∞ − k_T as θ_bb → 0 is 2c/(b + √(b² − 4θ_bb·c)) with b = MSD∞·L
+    and c = L(2k_BT − MSD∞·k_T) (NaN where no stiffness gives the plateau). Negative where the
+    plateau is above the free trap's 2k_BT/k_T: the measurement is within noise of the trap alone.
+    """
+    b = msd_inf_um2 * length_um
+    c = length_um * (2.0 * kbt_pN_um - msd_inf_um2 * k_T_pN_per_um)
+    return 2.0 * c / (b + jnp.sqrt(b**2 - 4.0 * theta_bb_um4_per_pN * c))

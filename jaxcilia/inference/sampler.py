@@ -118,18 +118,18 @@ def _advance(state, data, *, key, warmup, target_accept):
 
 
 def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples: int, target_accept: float,
-             progress_bar: bool = True) -> dict:
+             progress_bar: bool = True, label: str = "") -> dict:
     """NUTS chains from the (chains, …) starting points `z0`, chain i driven by the
     PRNG key `keys[i]`; the `samples` post-warmup iterations of each chain as
     {"z": {site: (chains, samples, …)}, "potential_energy", "energy", "diverging", "num_steps",
     "accept_prob": (chains, samples)}. The run is whole blocks of `BLOCK` iterations; those past
-    warmup + samples are discarded."""
+    warmup + samples are discarded. The progress bar (stderr) names `label`."""
     static = dict(key=key, warmup=warmup, target_accept=target_accept)
     state = _init(keys, z0, data, **static)
     total, records = warmup + samples, []
     with tqdm(total=total, unit="it", disable=None if progress_bar else True) as bar:
         for start in range(0, total, BLOCK):
-            bar.set_description("warmup" if start < warmup else "sample")
+            bar.set_description(f"{label} {'warmup' if start < warmup else 'sample'}".strip())
             state, record = _advance(state, data, **static)
             records.append(record)
             bar.update(min(BLOCK, total - start))

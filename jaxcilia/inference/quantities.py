@@ -1,0 +1,127 @@
+"""What a fit answers: the cilium's own stiffness per group and the contrasts between groups.
+
+Both are computed from the posterior draws, draw by draw (a function of a posterior is
+summarised after it is computed, never from summaries):
+
+- `cilium_stiffness`: at a reference length L_ref, the cilium's tip stiffness k_cil(L_ref)
+  (`Variant.k_cilium`: eq 1a, 1b or eqs 5–6), its bending modulus EI(L_ref)
+  (`Variant.bending_modulus`) and the persistence length L_p = EI/k_BT — the cilium's part of
+  the trapped tip, without the trap (the total MSD∞ of eq 4a mostly measures k_T).
+- `contrasts`: each group's quantity over the reference group's, per draw; summarised by the
+  median ratio, its central 90 % interval and P(ratio > 1) (the share of draws above 1).
+  `direction` words it: "higher"/"lower" when P(ratio > 1) ≥ `CLEAR` or ≤ 1 − `CLEAR` (the
+  90 % interval then excludes 1), "probably higher/lower" beyond `PROBABLE`, else "unclear".
+"""
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from . import population
+
+LEVEL = 0.9
+"""Central interval reported for every quantity (5 % and 95 % quantiles)."""
+CLEAR = 0.95
+PROBABLE = 0.8
+STIFFNESS = ("cilium_k_pN_per_um", "cilium_EI_pN_um2", "cilium_persistence_length_um")
+"""The cilium-stiffness quantities (variables of `CiliumStiffness.draws`)."""
+
+
+def _interval(x: np.ndarray) -> tuple[float, float, float]:
+    lo, mid, hi = np.quantile(x, [(1 - LEVEL) / 2, 0.5, (1 + LEVEL) / 2])
+    return float(lo), float(mid), float(hi)
+
+
+@dataclasses.dataclass(frozen=True)
+class CiliumStiffness:
+    """Posterior draws of the cilium's own stiffness per group at `reference_length_um`.
+
+    Fields:
+        reference_length_um: L_ref, µm.
+        draws: Dataset of `STIFFNESS` variables, dims (chain, draw, group): k_cil (pN/µm),
+            EI (pN·µm²), L_p = EI/k_BT (µm).
+    """
+
+    reference_length_um: float
+    draws: xr.Dataset
+
+    def table(self) -> pd.DataFrame:
+        """group, quantity, q05, q50, q95 (90 % interval), reference_length_um."""
+        rows = []
+        for name in STIFFNESS:
+            for g in self.draws.coords["group"].values:
+                q05, q50, q95 = _interval(self.draws[name].sel(group=g).values.reshape(-1))
+                rows.append(dict(group=str(g), quantity=name, q05=q05, q50=q50, q95=q95,
+                                 reference_length_um=self.reference_length_um))
+        return pd.DataFrame(rows)
+
+
+def cilium_stiffness(posterior: xr.Dataset, variant: population.Variant, base, reference_length_um: float) -> CiliumStiffness:
+    """k_cil, EI and L_p at `reference_length_um` from each posterior draw (module docstring)."""
+    params = {n: posterior[n] for n in variant.parameters}
+    template = params[variant.parameters[0]]
+    values = {n: np.asarray(v.values, dtype=np.float64) for n, v in params.items()}
+    L = float(reference_length_um)
+    k = np.asarray(variant.k_cilium(base, L, values))
+    EI = np.asarray(variant.bending_modulus(base, L, values))
+    kbt = float(base.kbt_pN_um)
+    data = {"cilium_k_pN_per_um": k, "cilium_EI_pN_um2": EI, "cilium_persistence_length_um": EI / kbt}
+    ds = xr.Dataset({n: (template.dims, np.broadcast_to(v, template.shape)) for n, v in data.items()},
+                    coords=template.coords)
+    ds["cilium_k_pN_per_um"].attrs["units"] = "pN/um"
+    ds["cilium_EI_pN_um2"].attrs["units"] = "pN um^2"
+    ds["cilium_persistence_length_um"].attrs["units"] = "um"
+    ds.attrs["reference_length_um"] = L
+    return CiliumStiffness(L, ds)
+
+
+def direction(p_gt_1: float) -> str:
+    """Words for P(ratio > 1) (module docstring)."""
+    if p_gt_1 >= CLEAR:
+        return "higher"
+    if p_gt_1 <= 1 - CLEAR:
+        return "lower"
+    if p_gt_1 >= PROBABLE:
+        return "probably higher"
+    if p_gt_1 <= 1 - PROBABLE:
+        return "probably lower"
+    return "unclear"
+
+
+@dataclasses.dataclass(frozen=True)
+class Contrasts:
+    """Posterior draws of each group's quantity over the reference group's.
+
+    Fields:
+        reference: the reference group.
+        draws: Dataset of ratios, one variable per quantity, dims (chain, draw, group) over the
+            other groups.
+    """
+
+    reference: str
+    draws: xr.Dataset
+
+    def table(self) -> pd.DataFrame:
+        """group, parameter, q05, q50, q95 of the ratio, p_gt_1 = P(ratio > 1), direction."""
+        rows = []
+        for name in self.draws.data_vars:
+            for g in self.draws.coords["group"].values:
+                x = self.draws[name].sel(group=g).values.reshape(-1)
+                q05, q50, q95 = _interval(x)
+                p = float(np.mean(x > 1.0))
+                rows.append(dict(group=str(g), parameter=name, q05=q05, q50=q50, q95=q95, p_gt_1=p,
+                                 direction=direction(p)))
+        return pd.DataFrame(rows, columns=["group", "parameter", "q05", "q50", "q95", "p_gt_1", "direction"])
+
+
+def contrasts(dataset: xr.Dataset, names, reference: str) -> Contrasts:
+    """Ratios vs `reference` of every variable in `names` with a `group` dim of `dataset`."""
+    others = [g for g in dataset.coords["group"].values if g != reference]
+    ratios = {n: dataset[n].sel(group=others) / dataset[n].sel(group=reference).drop_vars("group") for n in names}
+    ds = xr.Dataset(ratios)
+    if "reference_length_um" in dataset.attrs:
+        ds.attrs["reference_length_um"] = dataset.attrs["reference_length_um"]
+    ds.attrs["reference"] = reference
+    return Contrasts(reference, ds)
