@@ -1,6 +1,13 @@
-"""`jaxcilia fit` and `jaxcilia demo` (INTERFACES.md)."""
+"""`jaxcilia fit` and `jaxcilia demo` (INTERFACES.md).
 
+Progress (one line per model, a bar per sampler run), warnings and NOT CONVERGED go to stderr;
+the lines naming what was written, and the answer sentences, to stdout.
+"""
+
+import contextlib
 import pathlib
+import sys
+import warnings
 
 import typer
 
@@ -8,10 +15,20 @@ from ..errors import InputError
 
 NOT_CONVERGED_EXIT = 3
 DATA_DIR = pathlib.Path(__file__).resolve().parents[2] / "data"
+MODELS = ("classical", "generalized", "shell", "shell-bb")
+"""`population.VARIANTS` (not imported here: `--help` must not import JAX)."""
+LIKELIHOODS = ("se+extra", "fraction")
+"""`model.LIKELIHOODS`."""
 
 
-def _msd_error(text: str):
-    if text in ("learn", "se"):
+def _choice(option: str, value, choices):
+    if value is not None and value not in choices:
+        raise InputError(f"{option} {value!r}: choose one of {', '.join(choices)}")
+    return value
+
+
+def _msd_error(text):
+    if text is None or text in ("learn", "se"):
         return text
     try:
         value = float(text)
@@ -22,47 +39,88 @@ def _msd_error(text: str):
     return value
 
 
-def _finish(fit, out: pathlib.Path):
-    print(f"wrote {out}/report.html, summary.csv, posterior.nc, lsq.csv, figures/")
+@contextlib.contextmanager
+def warnings_to_stderr():
+    """Python warnings as one line `warning: …` on stderr (not the file:line form)."""
+    previous = warnings.showwarning
+    warnings.showwarning = lambda message, *args, **kwargs: print(f"warning: {message}", file=sys.stderr, flush=True)
+    try:
+        yield
+    finally:
+        warnings.showwarning = previous
+
+
+def finish(fit, out: pathlib.Path, files=("report.html", "summary.csv", "posterior.nc", "lsq.csv", "figures/")):
+    """The answer sentences and the written files on stdout; NOT CONVERGED on stderr (exit 3)."""
+    from ..report.html import stiffness_sentences
+
+    for line in stiffness_sentences(fit):
+        print(line)
+    for name in files:
+        print(f"wrote {out / name}")
     if not fit.converged:
         failed = "; ".join(c.text for c in fit.checks if not c.passed)
-        print(f"NOT CONVERGED: {failed}")
+        print(f"NOT CONVERGED: {failed}", file=sys.stderr)
         raise SystemExit(NOT_CONVERGED_EXIT)  # click returns, not raises, typer.Exit when not standalone
 
 
 def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     @app.command("fit")
     def fit_command(
-        cohort: pathlib.Path = typer.Argument(..., help="cohort.csv: cilium_id, treatment, length_um (µm), msd_inf_um2 (µm², per axis), ..."),
+        cohort: pathlib.Path = typer.Argument(..., help="cohort.csv: cilium_id, treatment, length_um (µm), msd_inf_um2 (µm², per axis), msd_inf_se_um2, session, ..."),
         output: pathlib.Path = typer.Option(..., "-o", "--output", help="output directory"),
-        model: str = typer.Option("shell-bb", "--model", help="classical | generalized | shell | shell-bb"),
+        model: str = typer.Option("shell-bb", "--model", help=f"structural model: {' | '.join(MODELS)}"),
         reference: str = typer.Option("untreated", "--reference", help="group the contrasts are taken against"),
         chains: int = typer.Option(4, "--chains", help="NUTS chains"),
         warmup: int = typer.Option(1000, "--warmup", help="warmup iterations per chain"),
         samples: int = typer.Option(1000, "--samples", help="posterior draws per chain"),
         seed: int = typer.Option(0, "--seed", help="random seed"),
-        msd_error: str = typer.Option("0.1", "--msd-error", help="σ of log MSD∞ (0.1 = 10 %), 'learn', or 'se' (per-row msd_inf_se_um2)"),
+        likelihood: str = typer.Option(
+            None, "--likelihood",
+            help="se+extra (default: each row's msd_inf_se_um2 plus a learnt extra scatter σ_extra, µm²) | "
+                 "fraction (log-normal, σ from --msd-error)"),
+        msd_error: str = typer.Option(
+            None, "--msd-error",
+            help="with --likelihood fraction (implied when given alone): σ of log MSD∞ (0.1 = 10 %), 'learn', or 'se'"),
+        prior: list[str] = typer.Option(
+            None, "--prior",
+            help="replace a prior, repeatable: NAME=lognormal(median,sigma_log) for k_T_pN_per_um, G_over_Ez, "
+                 "theta_bb_um4_per_pN, EI_pN_um2, J_pN_um_per_rad, msd_sigma_log; NAME=halfnormal(scale) for "
+                 "msd_extra_sd_um2 (µm²), session_sd_log_k_T"),
+        calibration: pathlib.Path = typer.Option(
+            None, "--calibration",
+            help="calibration.csv from `jaxcilia calibrate` (session, k_T_pN_per_um, k_T_se_pN_per_um): a prior on k_T per session"),
+        reference_length_um: float = typer.Option(
+            None, "--reference-length-um", help="length at which the cilium's k_cil, EI and L_p are reported, µm (default: median length)"),
         length_sigma_um: float = typer.Option(0.3, "--length-sigma-um", help="length measurement error σ_L, µm"),
         session_effect: bool = typer.Option(False, "--session-effect", help="per-session trap-stiffness random effect"),
         pooling: bool = typer.Option(False, "--pooling", help="partial pooling of per-group log parameters"),
         compare: bool = typer.Option(True, "--compare/--no-compare", help="also fit the other variants for PSIS-LOO"),
+        progress: bool = typer.Option(True, "--progress/--quiet", help="progress lines and bars on stderr"),
         force: bool = typer.Option(False, "--force", help="overwrite an existing output directory"),
     ):
-        """Per-group posteriors of k_T (pN/µm), θ_bb (µm⁴/pN), G/E_z + least squares + report.
+        """Per-group posteriors of the cilium's stiffness (k_cil, EI, L_p at a reference length), of
+        k_T (pN/µm), θ_bb (µm⁴/pN), G/E_z; contrasts vs the reference; least squares; report.
 
         Exit 0 when converged, 3 when the run finished but failed its convergence checks.
         """
         from .._io import hold
         from .fitting import fit
 
-        hold(output, force, inputs=[cohort], folder=True)
-        result = fit(
-            cohort, model, reference=reference, chains=chains, warmup=warmup, samples=samples, seed=seed,
-            msd_error=_msd_error(msd_error), length_sigma_um=length_sigma_um, session_effect=session_effect,
-            pooling=pooling, compare=compare,
-        )
-        result.save(output, force=force)
-        _finish(result, output)
+        _choice("--model", model, MODELS)
+        _choice("--likelihood", likelihood, LIKELIHOODS)
+        hold(output, force, inputs=[cohort, *([calibration] if calibration else [])], folder=True)
+        with warnings_to_stderr():
+            result = fit(
+                cohort, model, reference=reference, chains=chains, warmup=warmup, samples=samples, seed=seed,
+                msd_error=_msd_error(msd_error), length_sigma_um=length_sigma_um, session_effect=session_effect,
+                pooling=pooling, compare=compare, likelihood=likelihood, priors=prior or None, calibration=calibration,
+                reference_length_um=reference_length_um, progress_bar=progress,
+            )
+            if progress:
+                print(f"writing {output} (report, figures, posterior.nc)", file=sys.stderr, flush=True)
+            result.save(output, force=force)
+        finish(result, output)
 
     @app.command("demo")
     def demo_command(
@@ -78,5 +136,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         """The main job on the bundled SYNTHETIC data: raw QPD traces → cohort → fit → report."""
         from .demo import run_demo
 
-        result = run_demo(output, data, warmup=warmup, samples=samples, chains=chains, seed=seed, compare=compare, force=force)
-        _finish(result, output)
+        with warnings_to_stderr():
+            result = run_demo(output, data, warmup=warmup, samples=samples, chains=chains, seed=seed, compare=compare,
+                              force=force)
+        finish(result, output, files=("cohort.csv", "report.html", "summary.csv", "posterior.nc", "lsq.csv", "figures/"))

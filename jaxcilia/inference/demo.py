@@ -1,6 +1,12 @@
-"""The demo: the bundled synthetic raw traces → cohort (`jaxcilia.analysis`) → fit → report."""
+"""The demo: the bundled synthetic raw traces → cohort (`jaxcilia.analysis`) → fit → report.
+
+The fit uses `fit`'s defaults: the "se+extra" likelihood on the analysis' per-trace standard
+errors, the cilium's stiffness at the cohort's median length. The report (and the CLI's
+stdout) opens with one sentence per treatment on its cilia's stiffness against untreated.
+"""
 
 import pathlib
+import sys
 
 from .._io import atomic_dir, hold
 from ..errors import InputError
@@ -23,10 +29,10 @@ def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare
         raise InputError(f"{data}: no trace files ({', '.join(TRACE_SUFFIXES)}); run scripts/make_bundled_data.py")
     hold(output, force, inputs=[data, *traces], folder=True)
     with atomic_dir(output, force) as tmp:
-        print(f"analysing {len(traces)} raw QPD traces in {data} (synthetic, see data/README.md)")
+        print(f"analysing {len(traces)} raw QPD traces in {data} (synthetic, see data/README.md)", file=sys.stderr)
         cohort = analyze_traces(traces, progress=progress)
         cohort.to_csv(tmp / "cohort.csv", index=False)
-        print(f"fitting {len(cohort)} cilia in {cohort['treatment'].nunique()} groups")
+        print(f"fitting {len(cohort)} cilia in {cohort['treatment'].nunique()} groups", file=sys.stderr)
         result = fit(cohort, warmup=warmup, samples=samples, chains=chains, seed=seed, compare=compare,
                      progress_bar=progress)
         result.write_outputs(tmp)

@@ -17,7 +17,9 @@ cover 85 % of the time, while the intervals of everything a fit calls identified
 
 Predictive checks: the fraction of observations inside the central 90 % prior and posterior
 predictive intervals (a sensible prior covers nearly all data; a well-calibrated posterior
-about 90 %).
+about 90 %). A posterior coverage outside the central `COVERAGE_BAND` of Binomial(n, 0.9)/n
+is flagged: the likelihood's errors do not match the data's scatter (coverage near 1: errors
+too large, e.g. a fixed 10 % where the traces measured 0.5 %; far below 0.9: too small).
 """
 
 import dataclasses
@@ -25,6 +27,7 @@ import dataclasses
 import arviz as az
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 R_HAT_MAX = 1.01
 ESS_PER_CHAIN_MIN = 100
@@ -32,6 +35,7 @@ BFMI_MIN = 0.3
 IDENTIFIED = 0.9
 WEAK = 0.1
 PREDICTIVE_LEVEL = 0.9
+COVERAGE_BAND = 0.99
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,10 +122,21 @@ def predictive_checks(idata, obs_name: str = "msd_inf_um2") -> pd.DataFrame:
     flat = lambda da: da.values.reshape(-1, observed.size)
     prior = _coverage(flat(idata.prior_predictive[obs_name]), observed)
     post = _coverage(flat(idata.posterior_predictive[obs_name]), observed)
-    rows = [
-        dict(group=g, n=int(np.sum(group_index == i)), prior_coverage=float(prior[group_index == i].mean()),
-             posterior_coverage=float(post[group_index == i].mean()))
-        for i, g in enumerate(groups)
-    ]
-    rows.append(dict(group="all", n=observed.size, prior_coverage=float(prior.mean()), posterior_coverage=float(post.mean())))
-    return pd.DataFrame(rows)
+    rows = [(g, group_index == i) for i, g in enumerate(groups)] + [("all", np.ones(observed.size, bool))]
+    return pd.DataFrame([_coverage_row(g, prior[m], post[m]) for g, m in rows])
+
+
+def coverage_band(n: int) -> tuple[float, float]:
+    """The central `COVERAGE_BAND` of the coverage of n observations by a calibrated 90 % interval."""
+    tail = (1 - COVERAGE_BAND) / 2
+    lo, hi = stats.binom.ppf([tail, 1 - tail], n, PREDICTIVE_LEVEL)
+    return float(lo / n), float(hi / n)
+
+
+def _coverage_row(group, prior, post) -> dict:
+    """Coverage of one group; `coverage_flag` is "too high", "too low" or "" (module docstring)."""
+    n, cover = int(prior.size), float(post.mean())
+    lo, hi = coverage_band(n)
+    flag = "too high" if cover > hi else "too low" if cover < lo else ""
+    return dict(group=group, n=n, prior_coverage=float(prior.mean()), posterior_coverage=cover,
+                coverage_band_low=lo, coverage_band_high=hi, coverage_flag=flag)

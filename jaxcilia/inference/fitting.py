@@ -455,6 +455,14 @@ class Fit:
         merged = xr.merge([self.idata.posterior[list(self.variant.parameters)], stiffness.draws], compat="override")
         return quantities.contrasts(merged, names, self.reference)
 
+    def stiffness_curves(self, group: str, grid_um, n: int = 400) -> np.ndarray:
+        """(draws, len(grid_um)) posterior draws of `group`'s k_cil(L), pN/µm (no trap)."""
+        return quantities.stiffness_curves(self.idata.posterior, self.variant, self.base, group, np.asarray(grid_um), n)
+
+    def measured_stiffness(self) -> pd.DataFrame:
+        """Each cilium's own k_cil implied by its MSD∞, with a 90 % interval (`quantities.measured_stiffness`)."""
+        return quantities.measured_stiffness(self.idata, self.variant, self.base, self.cohort)
+
     @property
     def var_names(self) -> list[str]:
         """The posterior variables worth summarising (no internal `z_*`/`log_*` sites); also stored
@@ -469,9 +477,9 @@ class Fit:
 
     def noise_draws(self, n: int) -> dict:
         """`n` thinned draws of the MSD∞ noise scales (`msd_extra_sd_um2` or `msd_sigma_log`),
-        thinned like `thin`; {} for a fixed-fraction likelihood."""
+        thinned like `quantities.thin`; {} for a fixed-fraction likelihood."""
         post = self.idata.posterior
-        return {k: thin(post[k].values.reshape(-1), n) for k in ("msd_extra_sd_um2", "msd_sigma_log") if k in post}
+        return {k: quantities.thin(post[k].values.reshape(-1), n) for k in ("msd_extra_sd_um2", "msd_sigma_log") if k in post}
 
     def replicate_msd(self, mean_um2: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """New observations around (draws, …) mean plateaus, µm², with the fit's likelihood at a
@@ -641,11 +649,6 @@ def _reference_length(value) -> float:
     if not (np.isfinite(L) and 0.2 <= L <= 100.0):
         raise InputError(f"--reference-length-um {value!r}: a cilium length in µm, 0.2–100")
     return L
-
-
-def thin(x: np.ndarray, n: int) -> np.ndarray:
-    """At most `n` evenly spaced entries of the flat draws `x` (the same thinning everywhere)."""
-    return x[np.linspace(0, x.size - 1, min(n, x.size)).astype(int)]
 
 
 def _sampler_settings(d: dict) -> SamplerSettings:

@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from ..models import cantilever
 from . import population
 
 LEVEL = 0.9
@@ -125,3 +126,44 @@ def contrasts(dataset: xr.Dataset, names, reference: str) -> Contrasts:
         ds.attrs["reference_length_um"] = dataset.attrs["reference_length_um"]
     ds.attrs["reference"] = reference
     return Contrasts(reference, ds)
+
+
+def stiffness_curves(posterior: xr.Dataset, variant: population.Variant, base, group: str, grid_um: np.ndarray,
+                     n: int) -> np.ndarray:
+    """(draws ≤ n, grid) posterior draws of the cilium's k_cil(L), pN/µm, on the lengths `grid_um`."""
+    params = {p: thin(posterior[p].sel(group=group).values.reshape(-1), n)[:, None] for p in variant.parameters}
+    return np.asarray(variant.k_cilium(base, np.asarray(grid_um, float)[None, :], params))
+
+
+def thin(x: np.ndarray, n: int) -> np.ndarray:
+    """At most `n` evenly spaced entries of the flat draws `x` (the same thinning everywhere)."""
+    return x[np.linspace(0, x.size - 1, min(n, x.size)).astype(int)]
+
+
+def measured_stiffness(idata, variant: population.Variant, base, cohort) -> pd.DataFrame:
+    """Each cilium's own stiffness implied by its measured MSD∞: eq 7 solved for k_cil
+    (`population.k_cilium_from_msd`) at every posterior draw of its true length, its session's
+    k_T and its group's θ_bb; one row per cilium: cilium_id, group, length_um (posterior median
+    true length), k_q05, k_q50, k_q95 (pN/µm). Near-zero or negative values mean the plateau is
+    within noise of the free trap's."""
+    post = idata.posterior
+    flat = lambda name: post[name].values.reshape(-1, *post[name].shape[2:])
+    n = post.sizes["chain"] * post.sizes["draw"]
+    if "k_T_session_pN_per_um" in post:
+        k_T = flat("k_T_session_pN_per_um")[:, cohort.session_index]
+    elif "z_session" in post:
+        k_T = flat("k_T_pN_per_um")[:, None] * np.exp(flat("session_sd_log_k_T")[:, None]
+                                                        * flat("z_session")[:, cohort.session_index])
+    else:
+        k_T = flat("k_T_pN_per_um")[:, None] * np.ones((n, len(cohort.length_um)))
+    theta = (flat("theta_bb_um4_per_pN")[:, cohort.group_index] if variant.active else np.zeros_like(k_T))
+    length = flat("length_true_um")
+    k = np.asarray(population.k_cilium_from_msd(cohort.msd_inf_um2[None, :], length, k_T, theta, float(base.kbt_pN_um)))
+    q05, q50, q95 = np.nanquantile(k, [(1 - LEVEL) / 2, 0.5, (1 + LEVEL) / 2], axis=0)
+    return pd.DataFrame(dict(cilium_id=list(cohort.cilium_ids), group=[cohort.groups[i] for i in cohort.group_index],
+                             length_um=np.median(length, axis=0), k_q05=q05, k_q50=q50, k_q95=q95))
+
+
+def EI_eff_pN_um2(k_cilium_pN_per_um, length_um):
+    """The cilium's effective bending modulus k_cil·L³/3 (eq 1a inverted; eq 4a without the trap), pN·µm²."""
+    return k_cilium_pN_per_um / np.asarray(cantilever.k_classical(1.0, length_um))

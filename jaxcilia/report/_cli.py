@@ -1,6 +1,7 @@
 """`jaxcilia report DIR`: re-render a report from a saved posterior."""
 
 import pathlib
+import sys
 
 import typer
 
@@ -10,19 +11,26 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     def report_command(
         directory: pathlib.Path = typer.Argument(..., help="a `jaxcilia fit` output directory (posterior.nc, lsq.csv)"),
         output: pathlib.Path = typer.Option(None, "-o", "--output", help="HTML file to write (default DIR/report.html)"),
+        reference_length_um: float = typer.Option(
+            None, "--reference-length-um", help="length at which the cilium's k_cil, EI and L_p are reported, µm (default: the fit's)"),
         force: bool = typer.Option(False, "--force", help="overwrite an existing report"),
     ):
         """Re-render report.html from DIR/posterior.nc and DIR/lsq.csv (exit 3 if that fit had not converged)."""
         from .._io import hold
-        from ..inference.fitting import Fit
-        from .html import is_own_report
+        from ..inference.fitting import Fit, _reference_length
+        from .html import is_own_report, stiffness_sentences
 
         fit = Fit.load(directory)
+        if reference_length_um is not None:
+            fit.reference_length_um = _reference_length(reference_length_um)
         target = output or directory / "report.html"
         in_place = output is None and is_own_report(target)  # re-rendering its own report needs no --force
         hold(target, force or in_place, inputs=[directory / "posterior.nc", directory / "lsq.csv"])
+        print(f"rendering {target}", file=sys.stderr, flush=True)
         path = fit.report(target, force=True)
+        for line in stiffness_sentences(fit):
+            print(line)
         print(f"wrote {path}")
         if not fit.converged:
-            print("NOT CONVERGED: see the report's Diagnostics")
+            print("NOT CONVERGED: see the report's Diagnostics", file=sys.stderr)
             raise SystemExit(3)  # click returns, not raises, typer.Exit when not standalone

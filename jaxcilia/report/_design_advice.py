@@ -31,13 +31,7 @@ def fitted_design(fit) -> D.Design:
     variant = fit.variant
     groups = {g: {p: _median(fit, p, g) for p in variant.parameters} for g in fit.cohort.groups}
     counts = {g: float(np.sum(fit.cohort.group_index == i)) for i, g in enumerate(fit.cohort.groups)}
-    mode = fit.settings.msd_error
-    if mode == "se":
-        sigma = float(np.median(fit.cohort.msd_inf_se_um2 / fit.cohort.msd_inf_um2))
-    elif mode == "learn":
-        sigma = _median(fit, "msd_sigma_log")
-    else:
-        sigma = float(mode)
+    sigma = fit.typical_msd_sigma_log()
     L = fit.cohort.length_um
     return D.Design(groups=groups, n_per_group=counts, k_T_pN_per_um=_median(fit, "k_T_pN_per_um"),
                     length_um=(float(L.min()), float(L.max())), length_sigma_um=fit.settings.length_sigma_um,

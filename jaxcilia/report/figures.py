@@ -1,6 +1,8 @@
-"""Figures of a fit (matplotlib, Agg): per group MSD∞ and EI_eff against length with data and
-posterior bands, prior-vs-posterior marginals and a pair plot; the group contrasts; the model
-comparison. Curves come from `inference.population.msd_inf` (eq 7) and `EI_eff_classical` (eq 4a)."""
+"""Figures of a fit (matplotlib, Agg): the cilium's own stiffness against length for every group
+on shared axes; per group MSD∞ and the cilium's EI_eff against length with data and posterior
+bands, prior-vs-posterior marginals and a pair plot; the group contrasts; the model comparison.
+Every number comes from the `Fit` (`inference.quantities`, `population.msd_inf`); this module
+only draws."""
 
 import io
 
@@ -10,49 +12,36 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..inference import population  # noqa: E402
-from ..models.cantilever import EI_eff_classical  # noqa: E402
+from ..inference import population, quantities  # noqa: E402
 
 MAX_DRAWS = 400
 GRID_POINTS = 60
 LEVELS = (0.5, 0.9)
+COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
 
 
 def _draws(fit, name, group=None, n=MAX_DRAWS):
     da = fit.idata.posterior[name]
     if group is not None:
         da = da.sel(group=group)
-    x = da.values.reshape(-1)
-    idx = np.linspace(0, x.size - 1, min(n, x.size)).astype(int)
-    return x[idx]
-
-
-def _sigma_draws(fit, n):
-    mode = fit.settings.msd_error
-    if mode == "learn":
-        return _draws(fit, "msd_sigma_log", n=n)
-    if mode == "se":
-        return np.full(n, float(np.median(fit.cohort.msd_inf_se_um2 / fit.cohort.msd_inf_um2)))
-    return np.full(n, float(mode))
+    return quantities.thin(da.values.reshape(-1), n)
 
 
 def curve_draws(fit, group: str, grid_um: np.ndarray, seed: int = 0):
     """Posterior draws of the mean MSD∞(L) and of a new observation at each length on `grid_um`.
 
-    One noise draw per posterior draw is shared along the grid, which leaves each length's
-    predictive distribution unchanged and draws smooth bands.
+    One noise draw per posterior draw is shared along the grid (`Fit.replicate_msd`), which
+    leaves each length's predictive distribution unchanged and draws smooth bands.
     """
     variant = fit.variant
     k_T = _draws(fit, "k_T_pN_per_um")
     params = {name: _draws(fit, name, group)[:, None] for name in variant.parameters}
     mean = np.asarray(population.msd_inf(variant, fit.base, grid_um[None, :], k_T[:, None], params))
-    sigma = _sigma_draws(fit, k_T.size)[:, None]
-    noisy = mean * np.exp(sigma * np.random.default_rng(seed).standard_normal((mean.shape[0], 1)))
-    return mean, noisy
+    return mean, fit.replicate_msd(mean, np.random.default_rng(seed))
 
 
-def _band(ax, x, draws, color, label):
-    for level, alpha in zip(LEVELS, (0.35, 0.18)):
+def _band(ax, x, draws, color, label, levels=LEVELS):
+    for level, alpha in zip(levels, (0.35, 0.18) if len(levels) > 1 else (0.25,)):
         lo, hi = np.quantile(draws, [(1 - level) / 2, (1 + level) / 2], axis=0)
         ax.fill_between(x, lo, hi, color=color, alpha=alpha, lw=0, label=f"{label} {int(level * 100)} %")
 
@@ -63,32 +52,79 @@ def _data(fit, group):
     return fit.cohort.length_um[rows], fit.cohort.msd_inf_um2[rows], se
 
 
+def _grid(fit):
+    L = fit.cohort.length_um
+    return np.linspace(max(0.5, L.min() - 0.5), L.max() + 0.5, GRID_POINTS)
+
+
+def _points(ax, points, transform, color, label):
+    """Per-cilium medians with 90 % bars; those ≤ 0 (within noise of the trap alone) are left out."""
+    keep = points.k_q50.to_numpy() > 0
+    p = points[keep]
+    y = transform(p.k_q50.to_numpy(), p.length_um.to_numpy())
+    lo = transform(np.maximum(p.k_q05.to_numpy(), 1e-300), p.length_um.to_numpy())
+    hi = transform(p.k_q95.to_numpy(), p.length_um.to_numpy())
+    ax.errorbar(p.length_um, y, yerr=[np.clip(y - lo, 0, None), np.clip(hi - y, 0, None)], fmt="o", ms=3.5,
+                color=color, mec="k", mew=0.4, elinewidth=0.6, alpha=0.8, label=label)
+
+
 def length_figures(fit, group: str):
-    """MSD∞ vs L and EI_eff (eq 4a) vs L for one group: data, predictive band, mean-curve band."""
+    """MSD∞ vs L (data, predictive band, mean-curve band) and the cilium's EI_eff = k_cil·L³/3 vs L
+    (its part of eq 4a, without the trap: posterior band and each cilium's implied value)."""
     L, msd, se = _data(fit, group)
-    grid = np.linspace(max(0.5, L.min() - 0.5), L.max() + 0.5, GRID_POINTS)
+    grid = _grid(fit)
     mean, noisy = curve_draws(fit, group, grid)
-    kbt = float(fit.base.kbt_pN_um)
     sigma_L = fit.settings.length_sigma_um
     out = {}
-    for key, transform, ylabel in (
-        ("msd_vs_length", lambda m, l: m * 1e6, "MSD∞ per axis (nm²)"),
-        ("EI_eff_vs_length", lambda m, l: np.asarray(EI_eff_classical(m, l, kbt)), "EI_eff, eq 4a (pN·µm²)"),
-    ):
-        fig, ax = plt.subplots(figsize=(5.6, 3.8))
-        _band(ax, grid, transform(noisy, grid), "tab:blue", "predictive")
-        _band(ax, grid, transform(mean, grid), "tab:orange", "mean curve")
-        ax.plot(grid, np.median(transform(mean, grid), axis=0), color="tab:orange", lw=1.5, label="posterior median")
-        y = transform(msd, L)
-        yerr = None if se is None else np.abs(transform(msd - se, L) - transform(msd + se, L)) / 2
-        ax.errorbar(L, y, xerr=sigma_L, yerr=yerr, fmt="o", ms=3.5, color="k", elinewidth=0.6, label="data (±σ_L, ±se)")
-        ax.set_xlabel("cilium length L (µm)")
-        ax.set_ylabel(ylabel)
-        ax.set_title(f"{group}: {fit.variant.name}")
-        ax.legend(fontsize=7, frameon=False, loc="upper left")
-        fig.tight_layout()
-        out[f"{group}_{key}"] = fig
+    fig, ax = plt.subplots(figsize=(5.6, 3.8))
+    _band(ax, grid, noisy * 1e6, "tab:blue", "predictive")
+    _band(ax, grid, mean * 1e6, "tab:orange", "mean curve")
+    ax.plot(grid, np.median(mean * 1e6, axis=0), color="tab:orange", lw=1.5, label="posterior median")
+    ax.errorbar(L, msd * 1e6, xerr=sigma_L, yerr=None if se is None else se * 1e6, fmt="o", ms=3.5, color="k",
+                elinewidth=0.6, label="data (±σ_L, ±se)")
+    ax.set_xlabel("cilium length L (µm)")
+    ax.set_ylabel("MSD∞ per axis (nm²)")
+    ax.set_title(f"{group}: {fit.variant.name}")
+    ax.legend(fontsize=7, frameon=False, loc="upper left")
+    fig.tight_layout()
+    out[f"{group}_msd_vs_length"] = fig
+
+    EI = lambda k, length: quantities.EI_eff_pN_um2(k, length)
+    curves = EI(fit.stiffness_curves(group, grid, MAX_DRAWS), grid[None, :])
+    points = fit.measured_stiffness()
+    fig, ax = plt.subplots(figsize=(5.6, 3.8))
+    _band(ax, grid, curves, "tab:orange", "posterior")
+    ax.plot(grid, np.median(curves, axis=0), color="tab:orange", lw=1.5, label="posterior median")
+    _points(ax, points[points.group == group], EI, "0.2", "each cilium (median, 90 %)")
+    ax.set_yscale("log")
+    ax.set_xlabel("cilium length L (µm)")
+    ax.set_ylabel("cilium EI_eff = k_cil·L³/3 (pN·µm²)")
+    ax.set_title(f"{group}: the cilium's bending modulus (trap removed)")
+    ax.legend(fontsize=7, frameon=False, loc="best")
+    fig.tight_layout()
+    out[f"{group}_EI_eff_vs_length"] = fig
     return out
+
+
+def cilium_stiffness_figure(fit):
+    """Every group's cilium tip stiffness k_cil(L) on shared axes: 90 % posterior band, median
+    curve, each cilium's implied k_cil (median, 90 %) and the reference length."""
+    grid = _grid(fit)
+    points = fit.measured_stiffness()
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for g, color in zip(fit.cohort.groups, COLORS):
+        curves = fit.stiffness_curves(g, grid, MAX_DRAWS)
+        _band(ax, grid, curves, color, g, levels=(0.9,))
+        ax.plot(grid, np.median(curves, axis=0), color=color, lw=1.5)
+        _points(ax, points[points.group == g], lambda k, length: k, color, None)
+    ax.axvline(fit.reference_length_um, color="k", lw=0.8, ls=":", label=f"L_ref = {fit.reference_length_um:.3g} µm")
+    ax.set_yscale("log")
+    ax.set_xlabel("cilium length L (µm)")
+    ax.set_ylabel("cilium tip stiffness k_cil (pN/µm)")
+    ax.set_title(f"cilium stiffness per treatment ({fit.variant.name}; trap removed)")
+    ax.legend(fontsize=7, frameon=False, loc="best")
+    fig.tight_layout()
+    return fig
 
 
 def _log_values(fit, source, name, group):
@@ -146,15 +182,14 @@ def pair_figure(fit, group: str):
 
 
 def contrast_figure(fit):
-    """Posterior of each group's parameter over the reference group's (log10 ratio)."""
-    post, ref = fit.idata.posterior, fit.reference
-    others = [g for g in fit.cohort.groups if g != ref]
-    names = fit.variant.parameters
+    """Posterior of each group's cilium stiffness and parameters over the reference group's (log10 ratio)."""
+    ratios, ref = fit.contrasts().draws, fit.reference
+    names = ["cilium_k_pN_per_um", *fit.variant.parameters]
     fig, axes = plt.subplots(1, len(names), figsize=(4.0 * len(names), 2.8), squeeze=False)
     for ax, name in zip(axes[0], names):
-        for g in others:
-            r = np.log10((post[name].sel(group=g) / post[name].sel(group=ref)).values.reshape(-1))
-            ax.hist(r, bins=60, density=True, alpha=0.5, label=g)
+        for g in ratios.coords["group"].values:
+            r = np.log10(ratios[name].sel(group=g).values.reshape(-1))
+            ax.hist(r, bins=60, density=True, alpha=0.5, label=str(g))
         ax.axvline(0.0, color="k", lw=0.8)
         ax.set_xlabel(f"log10 {name} ratio vs {ref}")
         ax.set_yticks([])
@@ -177,7 +212,7 @@ def comparison_figure(fit):
 
 def all_figures(fit) -> dict:
     """Every figure of the report, keyed by file stem (see `render_png`)."""
-    figs = {}
+    figs = {"cilium_stiffness_vs_length": cilium_stiffness_figure(fit)}
     for g in fit.cohort.groups:
         figs.update(length_figures(fit, g))
         figs[f"{g}_prior_posterior"] = marginal_figure(fit, g)

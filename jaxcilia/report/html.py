@@ -61,8 +61,63 @@ def dominance_lines(fit) -> list[str]:
     return lines
 
 
+def _probability(p: float, n: int) -> str:
+    """A posterior probability from n draws: two decimals, or a bound when every draw agrees."""
+    if p >= 1.0:
+        return f"> {1 - 1 / n:.3f}"
+    if p <= 0.0:
+        return f"< {1 / n:.3f}"
+    return f"{p:.2f}"
+
+
+def _range(lo, hi) -> str:
+    return f"{_sig2(lo)}–{_sig2(hi)}"
+
+
+def _sig2(x) -> str:
+    return f"{float(x):.2g}"
+
+
+def stiffness_sentences(fit) -> list[str]:
+    """One sentence per treatment: whether and how its cilia's own stiffness (k_cil at L_ref)
+    differs from the reference group's, with the posterior probability (`Fit.contrasts`)."""
+    table = fit.contrasts().table()
+    n = fit.idata.posterior.sizes["chain"] * fit.idata.posterior.sizes["draw"]
+    ref, L = fit.reference, fit.reference_length_um
+    lines = []
+    for r in table[table.parameter == "cilium_k_pN_per_um"].itertuples():
+        numbers = f"median ratio {_sig2(r.q50)}, 90 % interval {_range(r.q05, r.q95)}"
+        where = f"(the cilium's own tip stiffness k_cil at L = {L:.3g} µm, trap removed)"
+        if r.direction == "unclear":
+            lines.append(f"The data do not tell whether {r.group}-treated cilia are stiffer or softer than {ref}: "
+                         f"{numbers}, probability stiffer {_probability(r.p_gt_1, n)} {where}.")
+            continue
+        softer = r.direction.endswith("lower")
+        word = ("probably " if r.direction.startswith("probably") else "") + ("softer" if softer else "stiffer")
+        prob = 1.0 - r.p_gt_1 if softer else r.p_gt_1
+        lines.append(f"{r.group.capitalize()}-treated cilia are {word} than {ref}: {numbers}, "
+                     f"probability {_probability(prob, n)} {where}.")
+    return lines
+
+
+def coverage_lines(fit) -> list[str]:
+    """A warning per group whose posterior predictive coverage is outside its binomial band."""
+    lines = []
+    advice = (" The default --likelihood se+extra uses each row's own standard error."
+              if fit.settings.likelihood == "fraction" else "")
+    for r in fit.predictive().itertuples():
+        if r.coverage_flag:
+            why = ("the assumed MSD∞ errors are larger than the data's scatter" if r.coverage_flag == "too high"
+                   else "the data scatter more than the assumed MSD∞ errors")
+            lines.append(f"Posterior predictive coverage in {r.group} is {r.posterior_coverage:.2f} (n = {r.n}), outside the "
+                         f"{r.coverage_band_low:.2f}–{r.coverage_band_high:.2f} expected of a calibrated 90 % interval: "
+                         f"{why}, so the intervals in this report are {'too wide' if r.coverage_flag == 'too high' else 'too narrow'}."
+                         + advice)
+    return lines
+
+
 def plain_lines(fit) -> list[str]:
-    """The report's plain-language summary."""
+    """The report's plain-language summary (after the stiffness sentences)."""
     lines = []
     if fit.converged:
         lines.append("The sampler converged: the numbers below can be read as posteriors.")
@@ -79,6 +134,7 @@ def plain_lines(fit) -> list[str]:
                             if verdict.startswith("not") else "The prior still holds part of their posterior (contraction < 0.9): "
                                "their medians are pulled towards the prior's, so read the intervals as "
                                "prior-dependent bounds."))
+    lines += coverage_lines(fit)
     lines += dominance_lines(fit)
     lines.append("When k_T dominates k_eff, MSD∞ ≈ 2k_BT/k_T mostly measures the trap, and the cilium's own parameters "
                  "are constrained only through the small length dependence of MSD∞ (SPEC §6).")
@@ -109,12 +165,24 @@ def _group_sections(fit, pngs):
 
 
 def _contrast_rows(fit):
-    summary = fit.summary()
-    p = {(r.group, r.parameter): r.p_ratio_gt_1 for r in fit.contrasts().itertuples()}
-    return [
-        dict(r._asdict(), p=p[(r.group, r.parameter.split(":", 1)[1])])
-        for r in summary.itertuples() if r.parameter.startswith("ratio_vs_")
-    ]
+    n = fit.idata.posterior.sizes["chain"] * fit.idata.posterior.sizes["draw"]
+    table = fit.contrasts().table()
+    order = {name: i for i, name in enumerate(["cilium_k_pN_per_um", "cilium_EI_pN_um2", "cilium_persistence_length_um",
+                                              *fit.variant.parameters])}
+    groups = {g: i for i, g in enumerate(fit.cohort.groups)}
+    rows = sorted(table.itertuples(), key=lambda r: (groups[r.group], order[r.parameter]))
+    return [dict(r._asdict(), p=_probability(r.p_gt_1, n)) for r in rows]
+
+
+def _stiffness_rows(fit):
+    table = fit.cilium_stiffness().table()
+    return [dict(group=g, **{r.quantity: r for r in rows.itertuples()}) for g, rows in table.groupby("group", sort=False)]
+
+
+def _meaning_rows(fit):
+    names = ["cilium_k_pN_per_um", "cilium_EI_pN_um2", "cilium_persistence_length_um", "k_T_pN_per_um",
+             *fit.variant.parameters]
+    return [(name, population.MEANING[name]) for name in names]
 
 
 def _comparison_rows(fit):
@@ -124,8 +192,30 @@ def _comparison_rows(fit):
     return [dict(model=name, **row, converged="yes" if conv.get(name) else "NO") for name, row in fit.comparison.to_dict("index").items()]
 
 
+def _prior_rows(fit):
+    names = ["k_T_pN_per_um", *fit.variant.parameters]
+    if fit.settings.likelihood == "se+extra":
+        names.append("msd_extra_sd_um2")
+    elif fit.settings.msd_error == "learn":
+        names.append("msd_sigma_log")
+    if fit.settings.session_effect:
+        names.append("session_sd_log_k_T")
+    rows = []
+    for name in names:
+        prior = fit.settings.prior(name)
+        text, why = prior.text(), prior.why
+        if name == "msd_extra_sd_um2" and math.isnan(prior.scale):
+            scale = M.EXTRA_SD_SCALE * float(np.median(fit.cohort.msd_inf_um2))
+            text = f"halfnormal(scale {scale:.3g} µm²)"
+        if name == "k_T_pN_per_um" and fit.settings.calibrated:
+            text, why = "lognormal per session, from the calibration", "k_T_se_pN_per_um/k_T_pN_per_um as σ_log (--calibration)"
+        rows.append(dict(name=name, text=text, why=why))
+    return rows
+
+
 def _settings_rows(fit):
-    rows = [(f"model.{k}", v) for k, v in dataclasses.asdict(fit.settings).items()]
+    rows = [(f"model.{k}", v) for k, v in dataclasses.asdict(fit.settings).items() if k != "priors"]
+    rows.append(("reference_length_um", f"{fit.reference_length_um:.4g}"))
     rows += [(f"sampler.{k}", v) for k, v in dataclasses.asdict(fit.sampler).items()]
     shell = fit.base.shell
     rows += [
@@ -155,6 +245,12 @@ def render(fit, pngs: dict[str, bytes] | None = None) -> str:
         reference=fit.reference,
         n_cilia=len(fit.cohort.length_um),
         plain=plain_lines(fit),
+        answers=stiffness_sentences(fit),
+        reference_length_um=fit.reference_length_um,
+        stiffness=_stiffness_rows(fit),
+        stiffness_figure=png_base64(pngs["cilium_stiffness_vs_length"]) if "cilium_stiffness_vs_length" in pngs else None,
+        hidden_points=int((fit.measured_stiffness().k_q50 <= 0).sum()),
+        meanings=_meaning_rows(fit),
         group_sections=_group_sections(fit, pngs),
         contrasts=_contrast_rows(fit),
         contrast_figure=png_base64(pngs["contrasts"]) if "contrasts" in pngs else None,
@@ -164,8 +260,7 @@ def render(fit, pngs: dict[str, bytes] | None = None) -> str:
         checks=fit.checks,
         contraction=fit.contraction().to_dict("records"),
         predictive=fit.predictive().to_dict("records"),
-        priors=[dict(name=k, **dataclasses.asdict(v)) for k, v in
-                {**M.PRIORS, "msd_sigma_log": M.MSD_SIGMA_PRIOR}.items()],
+        priors=_prior_rows(fit),
         settings=_settings_rows(fit),
         versions=fit.info["versions"],
         created=fit.info["created"],
