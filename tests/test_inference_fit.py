@@ -65,6 +65,7 @@ def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
     from jaxcilia.inference import population
     from jaxcilia.params import Cilium
 
+    assert result.settings.likelihood == "se+extra"
     post, ll = result.idata.posterior, result.idata.log_likelihood["msd_inf_um2"]
     cohort, variant = result.cohort, population.get_variant("shell-bb")
     for chain, draw, i in ((0, 3, 0), (1, 70, 7), (3, 149, 15)):
@@ -73,13 +74,14 @@ def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
         params = {name: float(point[name].values[g]) for name in variant.parameters}
         mu, sd = float(point["length_mu_log"].values[g]), float(point["length_sd_log"].values[g])
         L_obs, y = cohort.length_um[i], cohort.msd_inf_um2[i]
+        se, extra = cohort.msd_inf_se_um2[i], float(point["msd_extra_sd_um2"])
 
         def weight(v):
             return stats.norm.pdf(v, mu, sd) * stats.norm.pdf(L_obs, np.exp(v), 0.3)
 
         def joint(v):
             mean = float(population.msd_inf(variant, Cilium(), np.exp(v), float(point["k_T_pN_per_um"]), params))
-            return weight(v) * stats.lognorm.pdf(y, 0.1, scale=mean)
+            return weight(v) * stats.norm.pdf(y, mean, np.hypot(se, extra))  # the default se+extra likelihood
 
         lo, hi = np.log(L_obs) - 8 * 0.3 / L_obs, np.log(L_obs) + 8 * 0.3 / L_obs
         num, _ = integrate.quad(joint, lo, hi, epsabs=0, epsrel=1e-11, limit=200)

@@ -27,7 +27,7 @@ def html(result):
 
 def test_self_contained(html):
     assert not re.search(r"""(src|href)=["'](?!data:|#)""", html)
-    assert html.count("data:image/png;base64,") == 2 * 4 + 1
+    assert html.count("data:image/png;base64,") == 2 * 4 + 2  # per group 4, contrasts, all groups' stiffness
 
 
 def test_sections_and_honest_identification(result, html):

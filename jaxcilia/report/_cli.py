@@ -26,7 +26,6 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         target = output or directory / "report.html"
         in_place = output is None and is_own_report(target)  # re-rendering its own report needs no --force
         hold(target, force or in_place, inputs=[directory / "posterior.nc", directory / "lsq.csv"])
-        print(f"rendering {target}", file=sys.stderr, flush=True)
         path = fit.report(target, force=True)
         for line in stiffness_sentences(fit):
             print(line)
