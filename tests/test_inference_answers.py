@@ -307,3 +307,9 @@ def test_report_states_the_answer_per_treatment(small, tmp_path, capsys):
     out = capsys.readouterr()
     assert "L = 4 µm" in out.out and "wrote" in out.out
     assert ("NOT CONVERGED" in out.err) == (code == 3)
+
+
+def test_cli_choices_are_the_library_choices():
+    from jaxcilia.inference import _cli
+
+    assert _cli.MODELS == tuple(population.VARIANTS) and _cli.LIKELIHOODS == M.LIKELIHOODS

@@ -9,6 +9,8 @@ import pathlib
 import sys
 import warnings
 
+import typing
+
 import typer
 
 from ..errors import InputError
@@ -16,15 +18,9 @@ from ..errors import InputError
 NOT_CONVERGED_EXIT = 3
 DATA_DIR = pathlib.Path(__file__).resolve().parents[2] / "data"
 MODELS = ("classical", "generalized", "shell", "shell-bb")
-"""`population.VARIANTS` (not imported here: `--help` must not import JAX)."""
+"""`population.VARIANTS` (not imported here: `--help` must not import JAX; a test checks they agree)."""
 LIKELIHOODS = ("se+extra", "fraction")
-"""`model.LIKELIHOODS`."""
-
-
-def _choice(option: str, value, choices):
-    if value is not None and value not in choices:
-        raise InputError(f"{option} {value!r}: choose one of {', '.join(choices)}")
-    return value
+"""`model.LIKELIHOODS` (likewise)."""
 
 
 def _msd_error(text):
@@ -69,13 +65,13 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     def fit_command(
         cohort: pathlib.Path = typer.Argument(..., help="cohort.csv: cilium_id, treatment, length_um (µm), msd_inf_um2 (µm², per axis), msd_inf_se_um2, session, ..."),
         output: pathlib.Path = typer.Option(..., "-o", "--output", help="output directory"),
-        model: str = typer.Option("shell-bb", "--model", help=f"structural model: {' | '.join(MODELS)}"),
+        model: typing.Literal[MODELS] = typer.Option("shell-bb", "--model", help="structural model (eqs 1a, 1b, 5–6, 5–7)"),
         reference: str = typer.Option("untreated", "--reference", help="group the contrasts are taken against"),
         chains: int = typer.Option(4, "--chains", help="NUTS chains"),
         warmup: int = typer.Option(1000, "--warmup", help="warmup iterations per chain"),
         samples: int = typer.Option(1000, "--samples", help="posterior draws per chain"),
         seed: int = typer.Option(0, "--seed", help="random seed"),
-        likelihood: str = typer.Option(
+        likelihood: typing.Literal[LIKELIHOODS] = typer.Option(
             None, "--likelihood",
             help="se+extra (default: each row's msd_inf_se_um2 plus a learnt extra scatter σ_extra, µm²) | "
                  "fraction (log-normal, σ from --msd-error)"),
@@ -107,8 +103,6 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from .._io import hold
         from .fitting import fit
 
-        _choice("--model", model, MODELS)
-        _choice("--likelihood", likelihood, LIKELIHOODS)
         hold(output, force, inputs=[cohort, *([calibration] if calibration else [])], folder=True)
         with warnings_to_stderr():
             result = fit(
