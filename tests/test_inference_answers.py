@@ -92,14 +92,16 @@ def test_eq7_inverted_for_the_cilium_stiffness():
 
 
 def test_coverage_band_flags_the_fixed_ten_percent_symptom():
-    """Every one of 75 rows inside a 90 % interval has probability 0.9⁷⁵ ≈ 4e-4: flagged; for 10
-    rows (0.9¹⁰ ≈ 0.35) it is not. 57 of 75 (0.76) is below the band."""
-    for n, covered, flag in ((75, 75, "too high"), (10, 10, ""), (75, 57, "too low"), (75, 68, "")):
+    """All of n rows inside a calibrated 90 % interval has probability 0.9ⁿ: 36 of 36 (the bundled
+    demo's symptom, 0.023) and 75 of 75 (4e-4) are flagged at the 95 % band, 10 of 10 (0.35) not;
+    57 of 75 (0.76) is below the band."""
+    for n, covered, flag in ((36, 36, "too high"), (75, 75, "too high"), (10, 10, ""), (75, 57, "too low"), (75, 68, "")):
         post = np.arange(n) < covered
         assert diagnostics._coverage_row("g", np.ones(n, bool), post)["coverage_flag"] == flag
     lo, hi = diagnostics.coverage_band(75)
+    tail = (1 - diagnostics.COVERAGE_BAND) / 2
     k = round(lo * 75)
-    assert stats.binom.cdf(k - 1, 75, 0.9) < 0.005 <= stats.binom.cdf(k, 75, 0.9)
+    assert stats.binom.cdf(k - 1, 75, 0.9) < tail <= stats.binom.cdf(k, 75, 0.9)
 
 
 # --- the likelihood and the priors of the model --------------------------------------------
@@ -299,7 +301,7 @@ def test_report_states_the_answer_per_treatment(small, tmp_path, capsys):
     assert f"median ratio {c.q50:.2g}, 90 % interval {c.q05:.2g}–{c.q95:.2g}" in line
     assert "L = 6 µm" in line
     assert str(markupsafe.escape(line)) in html
-    assert "higher G/E_z means" in html and "99 % binomial band" in html
+    assert "higher G/E_z means" in html and "95 % binomial band" in html
     assert "cilium stiffness against length" in html
     # the report command re-renders at another reference length and prints the answer
     small.save(tmp_path / "fit")

@@ -35,7 +35,7 @@ BFMI_MIN = 0.3
 IDENTIFIED = 0.9
 WEAK = 0.1
 PREDICTIVE_LEVEL = 0.9
-COVERAGE_BAND = 0.99
+COVERAGE_BAND = 0.95
 
 
 @dataclasses.dataclass(frozen=True)

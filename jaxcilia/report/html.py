@@ -10,7 +10,7 @@ import numpy as np
 
 from .._io import atomic_file, refuse_existing
 from ..inference import model as M
-from ..inference import population
+from ..inference import diagnostics, population
 
 _ENV = jinja2.Environment(
     loader=jinja2.PackageLoader("jaxcilia.report", "templates"), autoescape=jinja2.select_autoescape(["html"])
@@ -64,10 +64,14 @@ def dominance_lines(fit) -> list[str]:
 def _probability(p: float, n: int) -> str:
     """A posterior probability from n draws: two decimals, or a bound when every draw agrees."""
     if p >= 1.0:
-        return f"> {1 - 1 / n:.3f}"
+        return f"> {1 - 1 / n:.3g}"
     if p <= 0.0:
-        return f"< {1 / n:.3f}"
-    return f"{p:.2f}"
+        return f"< {1 / n:.3g}"
+    for digits in (2, 3, 4):  # as many as it takes not to print 1.00 or 0.00
+        text = f"{p:.{digits}f}"
+        if 0 < float(text) < 1:
+            return text
+    return text
 
 
 def _range(lo, hi) -> str:
@@ -251,6 +255,7 @@ def render(fit, pngs: dict[str, bytes] | None = None) -> str:
         stiffness_figure=png_base64(pngs["cilium_stiffness_vs_length"]) if "cilium_stiffness_vs_length" in pngs else None,
         hidden_points=int((fit.measured_stiffness().k_q50 <= 0).sum()),
         meanings=_meaning_rows(fit),
+        coverage_band_percent=f"{100 * diagnostics.COVERAGE_BAND:g}",
         group_sections=_group_sections(fit, pngs),
         contrasts=_contrast_rows(fit),
         contrast_figure=png_base64(pngs["contrasts"]) if "contrasts" in pngs else None,
