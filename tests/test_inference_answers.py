@@ -315,3 +315,24 @@ def test_cli_choices_are_the_library_choices():
     from jaxcilia.inference import _cli
 
     assert _cli.MODELS == tuple(population.VARIANTS) and _cli.LIKELIHOODS == M.LIKELIHOODS
+
+
+@pytest.mark.parametrize("extra, named", [
+    (["--reference-length-um", "0"], "--reference-length-um"),
+    (["--calibration", "no_such_calibration.csv"], "--calibration"),
+    (["--session-effect", "--calibration", "calibration.csv"], "--session-effect"),
+    (["--likelihood", "se+extra", "--msd-error", "0.1"], "--msd-error"),
+])
+def test_cli_fit_refuses_bad_answer_options(extra, named, tmp_path, capsys):
+    cohort = tmp_path / "c.csv"
+    df = simulate_cohort(np.random.default_rng(0), GROUPS, n_per_group=3)
+    df["session"] = "day1"
+    df.to_csv(cohort, index=False)
+    pd.DataFrame({"session": ["day1"], "k_T_pN_per_um": [15.0], "k_T_se_pN_per_um": [0.3]}).to_csv(
+        tmp_path / "calibration.csv", index=False)
+    extra = [str(tmp_path / e) if e.endswith(".csv") else e for e in extra]
+    assert main(["fit", str(cohort), "-o", str(tmp_path / "out"), "--chains", "2", "--warmup", "10", "--samples", "10",
+                 *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert named in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()
