@@ -5,8 +5,9 @@ from .cohort import Cohort, read_cohort
 from .fitting import Fit, fit
 from .model import PRIORS, ModelSettings, cohort_model
 from .population import VARIANTS, Variant, get_variant, msd_inf
+from .quantities import CiliumStiffness, Contrasts
 
 __all__ = [
-    "Cohort", "Fit", "ModelSettings", "PRIORS", "VARIANTS", "Variant",
+    "CiliumStiffness", "Cohort", "Contrasts", "Fit", "ModelSettings", "PRIORS", "VARIANTS", "Variant",
     "cohort_model", "fit", "get_variant", "msd_inf", "read_cohort",
 ]
