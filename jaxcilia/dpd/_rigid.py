@@ -8,6 +8,10 @@ is integrated with the BAOAB splitting (exact Ornstein–Uhlenbeck "O" step), so
 kinetic temperature is its own k_BT_b, whatever the bath's.
 Rotation uses the isotropic part I = ⅔ Σ m_k |b_k|² of the inertia tensor (exact for a
 spherically symmetric bead layout; `sphere_of_beads` layouts are isotropic to O(1/n)).
+
+`DrivenSphere` is the same body with prescribed kinematics instead: unrotated, its centre at
+anchor + (u_x, u_y, 0), each u an Ornstein–Uhlenbeck process advanced exactly every step (an
+imposed basal-body displacement, `jaxcilia.models.basal_drive`); the forces on it do no work.
 """
 
 import equinox as eqx
@@ -43,6 +47,20 @@ class RigidSphere(eqx.Module):
     @property
     def inertia(self):
         return (2.0 / 3.0) * self.bead_mass * jnp.sum(self.offsets * self.offsets)
+
+
+class DrivenSphere(RigidSphere):
+    """A `RigidSphere` whose centre is moved laterally by an imposed OU process (module docstring).
+
+    Arguments (besides `RigidSphere`'s; its kT and frictions are unused):
+        anchor: (3,) rest position of the centre, length.
+        var_u: ⟨u²⟩ per lateral axis, length².
+        tau_u: correlation time τ_bb of u, time.
+    """
+
+    anchor: Float[Array, "3"]
+    var_u: Float[Array, ""]
+    tau_u: Float[Array, ""]
 
 
 class BodyState(eqx.Module):
@@ -120,8 +138,24 @@ def body_virial(body: RigidSphere, bs: BodyState, force):
     return -arms.T @ force[body.members].astype(jnp.float64)
 
 
+def _driven_step(body: DrivenSphere, bs: BodyState, dt, key):
+    """u(t + dt) = a u(t) + √((1 − a²)⟨u²⟩) ξ, a = e^{−dt/τ}, exact; V = Δx/dt, no rotation."""
+    dtype = bs.position.dtype
+    a = jnp.exp(-dt / body.tau_u.astype(dtype))
+    anchor = body.anchor.astype(dtype)
+    u = (bs.position - anchor)[:2]
+    u = a * u + jnp.sqrt((1.0 - a * a) * body.var_u.astype(dtype)) * jax.random.normal(key, (2,), dtype)
+    x = anchor.at[:2].add(u)
+    return BodyState(x, jnp.eye(3, dtype=dtype), (x - bs.position) / dt, jnp.zeros(3, dtype))
+
+
 def body_first_half(body: RigidSphere, bs: BodyState, force, dt, key):
-    """B-A-O-A of BAOAB: half kick with the old force, drift, exact OU step, drift."""
+    """B-A-O-A of BAOAB: half kick with the old force, drift, exact OU step, drift.
+
+    A `DrivenSphere` takes its prescribed step instead (`_driven_step`).
+    """
+    if isinstance(body, DrivenSphere):
+        return _driven_step(body, bs, dt, key)
     dtype = bs.position.dtype
     m, inertia = body.mass.astype(dtype), body.inertia.astype(dtype)
     kT = body.kT.astype(dtype)
@@ -141,7 +175,9 @@ def body_first_half(body: RigidSphere, bs: BodyState, force, dt, key):
 
 
 def body_second_half(body: RigidSphere, bs: BodyState, force, dt):
-    """Final B of BAOAB: half kick with the new force."""
+    """Final B of BAOAB: half kick with the new force (none for a `DrivenSphere`)."""
+    if isinstance(body, DrivenSphere):
+        return bs
     dtype = bs.position.dtype
     F, tau = force_torque(body, bs, force)
     v = bs.velocity + 0.5 * dt * F / body.mass.astype(dtype)

@@ -135,5 +135,5 @@ def solve_driven_beam(c: Cilium, key, ts_s, dt0_s, var_u_um2, tau_bb_s, n_nodes:
     brownian = diffrax.UnsafeBrownianPath(shape=(n + 1,), key=key)
     terms = diffrax.MultiTerm(diffrax.ODETerm(lambda t, x, a: a @ x), diffrax.ControlTerm(lambda t, x, a: noise, brownian))
     sol = diffrax.diffeqsolve(terms, diffrax.Euler(), ts[0], ts[-1], dt0_s, jnp.zeros(n + 1), args=drift,
-                              saveat=diffrax.SaveAt(ts=ts), max_steps=None)
+                              saveat=diffrax.SaveAt(ts=ts), max_steps=None, adjoint=diffrax.ForwardMode())
     return sol.ys[:, mats.tip]

@@ -1,0 +1,98 @@
+"""An imposed basal-body displacement in the coarse-grained cilium (`dpd._rigid.DrivenSphere`).
+
+`drive_body(model, var_u_um2, tau_bb_s)` replaces the model's thermostatted basal body by
+the same beads moved as a prescribed, unrotated body: its centre at its built position plus
+(u_x, u_y, 0), u an Ornstein–Uhlenbeck process with ⟨u²⟩ per axis and correlation time
+τ_bb, advanced exactly every step. The doublets are clamped into the body, so the cilium sees
+the base excitation of `jaxcilia.solvers.driven_beam_system`; the cell below (cytoplasmic MTs,
+cortex, bilayer) is dragged along and does not act back on the body. Either solvent.
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ..dpd._rigid import DrivenSphere
+from ..errors import InputError
+from ._builder import CGCilium
+
+
+def drive_body(model: CGCilium, var_u_um2: float, tau_bb_s: float) -> CGCilium:
+    """`model` with its basal body driven by an OU displacement (module docstring).
+
+    Arguments:
+        model: a built cilium with `base="cell"`.
+        var_u_um2: ⟨u²⟩ per lateral axis, µm² (≥ 0).
+        tau_bb_s: correlation time τ_bb, s (> 0).
+
+    Raises:
+        InputError: no basal body (`base="fixed"`), or a bad variance or time.
+    """
+    body = model.system.body
+    if body is None:
+        raise InputError("drive_body: the model has no basal body (build it with base='cell')")
+    if not var_u_um2 >= 0.0:
+        raise InputError(f"drive_body: var_u_um2 must be >= 0, got {var_u_um2!r}")
+    if not tau_bb_s > 0.0:
+        raise InputError(f"drive_body: tau_bb_s must be > 0, got {tau_bb_s!r}")
+    units = model.units
+    driven = DrivenSphere(members=body.members, offsets=body.offsets, bead_mass=body.bead_mass, kT=body.kT,
+                          friction=body.friction, rot_friction=body.rot_friction,
+                          anchor=jnp.mean(model.positions[body.members], axis=0),
+                          var_u=jnp.asarray(units.length(units.length(var_u_um2)), jnp.float64),
+                          tau_u=jnp.asarray(units.time(tau_bb_s), jnp.float64))
+    return eqx.tree_at(lambda m: m.system.body, model, driven)
+
+
+def linear_tip_msd_inf(model: CGCilium, var_u_um2: float, tau_bb_s: float, overdamped: bool = False):
+    """Exact per-axis tip MSD∞ of the driven model's doublets linearised at rest, µm² (x axis).
+
+    The mobile doublet beads obey M ẍ = −H x − H_b u e_x − Γẋ + √(2k_BTΓ) ξ (H the bonded
+    Hessian at the built positions, H_b its coupling to the body's beads, each moved by u along
+    x), u the OU drive; `overdamped=True` drops M (Γẋ = …), the limit the beam of eq 8 takes.
+    The Lyapunov equation of (x, ẋ, u) or (x, u) is solved by Bartels–Stewart (scipy). The
+    cell's beads do not reach the doublets except through the prescribed body, so they drop out.
+    """
+    import jax
+    import numpy as np
+    import scipy.linalg
+
+    from ._builder import DOUBLET
+    from ._langevin import bonded_energy
+
+    system = model.system
+    inv_m = np.asarray(system.inv_mass)
+    free = np.flatnonzero((np.asarray(system.species) == DOUBLET) & (inv_m > 0))
+    body = np.asarray(system.body.members)
+    R = model.positions
+    hess = np.asarray(jax.hessian(lambda x: bonded_energy(model, x))(R)).reshape(model.n * 3, model.n * 3)
+    dof = (3 * free[:, None] + np.arange(3)).ravel()
+    h = hess[np.ix_(dof, dof)]
+    couple = hess[np.ix_(dof, 3 * body)].sum(axis=1)  # force per unit x-displacement of the whole body
+    gamma = np.repeat(np.asarray(model.friction)[free], 3)
+    n = dof.size
+    beta = 1.0 / float(model.units.time(tau_bb_s))
+    var = float(model.units.length(model.units.length(var_u_um2)))
+    if overdamped:
+        a = np.zeros((n + 1, n + 1))
+        a[:n, :n] = -h / gamma[:, None]
+        a[:n, n] = -couple / gamma
+        q = np.zeros_like(a)
+        q[:n, :n] = np.diag(2.0 / gamma)
+        pos = np.arange(n)
+    else:
+        m = np.repeat(1.0 / inv_m[free], 3)
+        a = np.zeros((2 * n + 1, 2 * n + 1))
+        a[:n, n:2 * n] = np.eye(n)
+        a[n:2 * n, :n] = -h / m[:, None]
+        a[n:2 * n, n:2 * n] = -np.diag(gamma / m)
+        a[n:2 * n, 2 * n] = -couple / m
+        q = np.zeros_like(a)
+        q[n:2 * n, n:2 * n] = np.diag(2.0 * gamma / m**2)
+        pos = np.arange(n)
+    a[-1, -1] = -beta
+    q[-1, -1] = 2.0 * var * beta
+    sigma = scipy.linalg.solve_continuous_lyapunov(a, -q)
+    tip = np.zeros(a.shape[0])
+    tip_rows = np.searchsorted(free, np.asarray(model.tip))
+    tip[pos[3 * tip_rows]] = 1.0 / tip_rows.size
+    return 2.0 * float(tip @ sigma @ tip) * float(model.units.length_um) ** 2
