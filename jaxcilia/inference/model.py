@@ -59,6 +59,9 @@ PRIORS: dict[str, LogNormalPrior] = {
     "theta_bb_um4_per_pN": LogNormalPrior(
         1e-6, 3.0, "basal-body noise: paper's fits 3e-7–2e-5 µm⁴/pN; 95 % prior mass 3e-9–4e-4"
     ),
+    "msd_bb_um2": LogNormalPrior(
+        1e-4, 3.0, "slow basal-body jitter 2⟨u²⟩ (unmeasured; 7 nm rms at the median); 95 % prior mass 3e-7–4e-2"
+    ),
     "G_over_Ez": LogNormalPrior(
         1e-6, 2.0, "microtubule shear anisotropy: ref 18 gives 4.3e-6, Taxol fits 4e-7; 95 % mass 2e-8–5e-5"
     ),

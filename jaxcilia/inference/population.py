@@ -1,4 +1,4 @@
-"""Population forward model: MSD∞ as a function of cilium length for four model variants.
+"""Population forward model: MSD∞ as a function of cilium length for five model variants.
 
 Each variant is a tip stiffness k_cil(L) built from the closed forms in `jaxcilia.models`
 (eqs 1a, 1b, 5, 6, 30, 31) combined with the trap by eq 7 (`stochastic.msd_inf_active`,
@@ -10,6 +10,7 @@ with θ_bb = 0 for the passive variants). Nothing here re-derives a formula.
 | `generalized` | rotary base J in series (eq 1b) | `EI_pN_um2`, `J_pN_um_per_rad` |
 | `shell` | 3·n·p(L)·k_BT/L³, orthotropic shells (eqs 5, 6) | `G_over_Ez` |
 | `shell-bb` | shell + active basal body (eqs 5–7), the default | `G_over_Ez`, `theta_bb_um4_per_pN` |
+| `shell-drive` | shell + a slowly moving clamp (`models.basal_drive.msd_inf_slow_drive`) | `G_over_Ez`, `msd_bb_um2` |
 
 k_T (`k_T_pN_per_um`) is shared by all groups (one optical trap). The shell settings that the
 paper leaves open — E_z, µ_z, E_φ/E_z, the number of shells n — come from the
@@ -23,7 +24,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .. import _x64  # noqa: F401
-from ..models import cantilever, cilium, stochastic
+from ..models import basal_drive, cantilever, cilium, stochastic
 from ..params import Cilium
 
 LITERATURE_G_OVER_EZ = 4.28e-6
@@ -45,6 +46,10 @@ def _k_shell(base: Cilium, length_um, p: Mapping):
     return cilium.k_cilium(tree)
 
 
+def _msd_slow_drive(k_cil, k_T_pN_per_um, length_um, p: Mapping, kbt_pN_um):
+    return basal_drive.msd_inf_slow_drive(k_cil, k_T_pN_per_um, p["msd_bb_um2"], kbt_pN_um)
+
+
 @dataclasses.dataclass(frozen=True)
 class Variant:
     """One structural + stochastic model of MSD∞(L).
@@ -56,6 +61,7 @@ class Variant:
         reference_fixed: per-group parameters the paper holds fixed in the reference-group
             least-squares fit (G/E_z at the literature value for the shell variants).
         description: one line for reports.
+        msd_inf_um2: (k_cil, k_T, length µm, {name: value}, k_BT) → MSD∞ µm², or None for eq 7.
     """
 
     name: str
@@ -63,6 +69,7 @@ class Variant:
     k_cilium: Callable
     reference_fixed: Mapping[str, float]
     description: str
+    msd_inf_um2: Callable | None = None
 
     @property
     def active(self) -> bool:
@@ -95,6 +102,14 @@ VARIANTS: dict[str, Variant] = {
             {"G_over_Ez": LITERATURE_G_OVER_EZ},
             "orthotropic shells plus an active basal body (eqs 5–7)",
         ),
+        Variant(
+            "shell-drive",
+            ("G_over_Ez", "msd_bb_um2"),
+            _k_shell,
+            {"G_over_Ez": LITERATURE_G_OVER_EZ},
+            "orthotropic shells on a slowly moving basal body, imposed displacement (base excitation of eq 8)",
+            _msd_slow_drive,
+        ),
     )
 }
 DEFAULT_VARIANT = "shell-bb"
@@ -122,5 +137,7 @@ def msd_inf(variant: Variant, base: Cilium, length_um, k_T_pN_per_um, params: Ma
         MSD∞ = 2k_BT/k_eff + k_cil²·θ_bb/(k_eff·L) (θ_bb = 0 for passive variants).
     """
     k_cil = variant.k_cilium(base, length_um, params)
+    if variant.msd_inf_um2 is not None:
+        return variant.msd_inf_um2(k_cil, k_T_pN_per_um, length_um, params, base.kbt_pN_um)
     theta = params["theta_bb_um4_per_pN"] if variant.active else jnp.zeros_like(k_cil)
     return stochastic.msd_inf_active(k_cil, k_T_pN_per_um, length_um, theta, base.kbt_pN_um)

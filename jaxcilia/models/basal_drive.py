@@ -153,3 +153,13 @@ def msd_inf_driven(k_cilium_pN_per_um, k_T_pN_per_um, length_um, zeta_pN_s_per_u
     EI = k_cilium_pN_per_um * length_um**3 / 3.0
     var = active_variance_beam(0.5 * msd_bb_um2, tau_bb_s, EI, zeta_pN_s_per_um2, length_um, k_T_pN_per_um)
     return 2.0 * kbt_pN_um / _k_eff(k_cilium_pN_per_um, k_T_pN_per_um) + 2.0 * var
+
+
+def msd_inf_slow_drive(k_cilium_pN_per_um, k_T_pN_per_um, msd_bb_um2, kbt_pN_um):
+    """Tip MSD plateau per axis for a slow (τ_bb ≫ γ₀L/k_eff and ≫ the beam's slowest time) basal drive, µm².
+
+    MSD∞ = 2k_BT/k_eff + msd_bb·(k_cil/k_eff)², msd_bb = 2⟨u²⟩ the body's own per-axis MSD
+    plateau, µm²: the τ_bb → ∞ limit of `msd_inf_driven` (no drag, no τ_bb).
+    """
+    k_eff = _k_eff(k_cilium_pN_per_um, k_T_pN_per_um)
+    return 2.0 * kbt_pN_um / k_eff + 2.0 * active_variance_quasi_static(0.5 * msd_bb_um2, k_cilium_pN_per_um, k_T_pN_per_um)
