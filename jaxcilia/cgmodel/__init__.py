@@ -15,6 +15,8 @@ Build from the shared parameter tree, run, measure the tip:
   basal body (`RigidSphere` at T_bb), cytoplasmic MTs, triangulated cortex + bilayer, trap,
   DPD water or implicit solvent (see `_builder` for every choice and why).
 - `langevin_step` (implicit solvent, BAOAB), `TipRun` (either solvent: samples, checkpoints).
+- `drive_body`: the basal body moved by an imposed OU displacement; `linear_tip_msd_inf` its
+  exact linear-response tip MSD∞ (issue 21).
 - `sweep` (lengths × basal-body temperatures, vmapped and sharded over devices) and
   `compare_eq7` (the closed form at the same parameters).
 - `tip_statistic` / `tip_statistic_grad`: gradients of a short-run tip statistic through the
@@ -23,6 +25,7 @@ Build from the shared parameter tree, run, measure the tip:
 
 from ._builder import (CGCilium, CGConfig, TYPE_NAMES, build, chain_tip_stiffness, discretisation_factor,
                        doublet_persistence_um)
+from ._drive import drive_body, linear_tip_msd_inf
 from ._langevin import init_state, langevin_step
 from ._run import TipRun, msd_inf_blocks, sample_implicit, sample_rate_hz, tip_displacement, write_tip_trace
 from ._grad import bending_K, tip_statistic, tip_statistic_grad, trap_k, with_parameters
@@ -34,5 +37,5 @@ __all__ = [
     "chain_tip_stiffness", "discretisation_factor", "doublet_persistence_um", "init_state",
     "langevin_step", "msd_inf_blocks", "sample_implicit", "sample_rate_hz", "tip_displacement",
     "write_tip_trace", "bending_K", "tip_statistic", "tip_statistic_grad", "trap_k", "with_parameters",
-    "Eq7Comparison", "SweepResult", "compare_eq7", "stack", "sweep", "trend", "write_traces",
+    "drive_body", "linear_tip_msd_inf", "Eq7Comparison", "SweepResult", "compare_eq7", "stack", "sweep", "trend", "write_traces",
 ]
