@@ -18,6 +18,7 @@ def model():
     return build(jc.Cilium(geometry=jc.Geometry(length_um=2.0), trap=jc.Trap(15.5)), SMALL)
 
 
+@pytest.mark.slow
 def test_driven_body_has_the_imposed_variance_and_correlation(model):
     dt_s = float(model.units.time_s_of(model.dt))
     var_um2, tau_steps = 0.01, 20.0
@@ -42,6 +43,7 @@ def test_driven_body_has_the_imposed_variance_and_correlation(model):
     assert abs(rho - np.exp(-lag / tau_steps)) < 0.08
 
 
+@pytest.mark.slow
 def test_quasi_static_linear_response_is_the_beam_limit(model):
     """τ_bb → ∞: the chains' exact statics give 2k_BT/k_eff + 2⟨u²⟩(k_cil/k_eff)², inertial or not."""
     c = jc.Cilium(geometry=jc.Geometry(length_um=2.0), trap=jc.Trap(15.5))

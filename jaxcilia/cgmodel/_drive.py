@@ -9,11 +9,15 @@ cortex, bilayer) is dragged along and does not act back on the body. Either solv
 """
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
+import scipy.linalg
 
 from ..dpd._rigid import DrivenSphere
 from ..errors import InputError
-from ._builder import CGCilium
+from ._builder import DOUBLET, CGCilium
+from ._langevin import bonded_energy
 
 
 def drive_body(model: CGCilium, var_u_um2: float, tau_bb_s: float) -> CGCilium:
@@ -43,6 +47,12 @@ def drive_body(model: CGCilium, var_u_um2: float, tau_bb_s: float) -> CGCilium:
     return eqx.tree_at(lambda m: m.system.body, model, driven)
 
 
+@eqx.filter_jit
+def _hessian(model: CGCilium):
+    """Bonded Hessian at the built positions, (N, 3, N, 3), k_BT/r_c²."""
+    return jax.hessian(lambda x: bonded_energy(model, x))(model.positions)
+
+
 def linear_tip_msd_inf(model: CGCilium, var_u_um2: float, tau_bb_s: float, overdamped: bool = False):
     """Exact per-axis tip MSD∞ of the driven model's doublets linearised at rest, µm² (x axis).
 
@@ -52,19 +62,11 @@ def linear_tip_msd_inf(model: CGCilium, var_u_um2: float, tau_bb_s: float, overd
     The Lyapunov equation of (x, ẋ, u) or (x, u) is solved by Bartels–Stewart (scipy). The
     cell's beads do not reach the doublets except through the prescribed body, so they drop out.
     """
-    import jax
-    import numpy as np
-    import scipy.linalg
-
-    from ._builder import DOUBLET
-    from ._langevin import bonded_energy
-
     system = model.system
     inv_m = np.asarray(system.inv_mass)
     free = np.flatnonzero((np.asarray(system.species) == DOUBLET) & (inv_m > 0))
     body = np.asarray(system.body.members)
-    R = model.positions
-    hess = np.asarray(jax.hessian(lambda x: bonded_energy(model, x))(R)).reshape(model.n * 3, model.n * 3)
+    hess = np.asarray(_hessian(model)).reshape(model.n * 3, model.n * 3)
     dof = (3 * free[:, None] + np.arange(3)).ravel()
     h = hess[np.ix_(dof, dof)]
     couple = hess[np.ix_(dof, 3 * body)].sum(axis=1)  # force per unit x-displacement of the whole body
