@@ -55,6 +55,16 @@ def test_propagator_is_the_matrix_exponential():
         np.testing.assert_allclose(system.propagator(t), want, rtol=1e-8, atol=1e-12)
 
 
+def test_msd_rises_from_zero_to_twice_the_variance():
+    c = _tree()
+    lags = jnp.array([0.0, 1e-6, 1e-4, 1.0])
+    msd = solvers.driven_beam_msd(c, lags, 1e-3, 1e-4, 8)
+    var = solvers.driven_tip_variance(c, 1e-3, 1e-4, 8)
+    np.testing.assert_allclose(msd[0], 0.0, atol=1e-18)
+    assert np.all(np.diff(np.asarray(msd)) > 0)
+    np.testing.assert_allclose(msd[-1], 2 * var, rtol=1e-10)
+
+
 def test_slow_drive_is_rigid_translation_with_the_trap_share():
     """τ_bb → ∞: Var = k_BT/k_eff + ⟨u²⟩(k_cil/k_eff)² (the clamp's static translation)."""
     c, var = _tree(), 2e-3
