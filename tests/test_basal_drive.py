@@ -6,7 +6,6 @@ against the finite elements; the limits τ_bb → ∞ (quasi-static translation)
 at fixed MSD_bb (the white basal-body noise of `_beam`); a diffrax simulation.
 """
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np

@@ -1,7 +1,6 @@
 """The coarse-grained basal body moved by an imposed OU displacement (`cgmodel.drive_body`)."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
