@@ -5,6 +5,7 @@
    64-node Lyapunov) divided by eq 7's k_cil²MSD_bb/(k_eff γ₀L) at the same white intensity
    MSD_bb = 2⟨u²⟩τ_bb, and by the one-mode (lumped) OU answer; the white limit; the wall time
    of the closed form against its peer (the FE Lyapunov) in the same run.
+   The same for white base motion cut off sharply at ω_c.
 2. The paper's θ_bb: eq 7's active share of MSD∞, and the slow-body jitter giving the same term.
 3. Coarse-grained cilium (implicit solvent, 8 bonds per doublet, body driven by `drive_body`):
    simulated tip MSD∞ ± block se against its exact linear response (inertial and overdamped)
@@ -60,6 +61,22 @@ def table():
         print(f"  L = {L:4.1f} µm: γ₀L/k_eff = {float(cm.relaxation_time_s(c)):.3g}   1/λ₁ = {1 / lam1:.3g}")
     print("\nwhite limit (τ_bb → 0 at fixed MSD_bb) beam / eq 7:",
           ", ".join(f"L = {L:g}: {ratios(L, 1e-9)[0] / ratios(L, 1e-9)[1]:.0f}" for L in LENGTHS))
+
+
+def cutoff_table():
+    print("\n1b. white base motion cut off at ω_c: beam / eq 7's single mode under the same drive "
+          "[beam / eq 7 as printed (no cut-off)]")
+    print("ω_c (rad/s) " + "".join(f"{f'L = {L:g} µm':>22}" for L in LENGTHS))
+    for omega_c in (1e2, 1e3, 1e4, 1e5, 1e6, 1e7):
+        row = []
+        for L in LENGTHS:
+            c = tree(L)
+            k_cil, k_eff, gamma0 = (float(f(c)) for f in (cm.k_cilium, cm.k_eff, cm.drag_per_length))
+            beam = float(bd.active_variance_beam_cutoff(1.0, omega_c, cm.EI_pN_um2(c), gamma0, L, K_T))
+            lumped = float(bd.active_variance_lumped_cutoff(1.0, omega_c, k_cil, K_T, gamma0 * L))
+            eq7 = k_cil**2 / (2 * k_eff * gamma0 * L)
+            row.append(f"{beam / lumped:9.3g} [{beam / eq7:8.3g}]")
+        print(f"{omega_c:11.0e} " + "".join(f"{r:>22}" for r in row))
 
 
 def timing():
@@ -126,6 +143,7 @@ def main():
     args = parser.parse_args()
     t0 = time.perf_counter()
     table()
+    cutoff_table()
     timing()
     paper_theta()
     print(f"\nitems 1–2 wall time {time.perf_counter() - t0:.1f} s")

@@ -102,6 +102,23 @@ def test_transmissibility_branches_agree_and_start_at_the_static_share():
     np.testing.assert_allclose(bd.transmissibility(1e-9, 1.0, 1.0, 1.0, 7.0), 3.0 / (3.0 + 7.0), rtol=1e-9)
 
 
+def test_cutoff_white_drive_limits():
+    """ω_c → ∞: the FE beam's white basal-body noise (64 nodes) and the OU white limit;
+    ω_c → 0: MSD_bb(k_cil/k_eff)²ω_c/π (only the static share passes)."""
+    c = _tree()
+    args = (cm.EI_pN_um2(c), cm.drag_per_length(c), 5.0, 15.5)
+    msd_bb = cm.msd_bb_um2_s(c)
+    wide = bd.active_variance_beam_cutoff(msd_bb, 1e13, *args)
+    fe_white = solvers.tip_variance(c, 64, basal_body=True) - solvers.tip_variance(c, 64, basal_body=False)
+    np.testing.assert_allclose(wide, fe_white, rtol=1e-3)
+    np.testing.assert_allclose(wide, bd.active_variance_beam(msd_bb / 2e-12, 1e-12, *args), rtol=1e-3)
+    r2 = float(cm.k_cilium(c) / cm.k_eff(c)) ** 2
+    np.testing.assert_allclose(bd.active_variance_beam_cutoff(msd_bb, 1.0, *args), msd_bb * r2 / np.pi, rtol=1e-4)
+    lumped = bd.active_variance_lumped_cutoff(msd_bb, 1e13, cm.k_cilium(c), 15.5, cm.drag(c))
+    np.testing.assert_allclose(lumped, bd.active_variance_lumped(msd_bb / 2e-12, 1e-12, cm.k_cilium(c), 15.5, cm.drag(c)),
+                               rtol=1e-6)
+
+
 def test_lumped_white_limit_is_eq_7():
     k_cil, k_T, L, theta, gamma0 = 0.4, 15.5, 5.0, 5.89e-6, 2e-3
     msd_bb = theta * gamma0

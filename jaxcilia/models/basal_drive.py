@@ -19,6 +19,9 @@ MSD_bb: MSD_bb∫|H|²dω/2π, which is not eq 7's k_cil²MSD_bb/(2k_eff γ₀L)
 calculation for a single mode, H = k_cil/(k_eff + iωγ₀L) (`active_variance_lumped`), while the
 beam passes base motion to ω ≈ 10³·EI/(ζL⁴).
 
+A sharp cut-off instead (white S_u = MSD_bb up to ω_c, `active_variance_beam_cutoff`, and
+`active_variance_lumped_cutoff` for eq 7's single mode) is the other spectrum of issue 21.
+
 Units: EI pN·µm², ζ pN·s/µm², L µm, k pN/µm, u µm, τ s, ω rad/s.
 """
 
@@ -102,6 +105,24 @@ _LOG_OMEGA_MAX = np.log(1e10)
 """Upper end of the Ω = ωζL⁴/EI integral: |H|² < e^{−240} beyond it."""
 
 
+def _h2_in_log_omega(log_lo, log_hi, EI, zeta, length, k_T):
+    """Composite Gauss–Legendre nodes x = log Ω on [log_lo, log_hi]: (Ω, weights·Ω, |H(Ω)|²)."""
+    edges = log_lo[..., None] + (log_hi - log_lo)[..., None] * jnp.linspace(0.0, 1.0, _PANELS + 1)
+    half = 0.5 * (edges[..., 1:] - edges[..., :-1])
+    mid = 0.5 * (edges[..., 1:] + edges[..., :-1])
+    x = (mid[..., None] + half[..., None] * _X_NODES).reshape(*mid.shape[:-1], -1)
+    w = (half[..., None] * _X_WEIGHTS).reshape(x.shape)
+    big = jnp.exp(x)
+    scale = (zeta * length**4 / EI)[..., None]
+    h = transmissibility(big / scale, EI[..., None], zeta[..., None], length[..., None], k_T[..., None])
+    return big, w * big, jnp.abs(h) ** 2
+
+
+def _static_share_sq(EI, length, k_T):
+    k_cil = 3.0 * EI / length**3
+    return (k_cil / _k_eff(k_cil, k_T)) ** 2
+
+
 def active_variance_beam(var_u_um2, tau_bb_s, EI_pN_um2, zeta_pN_s_per_um2, length_um, k_T_pN_per_um):
     """Var_bb = ∫|H|²S_u dω/2π for the OU base drive (module docstring), µm² per axis.
 
@@ -110,23 +131,42 @@ def active_variance_beam(var_u_um2, tau_bb_s, EI_pN_um2, zeta_pN_s_per_um2, leng
     ⟨u²⟩(k_cil/k_eff)²(2/π)arctan(Ω_lo/b) below Ω_lo (|H|² = H(0)² + O(Ω) there).
     Differentiable in every argument; broadcasts.
     """
-    var_u_um2, tau_bb_s, EI_pN_um2, zeta_pN_s_per_um2, length_um, k_T_pN_per_um = _broadcast(
-        var_u_um2, tau_bb_s, EI_pN_um2, zeta_pN_s_per_um2, length_um, k_T_pN_per_um)
-    scale = zeta_pN_s_per_um2 * length_um**4 / EI_pN_um2
-    b = scale / tau_bb_s
+    var_u, tau, EI, zeta, length, k_T = _broadcast(var_u_um2, tau_bb_s, EI_pN_um2, zeta_pN_s_per_um2, length_um,
+                                                   k_T_pN_per_um)
+    b = zeta * length**4 / (EI * tau)
     log_lo = jnp.minimum(np.log(1e-6), jnp.log(b) + np.log(1e-4))
-    edges = log_lo[..., None] + (_LOG_OMEGA_MAX - log_lo[..., None]) * jnp.linspace(0.0, 1.0, _PANELS + 1)
-    half = 0.5 * (edges[..., 1:] - edges[..., :-1])
-    mid = 0.5 * (edges[..., 1:] + edges[..., :-1])
-    x = (mid[..., None] + half[..., None] * _X_NODES).reshape(*mid.shape[:-1], -1)
-    w = (half[..., None] * _X_WEIGHTS).reshape(x.shape)
-    big = jnp.exp(x)
-    h = transmissibility(big / scale[..., None], EI_pN_um2[..., None], zeta_pN_s_per_um2[..., None],
-                         length_um[..., None], k_T_pN_per_um[..., None])
-    integrand = jnp.abs(h) ** 2 * b[..., None] * big / (b[..., None] ** 2 + big**2)
-    k_cil = 3.0 * EI_pN_um2 / length_um**3
-    below = (k_cil / _k_eff(k_cil, k_T_pN_per_um)) ** 2 * jnp.arctan(jnp.exp(log_lo) / b)
-    return var_u_um2 * (2.0 / jnp.pi) * (jnp.sum(w * integrand, axis=-1) + below)
+    big, w, h2 = _h2_in_log_omega(log_lo, jnp.full_like(log_lo, _LOG_OMEGA_MAX), EI, zeta, length, k_T)
+    inside = jnp.sum(w * h2 * b[..., None] / (b[..., None] ** 2 + big**2), axis=-1)
+    below = _static_share_sq(EI, length, k_T) * jnp.arctan(jnp.exp(log_lo) / b)
+    return var_u * (2.0 / jnp.pi) * (inside + below)
+
+
+def active_variance_beam_cutoff(msd_bb_um2_s, omega_c_rad_per_s, EI_pN_um2, zeta_pN_s_per_um2, length_um,
+                                k_T_pN_per_um):
+    """Var_bb for white base motion of intensity MSD_bb (µm²·s) cut off sharply at ω_c, µm² per axis.
+
+    S_u = MSD_bb for |ω| < ω_c, 0 above: Var_bb = (MSD_bb/π)∫₀^{ω_c}|H|²dω, in Ω as in
+    `active_variance_beam` (Gauss–Legendre in log Ω from min(10⁻⁶, 10⁻⁴Ω_c) to Ω_c, and
+    (k_cil/k_eff)²Ω_lo below). ω_c → ∞ is the white limit of the OU drive.
+    """
+    msd_bb, omega_c, EI, zeta, length, k_T = _broadcast(msd_bb_um2_s, omega_c_rad_per_s, EI_pN_um2, zeta_pN_s_per_um2,
+                                                        length_um, k_T_pN_per_um)
+    scale = zeta * length**4 / EI
+    log_hi = jnp.minimum(jnp.log(omega_c * scale), _LOG_OMEGA_MAX)
+    log_lo = jnp.minimum(np.log(1e-6), log_hi + np.log(1e-4))
+    _, w, h2 = _h2_in_log_omega(log_lo, log_hi, EI, zeta, length, k_T)
+    inside = jnp.sum(w * h2, axis=-1) + _static_share_sq(EI, length, k_T) * jnp.exp(log_lo)
+    return msd_bb / (jnp.pi * scale) * inside
+
+
+def active_variance_lumped_cutoff(msd_bb_um2_s, omega_c_rad_per_s, k_cilium_pN_per_um, k_T_pN_per_um, drag_pN_s_per_um):
+    """Eq 7's single mode under the same cut-off white drive: k_cil²MSD_bb·arctan(γω_c/k_eff)/(πk_eff γ), µm².
+
+    ω_c → ∞ is eq 7's k_cil²MSD_bb/(2k_eff γ), γ = γ₀L.
+    """
+    k = _k_eff(k_cilium_pN_per_um, k_T_pN_per_um)
+    return (k_cilium_pN_per_um**2 * msd_bb_um2_s * jnp.arctan(drag_pN_s_per_um * omega_c_rad_per_s / k)
+            / (jnp.pi * k * drag_pN_s_per_um))
 
 
 def active_variance_quasi_static(var_u_um2, k_cilium_pN_per_um, k_T_pN_per_um):
