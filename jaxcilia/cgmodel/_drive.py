@@ -5,7 +5,8 @@ the same beads moved as a prescribed, unrotated body: its centre at its built po
 (u_x, u_y, 0), u an Ornstein–Uhlenbeck process with ⟨u²⟩ per axis and correlation time
 τ_bb, advanced exactly every step. The doublets are clamped into the body, so the cilium sees
 the base excitation of `jaxcilia.solvers.driven_beam_system`; the cell below (cytoplasmic MTs,
-cortex, bilayer) is dragged along and does not act back on the body. Either solvent.
+cortex, bilayer) is dragged along and does not act back on the body. Implicit solvent only:
+an OU path has no velocity, and DPD water's dissipative forces would see Δx/dt of every step.
 """
 
 import equinox as eqx
@@ -24,16 +25,18 @@ def drive_body(model: CGCilium, var_u_um2: float, tau_bb_s: float) -> CGCilium:
     """`model` with its basal body driven by an OU displacement (module docstring).
 
     Arguments:
-        model: a built cilium with `base="cell"`.
+        model: a built cilium with `base="cell"` and `solvent="implicit"`.
         var_u_um2: ⟨u²⟩ per lateral axis, µm² (≥ 0).
         tau_bb_s: correlation time τ_bb, s (> 0).
 
     Raises:
-        InputError: no basal body (`base="fixed"`), or a bad variance or time.
+        InputError: no basal body (`base="fixed"`), DPD water, or a bad variance or time.
     """
     body = model.system.body
     if body is None:
         raise InputError("drive_body: the model has no basal body (build it with base='cell')")
+    if model.solvent != "implicit":
+        raise InputError(f"drive_body: solvent must be 'implicit', got {model.solvent!r} (module docstring)")
     if not var_u_um2 >= 0.0:
         raise InputError(f"drive_body: var_u_um2 must be >= 0, got {var_u_um2!r}")
     if not tau_bb_s > 0.0:
