@@ -128,6 +128,7 @@ def test_lumped_white_limit_is_eq_7():
     np.testing.assert_allclose(got, eq7, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_diffrax_simulation_matches_the_lyapunov_variance():
     c = _tree(k_T=1.0)
     n, var = 2, 0.01

@@ -37,5 +37,6 @@ __all__ = [
     "chain_tip_stiffness", "discretisation_factor", "doublet_persistence_um", "init_state",
     "langevin_step", "msd_inf_blocks", "sample_implicit", "sample_rate_hz", "tip_displacement",
     "write_tip_trace", "bending_K", "tip_statistic", "tip_statistic_grad", "trap_k", "with_parameters",
-    "drive_body", "linear_tip_msd_inf", "Eq7Comparison", "SweepResult", "compare_eq7", "stack", "sweep", "trend", "write_traces",
+    "drive_body", "linear_tip_msd_inf",
+    "Eq7Comparison", "SweepResult", "compare_eq7", "stack", "sweep", "trend", "write_traces",
 ]
