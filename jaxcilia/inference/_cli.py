@@ -17,7 +17,7 @@ from ..errors import InputError
 
 NOT_CONVERGED_EXIT = 3
 DATA_DIR = pathlib.Path(__file__).resolve().parents[2] / "data"
-MODELS = ("classical", "generalized", "shell", "shell-bb")
+MODELS = ("classical", "generalized", "shell", "shell-bb", "shell-drive")  # = tuple(population.VARIANTS), without importing jax
 """`population.VARIANTS` (not imported here: `--help` must not import JAX; a test checks they agree)."""
 LIKELIHOODS = ("se+extra", "fraction")
 """`model.LIKELIHOODS` (likewise)."""
@@ -65,7 +65,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     def fit_command(
         cohort: pathlib.Path = typer.Argument(..., help="cohort.csv: cilium_id, treatment, length_um (µm), msd_inf_um2 (µm², per axis), msd_inf_se_um2, session, ..."),
         output: pathlib.Path = typer.Option(..., "-o", "--output", help="output directory"),
-        model: typing.Literal[MODELS] = typer.Option("shell-bb", "--model", help="structural model (eqs 1a, 1b, 5–6, 5–7)"),
+        model: typing.Literal[MODELS] = typer.Option("shell-bb", "--model", help="structural model (eqs 1a, 1b, 5–6, 5–7; shell-drive: docs/basal_body.md)"),
         reference: str = typer.Option("untreated", "--reference", help="group the contrasts are taken against"),
         chains: int = typer.Option(4, "--chains", help="NUTS chains"),
         warmup: int = typer.Option(1000, "--warmup", help="warmup iterations per chain"),

@@ -2,7 +2,7 @@
 
 `fit(cohort)` runs the paper's least-squares protocol (`lsq`), samples the numpyro model
 (`model.cohort_model`) with NUTS, adds prior and posterior predictive draws and pointwise
-log-likelihoods, and — unless `compare=False` — samples the other three variants for a
+log-likelihoods, and — unless `compare=False` — samples the other variants for a
 PSIS-LOO comparison. The returned `Fit` holds everything needed to write and re-render the
 outputs of INTERFACES.md; `Fit.load(dir)` reads them back. What the fit answers — the
 cilium's own stiffness per group and the contrasts — is `Fit.cilium_stiffness` and
@@ -741,7 +741,7 @@ def fit(
         length_sigma_um: σ of the length measurement, µm.
         session_effect: a per-session trap-stiffness random effect (needs a `session` column).
         pooling: partial pooling of per-group log parameters.
-        compare: also fit the other three variants for the PSIS-LOO comparison.
+        compare: also fit the other variants for the PSIS-LOO comparison.
         base: the `Cilium` tree with the fixed physics (E_z, µ_z, n shells, temperature).
         target_accept, progress_bar: sampler details (`progress_bar` also prints a line per model on stderr).
         likelihood: "se+extra" (default: σ² = se² + σ_extra², `model`) or "fraction"; None picks
