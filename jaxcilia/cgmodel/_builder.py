@@ -33,7 +33,12 @@ What is built (positions in µm, then mapped by `DPDUnits`; SPEC §5):
 - **Solvent**: `"dpd"` fills the box with Groot–Warren water (ρ = 3, a = 25, γ = 4.5) that
   acts on every bead; `"implicit"` has no water: every bead has its own Langevin friction
   (the doublets' from the drag per length γ₀, `models.cilium.drag_per_length`) and is
-  integrated by `jaxcilia.cgmodel.langevin_step` (BAOAB). Bead masses are numerical
+  integrated by `jaxcilia.cgmodel.langevin_step` (BAOAB). A doublet bead carries the drag
+  f_N·γ₀b/n of its segment, its tip bead half that (the tip bead ends the chain, so it stands
+  for half a segment), with f_N = `chain_drag_factor`: the factor that makes the clamped
+  chain's slowest relaxation time the continuum's ζL⁴/(EI·C₁⁴) exactly (1.32× with the full
+  drag on every bead at 8 bonds); with a tip trap it stays within 1 % (measured in the tests).
+  Bead masses are numerical
   (statics do not depend on them): implicit solvent picks them so the trapped tip mode is
   critically damped, and the step from the fastest bonded frequency.
 
@@ -56,6 +61,7 @@ from ..dpd import (CosineAngles, Dihedrals, DPDSystem, HarmonicBonds, PairTable,
                    TriangleAreas, bending_stiffness, sphere_of_beads)
 from ..errors import InputError
 from ..models import cilium as cilium_model
+from ..models import hydro
 from ..models import shell as shell_model
 from ..params import Cilium
 from . import _geometry as geo
@@ -186,6 +192,34 @@ def discretisation_factor(n_joints):
     """c_N = 3 S_N/N³: K = c_N·EI/b makes `chain_tip_stiffness` equal 3EI/L³ exactly."""
     s = n_joints * (n_joints + 1) * (2 * n_joints + 1) / 6.0
     return 3.0 * s / n_joints**3
+
+
+def _chain_joint_matrix(n_joints):
+    """θ = D y: the small joint angles of a clamped chain of unit bonds from its N free beads' offsets."""
+    d = np.zeros((n_joints, n_joints))
+    for j in range(n_joints):
+        for k, w in ((j + 1, 1.0), (j, -2.0), (j - 1, 1.0)):
+            if k >= 1 and not (j == 0 and k == 0):
+                d[j, k - 1] += w
+    return d
+
+
+def chain_drag_factor(n_joints):
+    """f_N: drag ζb·f_N per bead (ζb·f_N/2 at the tip) gives a clamped chain the continuum's slowest rate.
+
+    The chain has N joints with K = c_N·EI/b (`discretisation_factor`), so its statics are
+    eq 1a; its planar small-deflection Hessian is (K/b²)·DᵀD (`_chain_joint_matrix`). With drag ζb
+    (tip ζb/2) its slowest rate is λ_N·EI/(ζL⁴), and f_N = λ_N/C₁⁴ (C₁ = 1.8751, cos C·cosh C = −1)
+    makes it EI·C₁⁴/(ζL⁴). f_N → 1 as N → ∞ (0.934 at N = 8).
+    """
+    d = _chain_joint_matrix(n_joints)
+    b = 1.0 / n_joints
+    hess = discretisation_factor(n_joints) / b**3 * (d.T @ d)
+    drag = np.full(n_joints, b)
+    drag[-1] = 0.5 * b
+    w = 1.0 / np.sqrt(drag)
+    lam = np.linalg.eigvalsh(w[:, None] * hess * w[None, :])[0]
+    return float(lam / float(hydro.cantilever_roots(1)[0]) ** 4)
 
 
 def doublet_persistence_um(cilium: Cilium, config: CGConfig):
@@ -390,13 +424,17 @@ def build(cilium: Cilium, config: CGConfig = CGConfig()) -> CGCilium:
     lam_d = _max_eigenvalue(terms, R, is_doublet, box)
     lam_c = _max_eigenvalue(terms, R, mobile & ~is_doublet, box) if np.any(mobile & ~is_doublet) else 0.0
     k_cil = chain_tip_stiffness(K, b, n_seg, n_d)
-    gamma_bead = units.friction(cilium_model.drag_per_length(c)) * b / n_d
+    gamma_bead = units.friction(cilium_model.drag_per_length(c) * b_um) / n_d  # ζ·b in pN·s/µm
     if config.solvent == "implicit":
         m_d = (n_d * n_seg / 4.0) * float(gamma_bead) ** 2 / (4.0 * float(k_cil + k_T))
         dt_d = config.step_safety / math.sqrt(lam_d / m_d)
         masses = np.where(is_doublet, m_d, max(m_d, lam_c * (dt_d / config.step_safety) ** 2))
-        dt = config.step_safety / math.sqrt(_max_eigenvalue(terms, R, mobile, box, 1.0 / masses))
         friction = np.full(n_struct, float(gamma_bead))
+        friction[is_doublet] *= chain_drag_factor(n_seg)
+        # the tip bead is half a segment: half the drag, and half the mass (m/ζ stays uniform
+        # along the chain, so the chain's modes stay those of the overdamped problem)
+        friction[tip], masses[tip] = 0.5 * friction[tip], 0.5 * masses[tip]
+        dt = config.step_safety / math.sqrt(_max_eigenvalue(terms, R, mobile, box, 1.0 / masses))
         inv_mass = 1.0 / masses
     else:
         dt = config.dt_dpd
