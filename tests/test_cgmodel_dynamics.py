@@ -68,3 +68,38 @@ def test_trapped_slowest_rate_is_the_beam_solvers(L, k_T):
     model = build(c, CGConfig(base="fixed"))
     beam = float(beam_modes(c, 64, clamped=True).rates[0])
     assert _slowest_rate_per_s(model) == pytest.approx(beam, rel=0.02)
+
+
+def test_simulated_tip_rise_time_is_the_continuum_beams():
+    """Implicit-solvent run of one chain (8 bonds, trap k_T = k_cil): eq-3 fit of the tip MSD rise
+    time τ = γ/k vs the same fit of the continuum beam's exact MSD (its modes, each with the chain's
+    uniform momentum time m/ζ). The old discretisation's τ (1.32× and 2.6×) is > 4σ away."""
+    L = 2.0
+    c0 = _cilium(L, 1, 0.0)
+    kT = float(c0.kbt_pN_um)
+    c = _cilium(L, 1, 3.0 * float(cm.EI_pN_um2(c0)) / L**3)
+    model = build(c, CGConfig(base="fixed"))
+    mobile = np.asarray(model.system.inv_mass) > 0
+    ratio = 1.0 / (np.asarray(model.system.inv_mass) * np.asarray(model.friction))[mobile]
+    assert np.ptp(ratio) < 1e-12 * ratio[0]  # m/ζ uniform: the chain's modes are the overdamped ones
+    every = 10
+    tips, _ = TipRun(model, jax.random.key(1)).sample(30_200, every, chunk=30_200)
+    x_um = np.asarray(model.units.length_um_of(tips[200:]))
+    dt_s = float(model.units.time_s * model.dt) * every
+    options = tipfit.FitOptions(model="inertial", se_method="subsets")
+    fits = [tipfit.fit_axis(x_um[:, a], dt_s, options) for a in (0, 1)]
+    assert all(f.status == "ok" for f in fits)
+    tau = np.mean([f.tau_s for f in fits])
+    se = np.hypot(*[f.tau_se_s for f in fits]) / 2.0
+    modes = beam_modes(c, 64, clamped=True)
+    lam, tip = np.asarray(modes.rates), np.asarray(modes.shapes)[modes.matrices.tip]
+    r_s = float(ratio[0] * model.units.time_s)
+    lags, weight, _, _ = tipfit.fit_window(x_um[:, 0], dt_s, options)
+    t_s = lags * dt_s
+    exact = sum(np.asarray(stochastic.msd_trapped(t_s, lam[k] / tip[k] ** 2, 1.0 / tip[k] ** 2, r_s / tip[k] ** 2, kT))
+                for k in range(lam.size))
+    theta, ok, _, _ = tipfit._fit(t_s, exact, weight, "inertial", dt_s)
+    tau_exact = float(np.exp(theta[0][1]))
+    assert ok[0] and tau_exact == pytest.approx(1.0 / lam[0], rel=0.02)
+    assert se < 0.05 * tau_exact and 4.0 * se < 0.3 * tau_exact
+    assert abs(tau - tau_exact) < 4.0 * se

@@ -15,8 +15,10 @@ Build from the shared parameter tree, run, measure the tip:
   basal body (`RigidSphere` at T_bb), cytoplasmic MTs, triangulated cortex + bilayer, trap,
   DPD water or implicit solvent (see `_builder` for every choice and why).
 - `langevin_step` (implicit solvent, BAOAB), `TipRun` (either solvent: samples, checkpoints).
-- `sweep` (lengths × basal-body temperatures, vmapped and sharded over devices) and
-  `compare_eq7` (the closed form at the same parameters).
+- `sweep` (lengths × basal-body temperatures, vmapped and sharded over devices),
+  `run_batch` (any same-topology models in lock step) and `compare_eq7` (the closed form).
+- `linear_statistics`: exact stationary statistics of the linearised model with a hot body
+  (Lyapunov): body kinetic temperature, body and tip variances.
 - `tip_statistic` / `tip_statistic_grad`: gradients of a short-run tip statistic through the
   step with respect to bending or trap stiffness.
 """
@@ -25,9 +27,10 @@ from ._builder import (CGCilium, CGConfig, TYPE_NAMES, build, chain_drag_factor,
                        discretisation_factor,
                        doublet_persistence_um)
 from ._langevin import init_state, langevin_step
-from ._run import TipRun, msd_inf_blocks, sample_implicit, sample_rate_hz, tip_displacement, write_tip_trace
+from ._linear import LinearStatistics, linear_statistics
+from ._run import TipRun, msd_inf_blocks, observe_body, sample_implicit, sample_rate_hz, tip_displacement, write_tip_trace
 from ._grad import bending_K, tip_statistic, tip_statistic_grad, trap_k, with_parameters
-from ._sweep import Eq7Comparison, SweepResult, compare_eq7, stack, sweep, trend, write_traces
+from ._sweep import Eq7Comparison, SweepResult, compare_eq7, run_batch, stack, sweep, trend, write_traces
 from ._units import ETA_DPD_GROOT_WARREN, DPDUnits
 
 __all__ = [
@@ -36,4 +39,5 @@ __all__ = [
     "langevin_step", "msd_inf_blocks", "sample_implicit", "sample_rate_hz", "tip_displacement",
     "write_tip_trace", "bending_K", "tip_statistic", "tip_statistic_grad", "trap_k", "with_parameters",
     "Eq7Comparison", "SweepResult", "compare_eq7", "stack", "sweep", "trend", "write_traces",
+    "LinearStatistics", "linear_statistics", "observe_body", "run_batch",
 ]

@@ -98,6 +98,11 @@ class CGConfig(eqx.Module):
             harmonic configurations).
         dpd_step_safety: ω_max·dt of the structure in DPD water (velocity Verlet samples
             stiff modes with an O((ω dt)²) bias, so smaller), met by raising the bead mass.
+        body_friction_factor: the basal body's thermostat friction as a multiple of its Stokes
+            friction 6πηR, 8πηR³ (both).
+        body_mass_factor: the basal body's bead mass as a multiple of the numerical one.
+        mt_stiffness_factor: the cytoplasmic MTs' bending and bond stiffnesses as a multiple of
+            those of p(ℓ) (the body's coupling to the cortex; the cortex's own are the sheet fields).
     """
 
     n_segments: int = eqx.field(static=True, default=8)
@@ -127,6 +132,9 @@ class CGConfig(eqx.Module):
     dt_dpd: float = eqx.field(static=True, default=0.01)
     step_safety: float = eqx.field(static=True, default=1.0)
     dpd_step_safety: float = eqx.field(static=True, default=0.3)
+    body_friction_factor: float = eqx.field(static=True, default=1.0)
+    body_mass_factor: float = eqx.field(static=True, default=1.0)
+    mt_stiffness_factor: float = eqx.field(static=True, default=1.0)
 
     def __check_init__(self):
         if self.solvent not in ("implicit", "dpd"):
@@ -298,7 +306,7 @@ def _cell(parts, c, config, units, chains):
     mt_len_um = float(np.linalg.norm(target - start))
     b_mt = units.length(mt_len_um / config.mt_segments)
     p_mt = units.length(shell_model.persistence_length_um(c.shell, config.mt_length_um, c.kbt_pN_um))
-    K_mt = bending_stiffness(p_mt, b_mt)
+    K_mt = bending_stiffness(p_mt, b_mt) * config.mt_stiffness_factor
     terms += [HarmonicBonds(jnp.asarray(np.concatenate([geo.chain_pairs(m[1:]) for m in mt_chains])),
                             16.0 * K_mt / b_mt**2 * config.link_k_factor, b_mt),
               CosineAngles(jnp.asarray(np.concatenate([geo.chain_triples(m) for m in mt_chains])), K_mt)]
@@ -450,10 +458,10 @@ def build(cilium: Cilium, config: CGConfig = CGConfig()) -> CGCilium:
     inv_mass[fixed] = 0.0
     body = None
     if members is not None:
-        gt, gr = _stokes(units, c.fluid, config.body_radius_um)
+        gt, gr = (config.body_friction_factor * g for g in _stokes(units, c.fluid, config.body_radius_um))
         Rb = R[members]
         body = RigidSphere(members=jnp.asarray(members), offsets=Rb - jnp.mean(Rb, axis=0),
-                           bead_mass=jnp.asarray(mass),
+                           bead_mass=jnp.asarray(mass * config.body_mass_factor),
                            kT=units.temperature(c.basal_body.temperature_K, c.fluid.temperature_K),
                            friction=gt, rot_friction=gr)
     system = DPDSystem(_pair_table(), box=box, species=jnp.asarray(types), inv_mass=jnp.asarray(inv_mass),

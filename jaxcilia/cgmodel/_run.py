@@ -38,15 +38,27 @@ def _observe(model, state):
     return tip_displacement(model, state.position), temp
 
 
-def sample_implicit(model: CGCilium, state, n_samples: int, every: int):
-    """`n_samples` samples `every` steps apart: (state, tips (n, 3) r_c, body k_BT (n,))."""
+def observe_body(model: CGCilium, state):
+    """Tip, body k_BT, body centre (3,) r_c and rotation vector (3,) rad (small-angle axial vector)."""
+    tip, temp = _observe(model, state)
+    q = state.body.rotation
+    phi = 0.5 * jnp.stack([q[2, 1] - q[1, 2], q[0, 2] - q[2, 0], q[1, 0] - q[0, 1]])
+    return tip, temp, state.body.position, phi
+
+
+def sample_implicit(model: CGCilium, state, n_samples: int, every: int, observe=_observe):
+    """`n_samples` samples `every` steps apart: (state, *observe(model, state) stacked).
+
+    The default observation gives (state, tips (n, 3) r_c, body k_BT (n,)); `observe_body` adds
+    the body's centre and rotation vector.
+    """
 
     def one(s, _):
         s = jax.lax.fori_loop(0, every, lambda _, t: langevin_step(model, t), s)
-        return s, _observe(model, s)
+        return s, observe(model, s)
 
-    state, (tips, temps) = jax.lax.scan(one, state, None, length=n_samples)
-    return state, tips, temps
+    state, samples = jax.lax.scan(one, state, None, length=n_samples)
+    return (state, *samples)
 
 
 @functools.partial(jax.jit, static_argnums=(2, 3))

@@ -24,7 +24,7 @@ from ..models import stochastic
 from ..params import Cilium
 from ._builder import CGConfig, build
 from ._langevin import init_state
-from ._run import msd_inf_blocks, sample_implicit
+from ._run import _observe, msd_inf_blocks, sample_implicit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,8 +67,44 @@ def _shard(tree, n_runs):
 
 
 @eqx.filter_jit
-def _batched(models, states, n_samples, every):
-    return jax.vmap(lambda m, s: sample_implicit(m, s, n_samples, every))(models, states)
+def _batched(models, states, n_samples, every, observe):
+    return jax.vmap(lambda m, s: sample_implicit(m, s, n_samples, every, observe))(models, states)
+
+
+def run_batch(models, n_samples, every, burn_in=0, seed=0, chunk=500, observe=_observe, progress=False):
+    """Integrate same-topology implicit-solvent models in lock step (vmapped, sharded, split over processes).
+
+    Arguments:
+        models: a list of `CGCilium` (any parameters, one topology).
+        n_samples, every, burn_in: samples kept, steps between samples, samples discarded first.
+        seed: PRNG seed (run k uses split(key(seed))[k]).
+        chunk: samples per jitted call.
+        observe: `(model, state) → tuple of arrays` per sample (default: tip r_c, body k_BT;
+            `observe_body` adds the body's centre and rotation).
+
+    Returns:
+        A tuple of arrays (runs, n_samples, ...), one per observed quantity.
+    """
+    keys = jax.random.split(jax.random.key(seed), len(models))
+    total = burn_in + n_samples
+
+    def integrate(items):
+        """The observations of the runs `items` (this process's share)."""
+        batch = _shard(stack([models[i] for i in items]), len(items))
+        states = _shard(stack([init_state(models[i], keys[i]) for i in items]), len(items))
+        out = []
+        with tqdm(total=total, disable=not progress or not sharding.is_writer(), unit="sample") as bar:
+            done = 0
+            while done < total:
+                n = min(chunk, total - done)
+                states, *obs = _batched(batch, states, n, every, observe)
+                out.append([np.asarray(o) for o in obs])
+                done += n
+                bar.update(n)
+        return tuple(np.concatenate(parts, axis=1)[:, burn_in:] for parts in zip(*out))
+
+    # the runs are split over the processes of a multi-process run and gathered (`sharding`)
+    return sharding.map_processes(integrate, len(models))
 
 
 def sweep(base: Cilium, lengths_um, T_bb_K, config: CGConfig = CGConfig(), n_samples=2000, every=50,
@@ -94,27 +130,7 @@ def sweep(base: Cilium, lengths_um, T_bb_K, config: CGConfig = CGConfig(), n_sam
     runs = [(float(L), float(T)) for T in T_bb_K for L in lengths_um]
     models = [build(eqx.tree_at(lambda c: (c.geometry.length_um, c.basal_body.temperature_K), base,
                                 (jnp.asarray(L), jnp.asarray(T))), config) for L, T in runs]
-    keys = jax.random.split(jax.random.key(seed), len(runs))
-    total = burn_in + n_samples
-
-    def integrate(items):
-        """Tip and basal-body temperature samples of the runs `items` (this process's share)."""
-        batch = _shard(stack([models[i] for i in items]), len(items))
-        states = _shard(stack([init_state(models[i], keys[i]) for i in items]), len(items))
-        tips, temps = [], []
-        with tqdm(total=total, disable=not progress or not sharding.is_writer(), unit="sample") as bar:
-            done = 0
-            while done < total:
-                n = min(chunk, total - done)
-                states, t, b = _batched(batch, states, n, every)
-                tips.append(np.asarray(t))
-                temps.append(np.asarray(b))
-                done += n
-                bar.update(n)
-        return np.concatenate(tips, axis=1)[:, burn_in:], np.concatenate(temps, axis=1)[:, burn_in:]
-
-    # the runs are split over the processes of a multi-process run and gathered (`sharding`)
-    tips, temps = sharding.map_processes(integrate, len(runs))
+    tips, temps = run_batch(models, n_samples, every, burn_in, seed, chunk, progress=progress)
     r_c = np.asarray([float(m.units.length_um) for m in models])
     stats = np.asarray([msd_inf_blocks(t, n_blocks) for t in tips]) * r_c[:, None] ** 2
     k_cil = np.asarray([float(m.units.stiffness_pN_per_um_of(m.k_cilium)) for m in models])
