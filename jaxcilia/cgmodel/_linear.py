@@ -15,6 +15,7 @@ variances and the tip MSD∞ exactly, to compare with runs of `langevin_step`.
 
 import dataclasses
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -50,8 +51,8 @@ def _cross_matrix(phi):
     return jnp.array([[z, -phi[2], phi[1]], [phi[2], z, -phi[0]], [-phi[1], phi[0], z]])
 
 
-def _coordinates(model: CGCilium):
-    mobile = np.flatnonzero(np.asarray(model.system.inv_mass) > 0)
+def _coordinates(model: CGCilium, mobile):
+    mobile = np.asarray(mobile)
     body = model.system.body
     R0 = model.positions
     n = 3 * mobile.size
@@ -66,16 +67,23 @@ def _coordinates(model: CGCilium):
         arms = (R0[members] - centre) @ (jnp.eye(3) + k + 0.5 * k @ k).T  # exp([φ]×) to 2nd order
         return R.at[members].set(centre + q[n:n + 3] + arms)
 
-    return mobile, n, positions
+    return n, positions
+
+
+@eqx.filter_jit
+def _hessian(model: CGCilium, mobile: tuple, dim: int):
+    _, positions = _coordinates(model, mobile)
+    with jax.numpy_dtype_promotion("standard"):
+        return jax.hessian(lambda q: bonded_energy(model, positions(q)))(jnp.zeros(dim))
 
 
 def linear_statistics(model: CGCilium) -> LinearStatistics:
     """The exact stationary statistics of `model` linearised about its rest state (module docstring)."""
-    mobile, n, positions = _coordinates(model)
+    mobile = np.flatnonzero(np.asarray(model.system.inv_mass) > 0)
+    n = 3 * mobile.size
     body = model.system.body
     dim = n + (6 if body is not None else 0)
-    with jax.numpy_dtype_promotion("standard"):
-        H = np.asarray(jax.hessian(lambda q: bonded_energy(model, positions(q)))(jnp.zeros(dim)))
+    H = np.asarray(_hessian(model, tuple(mobile.tolist()), dim))
     inv_m = np.repeat(np.asarray(model.system.inv_mass)[mobile], 3)
     zeta = np.repeat(np.asarray(model.friction)[mobile], 3)
     temp = np.ones(n)
