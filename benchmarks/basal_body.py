@@ -13,6 +13,20 @@ and bath), at T_bb = 30 × bath. Then the two-bath oscillator T = (γ_bb T_bb + 
 lengths 2, 4, 7, 10 µm at the default and at the "hot regime" (friction × 1000, attachments
 × 0.01). `sim` runs the hot regime at the four lengths (vmapped, `cgmodel.run_batch`) and
 prints tip MSD∞ ± block se and body kinetic T ± block se against the exact values.
+
+Measured 2026-12-16 on the shared 2-core CPU (load average ≈ 10), T_bb = 30 × bath:
+
+- exact (1265 s wall, defaults), L = 2 µm, T_kin/T_bb | T_conf (translation, rotation) / T_bath |
+  tip MSD∞ hot/bath: friction ×1 0.209 | 5.7, 5.5 | 1.305; ×10 0.666 | 20.9, 20.0 | 2.21;
+  ×100 0.939 | 29.1, 28.5 | 2.63; ×1000 0.995 | 29.9, 29.9 | 2.63. Mass ×0.1 0.478 | 6.2, 5.6 |
+  1.35; ×10 0.236 | 6.6, 6.4 | 1.30. Attachments ×0.01 0.492 | 15.7, 10.2 | 2.40. Two-bath γ_s
+  implied: 29, 34, 44, 31 (Σζ of the mobile cell beads = 29; Stokes Γ_t = 6.48).
+  Default vs L = 2, 4, 7, 10 µm: T_kin/T_bb 0.209, 0.133, 0.093, 0.076; MSD∞ hot 6.84, 6.01, 5.70,
+  5.61, bath 5.24, 5.45, 5.52, 5.54 ×1e-4 µm². Hot regime: T_kin/T_bb 1.000 at every L; MSD∞ hot
+  20.73, 13.96, 10.32, 8.66, bath 5.47, 5.54, 5.55, 5.56 ×1e-4 µm².
+- sim --samples 1000 --every 100 (4 runs × 110 000 steps, 841 s wall, 523 run-steps/s): hot
+  regime MSD∞ 18.4 ± 1.8, 14.4 ± 0.7, 10.7 ± 0.3, 8.63 ± 0.27 ×1e-4 µm² (exact within 1.4σ);
+  body T_kin/T_bath 30.1 ± 0.4, 29.6 ± 0.5, 30.6 ± 0.3, 29.9 ± 0.5; slope −0.90 ± 0.09 ×1e-4 µm²/µm.
 """
 
 import argparse
