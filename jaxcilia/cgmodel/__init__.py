@@ -17,26 +17,31 @@ Build from the shared parameter tree, run, measure the tip:
 - `langevin_step` (implicit solvent, BAOAB), `TipRun` (either solvent: samples, checkpoints).
 - `drive_body`: the basal body moved by an imposed OU displacement; `linear_tip_msd_inf` its
   exact linear-response tip MSD∞ (issue 21).
-- `sweep` (lengths × basal-body temperatures, vmapped and sharded over devices) and
-  `compare_eq7` (the closed form at the same parameters).
+- `sweep` (lengths × basal-body temperatures, vmapped and sharded over devices),
+  `run_batch` (any same-topology models in lock step) and `compare_eq7` (the closed form).
+- `linear_statistics`: exact stationary statistics of the linearised model with a hot body
+  (Lyapunov): body kinetic temperature, body and tip variances.
 - `tip_statistic` / `tip_statistic_grad`: gradients of a short-run tip statistic through the
   step with respect to bending or trap stiffness.
 """
 
-from ._builder import (CGCilium, CGConfig, TYPE_NAMES, build, chain_tip_stiffness, discretisation_factor,
+from ._builder import (CGCilium, CGConfig, TYPE_NAMES, build, chain_drag_factor, chain_tip_stiffness,
+                       discretisation_factor,
                        doublet_persistence_um)
 from ._drive import drive_body, linear_tip_msd_inf
 from ._langevin import init_state, langevin_step
-from ._run import TipRun, msd_inf_blocks, sample_implicit, sample_rate_hz, tip_displacement, write_tip_trace
+from ._linear import LinearStatistics, linear_statistics
+from ._run import TipRun, msd_inf_blocks, observe_body, sample_implicit, sample_rate_hz, tip_displacement, write_tip_trace
 from ._grad import bending_K, tip_statistic, tip_statistic_grad, trap_k, with_parameters
-from ._sweep import Eq7Comparison, SweepResult, compare_eq7, stack, sweep, trend, write_traces
+from ._sweep import Eq7Comparison, SweepResult, compare_eq7, run_batch, stack, sweep, trend, write_traces
 from ._units import ETA_DPD_GROOT_WARREN, DPDUnits
 
 __all__ = [
     "CGCilium", "CGConfig", "DPDUnits", "ETA_DPD_GROOT_WARREN", "TYPE_NAMES", "TipRun", "build",
-    "chain_tip_stiffness", "discretisation_factor", "doublet_persistence_um", "init_state",
+    "chain_drag_factor", "chain_tip_stiffness", "discretisation_factor", "doublet_persistence_um", "init_state",
     "langevin_step", "msd_inf_blocks", "sample_implicit", "sample_rate_hz", "tip_displacement",
     "write_tip_trace", "bending_K", "tip_statistic", "tip_statistic_grad", "trap_k", "with_parameters",
     "drive_body", "linear_tip_msd_inf",
     "Eq7Comparison", "SweepResult", "compare_eq7", "stack", "sweep", "trend", "write_traces",
+    "LinearStatistics", "linear_statistics", "observe_body", "run_batch",
 ]

@@ -33,7 +33,12 @@ What is built (positions in µm, then mapped by `DPDUnits`; SPEC §5):
 - **Solvent**: `"dpd"` fills the box with Groot–Warren water (ρ = 3, a = 25, γ = 4.5) that
   acts on every bead; `"implicit"` has no water: every bead has its own Langevin friction
   (the doublets' from the drag per length γ₀, `models.cilium.drag_per_length`) and is
-  integrated by `jaxcilia.cgmodel.langevin_step` (BAOAB). Bead masses are numerical
+  integrated by `jaxcilia.cgmodel.langevin_step` (BAOAB). A doublet bead carries the drag
+  f_N·γ₀b/n of its segment, its tip bead half that (the tip bead ends the chain, so it stands
+  for half a segment), with f_N = `chain_drag_factor`: the factor that makes the clamped
+  chain's slowest relaxation time the continuum's ζL⁴/(EI·C₁⁴) exactly (1.32× with the full
+  drag on every bead at 8 bonds); with a tip trap it stays within 1 % (measured in the tests).
+  Bead masses are numerical
   (statics do not depend on them): implicit solvent picks them so the trapped tip mode is
   critically damped, and the step from the fastest bonded frequency.
 
@@ -56,6 +61,7 @@ from ..dpd import (CosineAngles, Dihedrals, DPDSystem, HarmonicBonds, PairTable,
                    TriangleAreas, bending_stiffness, sphere_of_beads)
 from ..errors import InputError
 from ..models import cilium as cilium_model
+from ..models import hydro
 from ..models import shell as shell_model
 from ..params import Cilium
 from . import _geometry as geo
@@ -92,6 +98,11 @@ class CGConfig(eqx.Module):
             harmonic configurations).
         dpd_step_safety: ω_max·dt of the structure in DPD water (velocity Verlet samples
             stiff modes with an O((ω dt)²) bias, so smaller), met by raising the bead mass.
+        body_friction_factor: the basal body's thermostat friction as a multiple of its Stokes
+            friction 6πηR, 8πηR³ (both).
+        body_mass_factor: the basal body's bead mass as a multiple of the numerical one.
+        mt_stiffness_factor: the cytoplasmic MTs' bending and bond stiffnesses as a multiple of
+            those of p(ℓ) (the body's coupling to the cortex; the cortex's own are the sheet fields).
     """
 
     n_segments: int = eqx.field(static=True, default=8)
@@ -121,6 +132,9 @@ class CGConfig(eqx.Module):
     dt_dpd: float = eqx.field(static=True, default=0.01)
     step_safety: float = eqx.field(static=True, default=1.0)
     dpd_step_safety: float = eqx.field(static=True, default=0.3)
+    body_friction_factor: float = eqx.field(static=True, default=1.0)
+    body_mass_factor: float = eqx.field(static=True, default=1.0)
+    mt_stiffness_factor: float = eqx.field(static=True, default=1.0)
 
     def __check_init__(self):
         if self.solvent not in ("implicit", "dpd"):
@@ -186,6 +200,34 @@ def discretisation_factor(n_joints):
     """c_N = 3 S_N/N³: K = c_N·EI/b makes `chain_tip_stiffness` equal 3EI/L³ exactly."""
     s = n_joints * (n_joints + 1) * (2 * n_joints + 1) / 6.0
     return 3.0 * s / n_joints**3
+
+
+def _chain_joint_matrix(n_joints):
+    """θ = D y: the small joint angles of a clamped chain of unit bonds from its N free beads' offsets."""
+    d = np.zeros((n_joints, n_joints))
+    for j in range(n_joints):
+        for k, w in ((j + 1, 1.0), (j, -2.0), (j - 1, 1.0)):
+            if k >= 1 and not (j == 0 and k == 0):
+                d[j, k - 1] += w
+    return d
+
+
+def chain_drag_factor(n_joints):
+    """f_N: drag ζb·f_N per bead (ζb·f_N/2 at the tip) gives a clamped chain the continuum's slowest rate.
+
+    The chain has N joints with K = c_N·EI/b (`discretisation_factor`), so its statics are
+    eq 1a; its planar small-deflection Hessian is (K/b²)·DᵀD (`_chain_joint_matrix`). With drag ζb
+    (tip ζb/2) its slowest rate is λ_N·EI/(ζL⁴), and f_N = λ_N/C₁⁴ (C₁ = 1.8751, cos C·cosh C = −1)
+    makes it EI·C₁⁴/(ζL⁴). f_N → 1 as N → ∞ (0.934 at N = 8).
+    """
+    d = _chain_joint_matrix(n_joints)
+    b = 1.0 / n_joints
+    hess = discretisation_factor(n_joints) / b**3 * (d.T @ d)
+    drag = np.full(n_joints, b)
+    drag[-1] = 0.5 * b
+    w = 1.0 / np.sqrt(drag)
+    lam = np.linalg.eigvalsh(w[:, None] * hess * w[None, :])[0]
+    return float(lam / float(hydro.cantilever_roots(1)[0]) ** 4)
 
 
 def doublet_persistence_um(cilium: Cilium, config: CGConfig):
@@ -264,7 +306,7 @@ def _cell(parts, c, config, units, chains):
     mt_len_um = float(np.linalg.norm(target - start))
     b_mt = units.length(mt_len_um / config.mt_segments)
     p_mt = units.length(shell_model.persistence_length_um(c.shell, config.mt_length_um, c.kbt_pN_um))
-    K_mt = bending_stiffness(p_mt, b_mt)
+    K_mt = bending_stiffness(p_mt, b_mt) * config.mt_stiffness_factor
     terms += [HarmonicBonds(jnp.asarray(np.concatenate([geo.chain_pairs(m[1:]) for m in mt_chains])),
                             16.0 * K_mt / b_mt**2 * config.link_k_factor, b_mt),
               CosineAngles(jnp.asarray(np.concatenate([geo.chain_triples(m) for m in mt_chains])), K_mt)]
@@ -390,13 +432,17 @@ def build(cilium: Cilium, config: CGConfig = CGConfig()) -> CGCilium:
     lam_d = _max_eigenvalue(terms, R, is_doublet, box)
     lam_c = _max_eigenvalue(terms, R, mobile & ~is_doublet, box) if np.any(mobile & ~is_doublet) else 0.0
     k_cil = chain_tip_stiffness(K, b, n_seg, n_d)
-    gamma_bead = units.friction(cilium_model.drag_per_length(c)) * b / n_d
+    gamma_bead = units.friction(cilium_model.drag_per_length(c) * b_um) / n_d  # ζ·b in pN·s/µm
     if config.solvent == "implicit":
         m_d = (n_d * n_seg / 4.0) * float(gamma_bead) ** 2 / (4.0 * float(k_cil + k_T))
         dt_d = config.step_safety / math.sqrt(lam_d / m_d)
         masses = np.where(is_doublet, m_d, max(m_d, lam_c * (dt_d / config.step_safety) ** 2))
-        dt = config.step_safety / math.sqrt(_max_eigenvalue(terms, R, mobile, box, 1.0 / masses))
         friction = np.full(n_struct, float(gamma_bead))
+        friction[is_doublet] *= chain_drag_factor(n_seg)
+        # the tip bead is half a segment: half the drag, and half the mass (m/ζ stays uniform
+        # along the chain, so the chain's modes stay those of the overdamped problem)
+        friction[tip], masses[tip] = 0.5 * friction[tip], 0.5 * masses[tip]
+        dt = config.step_safety / math.sqrt(_max_eigenvalue(terms, R, mobile, box, 1.0 / masses))
         inv_mass = 1.0 / masses
     else:
         dt = config.dt_dpd
@@ -412,10 +458,10 @@ def build(cilium: Cilium, config: CGConfig = CGConfig()) -> CGCilium:
     inv_mass[fixed] = 0.0
     body = None
     if members is not None:
-        gt, gr = _stokes(units, c.fluid, config.body_radius_um)
+        gt, gr = (config.body_friction_factor * g for g in _stokes(units, c.fluid, config.body_radius_um))
         Rb = R[members]
         body = RigidSphere(members=jnp.asarray(members), offsets=Rb - jnp.mean(Rb, axis=0),
-                           bead_mass=jnp.asarray(mass),
+                           bead_mass=jnp.asarray(mass * config.body_mass_factor),
                            kT=units.temperature(c.basal_body.temperature_K, c.fluid.temperature_K),
                            friction=gt, rot_friction=gr)
     system = DPDSystem(_pair_table(), box=box, species=jnp.asarray(types), inv_mass=jnp.asarray(inv_mass),
