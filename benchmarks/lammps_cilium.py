@@ -78,9 +78,14 @@ def _tip_stats(model, tips, every, window_tau):
     except InputError as e:  # too short a run for the fit window
         print(f"  (no τ: {e})")
         return msd, se, math.nan, math.nan
-    tau = np.array([f.tau_s for f in fits]) / dt_s
-    tau_se = np.array([f.tau_se_s for f in fits]) / dt_s
-    return msd, se, float(np.mean(tau)), float(np.sqrt(np.sum(tau_se**2)) / 2)
+    ok = [f for f in fits if np.isfinite(f.tau_s) and np.isfinite(f.tau_se_s)]
+    if len(ok) < len(fits):
+        print(f"  (τ from {len(ok)} of 2 axes: {'; '.join(f.status for f in fits)})")
+    if not ok:
+        return msd, se, math.nan, math.nan
+    tau = np.array([f.tau_s for f in ok]) / dt_s
+    tau_se = np.array([f.tau_se_s for f in ok]) / dt_s
+    return msd, se, float(np.mean(tau)), float(np.sqrt(np.sum(tau_se**2)) / len(ok))
 
 
 def _jax_run(model, n, every, seed=0, chunk=100):

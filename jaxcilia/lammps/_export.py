@@ -238,7 +238,10 @@ def export(model: CGCilium, seed: int = 1) -> Export:
     if dihedral_coeffs:
         ff += ["dihedral_style harmonic"] + dihedral_coeffs
     ff += fixes
-    for name, ids in (("free", free), ("body", members), ("tip", np.asarray(model.tip))):
+    # The bath whose temperature is reported: the water in DPD water (our engine's choice too; the
+    # structure's stiff modes read colder under velocity Verlet), every free bead in implicit solvent.
+    bath = free[species[free] == 0] if periodic else free
+    for name, ids in (("free", free), ("bath", bath), ("body", members), ("tip", np.asarray(model.tip))):
         if ids.size:
             ff += _group(name, ids)
 
@@ -267,7 +270,7 @@ def export(model: CGCilium, seed: int = 1) -> Export:
         obs += ["compute tbb body temp", "compute_modify tbb extra/dof 0"]
     else:
         obs += ["variable tbb equal 0.0"]
-    obs += ["compute tbath free temp", "compute_modify tbath extra/dof 0"]
+    obs += ["compute tbath bath temp", "compute_modify tbath extra/dof 0"]
     ex = Export(data=data, force_field=ff, dynamics=dyn, observe=obs, dropped=tuple(dropped),
                 anchor=R[np.asarray(model.tip)].mean(axis=0), rotational_friction_ratio=ratio,
                 periodic=periodic)
