@@ -27,8 +27,20 @@ import sys
 import tempfile
 import threading
 
-from . import sharding
 from .errors import InputError
+
+
+def _sharding():
+    """`jaxcilia.sharding`, or None while JAX is not imported (no multi-process run without it)."""
+    if "jax" not in sys.modules:
+        return None
+    from . import sharding
+
+    return sharding
+
+
+def _is_writer() -> bool:
+    return (s := _sharding()) is None or s.is_writer()
 
 MARKER = ".jaxcilia-output.json"
 _TMP = ".jaxcilia-tmp"
@@ -162,7 +174,7 @@ def _locked(path: pathlib.Path):
 
     The parent folders are created if missing and removed again if the block fails.
     """
-    if not sharding.is_writer():  # only the writer of a multi-process run touches the target
+    if not _is_writer():  # only the writer of a multi-process run touches the target
         yield
         return
     key = str(_real(path))
@@ -240,9 +252,9 @@ def _target_problem(path: pathlib.Path, force: bool, folder: bool) -> str | None
 def _check_target(path: pathlib.Path, force: bool, folder: bool, agree: bool):
     """Raise the writer's verdict on `path`. With `agree`, every process of a multi-process run
     must call it alike and raises by process 0's verdict; otherwise only the writer looks."""
-    problem = _target_problem(path, force, folder) if sharding.is_writer() else None
-    if agree and sharding.process_count() > 1:
-        problem = sharding.from_writer(problem)
+    problem = _target_problem(path, force, folder) if _is_writer() else None
+    if agree and (s := _sharding()) is not None and s.process_count() > 1:
+        problem = s.from_writer(problem)
     if problem:
         raise InputError(problem)
 
@@ -290,7 +302,7 @@ def _scratch():
 def atomic_file(path: str | os.PathLike, mode: str = "w"):
     """Open a temporary file beside `path`; rename it onto `path` only if the block succeeds."""
     path = pathlib.Path(path)
-    if not sharding.is_writer():
+    if not _is_writer():
         with _scratch() as scratch, open(scratch / path.name, mode) as fh:
             yield fh
         return
@@ -355,7 +367,7 @@ def atomic_dir(path: str | os.PathLike, force: bool):
     else. Refused as in `refuse_existing(path, force, folder=True)`, checked before any work.
     """
     path = pathlib.Path(path)
-    if not sharding.is_writer():
+    if not _is_writer():
         _check_target(path, force, True, agree=not force)
         with _scratch() as scratch:
             yield scratch

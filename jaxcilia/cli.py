@@ -1,14 +1,26 @@
-"""The `jaxcilia` command line (INTERFACES.md). Each subpackage registers its own commands."""
+"""The `jaxcilia` command line (INTERFACES.md). Each subpackage registers its own commands.
+
+Start-up is cheap: the `_cli` modules below import only typer and the standard library; each
+command imports what it runs (JAX, numpyro, ArviZ, jax-md) inside its function, so `--help`,
+`--version` and a command's own `--help` load none of them.
+"""
 
 import errno
-import importlib
 import os
 import sys
+from typing import Annotated
 
 import typer
 
 from . import _io
+from .analysis import _calibrate_cli as calibrate_cli
+from .analysis import _cli as analysis_cli
+from .cgmodel import _cli as cgmodel_cli
 from .errors import InputError
+from .inference import _cli as inference_cli
+from .inference import _design_cli as design_cli
+from .report import _cli as report_cli
+from .solvers import _cli as solvers_cli
 
 app = typer.Typer(
     name="jaxcilia",
@@ -19,24 +31,48 @@ app = typer.Typer(
 simulate_app = typer.Typer(help="Synthetic traces and trajectories from the forward models.", no_args_is_help=True)
 app.add_typer(simulate_app, name="simulate")
 
-# Modules that define `register(app, simulate_app)`.
-_COMMAND_MODULES: list[str] = ["jaxcilia.analysis._cli", "jaxcilia.inference._cli", "jaxcilia.inference._design_cli", "jaxcilia.report._cli", "jaxcilia.solvers._cli", "jaxcilia.cgmodel._cli"]
+
+def _show_version(value: bool):
+    if value:
+        from . import __version__
+
+        typer.echo(f"jaxcilia {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[bool, typer.Option("--version", callback=_show_version, is_eager=True,
+                                          help="Print the jaxcilia version and exit.")] = False,
+):
+    """Cilium mechanics from optically trapped tip fluctuations (units: pN, µm, s)."""
+
+
+for _module in (analysis_cli, calibrate_cli, inference_cli, design_cli, report_cli, solvers_cli, cgmodel_cli):
+    _module.register(app, simulate_app)  # each defines `register(app, simulate_app)`
 
 
 def _setup_jax():
+    """float64 and the persistent compilation cache, for the JAX a command will import.
+
+    Before JAX is imported this only sets its environment (`JAX_*` variables, read when JAX
+    starts), so that a command that needs no JAX never loads it.
+    """
+    cache = os.environ.get("JAXCILIA_CACHE_DIR")
+    default = os.path.join(os.path.expanduser("~"), ".cache", "jaxcilia", "jax")
+    if "jax" not in sys.modules:
+        os.environ["JAX_ENABLE_X64"] = "1"
+        if cache is not None or not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+            os.environ["JAX_COMPILATION_CACHE_DIR"] = cache or default
+            os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+        return
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    cache = os.environ.get("JAXCILIA_CACHE_DIR")
     if cache is None and jax.config.jax_compilation_cache_dir:
         return  # the embedding program (e.g. the test suite) chose a cache already
-    cache = cache or os.path.join(os.path.expanduser("~"), ".cache", "jaxcilia", "jax")
-    jax.config.update("jax_compilation_cache_dir", cache)
+    jax.config.update("jax_compilation_cache_dir", cache or default)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-
-
-for _name in _COMMAND_MODULES:
-    importlib.import_module(_name).register(app, simulate_app)
 
 
 def _one_line(text) -> str:

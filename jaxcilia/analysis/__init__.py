@@ -1,14 +1,25 @@
 """Trace analysis: QPD volts → position → exact MSD → MSD∞ ± se, PSD and Allan cross-checks.
 
 Stable entry points (INTERFACES.md): `read_trace`, `write_trace`, `read_manifest`,
-`write_manifest` (trace files), `msd` (exact MSD at every lag, exported as `jc.msd`),
-`msd_batch`, `fit_axis` (MSD∞ of one axis), `fit_psd`, `fit_allan`, and
-`analyze_traces` (files or a manifest → cohort DataFrame, what `jaxcilia analyze` writes).
+`write_manifest` (trace files), `msd` (per-axis MSD with its lag times, exported as `jc.msd`;
+`exact_msd` is the bare-array kernel), `msd_batch`, `fit_axis` (MSD∞ of one axis), `fit_psd`,
+`fit_allan`, `analyze_traces` (files, a folder or a manifest → cohort DataFrame, what
+`jaxcilia analyze` writes) and `calibrate` (bead power spectra → β and k_T per session, what
+`jaxcilia calibrate` writes). Names are imported on first use (`jaxcilia._lazy`).
 """
 
-from ._msd import log_lags, msd, msd_batch
-from .cohort import COHORT_COLUMNS, PSDOptions, TraceAnalysis, analyze_trace, analyze_traces
-from .fit import AxisFit, FitOptions, fit_axis
-from .io import Trace, read_manifest, read_trace, write_manifest, write_trace
-from .psd import PSDFit, aliased_psd_hz, allan_variance, allan_variance_ou, fit_allan, fit_psd, periodogram
-from .qpd import detrend, normalised_signal, qpd_to_xy_um
+from .._lazy import attach
+
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {
+        "._msd": ["MSD", "exact_msd", "log_lags", "msd", "msd_batch"],
+        ".calibration": ["BeadCalibration", "calibrate", "calibrate_bead", "read_calibration"],
+        ".cohort": ["COHORT_COLUMNS", "PSDOptions", "TraceAnalysis", "analyze_trace", "analyze_traces"],
+        ".fit": ["AxisFit", "FitOptions", "fit_axis"],
+        ".io": ["Trace", "read_manifest", "read_trace", "write_manifest", "write_trace"],
+        ".psd": ["PSDFit", "aliased_psd_hz", "allan_variance", "allan_variance_ou", "fit_allan", "fit_psd",
+                 "periodogram"],
+        ".qpd": ["detrend", "normalised_signal", "qpd_to_xy_um"],
+    },
+)

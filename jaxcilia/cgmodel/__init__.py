@@ -21,18 +21,18 @@ Build from the shared parameter tree, run, measure the tip:
   step with respect to bending or trap stiffness.
 """
 
-from ._builder import (CGCilium, CGConfig, TYPE_NAMES, build, chain_tip_stiffness, discretisation_factor,
-                       doublet_persistence_um)
-from ._langevin import init_state, langevin_step
-from ._run import TipRun, msd_inf_blocks, sample_implicit, sample_rate_hz, tip_displacement, write_tip_trace
-from ._grad import bending_K, tip_statistic, tip_statistic_grad, trap_k, with_parameters
-from ._sweep import Eq7Comparison, SweepResult, compare_eq7, stack, sweep, trend, write_traces
-from ._units import ETA_DPD_GROOT_WARREN, DPDUnits
+from .._lazy import attach
 
-__all__ = [
-    "CGCilium", "CGConfig", "DPDUnits", "ETA_DPD_GROOT_WARREN", "TYPE_NAMES", "TipRun", "build",
-    "chain_tip_stiffness", "discretisation_factor", "doublet_persistence_um", "init_state",
-    "langevin_step", "msd_inf_blocks", "sample_implicit", "sample_rate_hz", "tip_displacement",
-    "write_tip_trace", "bending_K", "tip_statistic", "tip_statistic_grad", "trap_k", "with_parameters",
-    "Eq7Comparison", "SweepResult", "compare_eq7", "stack", "sweep", "trend", "write_traces",
-]
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {
+        "._builder": ["CGCilium", "CGConfig", "TYPE_NAMES", "build", "chain_tip_stiffness", "discretisation_factor",
+                      "doublet_persistence_um"],
+        "._langevin": ["init_state", "langevin_step"],
+        "._run": ["TipRun", "msd_inf_blocks", "sample_implicit", "sample_rate_hz", "tip_displacement",
+                  "write_tip_trace"],
+        "._grad": ["bending_K", "tip_statistic", "tip_statistic_grad", "trap_k", "with_parameters"],
+        "._sweep": ["Eq7Comparison", "SweepResult", "compare_eq7", "stack", "sweep", "trend", "write_traces"],
+        "._units": ["ETA_DPD_GROOT_WARREN", "DPDUnits"],
+    },
+)

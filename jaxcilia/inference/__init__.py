@@ -1,12 +1,15 @@
 """Population inference: closed-form forward model of MSD∞(L), least squares, numpyro/NUTS
-posteriors, diagnostics and PSIS-LOO model comparison (SPEC §1.4–5)."""
+posteriors, diagnostics and PSIS-LOO model comparison (SPEC §1.4–5).
+Names are imported on first use (`jaxcilia._lazy`)."""
 
-from .cohort import Cohort, read_cohort
-from .fitting import Fit, fit
-from .model import PRIORS, ModelSettings, cohort_model
-from .population import VARIANTS, Variant, get_variant, msd_inf
+from .._lazy import attach
 
-__all__ = [
-    "Cohort", "Fit", "ModelSettings", "PRIORS", "VARIANTS", "Variant",
-    "cohort_model", "fit", "get_variant", "msd_inf", "read_cohort",
-]
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {
+        ".cohort": ["Cohort", "read_cohort"],
+        ".fitting": ["Fit", "fit"],
+        ".model": ["PRIORS", "ModelSettings", "cohort_model"],
+        ".population": ["VARIANTS", "Variant", "get_variant", "msd_inf"],
+    },
+)

@@ -1,5 +1,5 @@
 """Posterior reports: a self-contained HTML page per fit, with embedded figures."""
 
-from .html import render, write_report
+from .._lazy import attach
 
-__all__ = ["render", "write_report"]
+__getattr__, __dir__, __all__ = attach(__name__, {".html": ["render", "write_report"]})  # on first use

@@ -1,28 +1,20 @@
 """Stochastic forward models: the trapped-tip Langevin SDE (eqs 2, 7), the stochastic
-Euler–Bernoulli beam (eq 8), a QPD detector model, exact Lyapunov MSD(τ) and gradient fits."""
+Euler–Bernoulli beam (eq 8), a QPD detector model, exact Lyapunov MSD(τ) and gradient fits.
+Names are imported on first use (`jaxcilia._lazy`)."""
 
-from ._detector import Detector, ideal_quadrants, low_pass, quadrant_voltages, quantise
-from ._langevin import force_noise_intensity, simulate_tip, solve_tip_sde, tip_msd, tip_observable, tip_system
-from ._linear import (
-    AbstractLinearSDE,
-    DenseLinearSDE,
-    ModalLinearSDE,
-    autocovariance,
-    msd,
-    simulate,
-    sqrt_psd,
-    transition,
+from .._lazy import attach
+
+__getattr__, __dir__, __all__ = attach(
+    __name__,
+    {
+        "._detector": ["Detector", "ideal_quadrants", "low_pass", "quadrant_voltages", "quantise", "xy_sum_voltages"],
+        "._langevin": ["force_noise_intensity", "simulate_tip", "solve_tip_sde", "tip_msd", "tip_observable",
+                       "tip_system"],
+        "._linear": ["AbstractLinearSDE", "DenseLinearSDE", "ModalLinearSDE", "autocovariance", "msd", "simulate",
+                     "sqrt_psd", "transition"],
+        "._beam": ["BeamMatrices", "BeamModes", "beam_matrices", "beam_modes", "beam_msd", "beam_system",
+                   "is_clamped", "simulate_beam", "tip_variance"],
+        "._drag": ["DRAG_MODELS", "corner_frequency_hz", "oseen_lamb_drag_per_length", "with_explicit_drag"],
+        "._fit": ["MSDFit", "fit_msd_curve", "msd_curves"],
+    },
 )
-from ._beam import (
-    BeamMatrices,
-    BeamModes,
-    beam_matrices,
-    beam_modes,
-    beam_msd,
-    beam_system,
-    is_clamped,
-    simulate_beam,
-    tip_variance,
-)
-from ._drag import DRAG_MODELS, corner_frequency_hz, oseen_lamb_drag_per_length, with_explicit_drag
-from ._fit import MSDFit, fit_msd_curve, msd_curves
