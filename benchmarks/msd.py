@@ -2,7 +2,7 @@
 
 Prints medians over interleaved repeats (so machine load hits every contender alike):
 
-- `jaxcilia.analysis.msd(r)` (sum over axes, what `jc.msd` returns) and `per_axis=True`;
+- `jaxcilia.analysis.exact_msd(r)` (sum over axes; `jc.msd(r, fs, summed=True)`) and `per_axis=True` (`jc.msd`);
 - `tidynamics.msd(r)`;
 - the floor: one NumPy rfft/irfft pair over both columns at the same padded FFT size.
 
@@ -24,7 +24,8 @@ import tidynamics  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-from jaxcilia.analysis import _msd, msd, msd_batch  # noqa: E402
+from jaxcilia.analysis import _msd, msd_batch  # noqa: E402
+from jaxcilia.analysis import exact_msd as msd  # noqa: E402
 
 N_SAMPLES, N_AXES, BATCH = 600_000, 2, 64
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from jaxcilia.analysis import log_lags, msd, msd_batch
+from jaxcilia.analysis import exact_msd as msd  # the bare-array kernel of jc.msd
+from jaxcilia.analysis import log_lags, msd_batch
 from jaxcilia.analysis import _msd as msd_module
 
 

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import jaxcilia as jc
-from jaxcilia.analysis import msd
+from jaxcilia.analysis import exact_msd as msd  # the bare-array kernel of jc.msd
 
 SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -12,6 +12,7 @@ largest MSD value.
 
 import functools
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -98,8 +99,8 @@ def _as_trajectory(r) -> tuple[jax.Array, bool]:
     return (r[:, None], True) if r.ndim == 1 else (r, False)
 
 
-def msd(r, *, per_axis: bool = False, lags=None) -> jax.Array:
-    """Exact MSD at every lag τ = 0 … N − 1 samples, µm² when r is in µm.
+def exact_msd(r, *, per_axis: bool = False, lags=None) -> jax.Array:
+    """Exact MSD at every lag τ = 0 … N − 1 samples, µm² when r is in µm (the bare-array kernel of `msd`).
 
     Arguments:
         r: trajectory of shape (N,) or (N, d).
@@ -114,6 +115,53 @@ def msd(r, *, per_axis: bool = False, lags=None) -> jax.Array:
     r, one_d = _as_trajectory(r)
     out = _msd_padded(r, jnp.asarray(r.shape[0]), fft_size(r.shape[0]), per_axis and not one_d)
     return out if lags is None else out[jnp.asarray(lags)]
+
+
+class MSD(NamedTuple):
+    """`msd`'s result: lag times and the MSD at each, per axis (or summed over axes).
+
+    Fields:
+        lag_s: lag times τ, s, shape (L,).
+        msd_um2: MSD(τ), µm² (when the positions are µm): (L, d) per axis for (N, d) input,
+            (L,) for (N,) input or `summed=True` (the sum over axes |Δr|²).
+    """
+
+    lag_s: np.ndarray
+    msd_um2: np.ndarray
+
+    @property
+    def x(self) -> np.ndarray:
+        """MSD of the first axis, µm²."""
+        return self.msd_um2 if self.msd_um2.ndim == 1 else self.msd_um2[:, 0]
+
+    @property
+    def y(self) -> np.ndarray:
+        """MSD of the second axis, µm²."""
+        return self.msd_um2[:, 1]
+
+
+def msd(r, sample_rate_hz: float | None = None, *, lags=None, summed: bool = False) -> MSD:
+    """Exact MSD of a trajectory at every lag (or at `lags`), per axis, with its lag times.
+
+    Arguments:
+        r: positions, µm: shape (N,) or (N, d), or a `Trace` (its `xy_um` and sample rate).
+        sample_rate_hz: samples per second (required unless r is a `Trace`).
+        lags: integer lags in samples (e.g. `log_lags(N, 50)`); default every lag 0 … N − 1.
+        summed: return the sum over axes |Δr|² (d× a per-axis MSD of an isotropic motion)
+            instead of each axis; the paper's MSD∞ is per axis.
+
+    Returns:
+        `MSD(lag_s, msd_um2)`, NumPy arrays; MSD(0) = 0 and it equals the direct O(N²) sum to
+        ~1e-13 of its largest value at every lag (`exact_msd`).
+    """
+    if sample_rate_hz is None and hasattr(r, "xy_um"):
+        r, sample_rate_hz = r.xy_um, r.sample_rate_hz
+    if sample_rate_hz is None or not float(sample_rate_hz) > 0:
+        raise ValueError(f"msd needs a positive sample_rate_hz (or a Trace), got {sample_rate_hz!r}")
+    values = np.asarray(exact_msd(r, per_axis=not summed, lags=lags))
+    n = np.shape(r)[0]
+    lag = np.arange(n) if lags is None else np.asarray(lags)
+    return MSD(lag / float(sample_rate_hz), values)
 
 
 @functools.partial(jax.jit, static_argnames=("fft_n", "per_axis", "lanes", "mesh"))

@@ -7,6 +7,13 @@ with `axis="x"|"y"`), `msd_inf_se_um2` = ½√(se_x² + se_y²) (axes independen
 means): `msd_inf_subsets_*` (paper's method), `msd_inf_equipartition_*`, `psd_*` (aliased
 Lorentzian) and `allan_*`. A row whose fits did not converge keeps `status` ≠ "ok" and NaN
 in its MSD∞ columns: it is flagged, never reported as a result.
+
+Repeated recordings of one cilium (rows sharing `cilium_id`, told apart by `recording`) are
+averaged into one row (`combine_recordings`): MSD∞ (and every MSD∞-like column with its se)
+by inverse-variance weights, its se 1/√Σ(1/se²); `n_recordings` counts them, `trace_file`
+lists them (`;`), `n_samples` and `duration_s` add up, other numbers are plain means, and
+`k_eff_pN_per_um` = 2k_BT/MSD∞ again. They must share treatment and session; one flagged
+recording flags the cilium's row (drop it from the manifest to use the others).
 """
 
 import dataclasses
@@ -63,6 +70,15 @@ COHORT_COLUMNS = (
     "sample_rate_hz",
     "duration_s",
     "temperature_c",
+    "n_recordings",
+)
+_WEIGHTED = (  # (value, se) column pairs averaged with inverse-variance weights over recordings
+    ("msd_inf_um2", "msd_inf_se_um2"),
+    ("msd_inf_x_um2", "msd_inf_se_x_um2"),
+    ("msd_inf_y_um2", "msd_inf_se_y_um2"),
+    ("msd_inf_subsets_um2", "msd_inf_subsets_se_um2"),
+    ("msd_inf_equipartition_um2", "msd_inf_equipartition_se_um2"),
+    ("psd_msd_inf_um2", "psd_msd_inf_se_um2"),
 )
 
 
@@ -172,6 +188,8 @@ def analyze_trace(
         "sample_rate_hz": trace.sample_rate_hz,
         "duration_s": trace.n_samples * trace.dt_s,
         "temperature_c": trace.temperature_c,
+        "n_recordings": 1,
+        "recording": trace.recording,
     }
     return TraceAnalysis(trace, fits, psd, allan, row)
 
@@ -185,19 +203,84 @@ def _is_manifest(path) -> bool:
     return "trace_file" in [c.strip() for c in header.split(",")]
 
 
-def _sources(sources, manifest) -> list[tuple[str, dict | None]]:
-    if manifest is None and isinstance(sources, (str, os.PathLike)) and _is_manifest(sources):
-        sources, manifest = None, sources
+def _folder(path: pathlib.Path) -> list[tuple[str, dict | None]]:
+    """A folder's traces: its `manifest.csv` when it has one (what `simulate` writes), else every trace file in it."""
+    from .io import SUFFIXES
+
+    if _is_manifest(path / "manifest.csv"):
+        return [(row["trace_file"], row) for row in read_manifest(path / "manifest.csv")]
+    files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in SUFFIXES and not _is_manifest(p))
+    if not files:
+        raise InputError(f"{path}: folder holds no trace files ({', '.join(SUFFIXES)}) and no manifest.csv")
+    return [(str(p), None) for p in files]
+
+
+def _sources(sources, manifest, channels: str | None = None) -> list[tuple[str, dict | None]]:
+    """(path, manifest row or None) of every trace: files, folders and manifests, in order.
+
+    `channels` (as the manifest column) applies to every trace whose row names none.
+    """
     items: list[tuple[str, dict | None]] = []
     if manifest is not None:
         items += [(row["trace_file"], row) for row in read_manifest(manifest)]
     if sources is not None:
         if isinstance(sources, (str, os.PathLike)):
             sources = [sources]
-        items += [(str(p), None) for p in sources]
+        for p in sources:
+            path = pathlib.Path(p)
+            if path.is_dir():
+                items += _folder(path)
+            elif _is_manifest(path):
+                items += [(row["trace_file"], row) for row in read_manifest(path)]
+            else:
+                items.append((str(p), None))
     if not items:
-        raise InputError("no traces given: pass trace files or a manifest")
+        raise InputError("no traces given: pass trace files, a folder or a manifest")
+    if channels is not None:
+        items = [(p, row if row and row.get("channels") else {**(row or {}), "channels": channels}) for p, row in items]
     return items
+
+
+def combine_recordings(rows: list[dict]) -> list[dict]:
+    """One row per cilium: its recordings averaged as the module docstring says (order kept)."""
+    groups: dict[str, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(row["cilium_id"], []).append(row)
+    out = []
+    for cid, own in groups.items():
+        if len(own) == 1:
+            out.append(own[0])
+            continue
+        for field in ("treatment", "session"):
+            values = {r[field] for r in own}
+            if len(values) > 1:
+                raise InputError(f"{own[1]['trace_file']}: field {field}: recordings of cilium {cid!r} must share "
+                                 f"it (got {', '.join(map(repr, sorted(map(str, values))))})")
+        row = dict(own[0])
+        numeric = [k for k, v in row.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        for k in numeric:
+            row[k] = _mean(r[k] for r in own)
+        bad = [f"recording {r.get('recording')!r}: {r['status']}" for r in own if r["status"] != "ok"]
+        if bad:
+            row["status"] = "; ".join(bad)
+            for value, se in _WEIGHTED:
+                row[value] = row[se] = math.nan
+        else:
+            for value, se in _WEIGHTED:
+                w = np.asarray([1.0 / r[se] ** 2 for r in own])
+                row[value] = float(np.sum(w * [r[value] for r in own]) / np.sum(w))
+                row[se] = float(1.0 / np.sqrt(np.sum(w)))
+            w = np.asarray([1.0 / r["msd_inf_bootstrap_se_um2"] ** 2 for r in own])
+            row["msd_inf_bootstrap_se_um2"] = float(1.0 / np.sqrt(np.sum(w)))
+        two_kbt = _mean(r["k_eff_pN_per_um"] * r["msd_inf_um2"] for r in own)
+        row["k_eff_pN_per_um"] = two_kbt / row["msd_inf_um2"]
+        row["n_samples"] = sum(r["n_samples"] for r in own)
+        row["duration_s"] = sum(r["duration_s"] for r in own)
+        row["n_blocks"] = sum(r["n_blocks"] for r in own)
+        row["n_recordings"] = len(own)
+        row["trace_file"] = ";".join(r["trace_file"] for r in own)
+        out.append(row)
+    return out
 
 
 def _require_cohort_fields(trace: Trace):
@@ -218,15 +301,22 @@ def analyze_traces(
     detrend_degree: int | None = None,
     progress: bool = False,
     keep: list | None = None,
+    calibration: str | os.PathLike | dict | None = None,
+    channels: str | None = None,
 ):
-    """Trace files (or a manifest) → cohort `pandas.DataFrame`, one row per trace.
+    """Trace files, folders or manifests → cohort `pandas.DataFrame`, one row per cilium.
 
     Arguments:
-        sources: trace paths, or one manifest CSV path (recognised by its `trace_file`
-            column); `manifest` may be given instead or as well.
+        sources: trace paths, folders (their `manifest.csv`, else every trace file in them)
+            and manifest CSVs (recognised by their `trace_file` column), in any mix;
+            `manifest` may be given instead or as well.
         axis, options, psd_options, detrend_degree: as in `analyze_trace`.
         progress: show a progress bar on stderr.
-        keep: if a list, each `TraceAnalysis` is appended to it (for plots).
+        keep: if a list, each `TraceAnalysis` is appended to it (for plots; one per recording).
+        calibration: a `jaxcilia calibrate` CSV (or {session: (β_x, β_y)}): β for each
+            trace's session, in place of `qpd_sensitivity_um`.
+        channels: the data columns of every trace whose manifest row names none (as the
+            manifest's `channels`).
 
     Returns:
         a DataFrame with `COHORT_COLUMNS` (INTERFACES.md's cohort columns first).
@@ -235,40 +325,44 @@ def analyze_traces(
         InputError: naming the file and field (traces are read one at a time, so memory
             stays bounded; nothing is returned on error) for an
             unreadable trace, NaN/inf samples, zero quadrant sum, missing metadata
-            (`sample_rate_hz`, `treatment`, `length_um`), a repeated `cilium_id` or a
-            trace too short for its fit window.
+            (`sample_rate_hz`, `treatment`, `length_um`), a repeated `cilium_id` (without
+            distinct `recording`s), a session absent from the calibration or a trace too
+            short for its fit window.
     """
     import pandas as pd
-    from tqdm import tqdm
 
-    from .. import sharding
+    from .. import _progress, sharding
+    from .calibration import read_calibration
 
-    items = _sources(sources, manifest)
+    items = _sources(sources, manifest, channels)
     _refuse_repeats(items)
+    if calibration is not None and not isinstance(calibration, dict):
+        calibration = read_calibration(calibration)
 
     def one(i):
-        trace = read_trace(*items[i])
+        trace = read_trace(*items[i], calibration=calibration)
         _require_cohort_fields(trace)
         result = analyze_trace(trace, axis=axis, options=options, psd_options=psd_options, detrend_degree=detrend_degree)
         return result if keep is not None or sharding.process_count() == 1 else result.row
 
     # the traces are split over the processes of a multi-process run and the rows gathered
-    wrap = lambda own: tqdm(own, desc="analyze", unit="trace",
-                            disable=True if not progress or not sharding.is_writer() else None)
+    wrap = lambda own: _progress.iterate(own, "analyze", unit="trace", enabled=progress)
     rows, seen = [], {}
     for outcome in sharding.map_objects(one, len(items), wrap):
         if isinstance(outcome, Exception):
             raise outcome
         result = outcome if isinstance(outcome, TraceAnalysis) else None
         row = outcome.row if result is not None else outcome
-        if row["cilium_id"] in seen:
-            raise InputError(f"{row['trace_file']}: field cilium_id: {row['cilium_id']!r} already used by {seen[row['cilium_id']]}")
-        seen[row["cilium_id"]] = row["trace_file"]
+        key = row["cilium_id"], row.get("recording")
+        if key in seen:
+            hint = "" if key[1] is not None else " (a repeated recording of one cilium needs a distinct recording field)"
+            raise InputError(f"{row['trace_file']}: field cilium_id: {row['cilium_id']!r} already used by {seen[key]}{hint}")
+        seen[key] = row["trace_file"]
         rows.append(row)
         if keep is not None:
             keep.append(result)
         plausible.distinct_labels(row["trace_file"], "field treatment", [r["treatment"] for r in rows])
-    return pd.DataFrame(rows, columns=list(COHORT_COLUMNS))
+    return pd.DataFrame(combine_recordings(rows), columns=list(COHORT_COLUMNS))
 
 
 def _refuse_repeats(items):

@@ -1,29 +1,38 @@
 """Trace files: read and write HDF5, NumPy `.npz`, CSV and LabVIEW TDMS (INTERFACES.md).
 
-A trace file holds one trapped tip: raw QPD quadrant voltages `qpd` (N × 4, volts) with
-`qpd_sensitivity_um` (µm per unit of the sum-normalised difference signal; one value or
-one per axis), or positions `xy_um` (N × 2, µm). Metadata keys:
+A trace file holds one trapped tip: raw QPD quadrant voltages `qpd` (N × 4, volts), or the
+detector's X, Y and SUM outputs `xysum` (N × 3, volts; x = X/SUM, y = Y/SUM), either with
+`qpd_sensitivity_um` (µm per unit of the sum-normalised signal; one value or one per axis,
+or from a bead calibration, `read_trace(..., calibration=...)`), or positions `xy_um`
+(N × 2, µm). Metadata keys:
 
 - `sample_rate_hz` (required), `cilium_id` (default: the file's stem), `treatment`,
   `length_um`, `session`, `temperature_c` (default 39), `quadrant_order` (default
-  `Q1,Q2,Q3,Q4`: the quadrant held in each `qpd` column), `qpd_sensitivity_um`.
+  `Q1,Q2,Q3,Q4`: the quadrant held in each `qpd` column), `qpd_sensitivity_um`,
+  `recording` (repeated recordings of one cilium share its `cilium_id`; see `analyze_traces`).
 
 Layouts:
 
-- `.h5`/`.hdf5`: datasets `qpd` or `xy_um`; metadata as attributes of the root group.
-- `.npz`: arrays `qpd` or `xy_um`; each metadata key as its own 0-d (or 1-d) array.
-- `.csv`: a header row, columns `qpd_1..qpd_4` (volts, quadrants in `quadrant_order`) or
-  `x_um,y_um`.
-- `.tdms`: group `trace`, channels `qpd_1..qpd_4` or `x_um, y_um`; metadata also kept as
+- `.h5`/`.hdf5`: datasets `qpd`, `xysum` or `xy_um` (or those named by `channels`: dataset
+  paths, one N × k dataset or k 1-D ones); metadata as attributes of the root group. A Lumicks
+  Bluelake file (root attribute `Bluelake version`) is read through `lumicks.pylake`
+  (`pip install 'jaxcilia[vendor]'`): `channels` names its `group/channel` series.
+- `.npz`: arrays `qpd`, `xysum` or `xy_um`; each metadata key as its own 0-d (or 1-d) array.
+- `.csv`: a header row, columns `qpd_1..qpd_4` (volts, quadrants in `quadrant_order`),
+  `x_volts,y_volts,sum_volts` or `x_um,y_um`.
+- `.tdms`: group `trace`, channels as in CSV; metadata also kept as
   root properties (per-axis sensitivity as `"bx;by"`); LabVIEW's waveform `wf_increment`
   (s) gives `sample_rate_hz` when nothing else does.
 
 CSV and TDMS metadata come from a **manifest** CSV (`read_manifest`) with columns
 `trace_file, cilium_id, treatment, length_um, sample_rate_hz[, qpd_sensitivity_um, session,
 channels, temperature_c, quadrant_order]`. `trace_file` is relative to the manifest's folder;
-`channels` names the data columns (TDMS: `channel` or `group/channel`), separated by `;` or
-spaces: four are quadrant voltages in `quadrant_order`, two are x, y in µm. A non-empty
-manifest cell overrides the file's own attribute.
+`channels` names the data columns (TDMS: `channel` or `group/channel`; HDF5: dataset paths),
+separated by `;` (names may then hold spaces, e.g. `"Dev1/ai 0;Dev1/ai 1;Dev1/ai 2"` in a
+quoted CSV cell) or, without any `;`, by spaces: four are quadrant voltages in
+`quadrant_order`, three are X, Y, SUM volts, two are x, y in µm. A non-empty manifest cell
+overrides the file's own attribute. `recording` (optional) tells repeated recordings of one
+`cilium_id` apart.
 """
 
 import dataclasses
@@ -51,9 +60,14 @@ METADATA_KEYS = (
     "temperature_c",
     "quadrant_order",
     "qpd_sensitivity_um",
+    "recording",
 )
 _QPD_COLUMNS = ("qpd_1", "qpd_2", "qpd_3", "qpd_4")
+_XYSUM_COLUMNS = ("x_volts", "y_volts", "sum_volts")
 _XY_COLUMNS = ("x_um", "y_um")
+_COLUMNS = {"qpd": _QPD_COLUMNS, "xysum": _XYSUM_COLUMNS, "xy_um": _XY_COLUMNS}
+_KEY_OF_WIDTH = {4: "qpd", 3: "xysum", 2: "xy_um"}
+VENDOR_EXTRA = "pip install 'jaxcilia[vendor]'"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -83,6 +97,8 @@ class Trace:
     qpd: np.ndarray | None = None
     qpd_sensitivity_um: tuple[float, float] | None = None
     quadrant_order: tuple[str, ...] = DEFAULT_QUADRANT_ORDER
+    recording: str | None = None
+    xysum: np.ndarray | None = None
 
     @property
     def n_samples(self) -> int:
@@ -161,43 +177,93 @@ def _clean_metadata(where: str, raw: Mapping) -> dict:
 
 
 def _channels(value) -> tuple[str, ...] | None:
+    """`"a;b c;d"` → ("a", "b c", "d") (names may hold spaces when `;` separates); else split on spaces."""
     if _missing(value):
         return None
-    return tuple(str(value).replace(";", " ").split())
+    text = str(value)
+    names = text.split(";") if ";" in text else text.split()
+    return tuple(n.strip() for n in names if n.strip())
 
 
-def _read_h5(path: pathlib.Path):
+def _stacked(where: str, channels, arrays: list[np.ndarray]) -> dict:
+    """The data of the named channels: one N × k array, or k 1-D arrays side by side."""
+    if len(arrays) == 1 and np.ndim(arrays[0]) == 2:
+        array = np.asarray(arrays[0])
+    else:
+        if any(np.ndim(a) != 1 for a in arrays) or len({len(a) for a in arrays}) != 1:
+            raise InputError(f"{where}: field channels: {', '.join(channels)} must be 1-D series of one length "
+                             "(or one name of an N×k dataset)")
+        array = np.stack([np.asarray(a) for a in arrays], axis=-1)
+    key = _KEY_OF_WIDTH.get(array.shape[1] if array.ndim == 2 else 0)
+    if key is None:
+        raise InputError(f"{where}: field channels: need 4 (quadrants), 3 (X, Y, SUM) or 2 (x, y µm) series, "
+                         f"got shape {array.shape}")
+    return {key: array}
+
+
+def _read_h5(path: pathlib.Path, channels):
     import h5py
 
     with h5py.File(path, "r") as f:
-        data = {k: np.asarray(f[k][()]) for k in ("qpd", "xy_um") if k in f}
-        return data, dict(f.attrs)
+        attrs = dict(f.attrs)
+        if "Bluelake version" in attrs:
+            return _read_bluelake(path, channels)
+        if channels is None:
+            return {k: np.asarray(f[k][()]) for k in _COLUMNS if k in f}, attrs
+        absent = [c for c in channels if c not in f or not isinstance(f[c], h5py.Dataset)]
+        if absent:
+            found = []
+            f.visititems(lambda name, obj: found.append(name) if isinstance(obj, h5py.Dataset) else None)
+            raise InputError(f"{path}: field channels: no dataset {absent[0]!r} (found {', '.join(found[:20])})")
+        return _stacked(str(path), channels, [f[c][()] for c in channels]), attrs
+
+
+def _read_bluelake(path: pathlib.Path, channels):
+    """A Lumicks Bluelake file, through `lumicks.pylake`: the `group/channel` series `channels` names."""
+    try:
+        from lumicks import pylake
+    except ImportError:
+        raise InputError(f"{path}: a Lumicks Bluelake file needs lumicks.pylake ({VENDOR_EXTRA})") from None
+    if channels is None:
+        raise InputError(f"{path}: field channels: name the Bluelake series to read, e.g. "
+                         "'Force HF/Force 1x;Force HF/Force 1y' (2: x, y µm; 3: X, Y, SUM; 4: quadrants)")
+    f = pylake.File(str(path))
+    series = []
+    for c in channels:
+        group, _, name = c.partition("/")
+        try:
+            series.append(f[group][name])
+        except KeyError:
+            raise InputError(f"{path}: field channels: no Bluelake series {c!r}") from None
+    meta = {"sample_rate_hz": float(series[0].sample_rate)}
+    return _stacked(str(path), channels, [np.asarray(s.data, np.float64) for s in series]), meta
 
 
 def _read_npz(path: pathlib.Path):
     with np.load(path, allow_pickle=False) as f:
-        data = {k: np.asarray(f[k]) for k in ("qpd", "xy_um") if k in f.files}
+        data = {k: np.asarray(f[k]) for k in _COLUMNS if k in f.files}
         meta = {k: f[k] for k in METADATA_KEYS if k in f.files}
     return data, meta
 
 
 def _pick(where: str, available: list[str], channels, joiner) -> dict:
-    """Choose the data columns: the manifest's `channels`, else qpd_1..qpd_4, else x_um, y_um."""
+    """Choose the data columns: the manifest's `channels`, else qpd_1..qpd_4, x/y/sum_volts or x_um, y_um."""
     if channels is None:
-        for names, key in ((_QPD_COLUMNS, "qpd"), (_XY_COLUMNS, "xy_um")):
+        for key, names in _COLUMNS.items():
             if all(joiner(n) in available for n in names):
                 return {key: [joiner(n) for n in names]}
         raise InputError(
-            f"{where}: field channels: no qpd_1..qpd_4 or x_um, y_um columns (found {', '.join(available)}); "
-            "name them in the manifest's channels column"
+            f"{where}: field channels: no qpd_1..qpd_4, x_volts, y_volts, sum_volts or x_um, y_um columns "
+            f"(found {', '.join(available)}); name them in the manifest's channels column"
         )
-    if len(channels) not in (2, 4):
-        raise InputError(f"{where}: field channels: need 4 (quadrants) or 2 (x, y) names, got {len(channels)}")
+    if len(channels) not in _KEY_OF_WIDTH:
+        raise InputError(f"{where}: field channels: need 4 (quadrants), 3 (X, Y, SUM) or 2 (x, y) names, "
+                         f"got {len(channels)}")
     resolved = [joiner(c) for c in channels]
     for c, r in zip(channels, resolved):
         if r not in available:
             raise InputError(f"{where}: field channels: no column {c!r} (found {', '.join(available)})")
-    return {"qpd" if len(channels) == 4 else "xy_um": resolved}
+    return {_KEY_OF_WIDTH[len(channels)]: resolved}
 
 
 def _read_csv(path: pathlib.Path, channels):
@@ -230,10 +296,11 @@ def _read_tdms(path: pathlib.Path, channels):
 
 def _validate_data(where: str, data: dict) -> tuple[str, np.ndarray]:
     if len(data) != 1:
-        raise InputError(f"{where}: field qpd/xy_um: need exactly one of qpd (N×4 volts) or xy_um (N×2 µm)")
+        raise InputError(f"{where}: field qpd/xysum/xy_um: need exactly one of qpd (N×4 volts), xysum (N×3 volts: "
+                         "X, Y, SUM) or xy_um (N×2 µm)")
     (key, array), = data.items()
     array = np.asarray(array)
-    width = 4 if key == "qpd" else 2
+    width = len(_COLUMNS[key])
     if array.ndim != 2 or array.shape[1] != width or not np.issubdtype(array.dtype, np.number):
         raise InputError(f"{where}: field {key}: expected a numeric N×{width} array, got shape {array.shape}")
     array = array.astype(np.float64)
@@ -248,13 +315,16 @@ def _validate_data(where: str, data: dict) -> tuple[str, np.ndarray]:
     return key, array
 
 
-def read_trace(path: str | os.PathLike, manifest_row: Mapping | None = None) -> Trace:
-    """Read and validate one trace file; convert QPD volts to µm.
+def read_trace(path: str | os.PathLike, manifest_row: Mapping | None = None, *,
+               calibration: Mapping[str, tuple[float, float]] | None = None) -> Trace:
+    """Read and validate one trace file; convert QPD (or X/Y/SUM) volts to µm.
 
     Arguments:
         path: a `.h5`/`.hdf5`, `.npz`, `.csv` or `.tdms` file.
         manifest_row: a mapping from `read_manifest` (or any dict of metadata keys plus
             optional `channels`); its non-empty values override the file's attributes.
+        calibration: {session: (β_x, β_y)} (`calibration.read_calibration`): β of the trace's
+            session, in place of its `qpd_sensitivity_um`; a session absent from it is refused.
 
     Returns:
         a `Trace` with `xy_um` in µm.
@@ -273,7 +343,7 @@ def read_trace(path: str | os.PathLike, manifest_row: Mapping | None = None) -> 
         raise InputError(f"{where}: no such file")
     try:
         if suffix in (".h5", ".hdf5"):
-            data, file_meta = _read_h5(path)
+            data, file_meta = _read_h5(path, _channels(row.get("channels")))
         elif suffix == ".npz":
             data, file_meta = _read_npz(path)
         elif suffix == ".csv":
@@ -292,17 +362,26 @@ def read_trace(path: str | os.PathLike, manifest_row: Mapping | None = None) -> 
         raise InputError(f"{where}: field sample_rate_hz: missing{hint}")
     order = meta.get("quadrant_order", DEFAULT_QUADRANT_ORDER)
     beta = meta.get("qpd_sensitivity_um")
-    if key == "qpd":
+    if key != "xy_um" and calibration is not None:
+        session = meta.get("session")
+        if session not in calibration:
+            raise InputError(f"{where}: field session: {session!r} is not in the calibration "
+                             f"(it has {', '.join(map(repr, calibration)) or 'no sessions'})")
+        beta = tuple(calibration[session])
+    if key != "xy_um":
         if beta is None:
-            raise InputError(f"{where}: field qpd_sensitivity_um: required to convert qpd volts to µm")
-        total = array.sum(axis=1)
+            raise InputError(f"{where}: field qpd_sensitivity_um: required to convert {key} volts to µm "
+                             "(or give a bead calibration: analyze --calibration)")
+        total = array.sum(axis=1) if key == "qpd" else array[:, 2]
         zero = np.flatnonzero(total == 0)
         if zero.size:
-            raise InputError(f"{where}: field qpd: quadrant sum is zero at {zero.size} sample(s), first at {zero[0]}")
-        xy_um = np.asarray(normalised_signal(array, order)) * np.asarray(beta)
+            what = "quadrant sum" if key == "qpd" else "SUM"
+            raise InputError(f"{where}: field {key}: {what} is zero at {zero.size} sample(s), first at {zero[0]}")
+        signal = normalised_signal(array, order) if key == "qpd" else array[:, :2] / array[:, 2:3]
+        xy_um = np.asarray(signal) * np.asarray(beta)
     else:
         xy_um = array
-    plausible.positions_um(where, key, xy_um, from_volts=key == "qpd")
+    plausible.positions_um(where, key, xy_um, from_volts=key != "xy_um")
     return Trace(
         path=where,
         xy_um=xy_um,
@@ -315,6 +394,8 @@ def read_trace(path: str | os.PathLike, manifest_row: Mapping | None = None) -> 
         qpd=array if key == "qpd" else None,
         qpd_sensitivity_um=beta,
         quadrant_order=order,
+        recording=meta.get("recording"),
+        xysum=array if key == "xysum" else None,
     )
 
 
@@ -322,9 +403,10 @@ def read_manifest(path: str | os.PathLike) -> list[dict]:
     """Read a manifest CSV into one dict per row, `trace_file` made absolute.
 
     Required columns: `trace_file, cilium_id, treatment, length_um, sample_rate_hz`;
-    optional: `qpd_sensitivity_um, session, channels, temperature_c, quadrant_order`.
-    Empty cells are dropped. Raises `InputError` naming the manifest, row (1 = first data
-    row) and field for a missing column or cell, a bad value or a repeated `cilium_id`.
+    optional: `qpd_sensitivity_um, session, channels, temperature_c, quadrant_order,
+    recording`. Empty cells are dropped; fields are CSV (quote a cell holding commas).
+    Raises `InputError` naming the manifest, row (1 = first data row) and field for a missing
+    column or cell, a bad value or a repeated `cilium_id` (allowed once per `recording`).
     """
     import pandas as pd
 
@@ -347,21 +429,24 @@ def read_manifest(path: str | os.PathLike) -> list[dict]:
             if c not in record:
                 raise InputError(f"{where}: field {c}: empty")
         _clean_metadata(where, record)
-        cid = record["cilium_id"]
+        cid = record["cilium_id"], record.get("recording")
         if cid in seen:
-            raise InputError(f"{where}: field cilium_id: {cid!r} repeats row {seen[cid]}")
+            again = "" if cid[1] is None else f" with recording {cid[1]!r}"
+            hint = "" if cid[1] is not None else " (a repeated recording of one cilium needs a recording column)"
+            raise InputError(f"{where}: field cilium_id: {cid[0]!r}{again} repeats row {seen[cid]}{hint}")
         seen[cid] = i
         record["trace_file"] = str((path.parent / record["trace_file"]).resolve())
         rows.append(record)
     return rows
 
 
-def _check_write(path: pathlib.Path, qpd, xy_um, metadata: Mapping):
+def _check_write(path: pathlib.Path, qpd, xysum, xy_um, metadata: Mapping):
     if path.suffix.lower() not in SUFFIXES:
         raise InputError(f"{path}: unknown trace format {path.suffix!r}; use one of {', '.join(SUFFIXES)}")
-    if (qpd is None) == (xy_um is None):
-        raise InputError(f"{path}: give exactly one of qpd or xy_um")
-    data = {"qpd": qpd} if qpd is not None else {"xy_um": xy_um}
+    given = {k: v for k, v in (("qpd", qpd), ("xysum", xysum), ("xy_um", xy_um)) if v is not None}
+    if len(given) != 1:
+        raise InputError(f"{path}: give exactly one of qpd, xysum or xy_um")
+    data = given
     key, array = _validate_data(str(path), data)
     meta = _clean_metadata(str(path), metadata)
     unknown = sorted(set(metadata) - set(METADATA_KEYS))
@@ -370,7 +455,7 @@ def _check_write(path: pathlib.Path, qpd, xy_um, metadata: Mapping):
     if "sample_rate_hz" not in meta:
         raise InputError(f"{path}: field sample_rate_hz: missing")
     if key == "qpd" and "qpd_sensitivity_um" not in meta:
-        raise InputError(f"{path}: field qpd_sensitivity_um: required with qpd")
+        raise InputError(f"{path}: field qpd_sensitivity_um: required with qpd")  # xysum: may come from a calibration
     return key, array, meta
 
 
@@ -389,13 +474,15 @@ def write_trace(
     xy_um=None,
     metadata: Mapping,
     force: bool = False,
+    xysum=None,
 ) -> pathlib.Path:
     """Write one trace file in the layout its suffix names (see the module docstring).
 
     Arguments:
         path: destination `.h5`/`.hdf5`, `.npz`, `.csv` or `.tdms`.
         qpd: quadrant voltages (N, 4), volts, columns in `metadata["quadrant_order"]`; or
-        xy_um: positions (N, 2), µm. Exactly one of the two.
+        xysum: detector X, Y, SUM outputs (N, 3), volts; or
+        xy_um: positions (N, 2), µm. Exactly one of the three.
         metadata: `sample_rate_hz` (required), and any of `cilium_id, treatment, length_um,
             session, temperature_c, quadrant_order, qpd_sensitivity_um` (required with qpd).
             CSV files keep no metadata: pair them with a manifest (`write_manifest`).
@@ -405,10 +492,10 @@ def write_trace(
         the path written (atomically: nothing partial is left on failure).
     """
     path = refuse_existing(path, force)
-    key, array, meta = _check_write(path, qpd, xy_um, metadata)
+    key, array, meta = _check_write(path, qpd, xysum, xy_um, metadata)
     meta = _plain(meta)
     suffix = path.suffix.lower()
-    columns = _QPD_COLUMNS if key == "qpd" else _XY_COLUMNS
+    columns = _COLUMNS[key]
     if suffix in (".h5", ".hdf5"):
         import h5py
 

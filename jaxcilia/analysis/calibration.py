@@ -1,0 +1,227 @@
+"""Passive power-spectrum calibration of a trapped bead: detector sensitivity β and trap k_T.
+
+A bead of diameter d in a fluid of viscosity η has Stokes drag γ = 3πηd (pN·s/µm; 1 Pa·s =
+1 pN·s/µm²), divided by Faxén's lateral wall factor
+1 − 9/16 (R/h) + 1/8 (R/h)³ − 45/256 (R/h)⁴ − 1/16 (R/h)⁵ when its centre is at height h
+above the surface (Happel & Brenner; R = d/2). Its recorded detector signal s (the
+sum-normalised difference of a quadrant or X/Y/SUM file) is fitted per axis with the aliased,
+diode-filtered Lorentzian of `psd.fit_psd` (corner f_c, diffusion D_s in signal²/s), and
+
+    β = √(D/D_s)  (µm per unit signal; D = k_BT/γ, µm²/s),     k_T = 2π γ f_c  (pN/µm),
+
+with se(β) = β·se(D_s)/(2 D_s) and se(k_T) = 2πγ·se(f_c) from the Whittle fit's Fisher
+information (d, η and T are taken as exact). Several files of one session are combined per
+axis by inverse-variance means, and the session's `k_T_pN_per_um` is the inverse-variance
+mean of its two axes (se 1/√Σw).
+
+`calibrate` writes one row per session (`CALIBRATION_COLUMNS`); `jaxcilia analyze
+--calibration` reads β from it (`read_calibration`) and `jaxcilia fit --calibration` reads
+`session, k_T_pN_per_um, k_T_se_pN_per_um`.
+"""
+
+import dataclasses
+import math
+import os
+import pathlib
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+from .. import _plausible as plausible
+from ..errors import InputError
+
+CALIBRATION_COLUMNS = (
+    "session",
+    "beta_x_um_per_V",
+    "beta_y_um_per_V",
+    "beta_x_se_um_per_V",
+    "beta_y_se_um_per_V",
+    "k_T_pN_per_um",
+    "k_T_se_pN_per_um",
+    "k_T_x_pN_per_um",
+    "k_T_x_se_pN_per_um",
+    "k_T_y_pN_per_um",
+    "k_T_y_se_pN_per_um",
+    "corner_x_hz",
+    "corner_y_hz",
+    "gamma_pN_s_per_um",
+    "temperature_K",
+    "bead_diameter_um",
+    "viscosity_pa_s",
+    "height_um",
+    "n_files",
+    "files",
+)
+"""Columns of a calibration CSV. β is in µm per unit detector signal: for quadrant and X/Y/SUM
+files the sum-normalised signal (V/V), which is what `qpd_sensitivity_um` multiplies."""
+
+
+def stokes_drag_pN_s_per_um(diameter_um: float, viscosity_pa_s: float, height_um: float | None = None) -> float:
+    """γ = 3πηd (pN·s/µm), divided by Faxén's lateral wall factor at centre height h (µm) if given."""
+    gamma = 3.0 * math.pi * viscosity_pa_s * diameter_um
+    if height_um is None:
+        return gamma
+    r = 0.5 * diameter_um / height_um
+    return gamma / (1.0 - 9.0 / 16.0 * r + r**3 / 8.0 - 45.0 / 256.0 * r**4 - r**5 / 16.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class BeadCalibration:
+    """One bead file's per-axis result (x, y): β µm/unit signal, k_T pN/µm, f_c Hz, with se."""
+
+    path: str
+    session: str
+    beta_um: tuple[float, float]
+    beta_se_um: tuple[float, float]
+    k_T_pN_per_um: tuple[float, float]
+    k_T_se_pN_per_um: tuple[float, float]
+    corner_hz: tuple[float, float]
+    gamma_pN_s_per_um: float
+    temperature_K: float
+
+
+def calibrate_bead(signal, sample_rate_hz: float, *, bead_diameter_um: float, viscosity_pa_s: float,
+                   temperature_K: float, height_um: float | None = None, f_diode_hz: float = math.inf,
+                   alpha_diode: float = 1.0, fit_diode: bool = False, n_segments: int = 8,
+                   path: str = "", session: str = ""):
+    """β and k_T per axis from one bead's detector signal (N, 2) (the module's equations)."""
+    from .. import units
+    from .psd import fit_psd
+
+    signal = np.asarray(signal, dtype=np.float64)
+    gamma = stokes_drag_pN_s_per_um(bead_diameter_um, viscosity_pa_s, height_um)
+    kbt = float(units.kbt_pN_um(temperature_K))
+    d_um2_per_s = kbt / gamma
+    beta, beta_se, k, k_se, fc = [], [], [], [], []
+    for axis, name in enumerate("xy"):
+        fit, _ = fit_psd(signal[:, axis] - signal[:, axis].mean(), sample_rate_hz, kbt, n_segments=n_segments,
+                         f_diode_hz=f_diode_hz, alpha_diode=alpha_diode, fit_diode=fit_diode)
+        if not fit.converged:
+            raise InputError(f"{path}: axis {name}: the bead's power-spectrum fit did not converge "
+                             "(is it a trapped bead? check --f-diode-hz and the sample rate)")
+        b = math.sqrt(d_um2_per_s / fit.diffusion_um2_per_s)
+        beta.append(b)
+        beta_se.append(0.5 * b * fit.diffusion_se_um2_per_s / fit.diffusion_um2_per_s)
+        k.append(2.0 * math.pi * gamma * fit.corner_hz)
+        k_se.append(2.0 * math.pi * gamma * fit.corner_se_hz)
+        fc.append(fit.corner_hz)
+    return BeadCalibration(path, session, tuple(beta), tuple(beta_se), tuple(k), tuple(k_se), tuple(fc), gamma,
+                           float(temperature_K))
+
+
+def _weighted(values, ses) -> tuple[float, float]:
+    """Inverse-variance mean and its standard error."""
+    w = 1.0 / np.asarray(ses, dtype=np.float64) ** 2
+    return float(np.sum(w * np.asarray(values)) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))
+
+
+def _bead_signal(path, row: Mapping | None, session: str | None):
+    """(signal (N, 2), sample rate, session, temperature °C) of a bead file: its detector signal, unscaled."""
+    from .io import read_trace
+
+    row = dict(row or {})
+    row["qpd_sensitivity_um"] = "1"  # the signal itself: β is what this calibration finds
+    if session is not None:
+        row["session"] = session
+    trace = read_trace(path, row)
+    if trace.qpd is None:
+        raise InputError(f"{path}: field xy_um: a bead file must hold detector signals (qpd or X/Y/SUM), not positions")
+    if not trace.session:
+        raise InputError(f"{path}: field session: missing (give --session NAME, or set it in the file or a manifest)")
+    return trace.xy_um, trace.sample_rate_hz, trace.session, trace.temperature_c
+
+
+def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float, viscosity_pa_s: float,
+              temperature_K: float | None = None, height_um: float | None = None, session: str | None = None,
+              f_diode_hz: float = math.inf, alpha_diode: float = 1.0, fit_diode: bool = False, progress: bool = False):
+    """Bead files (or a manifest, or a folder) → calibration `DataFrame`, one row per session.
+
+    Arguments:
+        sources: bead trace files, a folder of them, or a manifest CSV (as `analyze_traces`).
+        bead_diameter_um: d, µm. viscosity_pa_s: η, Pa·s (water at 25 °C: 8.9e-4).
+        temperature_K: T for k_BT; default each file's `temperature_c`.
+        height_um: bead centre height above the surface (Faxén correction); None: bulk.
+        session: session name for every file (default: each file's own `session`).
+        f_diode_hz, alpha_diode, fit_diode: the diode filter, as in `psd.fit_psd`.
+
+    Returns:
+        a DataFrame with `CALIBRATION_COLUMNS`.
+    """
+    import pandas as pd
+
+    from .. import _progress, units
+    from .cohort import _sources
+
+    for option, value, lo, hi, hint in (
+            ("--bead-diameter-um", bead_diameter_um, 0.05, 50.0, "a trapped bead is ~0.1–10 µm; looks like nm"),
+            ("--viscosity-pa-s", viscosity_pa_s, 1e-5, 10.0, "water is ~7e-4–1e-3 Pa·s; looks like mPa·s or cP")):
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise InputError(f"calibrate: option {option}: {value:g} is outside {lo:g}–{hi:g} ({hint})")
+    if temperature_K is not None:
+        plausible.temperature_k("calibrate", "option --temperature-k", temperature_K)
+    if height_um is not None and not height_um > 0.5 * bead_diameter_um:
+        raise InputError(f"calibrate: option --height-um: the centre height {height_um:g} µm must exceed the radius "
+                         f"{0.5 * bead_diameter_um:g} µm")
+    items = _sources(sources, None)
+    beads = []
+    for path, row in _progress.iterate(items, "calibrate", unit="file", enabled=progress):
+        signal, rate, name, temp_c = _bead_signal(path, row, session)
+        t_k = temperature_K if temperature_K is not None else float(units.celsius_to_kelvin(temp_c))
+        beads.append(calibrate_bead(signal, rate, bead_diameter_um=bead_diameter_um, viscosity_pa_s=viscosity_pa_s,
+                                    temperature_K=t_k, height_um=height_um, f_diode_hz=f_diode_hz,
+                                    alpha_diode=alpha_diode, fit_diode=fit_diode, path=str(path), session=name))
+    rows = []
+    for name in dict.fromkeys(b.session for b in beads):
+        own = [b for b in beads if b.session == name]
+        axes = {}
+        for i, a in enumerate("xy"):
+            axes[f"beta_{a}"] = _weighted([b.beta_um[i] for b in own], [b.beta_se_um[i] for b in own])
+            axes[f"k_{a}"] = _weighted([b.k_T_pN_per_um[i] for b in own], [b.k_T_se_pN_per_um[i] for b in own])
+        k, k_se = _weighted([axes["k_x"][0], axes["k_y"][0]], [axes["k_x"][1], axes["k_y"][1]])
+        rows.append({
+            "session": name,
+            "beta_x_um_per_V": axes["beta_x"][0], "beta_y_um_per_V": axes["beta_y"][0],
+            "beta_x_se_um_per_V": axes["beta_x"][1], "beta_y_se_um_per_V": axes["beta_y"][1],
+            "k_T_pN_per_um": k, "k_T_se_pN_per_um": k_se,
+            "k_T_x_pN_per_um": axes["k_x"][0], "k_T_x_se_pN_per_um": axes["k_x"][1],
+            "k_T_y_pN_per_um": axes["k_y"][0], "k_T_y_se_pN_per_um": axes["k_y"][1],
+            "corner_x_hz": float(np.mean([b.corner_hz[0] for b in own])),
+            "corner_y_hz": float(np.mean([b.corner_hz[1] for b in own])),
+            "gamma_pN_s_per_um": own[0].gamma_pN_s_per_um,
+            "temperature_K": float(np.mean([b.temperature_K for b in own])),
+            "bead_diameter_um": bead_diameter_um, "viscosity_pa_s": viscosity_pa_s,
+            "height_um": math.nan if height_um is None else height_um,
+            "n_files": len(own), "files": ";".join(pathlib.Path(b.path).name for b in own),
+        })
+    return pd.DataFrame(rows, columns=list(CALIBRATION_COLUMNS))
+
+
+def read_calibration(path: str | os.PathLike) -> dict[str, tuple[float, float]]:
+    """A calibration CSV → {session: (β_x, β_y)} (µm per unit signal), for `analyze --calibration`."""
+    import pandas as pd
+
+    path = pathlib.Path(path)
+    try:
+        table = pd.read_csv(path, dtype={"session": str}, keep_default_na=False)
+    except Exception as err:
+        raise InputError(f"{path}: unreadable calibration ({type(err).__name__}: {err})") from None
+    need = ("session", "beta_x_um_per_V", "beta_y_um_per_V")
+    absent = [c for c in need if c not in table.columns]
+    if absent:
+        raise InputError(f"{path}: missing calibration column(s) {', '.join(absent)} (write it with `jaxcilia calibrate`)")
+    out = {}
+    for i, rec in enumerate(table.to_dict("records"), start=1):
+        name = str(rec["session"]).strip()
+        beta = []
+        for c in need[1:]:
+            try:
+                b = float(rec[c])
+            except (TypeError, ValueError):
+                b = math.nan
+            if not (math.isfinite(b) and b != 0):
+                raise InputError(f"{path} row {i}: field {c}: must be a nonzero number, got {rec[c]!r}")
+            beta.append(b)
+        if name in out:
+            raise InputError(f"{path} row {i}: field session: {name!r} repeats an earlier row")
+        out[name] = (beta[0], beta[1])
+    return out
