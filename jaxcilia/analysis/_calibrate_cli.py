@@ -1,5 +1,66 @@
 """`jaxcilia calibrate`: bead traces → β (µm/V) and k_T (pN/µm) per session (calibration CSV)."""
 
+import math
+import pathlib
+from typing import Annotated, Optional
 
-def register(app, simulate_app) -> None:
-    pass
+import typer
+
+from .. import _progress
+from .._io import atomic_file, hold
+
+
+def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
+    """Add `calibrate` to the `jaxcilia` app."""
+
+    @app.command("calibrate")
+    def calibrate(
+        beads: Annotated[
+            list[pathlib.Path],
+            typer.Argument(help="Bead trace files (quadrant or X/Y/SUM volts; .h5, .npz, .csv, .tdms), folders or "
+                                "manifest CSVs."),
+        ],
+        output: Annotated[pathlib.Path, typer.Option("-o", "--output", help="Calibration CSV to write.")] = ...,
+        bead_diameter_um: Annotated[float, typer.Option("--bead-diameter-um", help="Bead diameter d, µm.")] = ...,
+        viscosity_pa_s: Annotated[
+            float, typer.Option("--viscosity-pa-s", "--viscosity", help="Fluid viscosity η, Pa·s (water, 25 °C: 8.9e-4).")
+        ] = ...,
+        temperature_k: Annotated[
+            Optional[float], typer.Option("--temperature-k", "--temperature-K", help="Temperature T, K (default: each file's temperature_c).")
+        ] = None,
+        height_um: Annotated[
+            Optional[float], typer.Option("--height-um", help="Bead centre height above the surface, µm (Faxén wall correction; default: bulk).")
+        ] = None,
+        session: Annotated[
+            Optional[str], typer.Option("--session", help="Session of every bead file (default: each file's session field).")
+        ] = None,
+        channels: Annotated[
+            Optional[str], typer.Option("--channels", help="Data columns/datasets (as in analyze): 4 quadrants or 3 X;Y;SUM.")
+        ] = None,
+        f_diode_hz: Annotated[float, typer.Option("--f-diode-hz", help="QPD diode low-pass corner, Hz (inf: none).")] = math.inf,
+        alpha_diode: Annotated[float, typer.Option("--alpha-diode", help="Unfiltered fraction α of the diode response.")] = 1.0,
+        fit_diode: Annotated[bool, typer.Option("--fit-diode", help="Fit f_diode and α too (start: the values above).")] = False,
+        force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")] = False,
+    ):
+        """Bead power spectra → detector sensitivity β (µm/V) and trap stiffness k_T (pN/µm) per session.
+
+        Stokes drag γ = 3πηd (Faxén-corrected with --height-um); per axis, the aliased,
+        diode-filtered Lorentzian fit gives f_c and D_V: β = √(k_BT/(γ D_V)), k_T = 2πγ f_c.
+        `analyze --calibration` uses β, `fit --calibration` uses k_T.
+        """
+        from ._cli import _check_options
+        from .calibration import calibrate as run
+        from .cohort import _sources
+
+        _check_options(10.0, None, f_diode_hz, alpha_diode, 0)
+        items = _sources(beads, None, channels)
+        hold(output, force, inputs=[*beads, *(p for p, _ in items)])
+        table = run(beads, bead_diameter_um=bead_diameter_um, viscosity_pa_s=viscosity_pa_s, temperature_K=temperature_k,
+                    height_um=height_um, session=session, f_diode_hz=f_diode_hz, alpha_diode=alpha_diode,
+                    fit_diode=fit_diode, progress=True, channels=channels)
+        with atomic_file(output) as fh:
+            table.to_csv(fh, index=False)
+        for _, r in table.iterrows():
+            _progress.wrote(f"{output}: session {r['session']}: β = {r['beta_x_um_per_V']:.4g}, {r['beta_y_um_per_V']:.4g} "
+                            f"µm/V, k_T = {r['k_T_pN_per_um']:.4g} ± {r['k_T_se_pN_per_um']:.2g} pN/µm "
+                            f"({r['n_files']} file(s))")

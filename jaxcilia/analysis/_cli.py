@@ -1,13 +1,12 @@
-"""`jaxcilia analyze`: trace files or a manifest → cohort CSV (INTERFACES.md)."""
+"""`jaxcilia analyze`: trace files, folders or manifests → cohort CSV (INTERFACES.md)."""
 
 import math
 import pathlib
-import sys
-from typing import Annotated, Optional
+from typing import Annotated, Literal, Optional
 
 import typer
 
-from .. import _io
+from .. import _io, _progress
 from .._io import atomic_dir, atomic_file, hold
 from ..errors import InputError
 
@@ -21,22 +20,35 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     def analyze(
         traces: Annotated[
             Optional[list[pathlib.Path]],
-            typer.Argument(help="Trace files (.h5, .npz, .csv, .tdms); CSV/TDMS need --manifest."),
+            typer.Argument(help="Trace files (.h5, .npz, .csv, .tdms), folders (their manifest.csv, else every "
+                                "trace file in them) or manifest CSVs; CSV/TDMS traces need a manifest."),
         ] = None,
         manifest: Annotated[
             Optional[pathlib.Path],
-            typer.Option(help="Manifest CSV: trace_file, cilium_id, treatment, length_um, sample_rate_hz[, ...]."),
+            typer.Option(help="Manifest CSV: trace_file, cilium_id, treatment, length_um, sample_rate_hz[, session, "
+                              "recording, channels, qpd_sensitivity_um, ...]."),
+        ] = None,
+        calibration: Annotated[
+            Optional[pathlib.Path],
+            typer.Option("--calibration", help="`jaxcilia calibrate` CSV: β per session, in place of qpd_sensitivity_um."),
+        ] = None,
+        channels: Annotated[
+            Optional[str],
+            typer.Option("--channels", help="Data columns/datasets of every trace whose manifest row names none: "
+                                            "4 quadrants, 3 X;Y;SUM or 2 x;y µm, separated by ';' (names may hold spaces)."),
         ] = None,
         output: Annotated[pathlib.Path, typer.Option("-o", "--output", help="Cohort CSV to write.")] = ...,
         plots: Annotated[
             Optional[pathlib.Path], typer.Option(help="Folder for per-trace MSD and PSD figures (PNG).")
         ] = None,
         axis: Annotated[
-            Optional[str], typer.Option(help="Report MSD∞ of one axis (x or y) instead of the x/y mean.")
+            Optional[Literal["x", "y"]], typer.Option(help="Report MSD∞ of one axis instead of the x/y mean.")
         ] = None,
-        model: Annotated[str, typer.Option(help="MSD model: overdamped (eq 13) or inertial (eq 3).")] = "overdamped",
+        model: Annotated[
+            Literal["overdamped", "inertial"], typer.Option(help="MSD model: overdamped (eq 13) or inertial (eq 3).")
+        ] = "overdamped",
         se_method: Annotated[
-            str, typer.Option(help="msd_inf_se_um2 from: bootstrap (block bootstrap) or subsets (paper).")
+            Literal["bootstrap", "subsets"], typer.Option(help="msd_inf_se_um2 from the block bootstrap or the paper's subsets.")
         ] = "bootstrap",
         window_tau: Annotated[float, typer.Option(help="Largest fitted lag, in units of the relaxation time τ.")] = 10.0,
         detrend: Annotated[
@@ -55,13 +67,13 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         Exit 0 when every fit converged; 3 when the cohort was written but some rows are
         flagged (status ≠ ok, MSD∞ NaN); 2 on bad input (nothing written).
         """
-        from .cohort import PSDOptions, analyze_traces
+        from .cohort import PSDOptions, _sources, analyze_traces
         from .fit import FitOptions
 
         if not traces and manifest is None:
-            raise InputError("analyze: give trace files or --manifest")
+            raise InputError("analyze: give trace files, a folder, a manifest or --manifest")
         _check_options(window_tau, detrend, f_diode_hz, alpha_diode, seed)
-        inputs = [*(traces or []), manifest, *(_manifest_traces(manifest) if manifest is not None else [])]
+        inputs = [*(traces or []), manifest, calibration, *(p for p, _ in _sources(traces or None, manifest))]
         hold(output, force, inputs=inputs)
         if plots is not None:
             if _io.same_or_inside(output, plots):
@@ -72,7 +84,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         kept = [] if plots is not None else None
         table = analyze_traces(
             traces or None, manifest=manifest, axis=axis, options=options, psd_options=psd,
-            detrend_degree=detrend, progress=True, keep=kept,
+            detrend_degree=detrend, progress=True, keep=kept, calibration=calibration, channels=channels,
         )
         with atomic_file(output) as fh:  # both written before either is renamed into place
             table.to_csv(fh, index=False)
@@ -83,16 +95,13 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
                     write_trace_figures(kept, tmp, model)
         flagged = table[table["status"] != "ok"]
         for _, row in flagged.iterrows():
-            print(f"jaxcilia: warning: {row['trace_file']}: {row['status']}", file=sys.stderr)
+            _progress.warn(f"{row['trace_file']}: {row['status']}")
+        repeated = int((table["n_recordings"] > 1).sum())
+        _progress.wrote(f"{output} ({len(table)} cilia{f', {repeated} averaged over repeated recordings' if repeated else ''}"
+                        f"{f', {len(flagged)} flagged' if len(flagged) else ''})" + (f" and {plots}/" if plots is not None else ""))
         if len(flagged):
             # SystemExit, not typer.Exit: click returns (not raises) Exit codes when not standalone.
             raise SystemExit(EXIT_NOT_CONVERGED)
-
-
-def _manifest_traces(manifest) -> list[str]:
-    from .io import read_manifest
-
-    return [row["trace_file"] for row in read_manifest(manifest)]
 
 
 def _check_options(window_tau, detrend, f_diode_hz, alpha_diode, seed):

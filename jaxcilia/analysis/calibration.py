@@ -124,7 +124,7 @@ def _bead_signal(path, row: Mapping | None, session: str | None):
     if session is not None:
         row["session"] = session
     trace = read_trace(path, row)
-    if trace.qpd is None:
+    if trace.qpd is None and trace.xysum is None:
         raise InputError(f"{path}: field xy_um: a bead file must hold detector signals (qpd or X/Y/SUM), not positions")
     if not trace.session:
         raise InputError(f"{path}: field session: missing (give --session NAME, or set it in the file or a manifest)")
@@ -133,7 +133,8 @@ def _bead_signal(path, row: Mapping | None, session: str | None):
 
 def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float, viscosity_pa_s: float,
               temperature_K: float | None = None, height_um: float | None = None, session: str | None = None,
-              f_diode_hz: float = math.inf, alpha_diode: float = 1.0, fit_diode: bool = False, progress: bool = False):
+              f_diode_hz: float = math.inf, alpha_diode: float = 1.0, fit_diode: bool = False,
+              channels: str | None = None, progress: bool = False):
     """Bead files (or a manifest, or a folder) → calibration `DataFrame`, one row per session.
 
     Arguments:
@@ -143,6 +144,8 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
         height_um: bead centre height above the surface (Faxén correction); None: bulk.
         session: session name for every file (default: each file's own `session`).
         f_diode_hz, alpha_diode, fit_diode: the diode filter, as in `psd.fit_psd`.
+        channels: the data columns of files whose manifest row names none (as `analyze_traces`).
+        progress: a progress bar on stderr.
 
     Returns:
         a DataFrame with `CALIBRATION_COLUMNS`.
@@ -162,7 +165,7 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
     if height_um is not None and not height_um > 0.5 * bead_diameter_um:
         raise InputError(f"calibrate: option --height-um: the centre height {height_um:g} µm must exceed the radius "
                          f"{0.5 * bead_diameter_um:g} µm")
-    items = _sources(sources, None)
+    items = _sources(sources, None, channels)
     beads = []
     for path, row in _progress.iterate(items, "calibrate", unit="file", enabled=progress):
         signal, rate, name, temp_c = _bead_signal(path, row, session)

@@ -1,20 +1,23 @@
 """`jaxcilia simulate dpd`: one coarse-grained cilium → a tip trace file (INTERFACES.md)."""
 
 import pathlib
+from typing import Literal
 
 import typer
 
+from .. import _progress
 from ..errors import InputError
+from ..solvers._cli import K_TRAP
 
 
 def _simulate_dpd(
     output: pathlib.Path = typer.Option(..., "-o", "--output", help="Trace file to write (.h5, .npz, .csv, .tdms); x, y in µm."),
     length_um: float = typer.Option(5.0, help="Cilium length L, µm."),
-    basal_body_temperature_K: float = typer.Option(None, "--basal-body-temperature-K", help="Basal-body temperature T_bb, K (default: the bath's, 312.15 K)."),
-    k_T_pN_per_um: float = typer.Option(15.5, "--k-T-pN-per-um", help="Trap stiffness k_T, pN/µm."),
+    basal_body_temperature_K: float = typer.Option(None, "--basal-body-temperature-k", "--basal-body-temperature-K", help="Basal-body temperature T_bb, K (default: the bath's, 312.15 K)."),
+    k_T_pN_per_um: float = typer.Option(15.5, *K_TRAP, help="Trap stiffness k_T, pN/µm."),
     persistence_um: float = typer.Option(None, help="Constant doublet persistence length, µm (default: the shell model's p(L))."),
-    solvent: str = typer.Option("implicit", help="'implicit' (Langevin beads) or 'dpd' (DPD water)."),
-    base: str = typer.Option("cell", help="'cell' (basal body, MTs, cortex, bilayer) or 'fixed' (clamped)."),
+    solvent: Literal["implicit", "dpd"] = typer.Option("implicit", help="'implicit' (Langevin beads) or 'dpd' (DPD water)."),
+    base: Literal["cell", "fixed"] = typer.Option("cell", help="'cell' (basal body, MTs, cortex, bilayer) or 'fixed' (clamped)."),
     segments: int = typer.Option(8, help="Bonds per doublet."),
     samples: int = typer.Option(2000, help="Tip samples to record."),
     every: int = typer.Option(50, help="Integration steps between samples."),
@@ -23,7 +26,7 @@ def _simulate_dpd(
     checkpoint_every: int = typer.Option(500, help="Samples between checkpoints."),
     resume: bool = typer.Option(False, "--resume", help="Continue from --checkpoint."),
     force: bool = typer.Option(False, "--force", help="Overwrite existing output."),
-    engine: str = typer.Option("jax", help="'jax' (our engine) or 'lammps' (the exported system on LAMMPS; --checkpoint is then its restart file)."),
+    engine: Literal["jax", "lammps"] = typer.Option("jax", help="'jax' (our engine) or 'lammps' (the exported system on LAMMPS; --checkpoint is then its restart file)."),
     ranks: int = typer.Option(1, help="MPI ranks of an --engine lammps run (1: in-process; more: mpiexec)."),
     launcher: str = typer.Option(None, help="MPI launcher before the rank count, e.g. 'srun --mpi=pmi2 -n' (default: the mpich wheel's 'mpiexec -n')."),
 ):
@@ -49,9 +52,9 @@ def _simulate_dpd(
     if length_um > 0:  # a non-positive length is named by `Geometry`
         plausible.length_um("simulate dpd", "option --length-um", length_um)
     if basal_body_temperature_K is not None:
-        plausible.temperature_k("simulate dpd", "option --basal-body-temperature-K", basal_body_temperature_K)
+        plausible.temperature_k("simulate dpd", "option --basal-body-temperature-k", basal_body_temperature_K)
     for option, value, low, high, hint in (
-            ("--k-T-pN-per-um", k_T_pN_per_um, 0.0, 1e4, "an optical trap is ~0.1–1000 pN/µm; looks like pN/m"),
+            ("--k-trap-pn-per-um", k_T_pN_per_um, 0.0, 1e4, "an optical trap is ~0.1–1000 pN/µm; looks like pN/m"),
             ("--persistence-um", persistence_um, 0.0, 1e6, "microtubule doublets: ~10²–10⁴ µm; looks like nm"),
             ("--segments", segments, 1, 200, "bonds per doublet; a few to a few tens"),
             ("--ranks", ranks, 1, 100_000, "MPI ranks")):
@@ -79,7 +82,7 @@ def _simulate_dpd(
                        checkpoint_every=checkpoint_every, resume=resume, force=force, progress=True,
                        launcher=launcher)
         write_tip_trace(output, model, out.tips, every, cilium_id=output.stem, force=force)
-        typer.echo(f"wrote {output} ({samples} samples on LAMMPS, {ranks} rank(s), L = {length_um:g} µm)", err=True)
+        _progress.wrote(f"{output} ({samples} samples on LAMMPS, {ranks} rank(s), L = {length_um:g} µm)")
         return
     key = jax.random.key(seed)
     if resume:
@@ -98,7 +101,7 @@ def _simulate_dpd(
             run.save(checkpoint, np.concatenate(chunks), force=True)
     tips = np.concatenate(chunks)[:samples]
     write_tip_trace(output, model, tips, every, cilium_id=output.stem, force=force)
-    typer.echo(f"wrote {output} ({samples} samples, L = {length_um:g} µm)", err=True)
+    _progress.wrote(f"{output} ({samples} samples, L = {length_um:g} µm)")
 
 
 def register(app, simulate_app):

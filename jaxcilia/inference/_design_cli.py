@@ -1,10 +1,13 @@
 """`jaxcilia design`: what a planned study can identify (`inference.design`)."""
 
 import pathlib
+from typing import Literal
 
 import typer
 
+from .. import _progress
 from ..errors import InputError
+from ..solvers._cli import K_TRAP
 
 
 def _pair(field: str, text: str) -> tuple[float, float]:
@@ -41,16 +44,16 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         output: pathlib.Path = typer.Option(..., "-o", "--output", help="output CSV (one row per parameter and contrast)"),
         groups: str = typer.Option("untreated,taxol,hif_inhibitor", "--groups", help="groups, reference first (true values: the paper's, SPEC §6)"),
         n_per_group: int = typer.Option(25, "--n-per-group", help="cilia per group"),
-        k_T: float = typer.Option(15.5, "--k-T-pN-per-um", help="trap stiffness, pN/µm"),
+        k_T: float = typer.Option(15.5, *K_TRAP, help="trap stiffness k_T, pN/µm"),
         length_range: str = typer.Option("2,10", "--length-range-um", help="uniform length range LOW,HIGH, µm"),
         length_sigma_um: float = typer.Option(0.3, "--length-sigma-um", help="length measurement error σ_L, µm"),
         msd_sigma_log: float = typer.Option(0.1, "--msd-sigma-log", help="relative MSD∞ error beyond the recording statistics"),
         duration_s: float = typer.Option(None, "--duration-s", help="recording time per cilium, s (adds the analysis' error model)"),
         sample_rate_hz: float = typer.Option(1e4, "--sample-rate-hz", help="samples per second"),
-        model: str = typer.Option("shell-bb", "--model", help="classical | generalized | shell | shell-bb"),
+        model: Literal["classical", "generalized", "shell", "shell-bb"] = typer.Option("shell-bb", "--model", help="model variant"),
         effect: list[str] = typer.Option([], "--effect", help="GROUP:PARAMETER:FACTOR, the treated truth = reference × FACTOR (repeatable)"),
-        k_T_calibration_sd_log: float = typer.Option(None, "--k-T-calibration-sd-log", help="sd of log k_T from a bead calibration"),
-        method: str = typer.Option("grid", "--method", help="grid (validated against NUTS) | laplace (fast, optimistic)"),
+        k_T_calibration_sd_log: float = typer.Option(None, "--k-trap-calibration-sd-log", "--k-T-calibration-sd-log", help="sd of log k_T from a bead calibration"),
+        method: Literal["grid", "laplace"] = typer.Option("grid", "--method", help="grid (validated against NUTS) or laplace (fast, optimistic)"),
         force: bool = typer.Option(False, "--force", help="overwrite an existing output file"),
     ):
         """Expected posterior sd (log), contraction and verdict per parameter, and P(detect) per contrast, of a planned study."""
@@ -70,9 +73,11 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         d = D.Design(groups=truth, n_per_group=n_per_group, k_T_pN_per_um=k_T, length_um=_pair("length-range-um", length_range),
                      length_sigma_um=length_sigma_um, msd_sigma_log=msd_sigma_log, duration_s=duration_s,
                      sample_rate_hz=sample_rate_hz, variant=model, reference=names[0], k_T_calibration_sd_log=k_T_calibration_sd_log)
-        table = D.design(d, method=method)
+        with _progress.bar(None, f"design ({method})", unit="step") as b:
+            b.set_postfix_str(f"{len(names)} groups × {n_per_group} cilia, {model}")
+            table = D.design(d, method=method)
         with atomic_file(output, "w") as fh:
             table.to_csv(fh, index=False)
         params = table[~table.parameter.str.startswith("ratio_vs_")]
         counts = params.verdict.str.split(":").str[0].value_counts()
-        print(f"wrote {output}: {len(params)} parameters, " + ", ".join(f"{n} {v}" for v, n in counts.items()))
+        _progress.wrote(f"{output}: {len(params)} parameters, " + ", ".join(f"{n} {v}" for v, n in counts.items()))

@@ -7,7 +7,7 @@ from .._lazy import attach
 __getattr__, __dir__, __all__ = attach(
     __name__,
     {
-        "._detector": ["Detector", "ideal_quadrants", "low_pass", "quadrant_voltages", "quantise", "xy_sum_voltages"],
+        "._detector": ["Detector", "ideal_quadrants", "low_pass", "quadrant_voltages", "quantise"],
         "._langevin": ["force_noise_intensity", "simulate_tip", "solve_tip_sde", "tip_msd", "tip_observable",
                        "tip_system"],
         "._linear": ["AbstractLinearSDE", "DenseLinearSDE", "ModalLinearSDE", "autocovariance", "msd", "simulate",

@@ -2,24 +2,29 @@
 
 import math
 import pathlib
-from typing import Annotated, Optional
+from typing import Annotated, Literal, Optional
 
 import typer
 
 from .. import _plausible as plausible
+from .. import _progress
 from .._io import atomic_dir, hold
 from ..errors import InputError
+
+K_TRAP = ("--k-trap-pn-per-um", "--k-trap-pN-per-um", "--k-T-pN-per-um", "--k-t-pn-per-um")
+"""The trap stiffness k_T (pN/µm), one name in every command (`simulate langevin|beam|dpd`, `design`):
+the first is canonical, the others (earlier spellings) still accepted."""
 
 _TRACE_SUFFIXES = (".h5", ".hdf5", ".npz", ".csv", ".tdms")
 _OPTION_OF_FIELD = {
     "Geometry.length_um": "--length-um",
-    "Trap.k_T_pN_per_um": "--k-trap-pN-per-um",
-    "BasalBody.theta_bb_um4_per_pN": "--theta-bb-um4-per-pN",
-    "BasalBody.J_pN_um_per_rad": "--J-pN-um-per-rad",
-    "BasalBody.alpha_pN_um_per_rad2": "--alpha-pN-um-per-rad2",
-    "ShellMaterial.G_over_Ez": "--G-over-Ez",
+    "Trap.k_T_pN_per_um": "--k-trap-pn-per-um",
+    "BasalBody.theta_bb_um4_per_pN": "--theta-bb-um4-per-pn",
+    "BasalBody.J_pN_um_per_rad": "--j-pn-um-per-rad",
+    "BasalBody.alpha_pN_um_per_rad2": "--alpha-pn-um-per-rad2",
+    "ShellMaterial.G_over_Ez": "--g-over-ez",
     "Fluid.temperature_K": "--temperature-c",
-    "Cilium.drag_per_length_pN_s_per_um2": "--drag-per-length-pN-s-per-um2",
+    "Cilium.drag_per_length_pN_s_per_um2": "--drag-per-length-pn-s-per-um2",
     "Detector.sensitivity_um": "--qpd-sensitivity-um",
     "Detector.sum_volts": "--sum-volts",
     "Detector.noise_volts_rms": "--noise-volts-rms",
@@ -44,7 +49,7 @@ def _cilium(command, length_um, k_trap, theta_bb, G_over_Ez, J, alpha, drag, tem
     if drag_model not in DRAG_MODELS:
         raise InputError(f"simulate {command}: option --drag-model: {drag_model!r} is not one of {', '.join(DRAG_MODELS)}")
     if drag_model != "rft" and drag is not None:
-        raise InputError(f"simulate {command}: option --drag-per-length-pN-s-per-um2: give it or --drag-model {drag_model}, not both")
+        raise InputError(f"simulate {command}: option --drag-per-length-pn-s-per-um2: give it or --drag-model {drag_model}, not both")
     if drag_frequency_hz is not None and not (drag_frequency_hz > 0 and math.isfinite(drag_frequency_hz)):
         raise InputError(f"simulate {command}: option --drag-frequency-hz: must be positive, got {drag_frequency_hz}")
     if length_um > 0:  # a non-positive length is named by `Geometry`
@@ -83,8 +88,8 @@ def _detector(command, sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
 MAX_SAMPLES = 5e7
 """Most samples per run (all traces): 5e7 × 6 float64 columns (x, y, four quadrants) is 2.4 GB."""
 _RANGES = {  # option: (least, most, likely mistake beyond the most)
-    "--k-trap-pN-per-um": (0.0, 1e4, "an optical trap is ~0.1–1000 pN/µm; looks like pN/m"),
-    "--G-over-Ez": (0.0, 1.0, "a shear modulus below the Young's modulus: G/E_z ≤ 1"),
+    "--k-trap-pn-per-um": (0.0, 1e4, "an optical trap is ~0.1–1000 pN/µm; looks like pN/m"),
+    "--g-over-ez": (0.0, 1.0, "a shear modulus below the Young's modulus: G/E_z ≤ 1"),
     "--qpd-sensitivity-um": (1e-4, 100.0, "β is µm per unit signal; looks like nm"),
     "--n-nodes": (2, 2000, "a finer mesh changes nothing but the run time"),
 }
@@ -114,19 +119,6 @@ def _n_samples(command, duration_s, sample_rate_hz, n_traces) -> int:
     return n
 
 
-def _progress(total: int, label: str):
-    from tqdm.auto import tqdm
-
-    bar = tqdm(total=total, desc=label, unit="sample", leave=False, disable=None)
-
-    def update(done):
-        bar.update(done - bar.n)
-        if done >= total:
-            bar.close()
-
-    return update
-
-
 def _write(command, output, fmt, force, xy_um, detector, positions, sample_rate_hz, meta, seed):
     """Write each trace (volts through the detector, or positions) as one file or a folder + manifest."""
     import jax
@@ -153,15 +145,19 @@ def _write(command, output, fmt, force, xy_um, detector, positions, sample_rate_
         write_trace(path, qpd=volts, metadata=row, force=force)
         return row
 
+    what = "positions" if positions else "QPD volts"
     if single:
         record(0, output)
+        _progress.wrote(f"{output} (1 trace, {xy_um.shape[1]} samples, {what})")
         return
     with atomic_dir(output, force) as tmp:
         rows = []
-        for i in range(xy_um.shape[0]):
+        for i in _progress.iterate(range(xy_um.shape[0]), f"simulate {command}: write", unit="trace"):
             name = f"{meta['cilium_id']}_{i:03d}.{fmt}"
             rows.append(dict(record(i, tmp / name), trace_file=name))
         write_manifest(tmp / "manifest.csv", rows)
+    _progress.wrote(f"{output}/ ({len(rows)} .{fmt} traces of {xy_um.shape[1]} samples, {what}) and "
+                    f"{output}/manifest.csv (`jaxcilia analyze {output}` reads it)")
 
 
 Output = Annotated[
@@ -170,16 +166,17 @@ Output = Annotated[
 ]
 Force = Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")]
 LengthUm = Annotated[float, typer.Option("--length-um", help="Cilium length L, µm.")]
-KTrap = Annotated[float, typer.Option("--k-trap-pN-per-um", help="Trap stiffness k_T, pN/µm.")]
-ThetaBB = Annotated[float, typer.Option("--theta-bb-um4-per-pN", help="Basal-body noise θ_bb = MSD_bb/γ₀, µm⁴/pN (eq 7).")]
-GOverEz = Annotated[float, typer.Option("--G-over-Ez", help="Shell shear modulus ratio G/E_z (eqs 5, 30).")]
-JOption = Annotated[float, typer.Option("--J-pN-um-per-rad", help="Basal rotary stiffness J, pN·µm/rad (inf: clamped).")]
+KTrap = Annotated[float, typer.Option(*K_TRAP, help="Trap stiffness k_T, pN/µm.")]
+ThetaBB = Annotated[float, typer.Option("--theta-bb-um4-per-pn", "--theta-bb-um4-per-pN", help="Basal-body noise θ_bb = MSD_bb/γ₀, µm⁴/pN (eq 7).")]
+GOverEz = Annotated[float, typer.Option("--g-over-ez", "--G-over-Ez", help="Shell shear modulus ratio G/E_z (eqs 5, 30).")]
+JOption = Annotated[float, typer.Option("--j-pn-um-per-rad", "--J-pN-um-per-rad", help="Basal rotary stiffness J, pN·µm/rad (inf: clamped).")]
 Drag = Annotated[
     Optional[float],
-    typer.Option("--drag-per-length-pN-s-per-um2", help="Drag per length γ₀, pN·s/µm² (default: resistive-force theory)."),
+    typer.Option("--drag-per-length-pn-s-per-um2", "--drag-per-length-pN-s-per-um2", help="Drag per length γ₀, pN·s/µm² (default: resistive-force theory)."),
 ]
 DragModel = Annotated[
-    str, typer.Option("--drag-model", help="γ₀ from rft (resistive-force theory) or oseen-lamb (eqs 14, 15).")
+    Literal["rft", "oseen-lamb"],
+    typer.Option("--drag-model", help="γ₀ from rft (resistive-force theory) or oseen-lamb (eqs 14, 15)."),
 ]
 DragFreq = Annotated[
     Optional[float],
@@ -192,7 +189,7 @@ NTraces = Annotated[int, typer.Option("--n-traces", help="Number of independent 
 Seed = Annotated[int, typer.Option("--seed", help="PRNG seed (same seed, same traces).")]
 NoBB = Annotated[bool, typer.Option("--no-basal-body", help="Thermal noise only (no eq 7 basal-body noise).")]
 Positions = Annotated[bool, typer.Option("--positions", help="Write positions xy_um (µm) instead of QPD volts.")]
-Fmt = Annotated[str, typer.Option("--format", help="File format inside an output folder: h5, npz, csv or tdms.")]
+Fmt = Annotated[Literal["h5", "npz", "csv", "tdms"], typer.Option("--format", help="File format inside an output folder.")]
 Treatment = Annotated[str, typer.Option("--treatment", help="Treatment label written to each trace.")]
 CiliumId = Annotated[str, typer.Option("--cilium-id", help="cilium_id (a prefix when several traces).")]
 Sensitivity = Annotated[float, typer.Option("--qpd-sensitivity-um", help="QPD sensitivity β, µm per unit normalised signal.")]
@@ -218,7 +215,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         drag_model: DragModel = "rft",
         drag_frequency_hz: DragFreq = None,
         temperature_c: TempC = 39.0,
-        mass: Annotated[float, typer.Option("--mass-pN-s2-per-um", help="Effective tip mass m, pN·s²/µm (0: overdamped).")] = 0.0,
+        mass: Annotated[float, typer.Option("--mass-pn-s2-per-um", "--mass-pN-s2-per-um", help="Effective tip mass m, pN·s²/µm (0: overdamped).")] = 0.0,
         duration_s: Duration = 10.0,
         sample_rate_hz: Rate = 1e4,
         n_traces: NTraces = 1,
@@ -245,15 +242,15 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from ._langevin import simulate_tip
 
         hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
-        _in_ranges("langevin", **{"--k-trap-pN-per-um": k_trap, "--G-over-Ez": g_over_ez, "--qpd-sensitivity-um": sensitivity})
+        _in_ranges("langevin", **{"--k-trap-pn-per-um": k_trap, "--g-over-ez": g_over_ez, "--qpd-sensitivity-um": sensitivity})
         c = _cilium("langevin", length_um, k_trap, theta_bb, g_over_ez, j_rot, 0.0, drag, temperature_c, drag_model, drag_frequency_hz)
         det = _detector("langevin", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
         n = _n_samples("langevin", duration_s, sample_rate_hz, n_traces)
         if not (mass >= 0 and math.isfinite(mass)):
-            raise InputError(f"simulate langevin: option --mass-pN-s2-per-um: must be >= 0, got {mass}")
+            raise InputError(f"simulate langevin: option --mass-pn-s2-per-um: must be >= 0, got {mass}")
         xy = simulate_tip(
             c, jax.random.key(seed), n, sample_rate_hz, n_traces, mass if mass > 0 else 0.0,
-            basal_body=not no_basal_body, progress=_progress(n, "langevin"),
+            basal_body=not no_basal_body, progress=_progress.counter(n, "simulate langevin", unit="sample"),
         )
         meta = _meta(cilium_id, treatment, length_um, sample_rate_hz, temperature_c, f"synthetic-langevin-seed{seed}")
         _write("langevin", output, fmt, force, xy, det, positions, sample_rate_hz, meta, seed)
@@ -267,7 +264,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         g_over_ez: GOverEz = 4.28e-6,
         j_rot: JOption = math.inf,
         alpha: Annotated[
-            float, typer.Option("--alpha-pN-um-per-rad2", help="Nonlinear base coefficient α of Jθ + αθ², pN·µm/rad² (needs finite J, --no-basal-body).")
+            float, typer.Option("--alpha-pn-um-per-rad2", "--alpha-pN-um-per-rad2", help="Nonlinear base coefficient α of Jθ + αθ², pN·µm/rad² (needs finite J, --no-basal-body).")
         ] = 0.0,
         drag: Drag = None,
         drag_model: DragModel = "rft",
@@ -300,7 +297,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from ._beam import simulate_beam
 
         hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
-        _in_ranges("beam", **{"--k-trap-pN-per-um": k_trap, "--G-over-Ez": g_over_ez, "--qpd-sensitivity-um": sensitivity,
+        _in_ranges("beam", **{"--k-trap-pn-per-um": k_trap, "--g-over-ez": g_over_ez, "--qpd-sensitivity-um": sensitivity,
                               "--n-nodes": n_nodes})
         c = _cilium("beam", length_um, k_trap, theta_bb, g_over_ez, j_rot, alpha, drag, temperature_c, drag_model, drag_frequency_hz)
         det = _detector("beam", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
@@ -308,12 +305,12 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         if n_nodes < 2:
             raise InputError(f"simulate beam: option --n-nodes: must be >= 2, got {n_nodes}")
         if alpha != 0 and not no_basal_body:
-            raise InputError("simulate beam: option --alpha-pN-um-per-rad2: a nonlinear base needs --no-basal-body")
+            raise InputError("simulate beam: option --alpha-pn-um-per-rad2: a nonlinear base needs --no-basal-body")
         if alpha != 0 and math.isinf(j_rot):
-            raise InputError("simulate beam: option --alpha-pN-um-per-rad2: a nonlinear base needs a finite --J-pN-um-per-rad")
+            raise InputError("simulate beam: option --alpha-pn-um-per-rad2: a nonlinear base needs a finite --j-pn-um-per-rad")
         xy = simulate_beam(
             c, jax.random.key(seed), n, sample_rate_hz, n_traces, n_nodes,
-            basal_body=not no_basal_body, progress=_progress(n, "beam"),
+            basal_body=not no_basal_body, progress=_progress.counter(n, "simulate beam", unit="sample"),
         )
         meta = _meta(cilium_id, treatment, length_um, sample_rate_hz, temperature_c, f"synthetic-beam-seed{seed}")
         _write("beam", output, fmt, force, xy, det, positions, sample_rate_hz, meta, seed)
