@@ -133,7 +133,7 @@ def test_writer_refuses_to_overwrite_and_bad_input(tmp_path):
         write_trace(path, xy_um=np.ones((4, 2)), metadata={"sample_rate_hz": 1e4})
     write_trace(path, xy_um=xy, metadata={"sample_rate_hz": 1e4}, force=True)
     np.testing.assert_array_equal(read_trace(path).xy_um, xy)
-    with pytest.raises(InputError, match="exactly one of qpd or xy_um"):
+    with pytest.raises(InputError, match="exactly one of qpd, xysum or xy_um"):
         write_trace(tmp_path / "u.npz", metadata={"sample_rate_hz": 1e4})
     with pytest.raises(InputError, match="unknown metadata field"):
         write_trace(tmp_path / "u.npz", xy_um=np.ones((4, 2)), metadata={"sample_rate_hz": 1e4, "colour": "red"})

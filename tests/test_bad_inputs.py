@@ -61,7 +61,7 @@ ANALYZE_OPTIONS = [
     (["--seed", "-3"], "--seed"),
     (["--axis", "z"], "axis"),
     (["--model", "ballistic"], "model"),
-    (["--se-method", "jackknife"], "se_method"),
+    (["--se-method", "jackknife"], "se-method"),
     (["--window-tau", "ten"], "--window-tau"),
 ]
 SIMULATE_OPTIONS = [
@@ -75,7 +75,7 @@ SIMULATE_OPTIONS = [
     (["dpd", "--segments", "0"], "--segments"),
     (["dpd", "--ranks", "0"], "--ranks"),
     (["langevin", "--k-trap-pN-per-um", "15500"], "looks like pN/m"),
-    (["langevin", "--G-over-Ez", "3"], "--G-over-Ez"),
+    (["langevin", "--G-over-Ez", "3"], "--g-over-ez"),  # the old spelling, named by the canonical one
     (["beam", "--qpd-sensitivity-um", "500"], "looks like nm"),
     (["beam", "--n-nodes", "100000"], "--n-nodes"),
     (["langevin", "--duration-s", "1e6"], "memory"),

@@ -109,8 +109,8 @@ class Trace:
         return 1.0 / self.sample_rate_hz
 
     def metadata(self) -> dict:
-        """The metadata keys of this trace as plain Python values (None where absent)."""
-        return {k: getattr(self, k) for k in METADATA_KEYS}
+        """The metadata keys of this trace as plain Python values (None where absent; `recording` only when set)."""
+        return {k: getattr(self, k) for k in METADATA_KEYS if k != "recording" or self.recording is not None}
 
 
 def _missing(value) -> bool:
