@@ -7,7 +7,8 @@ Wall time (median of interleaved repeats, fresh interpreters) of
   first run that is not counted), whose import share `-X importtime` reports,
 
 against their peer `python -c pass` (the interpreter alone), printed as seconds and as the
-ratio to the peer. Usage: python benchmarks/cli_startup.py [--repeats N] [--no-analyze].
+ratio to the peer. Usage: python benchmarks/cli_startup.py [--repeats N] [--no-analyze] [--root DIR]
+(`--root`: another checkout to time, e.g. the release before the lazy imports).
 """
 
 import argparse
@@ -20,20 +21,20 @@ import sys
 import tempfile
 import time
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+ENV = dict(os.environ)
 
 
 def wall(cmd: list[str]) -> float:
+    """Seconds of `cmd` in a fresh interpreter (NaN if it fails, e.g. `--version` before it existed)."""
     start = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, env=ENV, timeout=600)
-    return time.perf_counter() - start
+    done = subprocess.run(cmd, capture_output=True, env=ENV, timeout=600, cwd=tempfile.gettempdir())
+    return time.perf_counter() - start if done.returncode == 0 else float("nan")
 
 
 def import_seconds(cmd: list[str]) -> float:
     """Total cumulative import time of the top-level imports (`-X importtime`), s."""
     done = subprocess.run([cmd[0], "-X", "importtime", *cmd[1:]], capture_output=True, text=True, env=ENV,
-                          timeout=600)
+                          timeout=600, cwd=tempfile.gettempdir())  # not this folder: `-m` looks there first
     total = 0
     for line in done.stderr.splitlines():
         m = re.match(r"import time:\s+\d+ \|\s+(\d+) \| (\S.*)$", line)
@@ -46,7 +47,13 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-analyze", action="store_true")
+    parser.add_argument("--root", type=pathlib.Path, default=pathlib.Path(__file__).resolve().parents[1])
     args = parser.parse_args()
+    ENV["PYTHONPATH"] = os.pathsep.join([str(args.root.resolve()), os.environ.get("PYTHONPATH", "")])
+    print(f"checkout: {args.root.resolve()}")
+    check = subprocess.run([sys.executable, "-c", "import jaxcilia; print(jaxcilia.__file__)"], capture_output=True,
+                           text=True, env=ENV, cwd=tempfile.gettempdir(), timeout=600)
+    print(f"jaxcilia from: {check.stdout.strip()}")
     py = sys.executable
     cases = {
         "python -c pass (peer)": [py, "-c", "pass"],
@@ -58,7 +65,7 @@ def main():
         if not args.no_analyze:
             trace = pathlib.Path(tmp) / "tip.h5"
             subprocess.run([py, "-m", "jaxcilia", "simulate", "langevin", "-o", str(trace), "--duration-s", "30"],
-                           check=True, capture_output=True, env=ENV, timeout=600)
+                           check=True, capture_output=True, env=ENV, timeout=600, cwd=tmp)
             analyze = [py, "-m", "jaxcilia", "analyze", str(trace), "-o", str(pathlib.Path(tmp) / "c.csv"), "--force"]
             wall(analyze)  # fills the compilation cache: the timed runs are warm
             cases["jaxcilia analyze (one 30 s trace, warm)"] = analyze

@@ -12,7 +12,7 @@ from ._lazy import attach
 if "jax" in sys.modules:  # JAX already running: float64 now, as the modules would on import
     from . import _x64  # noqa: F401
 
-__getattr__, __dir__, __all__ = attach(
+_exports, __dir__, __all__ = attach(
     __name__,
     {
         ".params": ["BasalBody", "Cilium", "Fluid", "Geometry", "ShellMaterial", "Trap", "check",
@@ -34,13 +34,12 @@ __getattr__, __dir__, __all__ = attach(
 )
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
+def __getattr__(name):
+    if name == "__version__":  # read on demand: importlib.metadata costs more than the rest of `import jaxcilia`
+        from importlib.metadata import PackageNotFoundError, version
 
-    try:
-        return version("jaxcilia")
-    except PackageNotFoundError:  # a source tree that was never installed
-        return "0+unknown"
-
-
-__version__ = _version()
+        try:
+            return version("jaxcilia")
+        except PackageNotFoundError:  # a source tree that was never installed
+            return "0+unknown"
+    return _exports(name)

@@ -6,8 +6,6 @@ names the likely mistake ("looks like nm"), never passed on to a fit that would 
 
 import math
 
-import numpy as np
-
 from .errors import InputError
 
 LENGTH_UM = (0.2, 100.0)
@@ -63,8 +61,9 @@ def sample_rate_hz(where: str, field: str, x: float) -> float:
     return x
 
 
-def positions_um(where: str, field: str, xy_um: np.ndarray, from_volts: bool) -> np.ndarray:
+def positions_um(where: str, field: str, xy_um, from_volts: bool):
     """Refuse a trace with a constant axis or an rms excursion outside `POSITION_RMS_UM`."""
+    import numpy as np  # here: the CLI's option checks import this module, and `--help` no NumPy
     lo, hi = POSITION_RMS_UM
     rms, span = np.std(xy_um, axis=0), np.ptp(xy_um, axis=0)
     for name, r, d in zip("xy", rms, span):
