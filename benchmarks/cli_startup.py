@@ -7,8 +7,9 @@ Wall time (median of interleaved repeats, fresh interpreters) of
   first run that is not counted), whose import share `-X importtime` reports,
 
 against their peer `python -c pass` (the interpreter alone), printed as seconds and as the
-ratio to the peer. Usage: python benchmarks/cli_startup.py [--repeats N] [--no-analyze] [--root DIR]
-(`--root`: another checkout to time, e.g. the release before the lazy imports).
+ratio to the peer. `--baseline DIR` times another checkout (e.g. the release before the lazy
+imports) interleaved with this one, so that machine load hits both alike.
+Usage: python benchmarks/cli_startup.py [--repeats N] [--no-analyze] [--baseline DIR]
 """
 
 import argparse
@@ -21,24 +22,28 @@ import sys
 import tempfile
 import time
 
-ENV = dict(os.environ)
+HERE = pathlib.Path(__file__).resolve().parents[1]
 
 
-def wall(cmd: list[str]) -> float:
+def _env(root: pathlib.Path) -> dict:
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+
+
+def wall(cmd: list[str], env: dict) -> float:
     """Seconds of `cmd` in a fresh interpreter (NaN if it fails, e.g. `--version` before it existed)."""
-    start = time.perf_counter()
-    done = subprocess.run(cmd, capture_output=True, env=ENV, timeout=600, cwd=tempfile.gettempdir())
+    start = time.perf_counter()  # run elsewhere than a checkout: `python -m` looks in the cwd first
+    done = subprocess.run(cmd, capture_output=True, env=env, timeout=600, cwd=tempfile.gettempdir())
     return time.perf_counter() - start if done.returncode == 0 else float("nan")
 
 
-def import_seconds(cmd: list[str]) -> float:
+def import_seconds(cmd: list[str], env: dict) -> float:
     """Total cumulative import time of the top-level imports (`-X importtime`), s."""
-    done = subprocess.run([cmd[0], "-X", "importtime", *cmd[1:]], capture_output=True, text=True, env=ENV,
-                          timeout=600, cwd=tempfile.gettempdir())  # not this folder: `-m` looks there first
+    done = subprocess.run([cmd[0], "-X", "importtime", *cmd[1:]], capture_output=True, text=True, env=env,
+                          timeout=600, cwd=tempfile.gettempdir())
     total = 0
     for line in done.stderr.splitlines():
         m = re.match(r"import time:\s+\d+ \|\s+(\d+) \| (\S.*)$", line)
-        if m and not m.group(2).startswith(" "):
+        if m:
             total += int(m.group(1))
     return total / 1e6
 
@@ -47,39 +52,40 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-analyze", action="store_true")
-    parser.add_argument("--root", type=pathlib.Path, default=pathlib.Path(__file__).resolve().parents[1])
+    parser.add_argument("--baseline", type=pathlib.Path, default=None)
     args = parser.parse_args()
-    ENV["PYTHONPATH"] = os.pathsep.join([str(args.root.resolve()), os.environ.get("PYTHONPATH", "")])
-    print(f"checkout: {args.root.resolve()}")
-    check = subprocess.run([sys.executable, "-c", "import jaxcilia; print(jaxcilia.__file__)"], capture_output=True,
-                           text=True, env=ENV, cwd=tempfile.gettempdir(), timeout=600)
-    print(f"jaxcilia from: {check.stdout.strip()}")
+    roots = {"this": HERE, **({"baseline": args.baseline.resolve()} if args.baseline else {})}
     py = sys.executable
-    cases = {
-        "python -c pass (peer)": [py, "-c", "pass"],
-        "jaxcilia --help": [py, "-m", "jaxcilia", "--help"],
-        "jaxcilia --version": [py, "-m", "jaxcilia", "--version"],
-        "import jaxcilia": [py, "-c", "import jaxcilia"],
-    }
     with tempfile.TemporaryDirectory() as tmp:
-        if not args.no_analyze:
-            trace = pathlib.Path(tmp) / "tip.h5"
-            subprocess.run([py, "-m", "jaxcilia", "simulate", "langevin", "-o", str(trace), "--duration-s", "30"],
-                           check=True, capture_output=True, env=ENV, timeout=600, cwd=tmp)
-            analyze = [py, "-m", "jaxcilia", "analyze", str(trace), "-o", str(pathlib.Path(tmp) / "c.csv"), "--force"]
-            wall(analyze)  # fills the compilation cache: the timed runs are warm
-            cases["jaxcilia analyze (one 30 s trace, warm)"] = analyze
+        cases = {"python -c pass (peer)": ("this", [py, "-c", "pass"])}
+        for label, root in roots.items():
+            found = subprocess.run([py, "-c", "import jaxcilia; print(jaxcilia.__file__)"], capture_output=True,
+                                   text=True, env=_env(root), cwd=tmp, timeout=600).stdout.strip()
+            print(f"{label}: jaxcilia from {found}")
+            cases[f"[{label}] jaxcilia --help"] = label, [py, "-m", "jaxcilia", "--help"]
+            cases[f"[{label}] jaxcilia --version"] = label, [py, "-m", "jaxcilia", "--version"]
+            cases[f"[{label}] import jaxcilia"] = label, [py, "-c", "import jaxcilia"]
+            if not args.no_analyze:
+                trace = pathlib.Path(tmp) / "tip.h5"
+                if not trace.exists():
+                    subprocess.run([py, "-m", "jaxcilia", "simulate", "langevin", "-o", str(trace), "--duration-s",
+                                    "30"], check=True, capture_output=True, env=_env(root), timeout=600, cwd=tmp)
+                analyze = [py, "-m", "jaxcilia", "analyze", str(trace), "-o", str(pathlib.Path(tmp) / f"{label}.csv"),
+                           "--force"]
+                wall(analyze, _env(root))  # fills the compilation cache: the timed runs are warm
+                cases[f"[{label}] analyze one 30 s trace (warm)"] = label, analyze
         times = {name: [] for name in cases}
         for _ in range(args.repeats):
-            for name, cmd in cases.items():
-                times[name].append(wall(cmd))
+            for name, (label, cmd) in cases.items():
+                times[name].append(wall(cmd, _env(roots[label])))
         peer = statistics.median(times["python -c pass (peer)"])
-        print(f"{'command':44s} {'median s':>9s} {'× peer':>8s}")
+        print(f"{'command':46s} {'median s':>9s} {'× peer':>8s}")
         for name, ts in times.items():
             t = statistics.median(ts)
-            print(f"{name:44s} {t:9.3f} {t / peer:8.1f}")
-        if not args.no_analyze:
-            print(f"imports of the warm analyze (-X importtime): {import_seconds(cases[list(cases)[-1]]):.2f} s")
+            print(f"{name:46s} {t:9.3f} {t / peer:8.1f}")
+        for name, (label, cmd) in cases.items():
+            if "analyze" in name:
+                print(f"{name}: imports (-X importtime) {import_seconds(cmd, _env(roots[label])):.2f} s")
 
 
 if __name__ == "__main__":
