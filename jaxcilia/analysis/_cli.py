@@ -97,7 +97,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         for _, row in flagged.iterrows():
             _progress.warn(f"{row['trace_file']}: {row['status']}")
         repeated = int((table["n_recordings"] > 1).sum())
-        _progress.wrote(f"{output} ({len(table)} cilia{f', {repeated} averaged over repeated recordings' if repeated else ''}"
+        _progress.wrote(f"{output} ({len(table)} {'cilium' if len(table) == 1 else 'cilia'}{f', {repeated} averaged over repeated recordings' if repeated else ''}"
                         f"{f', {len(flagged)} flagged' if len(flagged) else ''})" + (f" and {plots}/" if plots is not None else ""))
         if len(flagged):
             # SystemExit, not typer.Exit: click returns (not raises) Exit codes when not standalone.
