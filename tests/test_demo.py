@@ -1,4 +1,4 @@
-"""`jaxcilia demo` end to end at reduced size: bundled raw QPD traces → cohort → fit (all four
+"""`jaxcilia demo` end to end at reduced size: bundled raw QPD traces → cohort → fit (all five
 variants, PSIS-LOO) → report."""
 
 import pathlib

@@ -15,6 +15,8 @@ Build from the shared parameter tree, run, measure the tip:
   basal body (`RigidSphere` at T_bb), cytoplasmic MTs, triangulated cortex + bilayer, trap,
   DPD water or implicit solvent (see `_builder` for every choice and why).
 - `langevin_step` (implicit solvent, BAOAB), `TipRun` (either solvent: samples, checkpoints).
+- `drive_body`: the basal body moved by an imposed OU displacement; `linear_tip_msd_inf` its
+  exact linear-response tip MSD∞ (issue 21).
 - `sweep` (lengths × basal-body temperatures, vmapped and sharded over devices) and
   `compare_eq7` (the closed form at the same parameters).
 - `tip_statistic` / `tip_statistic_grad`: gradients of a short-run tip statistic through the
@@ -28,6 +30,7 @@ __getattr__, __dir__, __all__ = attach(
     {
         "._builder": ["CGCilium", "CGConfig", "TYPE_NAMES", "build", "chain_tip_stiffness", "discretisation_factor",
                       "doublet_persistence_um"],
+        "._drive": ["drive_body", "linear_tip_msd_inf"],
         "._langevin": ["init_state", "langevin_step"],
         "._run": ["TipRun", "msd_inf_blocks", "sample_implicit", "sample_rate_hz", "tip_displacement",
                   "write_tip_trace"],

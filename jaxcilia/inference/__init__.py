@@ -11,5 +11,6 @@ __getattr__, __dir__, __all__ = attach(
         ".fitting": ["Fit", "fit"],
         ".model": ["PRIORS", "ModelSettings", "cohort_model"],
         ".population": ["VARIANTS", "Variant", "get_variant", "msd_inf"],
+        ".quantities": ["CiliumStiffness", "Contrasts"],
     },
 )

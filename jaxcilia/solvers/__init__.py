@@ -1,5 +1,6 @@
 """Stochastic forward models: the trapped-tip Langevin SDE (eqs 2, 7), the stochastic
-Euler–Bernoulli beam (eq 8), a QPD detector model, exact Lyapunov MSD(τ) and gradient fits.
+Euler–Bernoulli beam (eq 8), also with an OU-driven clamp, a QPD detector model, exact Lyapunov MSD(τ)
+and gradient fits.
 Names are imported on first use (`jaxcilia._lazy`)."""
 
 from .._lazy import attach
@@ -14,6 +15,8 @@ __getattr__, __dir__, __all__ = attach(
                      "sqrt_psd", "transition"],
         "._beam": ["BeamMatrices", "BeamModes", "beam_matrices", "beam_modes", "beam_msd", "beam_system",
                    "is_clamped", "simulate_beam", "tip_variance"],
+        "._basal_drive": ["DrivenBeamSDE", "driven_beam_msd", "driven_beam_system", "driven_tip_variance",
+                          "solve_driven_beam"],
         "._drag": ["DRAG_MODELS", "corner_frequency_hz", "oseen_lamb_drag_per_length", "with_explicit_drag"],
         "._fit": ["MSDFit", "fit_msd_curve", "msd_curves"],
     },
