@@ -101,6 +101,11 @@ def test_calibrate_cli_writes_csv_that_analyze_uses(beads, tmp_path, capsys):
     cohort = tmp_path / "cohort.csv"
     assert main(["analyze", str(tip), "--calibration", str(out), "-o", str(cohort)]) == 0
     row = pd.read_csv(cohort).iloc[0]
+    from jaxcilia.inference import read_cohort
+    from jaxcilia.inference.fitting import read_calibration as fit_calibration
+
+    k = fit_calibration(out, read_cohort(cohort))  # what `fit --calibration` reads from the same file
+    assert float(k.k_T_pN_per_um.iloc[0]) == pytest.approx(cal.k_T_pN_per_um[0], rel=1e-12)
     trace = read_trace(tip, calibration={"s1": (cal.beta_x_um_per_V[0], cal.beta_y_um_per_V[0])})
     volts = _xysum(bead_volts(2))
     np.testing.assert_allclose(trace.xy_um[:, 0], volts[:, 0] / volts[:, 2] * cal.beta_x_um_per_V[0], rtol=1e-12)
