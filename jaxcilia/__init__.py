@@ -1,36 +1,36 @@
 """jaxcilia: cilium mechanics from the Brownian motion of an optically trapped tip, in JAX.
 
-Every public name is imported on first use (PEP 562, `_lazy`): `import jaxcilia` and the
+Every public name is imported on first use (PEP 562, through `lazy_loader`): `import jaxcilia` and the
 CLI's `--help` load no JAX, jax-md, numpyro or ArviZ. Each module that computes turns on
 float64 (`_x64`) before any array is made.
 """
 
 import sys
 
-from ._lazy import attach
+import lazy_loader
 
 if "jax" in sys.modules:  # JAX already running: float64 now, as the modules would on import
     from . import _x64  # noqa: F401
 
-_exports, __dir__, __all__ = attach(
+_exports, __dir__, __all__ = lazy_loader.attach(
     __name__,
-    {
-        ".params": ["BasalBody", "Cilium", "Fluid", "Geometry", "ShellMaterial", "Trap", "check",
+    submod_attrs={
+        "params": ["BasalBody", "Cilium", "Fluid", "Geometry", "ShellMaterial", "Trap", "check",
                     "from_unconstrained", "to_unconstrained"],
-        ".models.cantilever": ["EI_eff_classical", "EI_eff_rotary", "base_angle_rad", "deflection", "k_classical",
+        "models.cantilever": ["EI_eff_classical", "EI_eff_rotary", "base_angle_rad", "deflection", "k_classical",
                                "k_rotary", "k_variable_EI", "tip_deflection"],
-        ".models.hydro": ["added_mass_factor", "cantilever_psd_fluid", "cantilever_roots", "fluid_damping_rate",
+        "models.hydro": ["added_mass_factor", "cantilever_psd_fluid", "cantilever_roots", "fluid_damping_rate",
                           "omega_1", "oseen_lamb_delta", "oseen_lamb_xi", "reynolds_number", "rft_drag_per_length"],
-        ".models.shell": ["EI_axoneme_pN_um2", "k_cilium_shell", "k_eff", "p_inf_um", "persistence_length_um"],
-        ".models.stochastic": ["lorentzian_psd_hz", "msd_inf_active", "msd_inf_passive", "msd_overdamped",
+        "models.shell": ["EI_axoneme_pN_um2", "k_cilium_shell", "k_eff", "p_inf_um", "persistence_length_um"],
+        "models.stochastic": ["lorentzian_psd_hz", "msd_inf_active", "msd_inf_passive", "msd_overdamped",
                                "msd_trapped", "psd_trapped"],
-        ".analysis": ["MSD", "analyze_traces", "calibrate", "fit_axis", "fit_psd", "msd", "msd_batch",
+        "analysis": ["MSD", "analyze_traces", "calibrate", "fit_axis", "fit_psd", "msd", "msd_batch",
                       "read_manifest", "read_trace", "write_manifest", "write_trace"],
-        ".inference": ["Fit", "fit", "read_cohort"],
-        ".solvers": ["Detector", "fit_msd_curve", "quadrant_voltages", "simulate_beam", "simulate_tip"],
+        "inference": ["Fit", "fit", "read_cohort"],
+        "solvers": ["Detector", "fit_msd_curve", "quadrant_voltages", "simulate_beam", "simulate_tip"],
     },
-    submodules=("analysis", "cgmodel", "inference", "lammps", "models", "params", "report", "sharding", "solvers",
-                "units"),
+    submodules=["analysis", "cgmodel", "inference", "lammps", "models", "params", "report", "sharding", "solvers",
+                "units"],
 )
 
 

@@ -25,21 +25,21 @@ Build from the shared parameter tree, run, measure the tip:
   step with respect to bending or trap stiffness.
 """
 
-from .._lazy import attach
+import lazy_loader
 
-__getattr__, __dir__, __all__ = attach(
+__getattr__, __dir__, __all__ = lazy_loader.attach(
     __name__,
-    {
-        "._builder": ["CGCilium", "CGConfig", "TYPE_NAMES", "build", "chain_drag_factor", "chain_tip_stiffness",
+    submod_attrs={
+        "_builder": ["CGCilium", "CGConfig", "TYPE_NAMES", "build", "chain_drag_factor", "chain_tip_stiffness",
                       "discretisation_factor", "doublet_persistence_um"],
-        "._drive": ["drive_body", "linear_tip_msd_inf"],
-        "._langevin": ["init_state", "langevin_step"],
-        "._linear": ["LinearStatistics", "linear_statistics"],
-        "._run": ["TipRun", "msd_inf_blocks", "observe_body", "sample_implicit", "sample_rate_hz",
+        "_drive": ["drive_body", "linear_tip_msd_inf"],
+        "_langevin": ["init_state", "langevin_step"],
+        "_linear": ["LinearStatistics", "linear_statistics"],
+        "_run": ["TipRun", "msd_inf_blocks", "observe_body", "sample_implicit", "sample_rate_hz",
                   "tip_displacement", "write_tip_trace"],
-        "._grad": ["bending_K", "tip_statistic", "tip_statistic_grad", "trap_k", "with_parameters"],
-        "._sweep": ["Eq7Comparison", "SweepResult", "compare_eq7", "run_batch", "stack", "sweep", "trend",
+        "_grad": ["bending_K", "tip_statistic", "tip_statistic_grad", "trap_k", "with_parameters"],
+        "_sweep": ["Eq7Comparison", "SweepResult", "compare_eq7", "run_batch", "stack", "sweep", "trend",
                     "write_traces"],
-        "._units": ["ETA_DPD_GROOT_WARREN", "DPDUnits"],
+        "_units": ["ETA_DPD_GROOT_WARREN", "DPDUnits"],
     },
 )

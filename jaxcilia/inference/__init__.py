@@ -1,16 +1,16 @@
 """Population inference: closed-form forward model of MSD∞(L), least squares, numpyro/NUTS
 posteriors, diagnostics and PSIS-LOO model comparison (SPEC §1.4–5).
-Names are imported on first use (`jaxcilia._lazy`)."""
+Names are imported on first use (`lazy_loader`, PEP 562)."""
 
-from .._lazy import attach
+import lazy_loader
 
-__getattr__, __dir__, __all__ = attach(
+__getattr__, __dir__, __all__ = lazy_loader.attach(
     __name__,
-    {
-        ".cohort": ["Cohort", "read_cohort"],
-        ".fitting": ["Fit", "fit"],
-        ".model": ["PRIORS", "ModelSettings", "cohort_model"],
-        ".population": ["VARIANTS", "Variant", "get_variant", "msd_inf"],
-        ".quantities": ["CiliumStiffness", "Contrasts"],
+    submod_attrs={
+        "cohort": ["Cohort", "read_cohort"],
+        "fitting": ["Fit", "fit"],
+        "model": ["PRIORS", "ModelSettings", "cohort_model"],
+        "population": ["VARIANTS", "Variant", "get_variant", "msd_inf"],
+        "quantities": ["CiliumStiffness", "Contrasts"],
     },
 )

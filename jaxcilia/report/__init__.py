@@ -1,5 +1,5 @@
 """Posterior reports: a self-contained HTML page per fit, with embedded figures."""
 
-from .._lazy import attach
+import lazy_loader
 
-__getattr__, __dir__, __all__ = attach(__name__, {".html": ["render", "write_report"]})  # on first use
+__getattr__, __dir__, __all__ = lazy_loader.attach(__name__, submod_attrs={"html": ["render", "write_report"]})  # on first use
