@@ -27,5 +27,26 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -n $(JOBS) --dist loadfile -q --durations=15
 
+# `make bench`: every benchmark at a short setting, each printing its ratio to its peer where it
+# has one (tidynamics, NumPy, PyMC, LAMMPS). The full settings are each script's own defaults:
+# run it without arguments (or see its docstring), e.g. `$(PY) benchmarks/msd.py`.
+BENCH_SHORT := \
+	"msd.py --repeats 3 --batch 16" \
+	"langevin.py --paths 256 --steps 20000" \
+	"inference.py --warmup 200 --samples 200" \
+	"calibration.py --quick --sbc-draws 20 --cohorts 1 --n-per-group 10 --tag short" \
+	"design.py --cohorts 1 --warmup 200 --samples 200" \
+	"multiprocess.py --cohorts 2 --processes 1 2 --n-per-group 5" \
+	"dpd.py validate --box 5 --steps 2000" \
+	"dpd.py speed --sizes 3000 --steps 50 --skins 0.3" \
+	"dpd_cilium_sweep.py bundle --samples 2000" \
+	"dpd_cilium_sweep.py sweep -o benchmarks/out/dpd_sweep_short --lengths 2 7 --samples 300" \
+	"lammps_cilium.py validate --samples-jax 2000 --samples-lammps 8000" \
+	"lammps_cilium.py scale --steps 100"
+
 bench: $(BENCH_STAMP)
-	for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+	@for b in $(BENCH_SHORT); do \
+		echo "== benchmarks/$$b"; start=$$(date +%s); \
+		$(PY) benchmarks/$$b || exit 1; \
+		echo "-- $$(( $$(date +%s) - start )) s"; \
+	done

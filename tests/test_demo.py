@@ -1,14 +1,14 @@
 """`jaxcilia demo` end to end at reduced size: bundled raw QPD traces → cohort → fit (all four
 variants, PSIS-LOO) → report."""
 
-import pathlib
 import shutil
 
 import pandas as pd
 
 from jaxcilia.cli import main
+from jaxcilia.data import path as bundled_data
 
-DATA = pathlib.Path(__file__).resolve().parent.parent / "data" / "traces"
+DATA = bundled_data("traces")
 
 
 def test_demo_raw_traces_to_report(tmp_path, capsys):

@@ -4,10 +4,11 @@ import pathlib
 
 import typer
 
+from ..data import path as bundled_data
 from ..errors import InputError
 
 NOT_CONVERGED_EXIT = 3
-DATA_DIR = pathlib.Path(__file__).resolve().parents[2] / "data"
+DATA_DIR = bundled_data()
 
 
 def _msd_error(text: str):
