@@ -1,6 +1,6 @@
 """Calibration of the population posterior (issue 5 item 7): parameter recovery and SBC.
 
-1. Recovery: cohorts simulated at the paper's values (SPEC §6; 3 groups × 25 cilia,
+1. Recovery: cohorts simulated at the paper's values (docs/science.md §6; 3 groups × 25 cilia,
    L ~ U(2, 10) µm, σ_L = 0.3 µm, 10 % MSD∞ error) are fitted with `jaxcilia.fit`; we count
    how often each central 90 % interval covers the truth, per parameter.
 2. Simulation-based calibration (Talts et al. 2018): N prior draws of every parameter of the

@@ -1,4 +1,4 @@
-"""Coarse-grained DPD cilium: the length sweep (SPEC §5) and the physics checks at length.
+"""Coarse-grained DPD cilium: the length sweep (docs/science.md §5.4) and the physics checks at length.
 
     python benchmarks/dpd_cilium_sweep.py sweep [-o DIR] [--lengths 2 4 7 10] [--hot-K 9364.5]
                                                 [--samples 2500] [--every 40] [--segments 6]

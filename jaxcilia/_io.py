@@ -1,4 +1,4 @@
-"""Output safety shared by every writer (README, "Command line": `--force` replaces only jaxcilia's own files).
+"""Output safety shared by every writer (docs/contract.md §7: `--force` replaces only jaxcilia's own files).
 
 - `claim(path, force, inputs=...)`, held by a command from its first check to its last write:
   refuses an output that is or holds one of the run's inputs, takes the output's lock (a

@@ -16,7 +16,7 @@ TEMPERATURE_C = (0.0, 100.0)
 """A bath temperature, °C (liquid water; 310 is kelvin)."""
 TEMPERATURE_K_MIN = 200.0
 """The least (effective) temperature in kelvin taken as meant; 39 is °C. No upper bound: an
-effective basal-body temperature may be many times the bath's (SPEC §5)."""
+effective basal-body temperature may be many times the bath's (docs/science.md §5.2)."""
 SAMPLE_RATE_HZ = (100.0, 1e8)
 """A QPD sample rate, Hz (10 is kHz: a trapped tip relaxes in ~1 ms; above 100 MHz no detector samples)."""
 POSITION_RMS_UM = (1e-5, 5.0)

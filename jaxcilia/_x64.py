@@ -1,4 +1,4 @@
-"""Turn on float64 before any array is made: every jaxcilia quantity is float64 (SPEC §2)."""
+"""Turn on float64 before any array is made: every jaxcilia quantity is float64 (docs/science.md §2)."""
 
 import jax
 

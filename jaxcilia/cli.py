@@ -1,4 +1,4 @@
-"""The `jaxcilia` command line (INTERFACES.md). Each subpackage registers its own commands."""
+"""The `jaxcilia` command line (docs/contract.md §4). Each subpackage registers its own commands."""
 
 import errno
 import importlib

@@ -1,4 +1,4 @@
-"""The shared parameter tree (SPEC §2–6).
+"""The shared parameter tree (docs/science.md §2–6).
 
 One set of equinox Modules is the single source of physical truth: the closed forms
 (`jaxcilia.models`), the diffrax solvers (`jaxcilia.solvers`), the DPD builder
@@ -151,7 +151,7 @@ class Trap(_Checked):
     """The optical trap holding the tip.
 
     Fields:
-        k_T_pN_per_um: trap stiffness, pN/µm. Default 15.5 (paper's untreated fit, SPEC §6).
+        k_T_pN_per_um: trap stiffness, pN/µm. Default 15.5 (paper's untreated fit, docs/science.md §6).
     """
 
     k_T_pN_per_um: jax.Array = eqx.field(converter=_f64, default=15.5)
@@ -200,7 +200,7 @@ class ShellMaterial(_Checked):
 
     @property
     def mu_phi(self):
-        """Circumferential Poisson ratio µ_φ = µ_z E_φ/E_z (reciprocity, SPEC §3)."""
+        """Circumferential Poisson ratio µ_φ = µ_z E_φ/E_z (reciprocity, docs/science.md §3.2)."""
         return self.mu_z * self.Ephi_over_Ez
 
 
@@ -242,7 +242,7 @@ class BasalBody(_Checked):
         damping_pN_um_s_per_rad: linear torsional damper c, pN·µm·s/rad (SI eq 10). Default 0.
         inertia_pN_um_s2: rotational inertia I_m, pN·µm·s² (SI eq 10). Default 0.
         theta_bb_um4_per_pN: active basal-body noise θ_bb = MSD_bb/γ₀, µm⁴/pN (eq 7).
-            Default 5.89e-6 (paper's untreated fit, SPEC §6).
+            Default 5.89e-6 (paper's untreated fit, docs/science.md §6).
         temperature_K: basal-body temperature T_bb for the DPD model, K. Default 39 °C
             (equal to the bath: passive).
     """

@@ -1,4 +1,4 @@
-"""Units and physical constants (SPEC §2).
+"""Units and physical constants (docs/science.md §2).
 
 The public API works in pN, µm, s and K. Derived units:
 

@@ -2,7 +2,7 @@
 
 1. `jaxcilia/data/synthetic_cohort.csv`: 3 groups × 25 cilia from the closed-form population model
    (`jaxcilia.inference.synthetic.simulate_cohort`, eq 7 on eqs 5/6) at the paper's values
-   (SPEC §6), lengths uniform on 2–10 µm, measured length ± 0.3 µm, 10 % log-normal MSD∞ error.
+   (docs/science.md §6), lengths uniform on 2–10 µm, measured length ± 0.3 µm, 10 % log-normal MSD∞ error.
 2. `jaxcilia/data/traces/*.h5`: 3 groups × 12 trapped tips, 0.5 s at 10 kHz of raw QPD quadrant
    voltages: exact Ornstein–Uhlenbeck tip paths of eq 7 (`jaxcilia.solvers.simulate_tip`)
    through the QPD detector model (`jaxcilia.solvers.quadrant_voltages`, 16-bit ADC),

@@ -56,7 +56,7 @@ def test_single_chain_static_stiffness_is_eq1a(persistence):
 
 
 def test_bundle_is_uncoupled_n_p_kT():
-    """The 9-doublet bundle with its ring links bends as EI_eff = n·p·k_BT (SPEC §3: uncoupled shells)."""
+    """The 9-doublet bundle with its ring links bends as EI_eff = n·p·k_BT (docs/science.md §3.2: uncoupled shells)."""
     L = 4.0
     c = _cilium(L, 9)
     model = build(c, CGConfig(base="fixed", n_segments=4))

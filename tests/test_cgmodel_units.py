@@ -14,7 +14,7 @@ def u():
 
 def test_energy_unit_is_bath_kT(u):
     assert float(u.energy(units.kbt_pN_um(312.15))) == pytest.approx(1.0, rel=1e-15)
-    assert float(u.energy_pN_um) == pytest.approx(4.3097e-3, rel=1e-4)  # SPEC §2 value at 39 °C
+    assert float(u.energy_pN_um) == pytest.approx(4.3097e-3, rel=1e-4)  # docs/science.md §2 value at 39 °C
 
 
 def test_time_unit_matches_viscosity(u):

@@ -43,7 +43,7 @@ def test_summary_schema_and_names(result):
 
 
 def test_trap_stiffness_recovered_and_basal_body_not_identified(result):
-    """k_T's 90 % interval covers the truth and is narrow; θ_bb stays close to its prior (SPEC §6)."""
+    """k_T's 90 % interval covers the truth and is narrow; θ_bb stays close to its prior (docs/science.md §6)."""
     k = result.summary().set_index("parameter").loc["k_T_pN_per_um"]
     assert k.q05 < 15.5 < k.q95
     assert k.q95 / k.q05 < 1.2

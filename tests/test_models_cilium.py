@@ -71,7 +71,7 @@ def test_msd_with_basal_noise_matches_the_langevin_autocorrelation(inertia):
 
 
 def test_msd_inf_does_not_depend_on_the_drag():
-    # with θ_bb = MSD_bb/γ₀ held, γ₀ cancels from eq 7 (SPEC §3: drag changes dynamics only)
+    # with θ_bb = MSD_bb/γ₀ held, γ₀ cancels from eq 7 (docs/science.md §4.3: drag changes dynamics only)
     a = _cilium(5.0, drag_per_length_pN_s_per_um2=1e-3)
     b = _cilium(5.0, drag_per_length_pN_s_per_um2=0.5)
     assert float(cm.msd_inf(a)) == pytest.approx(float(cm.msd_inf(b)), rel=1e-15)

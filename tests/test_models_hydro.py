@@ -1,5 +1,5 @@
 """Hydrodynamics and cantilever dynamics (eqs 14–16) against scipy root finding, the
-Σ 1/C_n⁴ = 1/12 identity, hand evaluation of SPEC §3 and the eq-12 form of the PSD."""
+Σ 1/C_n⁴ = 1/12 identity, hand evaluation of docs/science.md §3.3 and the eq-12 form of the PSD."""
 
 import math
 

@@ -1,5 +1,5 @@
 """Orthotropic-shell persistence length and k_eff (eqs 5, 6, 30, 31) against hand
-evaluation of SPEC §3, its limits, and exact scalings."""
+evaluation of docs/science.md §3.2, its limits, and exact scalings."""
 
 import math
 
@@ -16,7 +16,7 @@ KBT = 1.380649e-5 * 312.15  # pN·µm at 39 °C
 
 def test_p_inf_hand_evaluated_with_the_papers_geometry():
     s = ShellMaterial()
-    h, r, e_z, mu_z = 2.7e-3, 12.5e-3, 1e9, 0.3  # µm, µm, pN/µm², SPEC §3
+    h, r, e_z, mu_z = 2.7e-3, 12.5e-3, 1e9, 0.3  # µm, µm, pN/µm², docs/science.md §3.2
     mu_phi = mu_z * 1.42e-3  # reciprocity E_z µ_φ = E_φ µ_z
     expected = math.pi**2 * h * r**3 * e_z * (1 - mu_phi**2) / (KBT * (1 - mu_z * mu_phi))
     assert float(sh.p_inf_um(s, KBT)) == pytest.approx(expected, rel=1e-14)

@@ -32,7 +32,7 @@ REGIMES = {
 
 
 def _msd_eq3_mpmath(t, k, gamma, m, kbt):
-    """Eq 3 as SPEC writes it, in 40-digit arithmetic; Ω is imaginary when underdamped and
+    """Eq 3 as docs/science.md §4.1 writes it, in 40-digit arithmetic; Ω is imaginary when underdamped and
     sinh(Ωt)/Ω takes its limit t at Ω = 0."""
     with mpmath.workdps(40):
         t, k, gamma, m = (mpmath.mpf(float(x)) for x in (t, k, gamma, m))

@@ -1,4 +1,4 @@
-"""The shared parameter tree (SPEC §2–6): defaults, validation (eager and under jit),
+"""The shared parameter tree (docs/science.md §2–6): defaults, validation (eager and under jit),
 log-space helpers, and transformations (jit, grad, vmap) through the tree."""
 
 import dataclasses
@@ -37,7 +37,7 @@ def test_every_field_is_documented_with_its_default(cls):
 
 def test_defaults_are_the_papers_values():
     c = params.Cilium()
-    # SPEC §3 and §6: the paper's untreated values and its shell geometry.
+    # docs/science.md §3.2 and §6: the paper's untreated values and its shell geometry.
     assert float(c.trap.k_T_pN_per_um) == 15.5
     assert float(c.basal_body.theta_bb_um4_per_pN) == 5.89e-6
     assert float(c.shell.G_over_Ez) == 4.28e-6

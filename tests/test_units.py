@@ -1,4 +1,4 @@
-"""Units and constants (SPEC §2) against CODATA, SI arithmetic and reference tables."""
+"""Units and constants (docs/science.md §2) against CODATA, SI arithmetic and reference tables."""
 
 import math
 
@@ -55,7 +55,7 @@ def test_boltzmann_constant_is_the_exact_si_value_in_pn_um():
 
 def test_kbt_at_39_celsius_is_the_spec_value():
     kbt = float(units.kbt_pN_um(units.celsius_to_kelvin(units.EXPERIMENT_TEMPERATURE_C)))
-    assert kbt == pytest.approx(4.3097e-3, abs=0.5e-7)  # SPEC §2, 5 significant digits
+    assert kbt == pytest.approx(4.3097e-3, abs=0.5e-7)  # docs/science.md §2, 5 significant digits
     assert kbt == pytest.approx(1.380649e-23 * 312.15 * 1e18, rel=1e-14)
 
 

@@ -1,6 +1,6 @@
 """Trace analysis: QPD volts → position → exact MSD → MSD∞ ± se, PSD and Allan cross-checks.
 
-Stable entry points (INTERFACES.md): `read_trace`, `write_trace`, `read_manifest`,
+Stable entry points (docs/contract.md §8): `read_trace`, `write_trace`, `read_manifest`,
 `write_manifest` (trace files), `msd` (exact MSD at every lag, exported as `jc.msd`),
 `msd_batch`, `fit_axis` (MSD∞ of one axis), `fit_psd`, `fit_allan`, and
 `analyze_traces` (files or a manifest → cohort DataFrame, what `jaxcilia analyze` writes).

@@ -1,4 +1,4 @@
-"""`jaxcilia analyze`: trace files or a manifest → cohort CSV (INTERFACES.md)."""
+"""`jaxcilia analyze`: trace files or a manifest → cohort CSV (docs/contract.md §4)."""
 
 import math
 import pathlib

@@ -1,4 +1,4 @@
-"""Traces → cohort table (INTERFACES.md): one row per cilium with MSD∞ ± se and cross-checks.
+"""Traces → cohort table (docs/contract.md §3): one row per cilium with MSD∞ ± se and cross-checks.
 
 `analyze_traces` is the Python face of `jaxcilia analyze`. Each axis is fitted separately
 (`fit.fit_axis`); the row's `msd_inf_um2` is the mean of the x and y plateaus (or one axis
@@ -229,7 +229,7 @@ def analyze_traces(
         keep: if a list, each `TraceAnalysis` is appended to it (for plots).
 
     Returns:
-        a DataFrame with `COHORT_COLUMNS` (INTERFACES.md's cohort columns first).
+        a DataFrame with `COHORT_COLUMNS` (the cohort columns of docs/contract.md §3 first).
 
     Raises:
         InputError: naming the file and field (traces are read one at a time, so memory

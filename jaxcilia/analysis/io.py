@@ -1,4 +1,4 @@
-"""Trace files: read and write HDF5, NumPy `.npz`, CSV and LabVIEW TDMS (INTERFACES.md).
+"""Trace files: read and write HDF5, NumPy `.npz`, CSV and LabVIEW TDMS (docs/contract.md §1).
 
 A trace file holds one trapped tip: raw QPD quadrant voltages `qpd` (N × 4, volts) with
 `qpd_sensitivity_um` (µm per unit of the sum-normalised difference signal; one value or

@@ -1,4 +1,4 @@
-"""Quadrant-photodiode voltages → tip position (SPEC §1.1) and drift removal.
+"""Quadrant-photodiode voltages → tip position (docs/science.md §1.1) and drift removal.
 
 x = ((Q1 + Q4) − (Q2 + Q3))/ΣQ and y = ((Q1 + Q2) − (Q3 + Q4))/ΣQ are sum-normalised
 difference signals (dimensionless); times the detector sensitivity β

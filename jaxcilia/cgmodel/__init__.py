@@ -1,4 +1,4 @@
-"""The coarse-grained primary cilium in DPD (SPEC §5; the paper's "Computational Model").
+"""The coarse-grained primary cilium in DPD (docs/science.md §5; the paper's "Computational Model").
 
 Build from the shared parameter tree, run, measure the tip:
 

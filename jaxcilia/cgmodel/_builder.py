@@ -1,6 +1,6 @@
 """Builder: the shared parameter tree `jaxcilia.params.Cilium` → a coarse-grained DPD cilium.
 
-What is built (positions in µm, then mapped by `DPDUnits`; SPEC §5):
+What is built (positions in µm, then mapped by `DPDUnits`; docs/science.md §5.2):
 
 - **Axoneme**: `shell.n_shells` microtubule doublets (9 by default), each a bead chain of
   `n_segments` bonds of length b = L/n_segments, on a ring of radius a − R (the membrane radius
@@ -9,7 +9,7 @@ What is built (positions in µm, then mapped by `DPDUnits`; SPEC §5):
   p(L), eqs 5 and 30, or a constant), and c_N = 3 S_N/N³, S_N = N(N+1)(2N+1)/6, the exact
   discretisation factor that makes a clamped chain of N joints as stiff at its tip as the
   continuum beam, 3EI/L³ (eq 1a; see `chain_tip_stiffness`). The doublets are "mechanically
-  uncoupled" (SPEC §3): the links between doublets of one cross-section (first and second ring
+  uncoupled" (docs/science.md §3.2): the links between doublets of one cross-section (first and second ring
   neighbours) are perpendicular to the axis, so they keep the ring's shape but resist
   inter-doublet sliding only at second order; the bundle then bends as n·p·k_BT (measured in
   the tests).

@@ -1,4 +1,4 @@
-"""`jaxcilia simulate dpd`: one coarse-grained cilium → a tip trace file (INTERFACES.md)."""
+"""`jaxcilia simulate dpd`: one coarse-grained cilium → a tip trace file (docs/contract.md §5.4)."""
 
 import pathlib
 
@@ -27,7 +27,7 @@ def _simulate_dpd(
     ranks: int = typer.Option(1, help="MPI ranks of an --engine lammps run (1: in-process; more: mpiexec)."),
     launcher: str = typer.Option(None, help="MPI launcher before the rank count, e.g. 'srun --mpi=pmi2 -n' (default: the mpich wheel's 'mpiexec -n')."),
 ):
-    """Simulate a trapped coarse-grained cilium (SPEC §5) and write its tip trace (units: µm, s, K)."""
+    """Simulate a trapped coarse-grained cilium (docs/science.md §5) and write its tip trace (units: µm, s, K)."""
     import jax
     import numpy as np
 

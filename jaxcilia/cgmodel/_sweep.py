@@ -1,4 +1,4 @@
-"""The length sweep (the paper's DPD finding, SPEC §5) and its comparison with eq 7.
+"""The length sweep (the paper's DPD finding, docs/science.md §5.4) and its comparison with eq 7.
 
 Every length is built with the same topology (`CGConfig.n_segments` bonds per doublet), so
 the runs — lengths × basal-body temperatures — stack into one batched model that `jax.vmap`

@@ -1,4 +1,4 @@
-"""Dissipative particle dynamics on jax-md (Groot & Warren 1997; SPEC §5).
+"""Dissipative particle dynamics on jax-md (Groot & Warren 1997; docs/science.md §5.1).
 
 jax-md's force functions see positions only, so DPD is a new integrator in jax-md's style:
 pure `init_fn` / `apply_fn` over an equinox state, reusing `jax_md.space` (periodic

@@ -1,4 +1,4 @@
-"""A rigid sphere of beads with its own Langevin thermostat (the basal body, SPEC §5).
+"""A rigid sphere of beads with its own Langevin thermostat (the basal body, docs/science.md §5.2).
 
 The beads move as one body: position X (centre of mass, unwrapped), rotation matrix Q,
 velocity V and space-frame angular velocity ω. Bead k sits at X + Q b_k. The body feels the

@@ -1,5 +1,5 @@
 """Population inference: closed-form forward model of MSD∞(L), least squares, numpyro/NUTS
-posteriors, diagnostics and PSIS-LOO model comparison (SPEC §1.4–5)."""
+posteriors, diagnostics and PSIS-LOO model comparison (docs/science.md §1.4–1.5, §8)."""
 
 from .cohort import Cohort, read_cohort
 from .fitting import Fit, fit

@@ -1,4 +1,4 @@
-"""`jaxcilia fit` and `jaxcilia demo` (INTERFACES.md)."""
+"""`jaxcilia fit` and `jaxcilia demo` (docs/contract.md §4)."""
 
 import pathlib
 

@@ -39,7 +39,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     @app.command("design")
     def design_command(
         output: pathlib.Path = typer.Option(..., "-o", "--output", help="output CSV (one row per parameter and contrast)"),
-        groups: str = typer.Option("untreated,taxol,hif_inhibitor", "--groups", help="groups, reference first (true values: the paper's, SPEC §6)"),
+        groups: str = typer.Option("untreated,taxol,hif_inhibitor", "--groups", help="groups, reference first (true values: the paper's, docs/science.md §6)"),
         n_per_group: int = typer.Option(25, "--n-per-group", help="cilia per group"),
         k_T: float = typer.Option(15.5, "--k-T-pN-per-um", help="trap stiffness, pN/µm"),
         length_range: str = typer.Option("2,10", "--length-range-um", help="uniform length range LOW,HIGH, µm"),

@@ -1,4 +1,4 @@
-"""The cohort table (INTERFACES.md): read, validate and index it for the fits.
+"""The cohort table (docs/contract.md §3): read, validate and index it for the fits.
 
 One row per cilium: `cilium_id`, `treatment`, `length_um`, `msd_inf_um2`, optionally
 `msd_inf_se_um2`, `session`, `trace_file`. Every problem raises `InputError` naming the
@@ -30,7 +30,7 @@ class Cohort:
     """A validated cohort, groups ordered with the reference first.
 
     Fields:
-        table: the rows (a copy), columns as in INTERFACES.md.
+        table: the rows (a copy), columns as in docs/contract.md §3.
         groups: group labels, `groups[0]` the reference.
         group_index: (N,) int, row → index into `groups`.
         length_um: (N,) measured lengths, µm.
@@ -90,7 +90,7 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None, m
     """Validate a cohort table and order its groups with `reference` first.
 
     Arguments:
-        source: a path to `cohort.csv` or a `pandas.DataFrame` with the INTERFACES.md columns.
+        source: a path to `cohort.csv` or a `pandas.DataFrame` with the docs/contract.md §3 columns.
         reference: the group the contrasts are taken against; must be present.
         name: how to name the source in messages (default: the path, or "cohort").
         min_per_group: refuse a group with fewer cilia (fits use `MIN_PER_GROUP_FIT`).

@@ -12,7 +12,7 @@ TRACE_SUFFIXES = (".h5", ".hdf5", ".npz", ".tdms")
 def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare=True, force=False, progress=True):
     """Analyse every trace file in `data`, fit the cohort, and write everything to `output`.
 
-    Writes `cohort.csv` (the analysis table) beside the `fit` outputs (INTERFACES.md).
+    Writes `cohort.csv` (the analysis table) beside the `fit` outputs (docs/contract.md §5.1).
     Returns the `Fit`.
     """
     from ..analysis import analyze_traces

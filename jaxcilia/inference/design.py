@@ -560,7 +560,7 @@ def _pick(many: dict, i: int) -> dict:
 
 
 def simulate(design: Design, rng: np.random.Generator, base: Cilium | None = None) -> pd.DataFrame:
-    """A cohort table (INTERFACES.md) drawn from the design's generative story, SYNTHETIC.
+    """A cohort table (docs/contract.md §3) drawn from the design's generative story, SYNTHETIC.
 
     True lengths from the design's distribution; measured length L + N(0, σ_L) (at least
     0.5 µm); MSD∞ from eq 7 times exp(N(0, σᵢ)) with σᵢ of the error model;

@@ -4,7 +4,7 @@
 (`model.cohort_model`) with NUTS, adds prior and posterior predictive draws and pointwise
 log-likelihoods, and — unless `compare=False` — samples the other three variants for a
 PSIS-LOO comparison. The returned `Fit` holds everything needed to write and re-render the
-outputs of INTERFACES.md; `Fit.load(dir)` reads them back.
+outputs of docs/contract.md §5.1; `Fit.load(dir)` reads them back.
 """
 
 import dataclasses

@@ -1,4 +1,4 @@
-"""Least squares, the paper's way (SPEC §1.4, §6): Levenberg–Marquardt on log parameters.
+"""Least squares, the paper's way (docs/science.md §1.4, §6, §8.4): Levenberg–Marquardt on log parameters.
 
 Residuals are log MSD∞_model − log MSD∞_obs (the multiplicative error of the Bayesian model),
 with the measured lengths taken as exact. Stages, for the shell variants:

@@ -1,4 +1,4 @@
-"""The numpyro model of a cohort: a plain function of the data (STYLE.md).
+"""The numpyro model of a cohort: a plain function of the data (numpyro's style).
 
 Generative story, per cilium i in group g(i):
 

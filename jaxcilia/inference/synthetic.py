@@ -1,6 +1,6 @@
 """Synthetic cohorts drawn from the closed-form population model (for tests, calibration, data).
 
-The paper's values (SPEC §6) are `PAPER_VALUES`; its raw data are not public, so anything
+The paper's values (docs/science.md §6) are `PAPER_VALUES`; its raw data are not public, so anything
 generated here is synthetic and must be labelled so.
 """
 
@@ -16,7 +16,7 @@ PAPER_VALUES: dict[str, dict[str, float]] = {
     "taxol": {"G_over_Ez": 4.04e-7, "theta_bb_um4_per_pN": 1.88e-5},
     "hif_inhibitor": {"G_over_Ez": 1.39e-6, "theta_bb_um4_per_pN": 3.192e-7},
 }
-"""Per-group least-squares values of the paper (SPEC §6), for the `shell-bb` variant."""
+"""Per-group least-squares values of the paper (docs/science.md §6), for the `shell-bb` variant."""
 
 
 def simulate_cohort(
@@ -31,7 +31,7 @@ def simulate_cohort(
     variant: str = population.DEFAULT_VARIANT,
     base: Cilium | None = None,
 ) -> pd.DataFrame:
-    """A cohort table (INTERFACES.md columns) drawn from the population model.
+    """A cohort table (docs/contract.md §3 columns) drawn from the population model.
 
     True lengths are uniform on `length_range_um`; the measured length adds N(0, σ_L); the
     measured MSD∞ is the model's (eq 7) times exp(N(0, σ)). `msd_inf_se_um2` is σ·MSD∞ (the

@@ -76,7 +76,7 @@ def k_variable_EI(EI_of_s, length_um):
     """Tip stiffness of a clamped cantilever with bending modulus EI(s), pN/µm.
 
     From (EI(s) Y″)″ = w(s) with a tip load, M(s) = F(L − s), so
-    k = 1 / ∫₀ᴸ (L − s)²/EI(s) ds (SPEC §3, replacing the paper's garbled SI expression);
+    k = 1 / ∫₀ᴸ (L − s)²/EI(s) ds (docs/science.md §3.1, replacing the paper's garbled SI expression);
     64-point Gauss–Legendre quadrature (exact for polynomial 1/EI up to degree 125).
 
     Arguments:

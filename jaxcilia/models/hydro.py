@@ -62,7 +62,7 @@ def cantilever_psd_fluid(omega_rad_per_s, EI_pN_um2, length_um, radius_um, mass_
 
     PSD(ω) = 2DΓ'²/((ω_c² − ω²)² + ω²Γ'²), ω_c² = ω₁²/α_h, Γ' = 3πη/(µα_h),
     γ = mΓ' = 3πLη/α_h with m = µL, D = k_BT/γ; α_h and Γ' depend on ω through Re.
-    The SPEC fixes the paper's doubly squared denominator (PSD = |Y|², one squared bracket).
+    docs/science.md §3.3 fixes the paper's doubly squared denominator (PSD = |Y|², one squared bracket).
     Same normalisation as `stochastic.psd_trapped`. Limitation of the paper's model: α_h
     grows like 1/(Re ln Re) as ω → 0, so this PSD falls only like 1/ω there and its integral
     is not k_BT/k (no equipartition); use it to compare spectral shapes at the measured

@@ -50,8 +50,8 @@ def _cosh_sqrt_and_sinhc_sqrt(z):
 def msd_trapped(t_s, k_pN_per_um, gamma_pN_s_per_um, mass_pN_s2_per_um, kbt_pN_um):
     """MSD of a trapped object with inertia (eq 3), µm².
 
-    MSD(t) = (2k_BT/k)(1 − e^{−Γt/2}(cosh Ωt + (Γ/2Ω) sinh Ωt)), Ω² = Γ²/4 − ω₀² (SPEC
-    fixes the paper's sign). Evaluated through the two relaxation rates
+    MSD(t) = (2k_BT/k)(1 − e^{−Γt/2}(cosh Ωt + (Γ/2Ω) sinh Ωt)), Ω² = Γ²/4 − ω₀² (docs/science.md
+    §4.1 fixes the paper's sign). Evaluated through the two relaxation rates
     λ∓ = (γ ∓ √(γ² − 4mk))/(2m) as e^{−λ₋t}(1 + λ₋t·φ((λ₊ − λ₋)t)), φ(x) = (1 − e^{−x})/x,
     in complex arithmetic, and for |Ωt|² < 0.1 by the power series of cosh Ωt and
     sinh(Ωt)/Ωt in (Ωt)²: finite and exact, values and gradients, when overdamped,

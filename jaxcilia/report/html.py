@@ -81,7 +81,7 @@ def plain_lines(fit) -> list[str]:
                                "prior-dependent bounds."))
     lines += dominance_lines(fit)
     lines.append("When k_T dominates k_eff, MSD∞ ≈ 2k_BT/k_T mostly measures the trap, and the cilium's own parameters "
-                 "are constrained only through the small length dependence of MSD∞ (SPEC §6).")
+                 "are constrained only through the small length dependence of MSD∞ (docs/science.md §6).")
     if fit.comparison is not None:
         best = fit.comparison.index[0]
         second = fit.comparison.iloc[1] if len(fit.comparison) > 1 else None

@@ -1,4 +1,4 @@
-"""`jaxcilia simulate langevin|beam`: synthetic trapped-tip traces (INTERFACES.md trace files)."""
+"""`jaxcilia simulate langevin|beam`: synthetic trapped-tip traces (docs/contract.md §1)."""
 
 import math
 import pathlib

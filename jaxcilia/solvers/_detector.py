@@ -1,4 +1,4 @@
-"""A quadrant-photodiode model: tip position → four quadrant voltages (SPEC §1.1).
+"""A quadrant-photodiode model: tip position → four quadrant voltages (docs/science.md §1.1).
 
 The inverse of `jaxcilia.analysis.qpd.normalised_signal`: with sx = x/β, sy = y/β and total
 ΣQ = S, the quadrants Q1 = S(1 + sx + sy)/4, Q2 = S(1 − sx + sy)/4, Q3 = S(1 − sx − sy)/4,

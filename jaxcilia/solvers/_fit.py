@@ -1,4 +1,4 @@
-"""Gradient fits of a whole measured MSD(τ) curve to an exact forward model (SPEC §4).
+"""Gradient fits of a whole measured MSD(τ) curve to an exact forward model (docs/science.md §4.5).
 
 The model is any differentiable `model(tree, lags_s) -> MSD` on the parameter tree, such as
 `tip_msd` (eqs 3, 7) or `beam_msd` (eq 8). Free leaves are named by path
