@@ -33,7 +33,7 @@ test: $(STAMP)
 BENCH_SHORT := \
 	"msd.py --repeats 3 --batch 16" \
 	"langevin.py --paths 256 --steps 20000" \
-	"inference.py --warmup 200 --samples 200" \
+	"inference.py --warmup 200 --samples 200 --cores-only" \
 	"calibration.py --quick --sbc-draws 20 --cohorts 1 --n-per-group 10 --tag short" \
 	"design.py --cohorts 1 --warmup 200 --samples 200" \
 	"multiprocess.py --cohorts 2 --processes 1 2 --n-per-group 5" \

@@ -17,7 +17,7 @@ given twice: its NUTS run alone (like for like, though its trace and compilation
 are included) and the whole `fit` (least squares, NUTS, predictive draws, the LOO integral). A
 second `fit` in the same process (another seed) compiles nothing; its time is reported too.
 
-Usage: python benchmarks/inference.py [--warmup 1000] [--samples 1000]
+Usage: python benchmarks/inference.py [--warmup 1000] [--samples 1000] [--cores-only]
 """
 
 import argparse
@@ -76,12 +76,14 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--warmup", type=int, default=1000)
     ap.add_argument("--samples", type=int, default=1000)
+    ap.add_argument("--cores-only", action="store_true",
+                    help="time only one device per core (the jaxcilia command's default), not also one device")
     args = ap.parse_args()
     cores = host_cores()
     print(f"bundled cohort ({COHORT.name}, 75 cilia, shell-bb, 4 chains × {args.warmup}+{args.samples}), "
           f"{cores} cores:")
     warm = {}
-    for devices in sorted({1, cores}):
+    for devices in [cores] if args.cores_only else sorted({1, cores}):
         with tempfile.TemporaryDirectory() as cache:
             cold = run_child(cache, args.warmup, args.samples, devices)
             warm[devices] = run_child(cache, args.warmup, args.samples, devices)
