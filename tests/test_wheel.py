@@ -44,7 +44,8 @@ def test_every_bundled_file_is_in_the_wheel_and_the_demo_finds_it(tmp_path):
     wheel = _build_wheel(tmp_path)
     bundled = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "jaxcilia" / "data").rglob("*")
                      if p.is_file() and "__pycache__" not in p.parts)
-    assert len(bundled) == 39  # README, cohort, __init__, 36 traces
+    assert {"jaxcilia/data/README.md", "jaxcilia/data/synthetic_cohort.csv"} <= set(bundled)
+    assert sum(f.endswith(".h5") for f in bundled) == 36
     names = set(zipfile.ZipFile(wheel).namelist())
     assert [f for f in bundled if f not in names] == []
 
