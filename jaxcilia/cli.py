@@ -1,4 +1,4 @@
-"""The `jaxcilia` command line (INTERFACES.md). Each subpackage registers its own commands.
+"""The `jaxcilia` command line (docs/contract.md §4). Each subpackage registers its own commands.
 
 Start-up is cheap: the `_cli` modules below import only typer and the standard library; each
 command imports what it runs (JAX, numpyro, ArviZ, jax-md) inside its function, so `--help`,

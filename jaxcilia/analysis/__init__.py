@@ -1,6 +1,6 @@
 """Trace analysis: QPD volts → position → exact MSD → MSD∞ ± se, PSD and Allan cross-checks.
 
-Stable entry points (INTERFACES.md): `read_trace`, `write_trace`, `read_manifest`,
+Stable entry points (docs/contract.md §8): `read_trace`, `write_trace`, `read_manifest`,
 `write_manifest` (trace files), `msd` (per-axis MSD with its lag times, exported as `jc.msd`;
 `exact_msd` is the bare-array kernel), `msd_batch`, `fit_axis` (MSD∞ of one axis), `fit_psd`,
 `fit_allan`, `analyze_traces` (files, a folder or a manifest → cohort DataFrame, what

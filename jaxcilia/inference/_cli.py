@@ -1,4 +1,4 @@
-"""`jaxcilia fit` and `jaxcilia demo` (INTERFACES.md).
+"""`jaxcilia fit` and `jaxcilia demo` (docs/contract.md §4).
 
 Progress (one line per model, a bar per sampler run), warnings and NOT CONVERGED go to stderr;
 the lines naming what was written, and the answer sentences, to stdout.
@@ -13,10 +13,11 @@ import typing
 
 import typer
 
+from ..data import path as bundled_data
 from ..errors import InputError
 
 NOT_CONVERGED_EXIT = 3
-DATA_DIR = pathlib.Path(__file__).resolve().parents[2] / "data"
+DATA_DIR = bundled_data()
 MODELS = ("classical", "generalized", "shell", "shell-bb", "shell-drive")  # = tuple(population.VARIANTS), without importing jax
 """`population.VARIANTS` (not imported here: `--help` must not import JAX; a test checks they agree)."""
 LIKELIHOODS = ("se+extra", "fraction")

@@ -4,7 +4,7 @@
 (`model.cohort_model`) with NUTS, adds prior and posterior predictive draws and pointwise
 log-likelihoods, and — unless `compare=False` — samples the other variants for a
 PSIS-LOO comparison. The returned `Fit` holds everything needed to write and re-render the
-outputs of INTERFACES.md; `Fit.load(dir)` reads them back. What the fit answers — the
+outputs of docs/contract.md §5.1; `Fit.load(dir)` reads them back. What the fit answers — the
 cilium's own stiffness per group and the contrasts — is `Fit.cilium_stiffness` and
 `Fit.contrasts` (`quantities`).
 
