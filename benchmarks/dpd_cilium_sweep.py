@@ -19,7 +19,11 @@ Measured 2026-12-14 on the shared 2-core CPU (load average ≈ 8), defaults:
 - sweep --samples 7500 (651 s, load ≈ 3): bath 5.28±0.15, 5.25±0.09, 5.56±0.05, 5.51±0.05
   (slope +2.3σ); T_bb = 30×bath 5.50±0.11, 5.46±0.06, 5.55±0.07, 5.52±0.05 (slope +0.7σ: no fall;
   the −1.2σ above was noise); body kinetic T 3.3, 2.1, 1.7, 1.4 × bath; eq-7 θ_bb = 5.9e-4 ± 1.0e-4.
-- sweep again 2026-12-16 (defaults, load 3–9): 586 s of sampling, 661 s wall, 217 CPU-s; every
+- These sweep figures predate the chain-drag fix of 2026-12-16 (the builder's doublet drag was
+  2× too large; see docs/basal_body.md): the statics (bath MSD∞) are unchanged by it, the hot
+  body's temperature is not — with the fix the body reads 6.3, 4.0, 2.8, 2.3 × bath (exact,
+  `benchmarks/basal_body.py exact`).
+- sweep again 2026-12-16 (defaults, load 3–9, before the drag fix): 586 s of sampling, 661 s wall, 217 CPU-s; every
   MSD∞ above reproduced to the printed digits (same seeds). Implicit solvent has no pair forces,
   so the new neighbour list does not change its cost; the wall time is set by the machine's load.
 - bundle (40 000 samples, 65 s): thermal EI_eff / (n·p·k_BT) = 0.950 ± 0.036.
