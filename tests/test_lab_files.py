@@ -129,17 +129,38 @@ def test_repeated_recordings_are_averaged_with_inverse_variance(folder):
         read_manifest(folder / "m3.csv")
 
 
-def test_bluelake_file_names_the_vendor_extra_or_reads(tmp_path):
-    with h5py.File(tmp_path / "bl.h5", "w") as f:
-        f.attrs["Bluelake version"] = "2.5.0"
+def _bluelake_file(path, series, rate_hz):
+    """A Bluelake HDF5 file (format version 2, as Lumicks' own pylake test files are written)."""
+    with h5py.File(path, "w") as f:
+        f.attrs.update({"Bluelake version": "2.5.0", "File format version": 2, "Experiment": "test",
+                        "Description": "jaxcilia test", "GUID": "none", "Export time (ns)": -1})
+        dt_ns = int(1e9 / rate_hz)
+        for name, data in series.items():
+            group, _, channel = name.partition("/")
+            d = f.require_group(group).create_dataset(channel, data=data)
+            d.attrs.update({"Kind": "Continuous", "Start time (ns)": 1_000_000, "Sample rate (Hz)": rate_hz,
+                            "Stop time (ns)": 1_000_000 + len(data) * dt_ns})
+
+
+def test_bluelake_file_is_read_through_pylake_or_names_the_vendor_extra(tmp_path):
+    rng = np.random.default_rng(3)
+    x, y = rng.normal(0.0, 0.02, (2, 4000))
+    _bluelake_file(tmp_path / "bl.h5", {"Tip position/x um": x, "Tip position/y um": y}, 10_000.0)
+    meta = {"channels": "Tip position/x um;Tip position/y um", "cilium_id": "c1", "treatment": "untreated",
+            "length_um": 5.0}
     try:
         import lumicks.pylake  # noqa: F401
     except ImportError:
         with pytest.raises(InputError, match=r"jaxcilia\[vendor\]"):
-            read_trace(tmp_path / "bl.h5", {"channels": "Force HF/Force 1x;Force HF/Force 1y"})
+            read_trace(tmp_path / "bl.h5", meta)
         pytest.skip("lumicks.pylake not installed: only the missing-extra error is checked")
+    trace = read_trace(tmp_path / "bl.h5", meta)
+    np.testing.assert_array_equal(np.asarray(trace.xy_um), np.stack([x, y], axis=1))
+    assert trace.sample_rate_hz == pytest.approx(10_000.0)
     with pytest.raises(InputError, match="channels"):
         read_trace(tmp_path / "bl.h5")
+    with pytest.raises(InputError, match="no Bluelake series 'Tip position/z um'"):
+        read_trace(tmp_path / "bl.h5", {**meta, "channels": "Tip position/x um;Tip position/z um"})
 
 
 def test_msd_returns_per_axis_values_with_lag_times(xy):
