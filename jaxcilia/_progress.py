@@ -69,7 +69,7 @@ def iterate(items, label: str, unit: str = "item", enabled: bool = True):
 
 def warn(text: str) -> None:
     """`jaxcilia: warning: TEXT` on stderr (one line)."""
-    print(f"jaxcilia: warning: {text}", file=sys.stderr)
+    print(f"jaxcilia: warning: {text}", file=sys.stderr, flush=True)
 
 
 def wrote(text: str) -> None:

@@ -38,9 +38,11 @@ def _msd_error(text):
 
 @contextlib.contextmanager
 def warnings_to_stderr():
-    """Python warnings as one line `warning: …` on stderr (not the file:line form)."""
+    """Python warnings as one line `jaxcilia: warning: …` on stderr (`_progress.warn`, not the file:line form)."""
+    from .._progress import warn
+
     previous = warnings.showwarning
-    warnings.showwarning = lambda message, *args, **kwargs: print(f"warning: {message}", file=sys.stderr, flush=True)
+    warnings.showwarning = lambda message, *args, **kwargs: warn(str(message))
     try:
         yield
     finally:
