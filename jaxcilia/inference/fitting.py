@@ -733,7 +733,7 @@ def fit(
 
     Arguments:
         cohort: `cohort.csv` path, a DataFrame with its columns, or a `Cohort`.
-        model: `classical`, `generalized`, `shell` or `shell-bb` (default).
+        model: `classical`, `generalized`, `shell`, `shell-bb` (default) or `shell-drive` (`population.VARIANTS`).
         reference: the group the contrasts are taken against.
         chains, warmup, samples, seed: NUTS settings (per chain).
         msd_error: for the "fraction" likelihood: σ of log MSD∞ (0.1 = 10 %), "learn" or "se"
