@@ -38,6 +38,19 @@ thermostat; see `jaxcilia/lammps/_export.py`):
       Both bodies are still far below T_bb = 1: the heavy body (mass 4.8e5, raised with the
       structure's masses for the step) relaxes over ~10⁵ τ, longer than either run, so this
       comparison is not yet at equilibrium.
+    water again 2026-12-16 (`water --samples-jax 6000 --samples-lammps 6000 --body-damp-tau 20`,
+      load 3–9): the body's thermostat damping time set to 20 τ (the builder's Stokes friction
+      gives 7.4e4 τ), 60 000 steps each, first fifth dropped; closed form 0.002056 r_c²:
+              T_bath (water)     T_bb              MSD∞ (r_c²)            τ (samples, one axis)
+      LAMMPS  1.0038 ± 0.0004    0.863 ± 0.057     0.002060 ± 0.000150    19.9 ± 5.3   (237 s)
+      ours    1.0060 ± 0.0010    0.882 ± 0.067     0.002104 ± 0.000239    16.1 ± 5.3   (921 s)
+      difference / combined se: T_bath −2.0, T_bb −0.2, MSD∞ −0.15, τ +0.51. Both bodies sit at
+      the same sub-bath temperature: the mass-raised structure it is bolted to equilibrates over
+      more than the run's 600 τ (from rest positions, kinetic energy only), so T_bb is compared
+      along the same transient; the tip's MSD∞ is at the closed form on both. τ comes from the
+      y axis only on both engines (the x axis's bootstrap failed: the run holds ~15 τ_tip).
+      The earlier T_bath gap (0.99 vs 1.01) was a group difference: LAMMPS averaged the water
+      and the structure, whose stiff modes read colder; the exporter now reports the water.
     scale (default whole cell in water, N = 9620): LAMMPS 34.5 steps/s on 1 rank, 26.4 on 2
       (wall clock incl. start-up, 400 steps): parallel efficiency 0.38 on this loaded 2-core box;
       our engine 2.7 steps/s (ours / LAMMPS 1 rank = 0.079).
