@@ -48,7 +48,7 @@ thermostat; see `jaxcilia/lammps/_export.py`):
       the same sub-bath temperature: the mass-raised structure it is bolted to equilibrates over
       more than the run's 600 τ (from rest positions, kinetic energy only), so T_bb is compared
       along the same transient; the tip's MSD∞ is at the closed form on both. τ comes from the
-      y axis only on both engines (the x axis's bootstrap failed: the run holds ~15 τ_tip).
+      y axis only on both engines (the x axis's fit failed its bootstrap check on both: not converged).
       The earlier T_bath gap (0.99 vs 1.01) was a group difference: LAMMPS averaged the water
       and the structure, whose stiff modes read colder; the exporter now reports the water.
     scale (default whole cell in water, N = 9620): LAMMPS 34.5 steps/s on 1 rank, 26.4 on 2
