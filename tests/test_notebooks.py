@@ -1,4 +1,5 @@
-"""Every notebook in notebooks/ runs top to bottom without error (nbclient, fresh kernel)."""
+"""Every notebook in notebooks/ runs top to bottom without error (nbclient, fresh kernel), and
+is committed with its outputs (`scripts/execute_notebooks.py` writes them)."""
 
 import pathlib
 
@@ -8,6 +9,25 @@ from nbclient import NotebookClient
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+
+
+def _code_cells(nb):
+    return [cell for cell in nb.cells if cell.cell_type == "code" and cell.source.strip()]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebook_committed_with_outputs(path):
+    nb = nbformat.read(path, as_version=4)
+    cells = _code_cells(nb)
+    assert cells, f"{path.name}: no code cells"
+    bare = [i for i, cell in enumerate(nb.cells) if cell in cells and cell.get("execution_count") is None]
+    assert not bare, (f"{path.name}: code cell(s) {bare} never executed; "
+                      f"run python scripts/execute_notebooks.py notebooks/{path.name}")
+    counts = [cell.execution_count for cell in cells]
+    assert counts == list(range(1, len(cells) + 1)), f"{path.name}: cells not run top to bottom in one kernel ({counts})"
+    assert any(cell.get("outputs") for cell in cells), f"{path.name}: committed without outputs"
+    errors = [out for cell in cells for out in cell.get("outputs", []) if out.get("output_type") == "error"]
+    assert not errors, f"{path.name}: committed with an error output ({errors[0]['ename']})"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
