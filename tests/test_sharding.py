@@ -29,9 +29,10 @@ jax.monitoring.register_event_duration_secs_listener(record)
 jc.msd_batch(traces)
 jc.simulate_tip(jc.Cilium(), jax.random.PRNGKey(2), 2000, n_traces=4)
 jc.fit(sys.argv[2], chains=4, warmup=60, samples=60, compare=False, progress_bar=False, seed=1)
+repeat = [e for e in events if "compil" in e or "trace" in e]  # before the summary's own first calls
 print(json.dumps({"devices": jax.device_count(), "msd": msd, "paths": np.asarray(paths).tolist(),
                   "summary_csv": f.summary().to_csv(index=False),
-                  "repeat_compiles": [e for e in events if "compil" in e or "trace" in e],
+                  "repeat_compiles": repeat,
                   "divisor_mesh": [jc.sharding.divisor_mesh(n).devices.size for n in (1, 3, 4, 6)]}))
 """
 

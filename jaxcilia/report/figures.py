@@ -1,4 +1,5 @@
-"""Figures of a fit (matplotlib, Agg): the cilium's own stiffness against length for every group
+"""Figures of a fit (matplotlib `Figure` objects, no pyplot state, so importing this module leaves
+a notebook's backend alone): the cilium's own stiffness against length for every group
 on shared axes; per group MSD∞ and the cilium's EI_eff against length with data and posterior
 bands, prior-vs-posterior marginals and a pair plot; the group contrasts; the model comparison.
 Every number comes from the `Fit` (`inference.quantities`, `population.msd_inf`); this module
@@ -6,18 +7,22 @@ only draws."""
 
 import io
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ..inference import population, quantities  # noqa: E402
+from ..inference import population, quantities
 
 MAX_DRAWS = 400
 GRID_POINTS = 60
 LEVELS = (0.5, 0.9)
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
+
+
+def _subplots(nrows=1, ncols=1, **kwargs):
+    """pyplot's `subplots` without pyplot: a `Figure` (savefig needs no backend) and its axes."""
+    fig_kw = {k: kwargs.pop(k) for k in ("figsize", "layout") if k in kwargs}
+    fig = Figure(**fig_kw)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
 def _draws(fit, name, group=None, n=MAX_DRAWS):
@@ -76,7 +81,7 @@ def length_figures(fit, group: str):
     mean, noisy = curve_draws(fit, group, grid)
     sigma_L = fit.settings.length_sigma_um
     out = {}
-    fig, ax = plt.subplots(figsize=(5.6, 3.8))
+    fig, ax = _subplots(figsize=(5.6, 3.8))
     _band(ax, grid, noisy * 1e6, "tab:blue", "predictive")
     _band(ax, grid, mean * 1e6, "tab:orange", "mean curve")
     ax.plot(grid, np.median(mean * 1e6, axis=0), color="tab:orange", lw=1.5, label="posterior median")
@@ -92,7 +97,7 @@ def length_figures(fit, group: str):
     EI = lambda k, length: quantities.EI_eff_pN_um2(k, length)
     curves = EI(fit.stiffness_curves(group, grid, MAX_DRAWS), grid[None, :])
     points = fit.measured_stiffness()
-    fig, ax = plt.subplots(figsize=(5.6, 3.8))
+    fig, ax = _subplots(figsize=(5.6, 3.8))
     _band(ax, grid, curves, "tab:orange", "posterior")
     ax.plot(grid, np.median(curves, axis=0), color="tab:orange", lw=1.5, label="posterior median")
     _points(ax, points[points.group == group], EI, "0.2", "each cilium (median, 90 %)")
@@ -111,7 +116,7 @@ def cilium_stiffness_figure(fit):
     curve, each cilium's implied k_cil (median, 90 %) and the reference length."""
     grid = _grid(fit)
     points = fit.measured_stiffness()
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    fig, ax = _subplots(figsize=(6.4, 4.4))
     for g, color in zip(fit.cohort.groups, COLORS):
         curves = fit.stiffness_curves(g, grid, MAX_DRAWS)
         _band(ax, grid, curves, color, g, levels=(0.9,))
@@ -141,7 +146,7 @@ def _parameters(fit):
 def marginal_figure(fit, group: str):
     """Prior vs posterior histograms of log10 of each parameter for one group."""
     names = _parameters(fit)
-    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8))
+    fig, axes = _subplots(1, len(names), figsize=(3.2 * len(names), 2.8))
     for ax, name in zip(np.atleast_1d(axes), names):
         prior, post = _log_values(fit, "prior", name, group), _log_values(fit, "posterior", name, group)
         bins = np.linspace(min(prior.min(), post.min()), max(prior.max(), post.max()), 60)
@@ -160,7 +165,7 @@ def pair_figure(fit, group: str):
     names = _parameters(fit)
     vals = [_log_values(fit, "posterior", n, group) for n in names]
     k = len(names)
-    fig, axes = plt.subplots(k, k, figsize=(2.3 * k, 2.3 * k), squeeze=False)
+    fig, axes = _subplots(k, k, figsize=(2.3 * k, 2.3 * k), squeeze=False)
     for i in range(k):
         for j in range(k):
             ax = axes[i, j]
@@ -185,7 +190,7 @@ def contrast_figure(fit):
     """Posterior of each group's cilium stiffness and parameters over the reference group's (log10 ratio)."""
     ratios, ref = fit.contrasts().draws, fit.reference
     names = ["cilium_k_pN_per_um", *fit.variant.parameters]
-    fig, axes = plt.subplots(1, len(names), figsize=(4.0 * len(names), 2.8), squeeze=False)
+    fig, axes = _subplots(1, len(names), figsize=(4.0 * len(names), 2.8), squeeze=False)
     for ax, name in zip(axes[0], names):
         for g in ratios.coords["group"].values:
             r = np.log10(ratios[name].sel(group=g).values.reshape(-1))
@@ -201,7 +206,7 @@ def contrast_figure(fit):
 def comparison_figure(fit):
     """ELPD-LOO ± se of the fitted variants."""
     table = fit.comparison
-    fig, ax = plt.subplots(figsize=(5.0, 0.5 + 0.5 * len(table)))
+    fig, ax = _subplots(figsize=(5.0, 0.5 + 0.5 * len(table)))
     y = np.arange(len(table))[::-1]
     ax.errorbar(table["elpd_loo"], y, xerr=table["se"], fmt="o", color="k")
     ax.set_yticks(y, table.index)
@@ -225,11 +230,10 @@ def all_figures(fit) -> dict:
 
 
 def render_png(fit, dpi: int = 110) -> dict[str, bytes]:
-    """Every figure of `all_figures` as PNG bytes; the figures are closed."""
+    """Every figure of `all_figures` as PNG bytes."""
     out = {}
     for name, fig in all_figures(fit).items():
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-        plt.close(fig)
         out[name] = buf.getvalue()
     return out
