@@ -54,6 +54,9 @@ thermostat; see `jaxcilia/lammps/_export.py`):
     scale (default whole cell in water, N = 9620): LAMMPS 34.5 steps/s on 1 rank, 26.4 on 2
       (wall clock incl. start-up, 400 steps): parallel efficiency 0.38 on this loaded 2-core box;
       our engine 2.7 steps/s (ours / LAMMPS 1 rank = 0.079).
+    scale again 2026-12-16 on a quiet machine (load ≈ 1), 400 steps incl. setup: LAMMPS 151.1
+      steps/s on 1 rank, 212.2 on 2: parallel efficiency 0.70; our engine (in-jit neighbour list)
+      43.1 steps/s, ours / LAMMPS 1 rank = 0.285 (was 0.079 with the host-side list, loaded).
 """
 
 import argparse
