@@ -32,7 +32,6 @@ def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare
         print(f"analysing {len(traces)} raw QPD traces in {data} (synthetic, see jaxcilia/data/README.md)", file=sys.stderr)
         cohort = analyze_traces(traces, progress=progress)
         cohort.to_csv(tmp / "cohort.csv", index=False)
-        print(f"fitting {len(cohort)} cilia in {cohort['treatment'].nunique()} groups", file=sys.stderr)
         result = fit(cohort, warmup=warmup, samples=samples, chains=chains, seed=seed, compare=compare,
                      progress_bar=progress)
         result.write_outputs(tmp)
