@@ -30,6 +30,23 @@ import threading
 from .errors import InputError
 
 
+def read_csv_table(source, name: str, what: str = "file"):
+    """A CSV file as a table of strings (or a DataFrame, copied); one-line `InputError`s naming `name`.
+
+    Every value stays a string (`keep_default_na=False`), so the caller validates and names each field.
+    """
+    import pandas as pd
+
+    if isinstance(source, pd.DataFrame):
+        return source.copy()
+    if not pathlib.Path(os.fspath(source)).is_file():
+        raise InputError(f"{name}: no such {what}")
+    try:
+        return pd.read_csv(source, dtype=str, keep_default_na=False)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise InputError(f"{name}: not a readable CSV table ({err})") from None
+
+
 def _sharding():
     """`jaxcilia.sharding`, or None while JAX is not imported (no multi-process run without it)."""
     if "jax" not in sys.modules:

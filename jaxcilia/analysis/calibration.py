@@ -199,32 +199,37 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
     return pd.DataFrame(rows, columns=list(CALIBRATION_COLUMNS))
 
 
+def read_session_table(source, columns, name: str, *, positive: bool = False) -> dict[str, tuple[float, ...]]:
+    """Rows of a calibration table (`jaxcilia calibrate`): {session: (value per column)}.
+
+    `source` is a path or a DataFrame; every value must be a finite nonzero number (positive if
+    `positive`), sessions unique; extra columns are ignored. `InputError`s name `name`, line and field.
+    """
+    from .._io import read_csv_table
+
+    table = read_csv_table(source, name)
+    absent = [c for c in ("session", *columns) if c not in table.columns]
+    if absent:
+        raise InputError(f"{name}: missing column(s) {', '.join(absent)} (a `jaxcilia calibrate` table)")
+    out = {}
+    for i, rec in enumerate(table.to_dict("records"), start=2):
+        session = str(rec["session"]).strip()
+        if session in out:
+            raise InputError(f"{name} line {i}: session {session!r} is repeated")
+        values = []
+        for c in columns:
+            try:
+                x = float(rec[c])
+            except (TypeError, ValueError):
+                x = math.nan
+            if not (math.isfinite(x) and (x > 0 if positive else x != 0)):
+                raise InputError(f"{name} line {i}: {c} must be a {'positive' if positive else 'nonzero'} number, "
+                                 f"got {rec[c]!r}")
+            values.append(x)
+        out[session] = tuple(values)
+    return out
+
+
 def read_calibration(path: str | os.PathLike) -> dict[str, tuple[float, float]]:
     """A calibration CSV → {session: (β_x, β_y)} (µm per unit signal), for `analyze --calibration`."""
-    import pandas as pd
-
-    path = pathlib.Path(path)
-    try:
-        table = pd.read_csv(path, dtype={"session": str}, keep_default_na=False)
-    except Exception as err:
-        raise InputError(f"{path}: unreadable calibration ({type(err).__name__}: {err})") from None
-    need = ("session", "beta_x_um_per_V", "beta_y_um_per_V")
-    absent = [c for c in need if c not in table.columns]
-    if absent:
-        raise InputError(f"{path}: missing calibration column(s) {', '.join(absent)} (write it with `jaxcilia calibrate`)")
-    out = {}
-    for i, rec in enumerate(table.to_dict("records"), start=1):
-        name = str(rec["session"]).strip()
-        beta = []
-        for c in need[1:]:
-            try:
-                b = float(rec[c])
-            except (TypeError, ValueError):
-                b = math.nan
-            if not (math.isfinite(b) and b != 0):
-                raise InputError(f"{path} row {i}: field {c}: must be a nonzero number, got {rec[c]!r}")
-            beta.append(b)
-        if name in out:
-            raise InputError(f"{path} row {i}: field session: {name!r} repeats an earlier row")
-        out[name] = (beta[0], beta[1])
-    return out
+    return read_session_table(path, ("beta_x_um_per_V", "beta_y_um_per_V"), str(path))

@@ -8,12 +8,12 @@ source, the line (header = line 1) and the field.
 import dataclasses
 import math
 import os
-import pathlib
 
 import numpy as np
 import pandas as pd
 
 from .. import _plausible as plausible
+from .._io import read_csv_table
 from ..errors import InputError
 
 REQUIRED = ("cilium_id", "treatment", "length_um", "msd_inf_um2")
@@ -99,17 +99,8 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None, m
         InputError: missing file/column, a bad value (naming its line and field), a repeated
             `cilium_id`, or an absent reference group.
     """
-    if isinstance(source, pd.DataFrame):
-        raw, name = source.copy(), name or "cohort"
-    else:
-        path = pathlib.Path(os.fspath(source))
-        name = name or str(path)
-        if not path.is_file():
-            raise InputError(f"{name}: no such cohort file")
-        try:
-            raw = pd.read_csv(path, dtype=str, keep_default_na=False)
-        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-            raise InputError(f"{name}: not a readable CSV table ({err})") from None
+    name = name or ("cohort" if isinstance(source, pd.DataFrame) else os.fspath(source))
+    raw = read_csv_table(source, name, "cohort file")
     missing = [c for c in REQUIRED if c not in raw.columns]
     if missing:
         raise InputError(f"{name}: missing column(s) {', '.join(missing)}")

@@ -114,38 +114,12 @@ def read_calibration(source, cohort: Cohort) -> pd.DataFrame:
     Raises `InputError` naming the file, line and field for a missing file or column, a bad
     number, a repeated session, or a cohort session the file does not calibrate.
     """
-    if isinstance(source, pd.DataFrame):
-        raw, name = source.copy(), "calibration"
-    else:
-        path = pathlib.Path(source)
-        name = str(path)
-        if not path.is_file():
-            raise InputError(f"--calibration {name}: no such file")
-        try:
-            raw = pd.read_csv(path, dtype=str, keep_default_na=False)
-        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-            raise InputError(f"--calibration {name}: not a readable CSV table ({err})") from None
-    missing = [c for c in CALIBRATION_COLUMNS if c not in raw.columns]
-    if missing:
-        raise InputError(f"{name}: missing column(s) {', '.join(missing)} (a `jaxcilia calibrate` table)")
+    from ..analysis.calibration import read_session_table
+
+    name = "calibration" if isinstance(source, pd.DataFrame) else f"--calibration {source}"
     if not cohort.sessions:
-        raise InputError(f"--calibration {name}: the cohort has no session column to link its rows to sessions")
-    rows = {}
-    for i, rec in enumerate(raw.to_dict("records")):
-        where = f"{name} line {i + 2}"
-        session = str(rec["session"]).strip()
-        if session in rows:
-            raise InputError(f"{where}: session {session!r} is repeated")
-        values = []
-        for field in CALIBRATION_COLUMNS[1:]:
-            try:
-                x = float(rec[field])
-            except (TypeError, ValueError):
-                x = float("nan")
-            if not (np.isfinite(x) and x > 0):
-                raise InputError(f"{where}: {field} must be a positive number, got {rec[field]!r}")
-            values.append(x)
-        rows[session] = values
+        raise InputError(f"{name}: the cohort has no session column to link its rows to sessions")
+    rows = read_session_table(source, CALIBRATION_COLUMNS[1:], name, positive=True)
     absent = [s for s in cohort.sessions if s not in rows]
     if absent:
         raise InputError(f"{name}: no calibration for session(s) {', '.join(map(repr, absent))} of the cohort")
