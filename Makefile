@@ -39,10 +39,18 @@ BENCH_SHORT := \
 	"multiprocess.py --cohorts 2 --processes 1 2 --n-per-group 5" \
 	"dpd.py validate --box 5 --steps 2000" \
 	"dpd.py speed --sizes 3000 --steps 50 --skins 0.3" \
+	"dpd.py viscosity --box 4 --steps 2000 --nemd-steps 2000 --blocks 4" \
 	"dpd_cilium_sweep.py bundle --samples 2000" \
+	"dpd_cilium_sweep.py water --samples 300" \
 	"dpd_cilium_sweep.py sweep -o benchmarks/out/dpd_sweep_short --lengths 2 7 --samples 300" \
 	"lammps_cilium.py validate --samples-jax 2000 --samples-lammps 8000" \
-	"lammps_cilium.py scale --steps 100"
+	"lammps_cilium.py scale --steps 100" \
+	"lammps_cilium.py water --samples-jax 150 --samples-lammps 500" \
+	"lammps_cilium.py areas --samples 300" \
+	"basal_drive.py --cg-steps 4000" \
+	"basal_body.py exact --frictions 1 1000 --masses 10 --couplings 0.01 --lengths 2 7" \
+	"basal_body.py sim --samples 100 --lengths 2 7 --every 50" \
+	"cli_startup.py --repeats 3"
 
 bench: $(BENCH_STAMP)
 	@for b in $(BENCH_SHORT); do \
