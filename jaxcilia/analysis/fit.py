@@ -8,8 +8,9 @@ Per axis (the paper's MSD∞ = 2k_BT/k is 1-D):
 2. **Fit.** MSD(τ) = eq 13 `msd_overdamped` (parameters MSD∞ and τ = γ/k) or eq 3
    `msd_trapped` (adds the momentum time m/γ), unweighted least squares (linear in the
    data, so no weight–noise correlation biases MSD∞), Levenberg–Marquardt (optimistix).
-   A fit is converged when the solver succeeds or the Gauss–Newton step left is < 1e-6 in
-   every log-parameter; otherwise the axis is flagged (`status`) and its numbers are NaN.
+   A fit is converged by the rule of `jaxcilia._lsq` (docs/science.md §7.6: the solver
+   succeeds or the Gauss–Newton step left is < 1e-6 (1 + |θ|) in every log-parameter);
+   otherwise the axis is flagged (`status`) and its numbers are NaN.
 3. **Uncertainty, two ways.** MSD points at neighbouring lags are strongly correlated, so
    the least-squares covariance is not used. (a) *Block bootstrap* (default): the trace is
    cut into blocks of ~`block_factor` (10) × the largest lag (down to 2× where needed to
@@ -30,10 +31,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _x64  # noqa: F401
+from .. import _lsq, _x64  # noqa: F401
 from ..errors import InputError
 from ..models.stochastic import msd_overdamped, msd_trapped
-from ._solve import least_squares
 from ._msd import bucket_fft_size, log_lags, msd_batch
 
 MODELS = ("overdamped", "inertial")
@@ -137,6 +137,10 @@ def _residuals(theta, args, model):
     return weight * (model_msd(theta, t_s, model) - msd_um2) / scale
 
 
+def _least_squares(fn, theta0, args):
+    return _lsq.least_squares(fn, theta0, args, rtol=1e-8, atol=1e-10, max_steps=100)
+
+
 @functools.partial(jax.jit, static_argnames=("model",))
 def _fit_many(t_s, msd_um2, weight, theta0, model: str):
     """Fit each row of msd_um2 (B, n) at lags t_s (n,) with 0/1 weights; θ, success, steps, rms."""
@@ -144,15 +148,14 @@ def _fit_many(t_s, msd_um2, weight, theta0, model: str):
     def one(y, th0):
         fn = functools.partial(_residuals, model=model)
         args = (t_s, y, weight, jnp.max(jnp.abs(y)))
-        theta, ok, steps = least_squares(fn, th0, args)
-        res = fn(theta, args)
+        sol = _least_squares(fn, th0, args)
+        theta, ok, steps, res = sol.value, sol.converged, sol.num_steps, sol.residual
         if model == "inertial":
             # The optimum may sit on the boundary m = 0 (no resolvable inertia), where LM
             # creeps towards p = 0 without terminating. It is the boundary when the
             # overdamped fit (p = 0 exactly) converges and the inertial one cannot beat it.
-            fn_od = functools.partial(_residuals, model="overdamped")
-            theta_od, ok_od, steps_od = least_squares(fn_od, th0[:2], args)
-            res_od = fn_od(theta_od, args)
+            od = _least_squares(functools.partial(_residuals, model="overdamped"), th0[:2], args)
+            theta_od, ok_od, steps_od, res_od = od.value, od.converged, od.num_steps, od.residual
             boundary = ~ok & ok_od & (jnp.sum(res**2) >= (1.0 - 1e-9) * jnp.sum(res_od**2))
             theta = jnp.where(boundary, jnp.concatenate([theta_od, jnp.zeros(1)]), theta)
             res = jnp.where(boundary, res_od, res)

@@ -18,11 +18,9 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
-from .. import _x64  # noqa: F401
+from .. import _lsq, _x64  # noqa: F401
 from ..models.stochastic import msd_inf_passive
-from ._solve import STEP_TOL, least_squares
 
 
 def _image_sum(f_hz, a_hz, fs_hz):
@@ -64,8 +62,8 @@ class PSDFit:
     """Lorentzian fit of one axis. Frequencies Hz, D µm²/s, k pN/µm, MSD∞ µm².
 
     `k_pN_per_um` = 2π f_c k_BT/D and `msd_inf_um2` = D/(π f_c) (= 2k_BT/k); `*_se` from the
-    Fisher information; `converged`: the optimiser succeeded or the Newton step left is
-    < 1e-6, and f_min/100 < f_c < f_s (numbers NaN otherwise). `f_diode_hz`, `alpha_diode`: the diode filter used
+    Fisher information; `converged`: the rule of `jaxcilia._lsq` (docs/science.md §7.6; the
+    Newton step with the Fisher information), and f_min/100 < f_c < f_s (numbers NaN otherwise). `f_diode_hz`, `alpha_diode`: the diode filter used
     (fitted when `fit_psd(..., fit_diode=True)`).
     """
 
@@ -99,13 +97,12 @@ def _whittle_fit(f_hz, power, mask, n_avg, fs_hz, f_diode_hz, alpha_diode, theta
         s = _model(theta, f_hz, fs_hz, f_diode_hz, alpha_diode)
         return n_avg * jnp.sum(mask * (power / s + jnp.log(s)))
 
-    sol = optx.minimise(nll, optx.BFGS(rtol=1e-10, atol=1e-12), theta0, max_steps=500, throw=False)
-    jac = jax.jacfwd(lambda th: jnp.log(_model(th, f_hz, fs_hz, f_diode_hz, alpha_diode)))(sol.value)
-    cov = jnp.linalg.inv(n_avg * (jac * mask[:, None]).T @ jac)
-    step = cov @ jax.grad(nll)(sol.value, None)
-    stationary = jnp.all(jnp.abs(step) <= STEP_TOL * (1.0 + jnp.abs(sol.value)))
-    ok = ((sol.result == optx.RESULTS.successful) | stationary) & jnp.all(jnp.isfinite(sol.value))
-    return sol.value, ok, cov
+    def fisher(theta):
+        jac = jax.jacfwd(lambda th: jnp.log(_model(th, f_hz, fs_hz, f_diode_hz, alpha_diode)))(theta)
+        return n_avg * (jac * mask[:, None]).T @ jac
+
+    sol = _lsq.minimise(nll, theta0, rtol=1e-10, atol=1e-12, max_steps=500, information=fisher)
+    return sol.value, sol.converged, sol.covariance
 
 
 def _lorentzian_start(f_hz, power, mask, sample_rate_hz):
@@ -213,8 +210,8 @@ def _allan_fit(m, avar, dt_s, theta0):
         k = 1.0 / jnp.exp(theta[0])
         return jnp.log(allan_variance_ou(m, dt_s, k, k * jnp.exp(theta[1]), 1.0)) - jnp.log(avar)
 
-    theta, ok, _ = least_squares(residuals, theta0, None)
-    return theta, ok
+    sol = _lsq.least_squares(residuals, theta0, rtol=1e-8, atol=1e-10, max_steps=100)
+    return sol.value, sol.converged
 
 
 def fit_allan(x_um, dt_s: float, kbt_pN_um: float, n_points: int = 32):

@@ -10,8 +10,9 @@ with the measured lengths taken as exact. Stages, for the shell variants:
 Other variants free all their per-group parameters (there is no literature value to fix).
 Standard errors come from the Jacobian J at the optimum, cov = s²(JᵀJ)⁻¹ with
 s² = RSS/(n − p). A parameter whose direction lies in the near-null space of J (singular
-values below 1e-5 of the largest) is not identifiable: its se is +inf. A stage is `converged`
-when the solver reports success, `identifiable` when every free parameter is.
+values at most 1e-5 of the largest, `_lsq.null_loading`) is not identifiable: its se is +inf.
+A stage is `converged` by the rule of `jaxcilia._lsq` (docs/science.md §7.6), `identifiable`
+when every free parameter is.
 """
 
 import dataclasses
@@ -20,9 +21,9 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 import pandas as pd
 
+from .. import _lsq
 from ..params import Cilium
 from .cohort import Cohort
 from .model import PRIORS
@@ -74,16 +75,9 @@ def _residual_fn(variant_name: str, n_groups: int):
 
 
 @functools.cache
-def _jitted(f, fn=None):
-    """jax.jit(fn), or jax.jit(f(fn)) for a transform f, cached per residual function."""
-    return jax.jit(f if fn is None else f(fn))
-
-
-def _null_loading(jac: np.ndarray) -> np.ndarray:
-    """Per parameter, the squared weight of the near-null right singular vectors of J."""
-    _, s, vt = np.linalg.svd(jac, full_matrices=False)
-    null = s**2 < s.max() ** 2 / MAX_CONDITION if s.size else np.zeros(0, bool)
-    return np.sum(vt[null] ** 2, axis=0)
+def _solve(fn, max_steps: int):
+    """The jitted Levenberg–Marquardt fit of `fn` (z0, args) → `_lsq.Solution`, cached per residual function."""
+    return jax.jit(lambda z0, args: _lsq.least_squares(fn, z0, args, rtol=1e-10, atol=1e-12, max_steps=max_steps))
 
 
 def fit_stage(stage: str, fn, layout: list[Slot], base: Cilium, cohort: Cohort, groups, free_slots, fixed,
@@ -99,22 +93,20 @@ def fit_stage(stage: str, fn, layout: list[Slot], base: Cilium, cohort: Cohort, 
         jnp.asarray(a)
         for a in (z_fixed, free, cohort.length_um, cohort.msd_inf_um2, cohort.group_index, rows)
     ))
-    solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
-    sol = optx.least_squares(fn, solver, jnp.asarray(z_fixed), args, max_steps=max_steps, throw=False)
-    z = np.asarray(sol.value)
-    r = np.asarray(_jitted(fn)(sol.value, args))
     idx = [layout.index(s) for s in free_slots]
-    jac = np.asarray(_jitted(jax.jacfwd, fn)(sol.value, args))[:, idx]
+    sol = _solve(fn, max_steps)(jnp.asarray(z_fixed), args)
+    z, r = np.asarray(sol.value), np.asarray(sol.residual)
+    jac = np.asarray(sol.jacobian)[:, idx]
     n, p = int(rows.sum()), len(idx)
     rss = float(r @ r)
-    cov = rss / max(n - p, 1) * np.linalg.pinv(jac.T @ jac, rcond=1.0 / MAX_CONDITION)
-    loading = _null_loading(jac)
+    cov = rss / max(n - p, 1) * _lsq.covariance(jac, rcond=1.0 / MAX_CONDITION)
+    loading = _lsq.null_loading(jac, MAX_CONDITION**-0.5)
     se_log = np.where(loading < 0.01, np.sqrt(np.clip(np.diag(cov), 0.0, None)), np.inf)
     return StageResult(
         stage=stage,
         free={slot: (float(np.exp(z[i])), float(se_log[k])) for k, (slot, i) in enumerate(zip(free_slots, idx))},
         fixed=dict(fixed),
-        converged=bool(sol.result == optx.RESULTS.successful) and bool(np.all(np.isfinite(r))),
+        converged=bool(sol.status == _lsq.Status.successful),
         identifiable=bool(np.all(np.isfinite(se_log))),
         rss=rss,
         n_obs=n,

@@ -20,9 +20,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
-from .. import _x64  # noqa: F401
+from .. import _lsq, _x64  # noqa: F401
 from ..analysis import msd_batch
 from ..params import Cilium, from_unconstrained, to_unconstrained
 
@@ -61,8 +60,8 @@ class MSDFit:
         paths: the fitted leaves; values: their fitted values; covariance: their covariance
             (units of the leaves); se: standard errors.
         log_covariance: covariance of the log-parameters.
-        converged: the optimiser reported success, everything is finite and the Jacobian
-            has full rank; if False the numbers must not be used.
+        converged: the fit converged by the rule of `jaxcilia._lsq` (docs/science.md §7.6)
+            and the Jacobian has full rank; if False the numbers must not be used.
         status: "ok", "not_converged: …" or "not_identifiable: …" (a parameter combination
             the curve does not determine); n_steps: optimiser steps; chi2: Σ residual²; n_points.
     """
@@ -118,30 +117,26 @@ def fit_msd_curve(
         max_steps, rtol, atol: Levenberg–Marquardt settings.
 
     Returns:
-        `MSDFit`; `converged` False (with `status`) when the optimiser did not succeed.
+        `MSDFit`; `converged` False (with `status`) when the fit did not converge or is not identifiable.
     """
     paths = tuple(paths)
     lags = jnp.asarray(lags_s, dtype=jnp.float64)
     data = jnp.asarray(msd_um2, dtype=jnp.float64)
     sigma = jnp.asarray(sigma_um2, dtype=jnp.float64)
-    z, result, n_steps, jac, r = _fit_core(model, c0, paths, lags, data, sigma, max_steps, rtol, atol)
-    jac, r = np.asarray(jac), np.asarray(r)
-    finite = bool(np.all(np.isfinite(jac))) and bool(np.all(np.isfinite(r)))
-    converged = bool(result == optx.RESULTS.successful) and finite
-    singular = np.linalg.svd(jac, compute_uv=False) if finite else np.zeros(1)
-    identifiable = singular.min() > _MIN_SINGULAR_RATIO * singular.max()
-    if converged and identifiable:
+    sol = _fit_core(model, c0, paths, lags, data, sigma, max_steps, rtol, atol)
+    jac, r = np.asarray(sol.jacobian), np.asarray(sol.residual)
+    converged = bool(sol.status == _lsq.Status.successful)
+    if converged:
         status = "ok"
-    elif converged:
-        converged = False
+    elif sol.status == _lsq.Status.not_identifiable:
+        singular = np.linalg.svd(jac, compute_uv=False)
         status = f"not_identifiable: Jacobian singular values span {singular.max() / max(singular.min(), 1e-300):.1e}"
-    elif result != optx.RESULTS.successful:
-        status = f"not_converged: {optx.RESULTS[result]}"
     else:
-        status = "not_converged: non-finite residuals or Jacobian"
-    cov_log = _parameter_covariance(jac, np.asarray(sigma), None if data_covariance is None else np.asarray(data_covariance))
-    tree = from_unconstrained(c0, paths, z)
-    values = np.exp(np.asarray(z))
+        status = f"not_converged: {_lsq.Status[sol.status]}"
+    noise = None if data_covariance is None else np.asarray(data_covariance) / np.outer(sigma, sigma)
+    cov_log = _lsq.covariance(jac, residual_covariance=noise)
+    tree = from_unconstrained(c0, paths, sol.value)
+    values = np.exp(np.asarray(sol.value))
     return MSDFit(
         tree=tree,
         paths=paths,
@@ -150,33 +145,23 @@ def fit_msd_curve(
         log_covariance=cov_log,
         converged=converged,
         status=status,
-        n_steps=int(n_steps),
+        n_steps=int(sol.num_steps),
         chi2=float(r @ r),
         n_points=int(r.size),
     )
 
 
 _MIN_SINGULAR_RATIO = 1e-7
-"""Smallest/largest singular value of the whitened Jacobian below which a fit is flagged:
+"""Smallest/largest singular value of the whitened Jacobian at or below which a fit is flagged:
 some combination of the parameters is not determined by the curve."""
 
 
 @eqx.filter_jit
 def _fit_core(model, c0, paths, lags, data, sigma, max_steps, rtol, atol):
-    """Levenberg–Marquardt in log space; returns z*, result, steps, Jacobian and residuals at z*."""
+    """Levenberg–Marquardt in log space → `_lsq.Solution` (residuals, Jacobian at z*), identifiability checked."""
 
     def residuals(z, _):
         return (model(from_unconstrained(c0, paths, z), lags) - data) / sigma
 
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    sol = optx.least_squares(residuals, solver, to_unconstrained(c0, paths), max_steps=max_steps, throw=False)
-    return sol.value, sol.result, sol.stats["num_steps"], jax.jacfwd(residuals)(sol.value, None), residuals(sol.value, None)
-
-
-def _parameter_covariance(jac, sigma, data_covariance):
-    """(JᵀJ)⁻¹ for whitened J, or the sandwich with the data covariance (module docstring)."""
-    bread = np.linalg.pinv(jac.T @ jac)
-    if data_covariance is None:
-        return bread
-    scaled = data_covariance / np.outer(sigma, sigma)
-    return bread @ (jac.T @ scaled @ jac) @ bread
+    sol = _lsq.least_squares(residuals, to_unconstrained(c0, paths), rtol=rtol, atol=atol, max_steps=max_steps)
+    return sol.identify(_MIN_SINGULAR_RATIO)
