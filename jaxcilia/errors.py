@@ -4,6 +4,3 @@
 class InputError(ValueError):
     """Bad user input: the message names the file, row or field that is wrong."""
 
-
-class NotConvergedError(RuntimeError):
-    """A fit or sampler finished without meeting its convergence checks."""

@@ -136,11 +136,14 @@ def test_oseen_lamb_drag():
     """η·Re·Ξ(Re) = 4πη(Δ − 0.87Δ³) (eqs 14, 15), with Re = ωa²ρ/η at the corner frequency by default."""
     c = jc.Cilium()
     f_c = float(cm.k_eff(c) / (2 * np.pi * cm.drag(c)))
-    np.testing.assert_allclose(solvers.corner_frequency_hz(c), f_c, rtol=1e-14)
+    np.testing.assert_allclose(cm.corner_frequency_hz(c), f_c, rtol=1e-14)
+    assert solvers.corner_frequency_hz is cm.corner_frequency_hz  # the old public path
+    assert solvers.oseen_lamb_drag_per_length is cm.oseen_lamb_drag_per_length
     fl = c.fluid
     re = 2 * np.pi * f_c * c.geometry.radius_um**2 * fl.density_pN_s2_per_um4 / fl.viscosity_pN_s_per_um2
     delta = 1.0 / (0.5 - np.euler_gamma - np.log(re / 4))
     want = 4 * np.pi * fl.viscosity_pN_s_per_um2 * (delta - 0.87 * delta**3)
+    np.testing.assert_allclose(cm.oseen_lamb_drag_per_length(c, f_c), want, rtol=1e-12)
     got = solvers.with_explicit_drag(c, "oseen-lamb").drag_per_length_pN_s_per_um2
     np.testing.assert_allclose(got, want, rtol=1e-12)
     assert solvers.with_explicit_drag(c).drag_per_length_pN_s_per_um2 == cm.drag_per_length(c)

@@ -65,3 +65,21 @@ def msd(c: Cilium, t_s, mass_pN_s2_per_um=0.0):
     """
     shape = stochastic.msd_trapped(t_s, k_eff(c), drag(c), mass_pN_s2_per_um, c.kbt_pN_um)
     return shape / stochastic.msd_inf_passive(k_eff(c), c.kbt_pN_um) * msd_inf(c)
+
+
+def corner_frequency_hz(c: Cilium):
+    """Tip corner frequency f_c = k_eff/(2πγ) = 1/(2πτ) with the tree's drag (eqs 12, 13;
+    docs/science.md §4.1), Hz."""
+    return k_eff(c) / (2.0 * jnp.pi * drag(c))
+
+
+def oseen_lamb_drag_per_length(c: Cilium, frequency_hz):
+    """γ₀ = η·Re·Ξ(Re) = 4πη(Δ − 0.87Δ³) at ω = 2πf (eqs 14, 15; docs/science.md §4.4), pN·s/µm².
+
+    Eq 14's force per length on the axoneme is fηReΞ(Re)·Ỹ, a drag coefficient ηReΞ(Re) that
+    depends (logarithmically) on frequency; a time-domain solver needs one constant, so it is
+    evaluated at `frequency_hz` (Hz; e.g. the tip's `corner_frequency_hz`).
+    """
+    f = c.fluid
+    re = hydro.reynolds_number(2.0 * jnp.pi * frequency_hz, c.geometry.radius_um, f.density_pN_s2_per_um4, f.viscosity_pN_s_per_um2)
+    return f.viscosity_pN_s_per_um2 * re * hydro.oseen_lamb_xi(re)
