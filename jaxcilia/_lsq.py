@@ -29,9 +29,9 @@ STEP_TOL = 1e-6
 """Converged when the remaining Newton step is below this × (1 + |θ|) in every parameter."""
 
 
+# optimistix's `RESULTS` (successful, nonlinear_max_steps_reached, …) plus our verdicts; equinox
+# writes the docstring listing every member and its message.
 class Status(optx.RESULTS):  # pyright: ignore
-    """optimistix's `RESULTS` (successful, nonlinear_max_steps_reached, …) plus our verdicts."""
-
     nonfinite_solution = "non-finite residuals or Jacobian"
     not_identifiable = "the Jacobian is rank deficient: a parameter combination is not determined"
 
