@@ -138,6 +138,7 @@ def _residuals(theta, args, model):
 
 
 def _least_squares(fn, theta0, args):
+    """The per-axis fit's Levenberg–Marquardt: rtol 1e-8, atol 1e-10, at most 100 steps."""
     return _lsq.least_squares(fn, theta0, args, rtol=1e-8, atol=1e-10, max_steps=100)
 
 
