@@ -30,7 +30,7 @@ _exports, __dir__, __all__ = lazy_loader.attach(
         "solvers": ["Detector", "fit_msd_curve", "quadrant_voltages", "simulate_beam", "simulate_tip"],
     },
     submodules=["analysis", "cgmodel", "inference", "lammps", "models", "params", "report", "sharding", "solvers",
-                "units"],
+                "traces", "units"],
 )
 
 

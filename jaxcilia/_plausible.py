@@ -1,4 +1,4 @@
-"""Physical ranges of user-given values, like the MSD∞ guard (`inference.cohort.PLAUSIBLE_MSD_UM2`).
+"""Physical ranges of user-given values, like the MSD∞ guard (`traces.PLAUSIBLE_MSD_UM2`).
 
 A value outside its range is taken as a unit mistake and refused with an `InputError` that
 names the likely mistake ("looks like nm"), never passed on to a fit that would collapse.

@@ -50,7 +50,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         """
         from ._cli import _check_options
         from .calibration import calibrate as run
-        from .cohort import _sources
+        from ..traces import expand_sources as _sources
 
         _check_options(10.0, None, f_diode_hz, alpha_diode, 0)
         items = _sources(beads, None, channels)

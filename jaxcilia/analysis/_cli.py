@@ -67,7 +67,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         Exit 0 when every fit converged; 3 when the cohort was written but some rows are
         flagged (status ≠ ok, MSD∞ NaN); 2 on bad input (nothing written).
         """
-        from .cohort import PSDOptions, _sources, analyze_traces
+        from ..traces import expand_sources as _sources
+        from .cohort import PSDOptions, analyze_traces
         from .fit import FitOptions
 
         if not traces and manifest is None:

@@ -117,7 +117,7 @@ def _weighted(values, ses) -> tuple[float, float]:
 
 def _bead_signal(path, row: Mapping | None, session: str | None):
     """(signal (N, 2), sample rate, session, temperature °C) of a bead file: its detector signal, unscaled."""
-    from .io import read_trace
+    from ..traces import read_trace
 
     row = dict(row or {})
     row["qpd_sensitivity_um"] = "1"  # the signal itself: β is what this calibration finds
@@ -153,7 +153,7 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
     import pandas as pd
 
     from .. import _progress, units
-    from .cohort import _sources
+    from ..traces import expand_sources
 
     for option, value, lo, hi, hint in (
             ("--bead-diameter-um", bead_diameter_um, 0.05, 50.0, "a trapped bead is ~0.1–10 µm; looks like nm"),
@@ -165,7 +165,7 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
     if height_um is not None and not height_um > 0.5 * bead_diameter_um:
         raise InputError(f"calibrate: option --height-um: the centre height {height_um:g} µm must exceed the radius "
                          f"{0.5 * bead_diameter_um:g} µm")
-    items = _sources(sources, None, channels)
+    items = expand_sources(sources, None, channels)
     beads = []
     for path, row in _progress.iterate(items, "calibrate", unit="file", enabled=progress):
         signal, rate, name, temp_c = _bead_signal(path, row, session)

@@ -19,7 +19,6 @@ recording flags the cilium's row (drop it from the manifest to use the others).
 import dataclasses
 import math
 import os
-import pathlib
 from collections.abc import Iterable
 
 import numpy as np
@@ -27,51 +26,12 @@ import numpy as np
 from .. import _plausible as plausible
 from .. import units
 from ..errors import InputError
+from ..traces import COHORT_COLUMNS, Trace, expand_sources, read_trace
+from ._detrend import detrend
 from .fit import AxisFit, FitOptions, fit_axis
-from .io import Trace, read_manifest, read_trace
 from .psd import PSDFit, fit_allan, fit_psd
-from .qpd import detrend
 
 AXES = ("x", "y")
-COHORT_COLUMNS = (
-    "cilium_id",
-    "treatment",
-    "length_um",
-    "msd_inf_um2",
-    "msd_inf_se_um2",
-    "session",
-    "trace_file",
-    "k_eff_pN_per_um",
-    "tau_s",
-    "method",
-    "status",
-    "axis",
-    "msd_inf_x_um2",
-    "msd_inf_se_x_um2",
-    "msd_inf_y_um2",
-    "msd_inf_se_y_um2",
-    "tau_x_s",
-    "tau_y_s",
-    "msd_inf_bootstrap_se_um2",
-    "msd_inf_subsets_um2",
-    "msd_inf_subsets_se_um2",
-    "msd_inf_equipartition_um2",
-    "msd_inf_equipartition_se_um2",
-    "psd_corner_hz",
-    "psd_k_pN_per_um",
-    "psd_msd_inf_um2",
-    "psd_msd_inf_se_um2",
-    "allan_corner_hz",
-    "allan_k_pN_per_um",
-    "fit_lag_max_s",
-    "n_blocks",
-    "rms_rel_residual",
-    "n_samples",
-    "sample_rate_hz",
-    "duration_s",
-    "temperature_c",
-    "n_recordings",
-)
 _WEIGHTED = (  # (value, se) column pairs averaged with inverse-variance weights over recordings
     ("msd_inf_um2", "msd_inf_se_um2"),
     ("msd_inf_x_um2", "msd_inf_se_x_um2"),
@@ -194,53 +154,6 @@ def analyze_trace(
     return TraceAnalysis(trace, fits, psd, allan, row)
 
 
-def _is_manifest(path) -> bool:
-    path = pathlib.Path(path)
-    if path.suffix.lower() != ".csv" or not path.is_file():
-        return False
-    with open(path) as fh:
-        header = fh.readline()
-    return "trace_file" in [c.strip() for c in header.split(",")]
-
-
-def _folder(path: pathlib.Path) -> list[tuple[str, dict | None]]:
-    """A folder's traces: its `manifest.csv` when it has one (what `simulate` writes), else every trace file in it."""
-    from .io import SUFFIXES
-
-    if _is_manifest(path / "manifest.csv"):
-        return [(row["trace_file"], row) for row in read_manifest(path / "manifest.csv")]
-    files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in SUFFIXES and not _is_manifest(p))
-    if not files:
-        raise InputError(f"{path}: folder holds no trace files ({', '.join(SUFFIXES)}) and no manifest.csv")
-    return [(str(p), None) for p in files]
-
-
-def _sources(sources, manifest, channels: str | None = None) -> list[tuple[str, dict | None]]:
-    """(path, manifest row or None) of every trace: files, folders and manifests, in order.
-
-    `channels` (as the manifest column) applies to every trace whose row names none.
-    """
-    items: list[tuple[str, dict | None]] = []
-    if manifest is not None:
-        items += [(row["trace_file"], row) for row in read_manifest(manifest)]
-    if sources is not None:
-        if isinstance(sources, (str, os.PathLike)):
-            sources = [sources]
-        for p in sources:
-            path = pathlib.Path(p)
-            if path.is_dir():
-                items += _folder(path)
-            elif _is_manifest(path):
-                items += [(row["trace_file"], row) for row in read_manifest(path)]
-            else:
-                items.append((str(p), None))
-    if not items:
-        raise InputError("no traces given: pass trace files, a folder or a manifest")
-    if channels is not None:
-        items = [(p, row if row and row.get("channels") else {**(row or {}), "channels": channels}) for p, row in items]
-    return items
-
-
 def combine_recordings(rows: list[dict]) -> list[dict]:
     """One row per cilium: its recordings averaged as the module docstring says (order kept)."""
     groups: dict[str, list[dict]] = {}
@@ -334,7 +247,7 @@ def analyze_traces(
     from .. import _progress, sharding
     from .calibration import read_calibration
 
-    items = _sources(sources, manifest, channels)
+    items = expand_sources(sources, manifest, channels)
     _refuse_repeats(items)
     if calibration is not None and not isinstance(calibration, dict):
         calibration = read_calibration(calibration)

@@ -16,10 +16,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .._io import atomic_file, refuse_existing
-from ..analysis.io import write_trace
 from ..dpd import Simulation
 from ..dpd._rigid import body_kinetic_temperature
 from ..errors import InputError
+from ..traces import write_trace
 from ..units import K_B_PN_UM_PER_K, ZERO_CELSIUS_K
 from ._builder import CGCilium
 from ._langevin import init_state, langevin_step

@@ -146,7 +146,7 @@ def write_traces(result: SweepResult, directory, force=False):
     """One trace file per run (`L<length>_Tbb<K>.h5`, x, y in µm) that `jaxcilia analyze` reads."""
     import pathlib
 
-    from ..analysis.io import write_trace
+    from ..traces import write_trace
 
     directory = pathlib.Path(directory)
     paths = []

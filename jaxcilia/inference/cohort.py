@@ -1,12 +1,12 @@
 """The cohort table (docs/contract.md §3): read, validate and index it for the fits.
 
 One row per cilium: `cilium_id`, `treatment`, `length_um`, `msd_inf_um2`, optionally
-`msd_inf_se_um2`, `session`, `trace_file`. Every problem raises `InputError` naming the
-source, the line (header = line 1) and the field.
+`msd_inf_se_um2`, `session`, `trace_file` (the schema and its row checks:
+`jaxcilia.traces.check_cohort_row`). Every problem raises `InputError` naming the source, the
+line (header = line 1) and the field.
 """
 
 import dataclasses
-import math
 import os
 
 import numpy as np
@@ -15,14 +15,12 @@ import pandas as pd
 from .. import _plausible as plausible
 from .._io import read_csv_table
 from ..errors import InputError
+from ..traces import COHORT_OPTIONAL as OPTIONAL  # noqa: F401  (the schema, kept under its old names here)
+from ..traces import COHORT_REQUIRED as REQUIRED
+from ..traces import PLAUSIBLE_MSD_UM2, check_cohort_row  # noqa: F401
 
-REQUIRED = ("cilium_id", "treatment", "length_um", "msd_inf_um2")
-OPTIONAL = ("msd_inf_se_um2", "session", "trace_file")
 MIN_PER_GROUP_FIT = 3
 """Fewest cilia per group for a fit: a group's two own parameters (θ_bb, G/E_z) need more rows."""
-PLAUSIBLE_MSD_UM2 = (1e-7, 1e-1)
-"""A tip plateau per axis outside this range (0.3 nm–0.3 µm rms; the trap's linear range is
-~0.3 µm) is taken as a unit mistake (nm², m²) and refused."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -58,34 +56,6 @@ class Cohort:
         return tuple(self.table["cilium_id"])
 
 
-def _positive(where: str, field: str, value) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: {field} must be a positive number, got {value!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise InputError(f"{where}: {field} must be a positive number, got {value!r}")
-    return x
-
-
-def _label(where: str, field: str, value) -> str:
-    text = "" if value is None or (isinstance(value, float) and math.isnan(value)) else str(value).strip()
-    if not text:
-        raise InputError(f"{where}: {field} is empty")
-    return text
-
-
-def _plausible_msd(where: str, msd_um2: float) -> float:
-    lo, hi = PLAUSIBLE_MSD_UM2
-    if not lo <= msd_um2 <= hi:
-        hint = " (looks like nm²: divide by 1e6)" if msd_um2 > hi else ""
-        raise InputError(
-            f"{where}: msd_inf_um2 = {msd_um2:g} is implausible for a trapped tip in µm² "
-            f"(expected {lo:g}–{hi:g}){hint}"
-        )
-    return msd_um2
-
-
 def read_cohort(source, reference: str = "untreated", name: str | None = None, min_per_group: int = 1) -> Cohort:
     """Validate a cohort table and order its groups with `reference` first.
 
@@ -106,23 +76,8 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None, m
         raise InputError(f"{name}: missing column(s) {', '.join(missing)}")
     if len(raw) == 0:
         raise InputError(f"{name}: no rows")
-    rows = []
     has_se = "msd_inf_se_um2" in raw.columns
-    for i, rec in enumerate(raw.to_dict("records")):
-        where = f"{name} line {i + 2}"
-        row = {
-            "cilium_id": _label(where, "cilium_id", rec["cilium_id"]),
-            "treatment": _label(where, "treatment", rec["treatment"]),
-            "length_um": plausible.length_um(where, "length_um", _positive(where, "length_um", rec["length_um"])),
-            "msd_inf_um2": _plausible_msd(where, _positive(where, "msd_inf_um2", rec["msd_inf_um2"])),
-        }
-        if has_se:
-            row["msd_inf_se_um2"] = _positive(where, "msd_inf_se_um2", rec["msd_inf_se_um2"])
-        if "session" in raw.columns:
-            row["session"] = _label(where, "session", rec["session"])
-        if "trace_file" in raw.columns:
-            row["trace_file"] = "" if rec["trace_file"] is None else str(rec["trace_file"])
-        rows.append(row)
+    rows = [check_cohort_row(f"{name} line {i + 2}", rec, raw.columns) for i, rec in enumerate(raw.to_dict("records"))]
     table = pd.DataFrame(rows)
     dup = table["cilium_id"][table["cilium_id"].duplicated()]
     if len(dup):

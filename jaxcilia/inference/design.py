@@ -68,8 +68,8 @@ from ..analysis.fit import MIN_BLOCKS
 from ..errors import InputError
 from ..models import hydro
 from ..params import Cilium
+from ..traces import positive_number as cohort_positive
 from . import diagnostics, population
-from .cohort import _positive as cohort_positive
 from .model import LENGTH_PRIORS, PRIORS, ModelSettings, cohort_model
 from .sampler import LENGTH_SITE
 from .synthetic import PAPER_K_T_PN_PER_UM, PAPER_VALUES

@@ -1,9 +1,8 @@
 """A quadrant-photodiode model: tip position → four quadrant voltages (docs/science.md §1.1).
 
-The inverse of `jaxcilia.analysis.qpd.normalised_signal`: with sx = x/β, sy = y/β and total
-ΣQ = S, the quadrants Q1 = S(1 + sx + sy)/4, Q2 = S(1 − sx + sy)/4, Q3 = S(1 − sx − sy)/4,
-Q4 = S(1 + sx − sy)/4 give ((Q1+Q4) − (Q2+Q3))/ΣQ = sx and ((Q1+Q2) − (Q3+Q4))/ΣQ = sy.
-Then, in this order: a first-order diode low-pass, white detector noise, ADC quantisation.
+The ideal quadrants are the inverse of the detector conversion, `jaxcilia.traces.xy_um_to_qpd`
+(the formula's one home, beside `normalised_signal`). Then, in this order: a first-order diode
+low-pass, white detector noise, ADC quantisation.
 """
 
 import equinox as eqx
@@ -11,6 +10,7 @@ import jax
 import jax.numpy as jnp
 
 from .. import _x64  # noqa: F401
+from ..traces import xy_um_to_qpd
 
 
 def _f64(x):
@@ -50,10 +50,7 @@ class Detector(eqx.Module):
 
 def ideal_quadrants(xy_um, detector: Detector):
     """Noise-free, unfiltered quadrant voltages (N, 4) in order Q1..Q4, V, from (N, 2) µm."""
-    s = jnp.asarray(xy_um, dtype=jnp.float64) / detector.sensitivity_um
-    sx, sy = s[..., 0], s[..., 1]
-    q = jnp.stack([1 + sx + sy, 1 - sx + sy, 1 - sx - sy, 1 + sx - sy], axis=-1)
-    return 0.25 * detector.sum_volts * q
+    return xy_um_to_qpd(xy_um, detector.sensitivity_um, detector.sum_volts)
 
 
 @jax.jit
@@ -88,7 +85,7 @@ def quadrant_voltages(key, xy_um, detector: Detector, sample_rate_hz):
 
     Low-pass (diode bandwidth), then white noise of `noise_volts_rms` per quadrant, then
     ADC quantisation. With the defaults the result maps back through
-    `analysis.qpd.qpd_to_xy_um(v, detector.sensitivity_um)` to `xy_um` within the ADC step.
+    `traces.qpd_to_xy_um(v, detector.sensitivity_um)` to `xy_um` within the ADC step.
 
     Arguments:
         key: JAX PRNG key for the detector noise.
