@@ -19,10 +19,10 @@ import jax
 import numpy as np
 
 import jaxcilia  # noqa: F401  (x64)
-from jaxcilia.analysis import write_trace
 from jaxcilia.inference.synthetic import PAPER_K_T_PN_PER_UM, PAPER_VALUES, simulate_cohort
 from jaxcilia.params import Cilium
 from jaxcilia.solvers import Detector, quadrant_voltages, simulate_tip
+from jaxcilia.traces import write_trace
 
 COHORT_SEED = 20240601
 TRACE_SEED = 20240602

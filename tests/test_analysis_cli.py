@@ -5,8 +5,9 @@ import pandas as pd
 import pytest
 
 from jaxcilia._io import MARKER, owned_files
-from jaxcilia.analysis import analyze_traces, write_manifest, write_trace
+from jaxcilia.analysis import analyze_traces
 from jaxcilia.cli import main
+from jaxcilia.traces import write_manifest, write_trace
 from test_analysis_calibration import KBT, ou_traces
 
 DT_S = 1e-4

@@ -15,10 +15,11 @@ import pandas as pd
 import pytest
 
 from jaxcilia import units
-from jaxcilia.analysis import analyze_traces, calibrate, read_trace, write_manifest, write_trace
+from jaxcilia.analysis import analyze_traces, calibrate
 from jaxcilia.analysis.calibration import CALIBRATION_COLUMNS, stokes_drag_pN_s_per_um
 from jaxcilia.cli import main
 from jaxcilia.solvers import DenseLinearSDE, Detector, quadrant_voltages, simulate
+from jaxcilia.traces import read_trace, write_manifest, write_trace
 
 FS_HZ = 2e4
 N = 2**17

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from jaxcilia.analysis.io import read_trace
+from jaxcilia.traces import read_trace
 from jaxcilia.cli import main
 
 ARGS = ["simulate", "dpd", "--length-um", "3", "--base", "fixed", "--segments", "3", "--every", "5", "--seed", "4"]

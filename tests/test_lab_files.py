@@ -9,9 +9,10 @@ import pandas as pd
 import pytest
 
 import jaxcilia as jc
-from jaxcilia.analysis import analyze_traces, read_manifest, read_trace, write_manifest, write_trace
+from jaxcilia.analysis import analyze_traces
 from jaxcilia.cli import main
 from jaxcilia.errors import InputError
+from jaxcilia.traces import read_manifest, read_trace, write_manifest, write_trace
 from test_analysis_calibration import KBT, ou_traces
 from test_analysis_cli import _qpd_from_xy
 

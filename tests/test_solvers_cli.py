@@ -4,9 +4,9 @@ import numpy as np
 import pandas as pd
 
 import jaxcilia as jc
-from jaxcilia.analysis import io
 from jaxcilia.cli import main
 from jaxcilia.models import cilium as cm
+from jaxcilia.traces import read_manifest, read_trace
 
 
 def test_langevin_file_round_trip_through_analyze(tmp_path):
@@ -14,7 +14,7 @@ def test_langevin_file_round_trip_through_analyze(tmp_path):
     trace = tmp_path / "tip.h5"
     args = ["simulate", "langevin", "-o", str(trace), "--duration-s", "6", "--seed", "3", "--noise-volts-rms", "1e-4"]
     assert main(args) == 0
-    t = io.read_trace(trace)
+    t = read_trace(trace)
     assert t.qpd.shape == (60000, 4) and t.sample_rate_hz == 1e4 and t.length_um == 5.0
     assert t.session == "synthetic-langevin-seed3" and t.qpd_sensitivity_um == (0.5, 0.5)
     cohort = tmp_path / "cohort.csv"
@@ -40,9 +40,9 @@ def test_beam_folder_with_manifest(tmp_path):
     args = ["simulate", "beam", "-o", str(out), "--duration-s", "0.2", "--n-traces", "3", "--n-nodes", "8", "--format", "csv",
             "--drag-model", "oseen-lamb"]
     assert main(args) == 0
-    rows = io.read_manifest(out / "manifest.csv")
+    rows = read_manifest(out / "manifest.csv")
     assert [r["cilium_id"] for r in rows] == ["sim_beam_000", "sim_beam_001", "sim_beam_002"]
-    traces = [io.read_trace(r["trace_file"], manifest_row=r) for r in rows]
+    traces = [read_trace(r["trace_file"], manifest_row=r) for r in rows]
     assert all(t.xy_um.shape == (2000, 2) for t in traces)
     assert not np.allclose(traces[0].xy_um, traces[1].xy_um)
 

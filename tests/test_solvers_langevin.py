@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 
 import jaxcilia as jc
-from jaxcilia import solvers
+from jaxcilia import solvers, traces
 from jaxcilia.analysis import fit as analysis_fit
-from jaxcilia.analysis import io, qpd
 from jaxcilia.analysis import msd_batch
 from jaxcilia.models import cilium as cm
 
@@ -124,7 +123,7 @@ def test_detector_is_the_inverse_of_qpd_decoding():
     xy = jnp.array([[0.01, -0.02], [0.0, 0.0], [-0.1, 0.07]])
     v = solvers.quadrant_voltages(jax.random.key(0), xy, det, RATE_HZ)
     np.testing.assert_allclose(v.sum(axis=1), det.sum_volts, rtol=1e-14)
-    np.testing.assert_allclose(qpd.qpd_to_xy_um(v, det.sensitivity_um), xy, atol=1e-15)
+    np.testing.assert_allclose(traces.qpd_to_xy_um(v, det.sensitivity_um), xy, atol=1e-15)
 
 
 def test_low_pass_step_response():
@@ -142,7 +141,7 @@ def test_detector_noise_and_quantisation():
     v = np.asarray(solvers.quadrant_voltages(jax.random.key(5), xy, det, RATE_HZ))
     step = 4.0 / 2**12
     np.testing.assert_allclose(v / step, np.round(v / step), atol=1e-9)
-    x = np.asarray(qpd.normalised_signal(v))[:, 0]
+    x = np.asarray(traces.normalised_signal(v))[:, 0]
     # x = (sum of four independent noises)/ΣQ, plus four quantisation errors of variance step²/12.
     want = (4 * 0.01**2 + 4 * step**2 / 12) / 4.0**2
     assert abs(x.var() / want - 1) < 4 * np.sqrt(2 / x.size)
@@ -162,8 +161,8 @@ def test_round_trip_through_trace_file_and_analysis(tmp_path):
     xy = solvers.simulate_tip(c, jax.random.key(6), 60000, RATE_HZ, 1)[0]
     volts = solvers.quadrant_voltages(jax.random.key(7), xy, det, RATE_HZ)
     meta = {"sample_rate_hz": RATE_HZ, "cilium_id": "sim", "length_um": 5.0, "qpd_sensitivity_um": 0.5}
-    path = io.write_trace(tmp_path / "t.h5", qpd=np.asarray(volts), metadata=meta)
-    trace = io.read_trace(path)
+    path = traces.write_trace(tmp_path / "t.h5", qpd=np.asarray(volts), metadata=meta)
+    trace = traces.read_trace(path)
     k_eff = float(cm.k_eff(c))
     for axis in range(2):
         fit = analysis_fit.fit_axis(trace.xy_um[:, axis], trace.dt_s)

@@ -1,13 +1,19 @@
 """Trace files: round trips in every format, QPD → µm, manifests, and named errors."""
 
+import importlib
+import sys
+
 import numpy as np
 import pytest
 
-from jaxcilia.analysis import detrend, normalised_signal, read_manifest, read_trace, write_manifest, write_trace
+import jaxcilia
+from jaxcilia import traces
+from jaxcilia.analysis import detrend
 from jaxcilia.errors import InputError
+from jaxcilia.traces import (SUFFIXES, expand_sources, normalised_signal, qpd_to_xy_um, read_manifest, read_trace,
+                             volts_to_xy_um, write_manifest, write_trace, xy_um_to_qpd)
 
 META = dict(sample_rate_hz=1e4, cilium_id="c7", treatment="taxol", length_um=4.5, session="day2", temperature_c=37.0)
-SUFFIXES = (".h5", ".npz", ".csv", ".tdms")
 
 
 @pytest.fixture
@@ -61,6 +67,49 @@ def test_manifest_overrides_and_channels(tmp_path):
     trace = read_trace(entry["trace_file"], entry)
     np.testing.assert_allclose(trace.xy_um, xy, rtol=1e-15)
     assert trace.sample_rate_hz == 5e3 and trace.cilium_id == "r1"
+
+
+def test_volts_to_xy_um_is_the_formula_for_both_layouts_and_inverts_the_detector(qpd):
+    order, beta = ("Q2", "Q4", "Q1", "Q3"), (0.3, -0.7)
+    np.testing.assert_allclose(volts_to_xy_um(qpd, beta, "qpd", order), _expected_xy(qpd, order, beta), rtol=1e-13)
+    xysum = qpd[:, :3]
+    np.testing.assert_array_equal(volts_to_xy_um(xysum, beta, "xysum"),
+                                  np.stack([xysum[:, 0] / xysum[:, 2] * beta[0], xysum[:, 1] / xysum[:, 2] * beta[1]], 1))
+    xy = np.random.default_rng(3).uniform(-0.1, 0.1, (64, 2))
+    q = np.asarray(xy_um_to_qpd(xy, 0.5, 4.0))
+    np.testing.assert_allclose(q.sum(axis=1), 4.0, rtol=1e-15)
+    np.testing.assert_allclose(np.asarray(qpd_to_xy_um(q, 0.5)), xy, rtol=1e-13, atol=1e-16)
+    with pytest.raises(InputError, match=r"^here: field xysum: SUM is zero at 1 sample\(s\), first at 2$"):
+        volts_to_xy_um(np.c_[xysum[:3, :2], [1.0, 2.0, 0.0]], beta, "xysum", where="here")
+
+
+def test_expand_sources_reads_folders_manifests_and_files_in_order(tmp_path):
+    xy = np.zeros((10, 2))
+    npz = write_trace(tmp_path / "b.npz", xy_um=xy, metadata=META)
+    h5 = write_trace(tmp_path / "a.h5", xy_um=xy, metadata=META)
+    (tmp_path / "sub").mkdir()
+    manifest = write_manifest(tmp_path / "sub" / "m.csv", [{**META, "trace_file": "../a.h5"}])
+    assert [p for p, _ in expand_sources(tmp_path)] == [str(h5), str(npz)]  # no manifest.csv: every trace, sorted
+    (path, row), = expand_sources([manifest], channels="x;y")
+    assert path == str(h5.resolve()) and row["channels"] == "x;y" and row["cilium_id"] == "c7"
+    assert [p for p, _ in expand_sources(npz, manifest=manifest)] == [str(h5.resolve()), str(npz)]
+    write_manifest(tmp_path / "manifest.csv", [{**META, "trace_file": "a.h5"}])
+    assert [p for p, _ in expand_sources(tmp_path)] == [str(h5.resolve())]  # a folder's manifest.csv wins
+    with pytest.raises(InputError, match="no traces given"):
+        expand_sources(None)
+
+
+@pytest.mark.parametrize("old, names", [("jaxcilia.analysis.io", ["read_trace", "write_trace", "read_manifest",
+                                                                  "write_manifest", "Trace", "SUFFIXES"]),
+                                        ("jaxcilia.analysis.qpd", ["normalised_signal", "qpd_to_xy_um"])])
+def test_old_modules_warn_and_old_names_still_resolve(monkeypatch, old, names):
+    monkeypatch.delitem(sys.modules, old, raising=False)
+    with pytest.warns(DeprecationWarning, match="use jaxcilia.traces"):
+        module = importlib.import_module(old)
+    for name in names:
+        assert getattr(module, name) is getattr(traces, name)
+    for name in ("read_trace", "write_trace", "read_manifest", "write_manifest"):
+        assert getattr(jaxcilia.analysis, name) is getattr(jaxcilia, name) is getattr(traces, name)
 
 
 def test_detrend_removes_a_polynomial_drift_exactly():
