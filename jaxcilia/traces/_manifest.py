@@ -56,7 +56,7 @@ def read_manifest(path: str | os.PathLike) -> list[dict]:
     return rows
 
 
-def is_manifest(path) -> bool:
+def _is_manifest(path) -> bool:
     """Whether `path` is a manifest CSV: a `.csv` file whose header names a `trace_file` column."""
     path = pathlib.Path(path)
     if path.suffix.lower() != ".csv" or not path.is_file():
@@ -68,9 +68,9 @@ def is_manifest(path) -> bool:
 
 def _folder(path: pathlib.Path) -> list[tuple[str, dict | None]]:
     """A folder's traces: its `manifest.csv` when it has one (what `simulate` writes), else every trace file in it."""
-    if is_manifest(path / "manifest.csv"):
+    if _is_manifest(path / "manifest.csv"):
         return [(row["trace_file"], row) for row in read_manifest(path / "manifest.csv")]
-    files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in SUFFIXES and not is_manifest(p))
+    files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in SUFFIXES and not _is_manifest(p))
     if not files:
         raise InputError(f"{path}: folder holds no trace files ({', '.join(SUFFIXES)}) and no manifest.csv")
     return [(str(p), None) for p in files]
@@ -97,7 +97,7 @@ def expand_sources(sources, manifest=None, channels: str | None = None) -> list[
             path = pathlib.Path(p)
             if path.is_dir():
                 items += _folder(path)
-            elif is_manifest(path):
+            elif _is_manifest(path):
                 items += [(row["trace_file"], row) for row in read_manifest(path)]
             else:
                 items.append((str(p), None))
