@@ -8,9 +8,10 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
     __name__,
     submod_attrs={
         "cohort": ["Cohort", "read_cohort"],
-        "fitting": ["Fit", "fit"],
+        "fitting": ["fit"],
         "model": ["PRIORS", "ModelSettings", "cohort_model"],
         "population": ["VARIANTS", "Variant", "get_variant", "msd_inf"],
-        "quantities": ["CiliumStiffness", "Contrasts"],
+        "quantities": ["CiliumStiffness", "ContrastRow", "Contrasts", "Shares"],
+        "result": ["Fit"],
     },
 )

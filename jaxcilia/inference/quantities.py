@@ -1,7 +1,7 @@
 """What a fit answers: the cilium's own stiffness per group and the contrasts between groups.
 
-Both are computed from the posterior draws, draw by draw (a function of a posterior is
-summarised after it is computed, never from summaries):
+The stiffness and the contrasts are computed from the posterior draws, draw by draw (a
+function of a posterior is summarised after it is computed, never from summaries):
 
 - `cilium_stiffness`: at a reference length L_ref, the cilium's tip stiffness k_cil(L_ref)
   (`Variant.k_cilium`: eq 1a, 1b or eqs 5–6), its bending modulus EI(L_ref)
@@ -11,6 +11,9 @@ summarised after it is computed, never from summaries):
   median ratio, its central 90 % interval and P(ratio > 1) (the share of draws above 1).
   `direction` words it: "higher"/"lower" when P(ratio > 1) ≥ `CLEAR` or ≤ 1 − `CLEAR` (the
   90 % interval then excludes 1), "probably higher/lower" beyond `PROBABLE`, else "unclear".
+  `Contrasts.rows` gives them as typed `ContrastRow`s (group, reference, parameter, …).
+- `shares`: at the posterior medians, the trap's share of k_eff and the active basal-body
+  term's share of MSD∞ per group (`Shares`); `msd_curves`: draws of the mean MSD∞(L).
 """
 
 import dataclasses
@@ -104,17 +107,36 @@ class Contrasts:
     reference: str
     draws: xr.Dataset
 
-    def table(self) -> pd.DataFrame:
-        """group, parameter, q05, q50, q95 of the ratio, p_gt_1 = P(ratio > 1), direction."""
+    def rows(self) -> tuple["ContrastRow", ...]:
+        """One `ContrastRow` per quantity and non-reference group (quantities in `draws` order)."""
         rows = []
         for name in self.draws.data_vars:
             for g in self.draws.coords["group"].values:
                 x = self.draws[name].sel(group=g).values.reshape(-1)
                 q05, q50, q95 = _interval(x)
                 p = float(np.mean(x > 1.0))
-                rows.append(dict(group=str(g), parameter=name, q05=q05, q50=q50, q95=q95, p_gt_1=p,
-                                 direction=direction(p)))
-        return pd.DataFrame(rows, columns=["group", "parameter", "q05", "q50", "q95", "p_gt_1", "direction"])
+                rows.append(ContrastRow(str(g), self.reference, str(name), q05, q50, q95, p, direction(p)))
+        return tuple(rows)
+
+    def table(self) -> pd.DataFrame:
+        """group, parameter, q05, q50, q95 of the ratio, p_gt_1 = P(ratio > 1), direction (`rows`)."""
+        columns = ["group", "parameter", "q05", "q50", "q95", "p_gt_1", "direction"]
+        return pd.DataFrame([{c: getattr(r, c) for c in columns} for r in self.rows()], columns=columns)
+
+
+@dataclasses.dataclass(frozen=True)
+class ContrastRow:
+    """One contrast: `group`'s `parameter` over the `reference` group's, summarised over the draws
+    (median ratio `q50`, 90 % interval `q05`–`q95`, `p_gt_1` = P(ratio > 1), its `direction`)."""
+
+    group: str
+    reference: str
+    parameter: str
+    q05: float
+    q50: float
+    q95: float
+    p_gt_1: float
+    direction: str
 
 
 def contrasts(dataset: xr.Dataset, names, reference: str) -> Contrasts:
@@ -126,6 +148,57 @@ def contrasts(dataset: xr.Dataset, names, reference: str) -> Contrasts:
         ds.attrs["reference_length_um"] = dataset.attrs["reference_length_um"]
     ds.attrs["reference"] = reference
     return Contrasts(reference, ds)
+
+
+@dataclasses.dataclass(frozen=True)
+class Shares:
+    """How much of a group's signal is the trap, and how much the basal body, at the posterior
+    medians over the group's measured lengths `length_min_um`–`length_max_um` (µm).
+
+    Fields:
+        trap_min, trap_max: range of k_T/(k_T + k_cil(L)), the trap's share of k_eff (eq 4a).
+        active_max: max over L of the active term of eq 7 (MSD∞ − MSD∞ at θ_bb = 0) over the
+            largest MSD∞; None for a passive variant.
+    """
+
+    group: str
+    length_min_um: float
+    length_max_um: float
+    trap_min: float
+    trap_max: float
+    active_max: float | None
+
+
+def _median(posterior: xr.Dataset, name: str, group=None) -> float:
+    da = posterior[name]
+    return float((da.sel(group=group) if group is not None else da).median())
+
+
+def shares(posterior: xr.Dataset, variant: population.Variant, base, cohort) -> tuple[Shares, ...]:
+    """The `Shares` of every group of `cohort`, in its group order."""
+    k_T = _median(posterior, "k_T_pN_per_um")
+    out = []
+    for i, g in enumerate(cohort.groups):
+        L = cohort.length_um[cohort.group_index == i]
+        params = {n: _median(posterior, n, g) for n in variant.parameters}
+        k_cil = np.asarray(variant.k_cilium(base, L, params))
+        trap_share = k_T / (k_T + k_cil)
+        active = None
+        if variant.active:
+            total = np.asarray(population.msd_inf(variant, base, L, k_T, params))
+            passive = np.asarray(population.msd_inf(variant, base, L, k_T, {**params, "theta_bb_um4_per_pN": 0.0}))
+            active = float((total - passive).max() / total.max())
+        out.append(Shares(g, float(L.min()), float(L.max()), float(trap_share.min()), float(trap_share.max()), active))
+    return tuple(out)
+
+
+def msd_curves(posterior: xr.Dataset, variant: population.Variant, base, group: str, grid_um: np.ndarray,
+               n: int) -> np.ndarray:
+    """(draws ≤ n, grid) posterior draws of `group`'s mean MSD∞(L) (`population.msd_inf`), µm², on the
+    lengths `grid_um`; k_T and the group's parameters thinned alike (`thin`)."""
+    k_T = thin(posterior["k_T_pN_per_um"].values.reshape(-1), n)
+    params = {p: thin(posterior[p].sel(group=group).values.reshape(-1), n)[:, None] for p in variant.parameters}
+    return np.asarray(population.msd_inf(variant, base, grid_um[None, :], k_T[:, None], params))
 
 
 def stiffness_curves(posterior: xr.Dataset, variant: population.Variant, base, group: str, grid_um: np.ndarray,

@@ -16,17 +16,19 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help="overwrite an existing report"),
     ):
         """Re-render report.html from DIR/posterior.nc and DIR/lsq.csv (exit 3 if that fit had not converged)."""
-        from .._io import hold
-        from ..inference.fitting import Fit, _reference_length
-        from .html import is_own_report, stiffness_sentences
+        import dataclasses
 
-        fit = Fit.load(directory)
+        from .._io import hold
+        from ..report.html import is_own_report, stiffness_sentences, write_report
+        from ..report.outputs import load
+
+        fit = load(directory)
         if reference_length_um is not None:
-            fit.reference_length_um = _reference_length(reference_length_um)
+            fit = dataclasses.replace(fit, reference_length_um=reference_length_um)
         target = output or directory / "report.html"
         in_place = output is None and is_own_report(target)  # re-rendering its own report needs no --force
         hold(target, force or in_place, inputs=[directory / "posterior.nc", directory / "lsq.csv"])
-        path = fit.report(target, force=True)
+        path = write_report(fit, target, force=True)
         for line in stiffness_sentences(fit):
             print(line)
         print(f"wrote {path}")

@@ -2,15 +2,15 @@
 a notebook's backend alone): the cilium's own stiffness against length for every group
 on shared axes; per group MSD∞ and the cilium's EI_eff against length with data and posterior
 bands, prior-vs-posterior marginals and a pair plot; the group contrasts; the model comparison.
-Every number comes from the `Fit` (`inference.quantities`, `population.msd_inf`); this module
-only draws."""
+Every number comes from the `Fit` (its methods, `inference.quantities`); this module only
+draws."""
 
 import io
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..inference import population, quantities
+from ..inference import quantities
 
 MAX_DRAWS = 400
 GRID_POINTS = 60
@@ -25,23 +25,13 @@ def _subplots(nrows=1, ncols=1, **kwargs):
     return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
-def _draws(fit, name, group=None, n=MAX_DRAWS):
-    da = fit.idata.posterior[name]
-    if group is not None:
-        da = da.sel(group=group)
-    return quantities.thin(da.values.reshape(-1), n)
-
-
 def curve_draws(fit, group: str, grid_um: np.ndarray, seed: int = 0):
     """Posterior draws of the mean MSD∞(L) and of a new observation at each length on `grid_um`.
 
     One noise draw per posterior draw is shared along the grid (`Fit.replicate_msd`), which
     leaves each length's predictive distribution unchanged and draws smooth bands.
     """
-    variant = fit.variant
-    k_T = _draws(fit, "k_T_pN_per_um")
-    params = {name: _draws(fit, name, group)[:, None] for name in variant.parameters}
-    mean = np.asarray(population.msd_inf(variant, fit.base, grid_um[None, :], k_T[:, None], params))
+    mean = fit.msd_curves(group, grid_um, MAX_DRAWS)
     return mean, fit.replicate_msd(mean, np.random.default_rng(seed))
 
 

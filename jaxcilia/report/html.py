@@ -10,7 +10,7 @@ import numpy as np
 
 from .._io import atomic_file, refuse_existing
 from ..inference import model as M
-from ..inference import diagnostics, population
+from ..inference import diagnostics, population, quantities
 
 _ENV = jinja2.Environment(
     loader=jinja2.PackageLoader("jaxcilia.report", "templates"), autoescape=jinja2.select_autoescape(["html"])
@@ -36,27 +36,15 @@ def png_base64(png: bytes) -> str:
     return base64.b64encode(png).decode("ascii")
 
 
-def _median(fit, name, group=None):
-    da = fit.idata.posterior[name]
-    return float((da.sel(group=group) if group is not None else da).median())
-
-
 def dominance_lines(fit) -> list[str]:
-    """How much of k_eff is the trap, and how much of MSD∞ the basal body, at the posterior median."""
-    variant, base = fit.variant, fit.base
-    k_T = _median(fit, "k_T_pN_per_um")
+    """How much of k_eff is the trap, and how much of MSD∞ the basal body, at the posterior median
+    (`Fit.shares`)."""
     lines = []
-    for i, g in enumerate(fit.cohort.groups):
-        L = fit.cohort.length_um[fit.cohort.group_index == i]
-        params = {n: _median(fit, n, g) for n in variant.parameters}
-        k_cil = np.asarray(variant.k_cilium(base, L, params))
-        trap_share = k_T / (k_T + k_cil)
-        text = (f"{g}: the trap is {100 * trap_share.min():.0f}–{100 * trap_share.max():.0f} % of k_eff = k_T + k_cil "
-                f"over the measured lengths ({L.min():.1f}–{L.max():.1f} µm)")
-        if variant.active:
-            total = np.asarray(population.msd_inf(variant, base, L, k_T, params))
-            passive = np.asarray(population.msd_inf(variant, base, L, k_T, {**params, "theta_bb_um4_per_pN": 0.0}))
-            text += f"; the active basal-body term of eq 7 is at most {(total - passive).max() / total.max():.1e} of MSD∞"
+    for s in fit.shares():
+        text = (f"{s.group}: the trap is {100 * s.trap_min:.0f}–{100 * s.trap_max:.0f} % of k_eff = k_T + k_cil "
+                f"over the measured lengths ({s.length_min_um:.1f}–{s.length_max_um:.1f} µm)")
+        if s.active_max is not None:
+            text += f"; the active basal-body term of eq 7 is at most {s.active_max:.1e} of MSD∞"
         lines.append(text + ".")
     return lines
 
@@ -85,11 +73,11 @@ def _sig2(x) -> str:
 def stiffness_sentences(fit) -> list[str]:
     """One sentence per treatment: whether and how its cilia's own stiffness (k_cil at L_ref)
     differs from the reference group's, with the posterior probability (`Fit.contrasts`)."""
-    table = fit.contrasts().table()
     n = fit.idata.posterior.sizes["chain"] * fit.idata.posterior.sizes["draw"]
-    ref, L = fit.reference, fit.reference_length_um
+    L = fit.reference_length_um
     lines = []
-    for r in table[table.parameter == "cilium_k_pN_per_um"].itertuples():
+    for r in (r for r in fit.contrasts().rows() if r.parameter == "cilium_k_pN_per_um"):
+        ref = r.reference
         numbers = f"median ratio {_sig2(r.q50)}, 90 % interval {_range(r.q05, r.q95)}"
         where = f"(the cilium's own tip stiffness k_cil at L = {L:.3g} µm, trap removed)"
         if r.direction == "unclear":
@@ -156,11 +144,12 @@ def plain_lines(fit) -> list[str]:
 def _group_sections(fit, pngs):
     summary = fit.summary()
     verdicts = {(r.group, r.parameter): r.verdict for r in fit.contraction().itertuples()}
+    own = {*fit.variant.parameters, *quantities.STIFFNESS}  # a group's own rows (not its contrasts)
     sections = []
     for i, g in enumerate(fit.cohort.groups):
         rows = []
         for r in summary.itertuples():
-            if (r.group == g and ":" not in r.parameter) or (r.group == "all" and r.parameter == "k_T_pN_per_um"):
+            if (r.group == g and r.parameter in own) or (r.group == "all" and r.parameter == "k_T_pN_per_um"):
                 rows.append(dict(r._asdict(), verdict=verdicts.get((r.group, r.parameter), "")))
         keys = [f"{g}_msd_vs_length", f"{g}_EI_eff_vs_length", f"{g}_prior_posterior", f"{g}_pairs"]
         sections.append(dict(name=g, n=int(np.sum(fit.cohort.group_index == i)), rows=rows,
@@ -170,12 +159,10 @@ def _group_sections(fit, pngs):
 
 def _contrast_rows(fit):
     n = fit.idata.posterior.sizes["chain"] * fit.idata.posterior.sizes["draw"]
-    table = fit.contrasts().table()
-    order = {name: i for i, name in enumerate(["cilium_k_pN_per_um", "cilium_EI_pN_um2", "cilium_persistence_length_um",
-                                              *fit.variant.parameters])}
+    order = {name: i for i, name in enumerate([*quantities.STIFFNESS, *fit.variant.parameters])}
     groups = {g: i for i, g in enumerate(fit.cohort.groups)}
-    rows = sorted(table.itertuples(), key=lambda r: (groups[r.group], order[r.parameter]))
-    return [dict(r._asdict(), p=_probability(r.p_gt_1, n)) for r in rows]
+    rows = sorted(fit.contrasts().rows(), key=lambda r: (groups[r.group], order[r.parameter]))
+    return [dict(dataclasses.asdict(r), p=_probability(r.p_gt_1, n)) for r in rows]
 
 
 def _stiffness_rows(fit):
@@ -184,8 +171,7 @@ def _stiffness_rows(fit):
 
 
 def _meaning_rows(fit):
-    names = ["cilium_k_pN_per_um", "cilium_EI_pN_um2", "cilium_persistence_length_um", "k_T_pN_per_um",
-             *fit.variant.parameters]
+    names = [*quantities.STIFFNESS, "k_T_pN_per_um", *fit.variant.parameters]
     return [(name, population.MEANING[name]) for name in names]
 
 

@@ -1,4 +1,6 @@
-"""The demo: the bundled synthetic raw traces → cohort (`jaxcilia.analysis`) → fit → report.
+"""The demo, across every stage: the bundled synthetic raw traces → cohort (`jaxcilia.analysis`)
+→ fit (`jaxcilia.inference`) → report and outputs (`jaxcilia.report`). The one module that
+imports them all.
 
 The fit uses `fit`'s defaults: the "se+extra" likelihood on the analysis' per-trace standard
 errors, the cilium's stiffness at the cohort's median length. The report (and the CLI's
@@ -8,11 +10,12 @@ stdout) opens with one sentence per treatment on its cilia's stiffness against u
 import pathlib
 import sys
 
-from .._io import atomic_dir, hold
-from ..errors import InputError
-from .fitting import fit
+from ._io import atomic_dir, hold
+from .errors import InputError
+from .inference.fitting import fit
+from .report.outputs import write_outputs
 
-TRACE_SUFFIXES = (".h5", ".hdf5", ".npz", ".tdms")
+TRACE_SUFFIXES = (".h5", ".hdf5", ".npz", ".tdms")  # TODO(lead): traces.SUFFIXES
 
 
 def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare=True, force=False, progress=True):
@@ -21,7 +24,7 @@ def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare
     Writes `cohort.csv` (the analysis table) beside the `fit` outputs (docs/contract.md §5.1).
     Returns the `Fit`.
     """
-    from ..analysis import analyze_traces
+    from .analysis import analyze_traces
 
     data = pathlib.Path(data)
     traces = sorted(p for p in data.glob("*") if p.suffix.lower() in TRACE_SUFFIXES)
@@ -34,5 +37,5 @@ def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare
         cohort.to_csv(tmp / "cohort.csv", index=False)
         result = fit(cohort, warmup=warmup, samples=samples, chains=chains, seed=seed, compare=compare,
                      progress_bar=progress)
-        result.write_outputs(tmp)
+        write_outputs(result, tmp)
     return result

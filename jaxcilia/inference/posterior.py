@@ -1,0 +1,244 @@
+"""The posterior of one model variant: NUTS on `model.cohort_model`, assembled into ArviZ
+InferenceData (prior, predictive and pointwise log-likelihood groups, named dims), the
+log-likelihood with each cilium's latent length integrated out (for PSIS-LOO), and the PSIS-LOO
+comparison of variants.
+"""
+
+import dataclasses
+import functools
+import warnings
+
+import arviz as az
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+from numpyro import handlers
+
+from .. import params as P
+from .. import sharding
+from . import population
+from . import model as M
+from .cohort import Cohort
+from .model import ModelSettings
+from .sampler import (
+    LENGTH_SITE, ModelKey, bound_model, constrain, initial_points, posterior_predictive, prior_predictive, run_nuts,
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class SamplerSettings:
+    """NUTS settings: `chains` ≥ 1 (≥ 4 recommended; split over the devices, `sampler.run_nuts`),
+    `warmup`/`samples` per chain, `seed`, `target_accept` (NUTS step-size target; 0.99 removes
+    the rare divergences at the flat corners of the θ_bb–G/E_z posterior on the bundled
+    cohort), `progress_bar`."""
+
+    chains: int = 4
+    warmup: int = 1000
+    samples: int = 1000
+    seed: int = 0
+    target_accept: float = 0.99
+    progress_bar: bool = True
+
+
+def _model_inputs(cohort: Cohort, settings: ModelSettings, calibration: pd.DataFrame | None = None) -> dict:
+    kw = dict(length_obs_um=jnp.asarray(cohort.length_um), group_index=jnp.asarray(cohort.group_index))
+    if settings.likelihood == "se+extra":
+        kw["msd_se_um2"] = jnp.asarray(cohort.msd_inf_se_um2)
+        kw["msd_extra_scale_um2"] = jnp.asarray(M.EXTRA_SD_SCALE * float(np.median(cohort.msd_inf_um2)))
+    elif settings.msd_error == "se":
+        kw["msd_rel_se"] = jnp.asarray(cohort.msd_inf_se_um2 / cohort.msd_inf_um2)
+    if settings.session_effect or settings.calibrated:
+        kw["session_index"] = jnp.asarray(cohort.session_index)
+    if settings.calibrated:
+        k, se = calibration["k_T_pN_per_um"].to_numpy(float), calibration["k_T_se_pN_per_um"].to_numpy(float)
+        kw["k_T_cal_log"], kw["k_T_cal_sd_log"] = jnp.asarray(np.log(k)), jnp.asarray(se / k)
+    return kw
+
+
+def _dims(variant: population.Variant, settings: ModelSettings) -> dict:
+    dims = {"log_length_true_um": ["cilium"], "length_true_um": ["cilium"], "msd_inf_um2": ["cilium"],
+            "length_obs_um": ["cilium"], "length_mu_log": ["group"], "length_sd_log": ["group"], "z_session": ["session"],
+            "group_index": ["cilium"], "msd_inf_se_um2": ["cilium"], "session_index": ["cilium"],
+            "k_T_cal_pN_per_um": ["session"], "k_T_cal_se_pN_per_um": ["session"]}
+    for name in variant.parameters:
+        dims[name] = dims[f"log_{name}"] = dims[f"z_{name}"] = dims[f"log10_{name}"] = ["group"]
+    for name in ("k_T_session_pN_per_um", "log_k_T_session_pN_per_um", "log10_k_T_session_pN_per_um", "z_k_T_session"):
+        dims[name] = ["session"]
+    return dims
+
+
+def summary_var_names(posterior) -> list[str]:
+    """The posterior variables a summary shows: the physical parameters, their log10 sites, the
+    learnt noise and random-effect scales; not the internal `z_*`/`log_*` sites nor the
+    per-cilium latent lengths and their population (`length_*`)."""
+    return [str(v) for v in posterior.data_vars if not str(v).startswith(("z_", "log_", "length_"))]
+
+
+def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSettings, base: P.Cilium,
+                     calibration: pd.DataFrame | None = None):
+    """NUTS on `cohort_model` → ArviZ InferenceData with prior, predictive and log-likelihood groups.
+
+    Every step runs a function of `sampler.py` (or `integrated_log_likelihood`) compiled once per
+    model structure, with the cohort's arrays as arguments: a second fit of a same-shaped cohort
+    in the same process compiles nothing. The chains start uniform in (−2, 2) on the
+    unconstrained scale, their latent lengths at the measured ones, and are split over the
+    processes of a multi-process run (`sharding.map_processes`) and, within a process, over as
+    many devices as divide their number (`sharding.divisor_mesh`).
+    """
+    variant = population.get_variant(settings.variant)
+    key = ModelKey(settings, len(cohort.groups), len(cohort.sessions))
+    inputs = {**_model_inputs(cohort, settings, calibration), "base": base}
+    observed = jnp.asarray(cohort.msd_inf_um2)
+    data = {**inputs, "msd_obs_um2": observed}
+    k_init, k_run, k_prior, k_post = jax.random.split(jax.random.PRNGKey(sampler.seed), 4)
+    chains, n = sampler.chains, sampler.samples
+    with jax.numpy_dtype_promotion("standard"):  # numpyro's NUTS divides float by int sums
+        z0 = initial_points(k_init, data, key=key, chains=chains)
+        keys = jax.random.split(k_run, chains)
+        # the chains are split over the processes of a multi-process run and gathered (`sharding`)
+        run = sharding.map_processes(
+            lambda i: run_nuts(keys[i], jax.tree.map(lambda z: z[i], z0), data, key=key, warmup=sampler.warmup,
+                               samples=n, target_accept=sampler.target_accept,
+                               progress_bar=sampler.progress_bar and sharding.is_writer(),
+                               label=f"{settings.variant} ({chains} chains)"), chains)
+    flat_z = {k: v.reshape(chains * n, *v.shape[2:]) for k, v in run["z"].items()}
+    flat = constrain(flat_z, data, key=key)
+    posterior = {k: np.asarray(v).reshape(chains, n, *v.shape[1:]) for k, v in flat.items()}
+    prior = prior_predictive(k_prior, inputs, key=key, num_samples=chains * n)
+    post = posterior_predictive(k_post, flat, inputs, key=key)
+    loglik = integrated_log_likelihood({k: flat[k] for k in flat_z}, data, key=key,
+                                       nodes=_length_nodes(_grid_spacing(cohort, settings, flat)))
+    stats = {
+        "lp": -np.asarray(run["potential_energy"]), "energy": np.asarray(run["energy"]),
+        "diverging": np.asarray(run["diverging"]), "n_steps": np.asarray(run["num_steps"]),
+        "acceptance_rate": np.asarray(run["accept_prob"]),
+    }
+    by_chain = lambda d: {k: np.asarray(v).reshape(chains, n, *np.shape(v)[1:]) for k, v in d.items()}
+    prior_np = {k: np.asarray(v)[None] for k, v in prior.items()}
+    coords = {"group": list(cohort.groups), "cilium": list(cohort.cilium_ids), "session": list(cohort.sessions)}
+    constant = {"length_obs_um": cohort.length_um, "group_index": cohort.group_index}
+    if cohort.msd_inf_se_um2 is not None:
+        constant["msd_inf_se_um2"] = cohort.msd_inf_se_um2
+    if cohort.session_index is not None:
+        constant["session_index"] = cohort.session_index
+    if calibration is not None:
+        constant["k_T_cal_pN_per_um"] = calibration["k_T_pN_per_um"].to_numpy(float)
+        constant["k_T_cal_se_pN_per_um"] = calibration["k_T_se_pN_per_um"].to_numpy(float)
+    dims = _dims(variant, settings)
+    idata = az.from_dict(
+        posterior=posterior,
+        sample_stats=stats,
+        log_likelihood=by_chain(loglik),
+        posterior_predictive=by_chain(post),
+        prior={k: v for k, v in prior_np.items() if k != "msd_inf_um2"},
+        prior_predictive={"msd_inf_um2": prior_np["msd_inf_um2"]},
+        observed_data={"msd_inf_um2": cohort.msd_inf_um2},
+        constant_data=constant,
+        coords={k: v for k, v in coords.items() if v},
+        dims={k: v for k, v in dims.items() if v != ["session"] or cohort.sessions},
+    )
+    treatment = ("cilium", [cohort.groups[i] for i in cohort.group_index])
+    for name in idata.groups():
+        if "cilium" in idata[name].dims:
+            setattr(idata, name, idata[name].assign_coords(treatment=treatment))
+    idata.posterior.attrs["summary_var_names"] = " ".join(summary_var_names(idata.posterior))
+    return idata
+
+
+LENGTH_GRID_HALF_WIDTH = 7.0
+"""The latent length is integrated over ±7 measurement sds of the measured length."""
+MAX_LOG_SLOPE = 7.0
+"""A bound on |d log MSD∞ / d log L| over the variants (3 for 2k_BT/k_eff, 7 for eq 7's active term)."""
+
+
+def _grid_spacing(cohort: Cohort, settings: ModelSettings, samples: dict) -> float:
+    """A u-spacing equal to the narrowest likelihood width w = σ/|d log MSD∞/du| in the cohort.
+
+    The trapezoid rule on a smooth, Gaussian-like integrand of width w with step h errs by
+    about 2·exp(−2π²w²/h²): 5e-9 relative at h = w.
+    """
+    if settings.likelihood == "se+extra":
+        extra = float(np.min(samples["msd_extra_sd_um2"]))
+        sigma = float(np.min(np.sqrt(cohort.msd_inf_se_um2**2 + extra**2) / cohort.msd_inf_um2))
+    elif settings.msd_error == "se":
+        sigma = float(np.min(cohort.msd_inf_se_um2 / cohort.msd_inf_um2))
+    elif settings.msd_error == "learn":
+        sigma = float(np.min(samples["msd_sigma_log"]))
+    else:
+        sigma = float(settings.msd_error)
+    slope = MAX_LOG_SLOPE * settings.length_sigma_um / float(np.min(cohort.length_um))
+    return float(np.clip(sigma / slope, 2e-3, 0.1))
+
+
+def _length_nodes(spacing: float) -> np.ndarray:
+    """A uniform u-grid over ±`LENGTH_GRID_HALF_WIDTH` with step ≤ `spacing` and 2^k + 1 nodes, so
+    that cohorts with similar spacings share one compiled integral."""
+    n = 2 ** int(np.ceil(np.log2(2 * LENGTH_GRID_HALF_WIDTH / spacing))) + 1
+    return np.linspace(-LENGTH_GRID_HALF_WIDTH, LENGTH_GRID_HALF_WIDTH, n)
+
+
+@functools.partial(jax.jit, static_argnames=("key",))
+def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes) -> dict:
+    """Pointwise log p(MSD∞_i | θ, L_obs,i) with cilium i's true length integrated out, per draw.
+
+    PSIS-LOO on the likelihood conditional on the per-cilium latent length is unreliable —
+    leaving cilium i out leaves its length latent with nothing but its measurement, so the
+    importance weights are heavy-tailed (Pareto k > 0.7). Instead each draw's marginal
+    ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL is computed on the uniform grid `nodes` in
+    u = (log L − log L_obs,i)·L_obs,i/σ_L (`_length_nodes`) by the trapezoid rule: the weights
+    are the model's own log-length population and measurement densities, read from its trace,
+    and two log-sum-exps are streamed over the nodes.
+
+    Arguments:
+        latent: posterior draws of the model's latent sample sites, leading axis = draws.
+        data: the model's keyword data, `msd_obs_um2` included.
+        key: the model's structure (σ_L from its settings); nodes: the u-grid.
+
+    Returns:
+        {"msd_inf_um2": (draws, N)} log-likelihoods.
+    """
+    model = bound_model(key)
+    names = (LENGTH_SITE, "length_obs_um", "msd_inf_um2")
+
+    def log_probs(point):
+        trace = handlers.trace(handlers.substitute(model, data=point)).get_trace(**data)
+        return tuple(trace[n]["fn"].log_prob(trace[n]["value"]) for n in names)
+
+    log_obs = jnp.log(data["length_obs_um"])
+    scale = key.settings.length_sigma_um / data["length_obs_um"]
+    shape = latent[LENGTH_SITE].shape
+
+    def add(carry, u):
+        point = {**latent, LENGTH_SITE: jnp.broadcast_to(log_obs + u * scale, shape)}
+        pop, meas, ll = jax.vmap(log_probs)(point)
+        w = pop + meas
+        return (_lse_add(carry[0], w), _lse_add(carry[1], w + ll)), None
+
+    empty = (jnp.full(shape, -jnp.inf), jnp.zeros(shape))
+    (weights, joint), _ = jax.lax.scan(add, (empty, empty), nodes)
+    return {"msd_inf_um2": _lse_value(joint) - _lse_value(weights)}
+
+
+def _lse_add(state, term):
+    """Streaming log-sum-exp: fold `term` into (running max, sum of exp(x − max))."""
+    peak, total = state
+    new = jnp.maximum(peak, term)
+    return new, total * jnp.exp(peak - new) + jnp.exp(term - new)
+
+
+def _lse_value(state):
+    peak, total = state
+    return peak + jnp.log(total)
+
+
+def compare_variants(idatas: dict) -> pd.DataFrame:
+    """PSIS-LOO comparison (`arviz.compare`, stacking weights) of fitted variants, best first."""
+    with warnings.catch_warnings():  # high Pareto k is reported in the table, not warned about
+        warnings.simplefilter("ignore", UserWarning)
+        table = az.compare(idatas, ic="loo")
+        worst_k = {name: float(np.max(az.loo(d, pointwise=True).pareto_k.values)) for name, d in idatas.items()}
+    table["max_pareto_k"] = [worst_k[n] for n in table.index]
+    return table
+
+

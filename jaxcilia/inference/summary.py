@@ -1,0 +1,64 @@
+"""The `summary.csv` table of a fit: per-group posterior summaries (mean, sd, 90 % interval,
+rank R̂, bulk ESS) of the physical parameters, of the cilium's own stiffness at L_ref and of
+the contrasts against the reference group (`quantities`)."""
+
+import arviz as az
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from . import population, quantities
+
+SUMMARY_COLUMNS = ("group", "parameter", "mean", "sd", "q05", "q50", "q95", "r_hat", "ess_bulk", "p_gt_1",
+                   "reference_length_um")
+"""`summary.csv` columns. `p_gt_1` = P(ratio > 1) on the `ratio_vs_<ref>:<name>` rows (empty
+elsewhere); `reference_length_um` = the L_ref of the `cilium_*` rows and their ratios (empty
+elsewhere)."""
+
+
+def _stats(da, rhat, ess) -> dict:
+    x = da.values.reshape(-1)
+    q05, q50, q95 = np.quantile(x, [0.05, 0.5, 0.95])
+    return dict(mean=float(x.mean()), sd=float(x.std(ddof=1)), q05=q05, q50=q50, q95=q95, r_hat=float(rhat), ess_bulk=float(ess))
+
+
+def _row(group: str, parameter: str, da) -> dict:
+    ds = da.to_dataset(name="x")
+    return dict(group=group, parameter=parameter,
+                **_stats(da, az.rhat(ds, method="rank")["x"].values, az.ess(ds, method="bulk")["x"].values))
+
+
+def summarize(idata, variant: population.Variant, reference: str, stiffness: quantities.CiliumStiffness | None = None) -> pd.DataFrame:
+    """The `summary.csv` table: k_T (group `all`; per session `session:<label>` when calibrated),
+    per-group parameters, the cilium's own stiffness at L_ref (`cilium_k_pN_per_um`,
+    `cilium_EI_pN_um2`, `cilium_persistence_length_um`), `ratio_vs_<ref>:<name>` contrasts of all
+    of these with `p_gt_1`, and any learnt noise or random-effect scales (group `all`)."""
+    post = idata.posterior
+    rows = [_row("all", "k_T_pN_per_um", post["k_T_pN_per_um"])]
+    if "k_T_session_pN_per_um" in post:
+        rows += [_row(f"session:{s}", "k_T_pN_per_um", post["k_T_session_pN_per_um"].sel(session=s))
+                 for s in post.coords["session"].values]
+    groups = list(post.coords["group"].values)
+    for name in variant.parameters:
+        rows += [_row(g, name, post[name].sel(group=g)) for g in groups]
+    L_ref = np.nan
+    if stiffness is not None:
+        L_ref = stiffness.reference_length_um
+        for name in quantities.STIFFNESS:
+            rows += [dict(_row(g, name, stiffness.draws[name].sel(group=g)), reference_length_um=L_ref) for g in groups]
+    names = list(variant.parameters)
+    source = post
+    if stiffness is not None:
+        source = xr.merge([post[names], stiffness.draws], compat="override")
+        names += list(quantities.STIFFNESS)
+    ratios = quantities.contrasts(source, names, reference).draws
+    for name in names:
+        for g in ratios.coords["group"].values:
+            da = ratios[name].sel(group=g)
+            rows.append(dict(_row(str(g), f"ratio_vs_{reference}:{name}", da), p_gt_1=float((da.values > 1).mean()),
+                             reference_length_um=L_ref if name in quantities.STIFFNESS else np.nan))
+    for extra in ("msd_extra_sd_um2", "msd_sigma_log", "session_sd_log_k_T"):
+        if extra in post:
+            rows.append(_row("all", extra, post[extra]))
+    return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+

@@ -1,0 +1,178 @@
+"""A fit's folder (docs/contract.md §5.1): `save` writes `report.html`, `summary.csv`,
+`posterior.nc`, `lsq.csv` and `figures/`; `load` reads a `Fit` back from `posterior.nc` (the
+posterior with the fit's settings, cohort, calibration, base tree and comparison in its
+`jaxcilia` attribute, as JSON) and `lsq.csv`.
+"""
+
+import dataclasses
+import io
+import json
+import pathlib
+import warnings
+
+import arviz as az
+import pandas as pd
+
+from .. import params as P
+from .. import sharding
+from .._io import atomic_dir
+from ..errors import InputError
+from ..inference import lsq
+from ..inference import model as M
+from ..inference.cohort import read_cohort
+from ..inference.model import ModelSettings
+from ..inference.posterior import SamplerSettings
+from ..inference.result import Fit
+from . import figures
+from .html import write_report
+
+_BASE_PARTS = {
+    "geometry": P.Geometry,
+    "shell": P.ShellMaterial,
+    "basal_body": P.BasalBody,
+    "trap": P.Trap,
+    "fluid": P.Fluid,
+}
+
+
+def save(fit: Fit, directory, force: bool = False) -> pathlib.Path:
+    """Write `report.html`, `summary.csv`, `posterior.nc`, `lsq.csv` and `figures/` atomically
+    to `directory` (refused if it exists, unless `force`; `force` replaces only the files
+    jaxcilia wrote there, and only in a folder it made: `jaxcilia._io.atomic_dir`)."""
+    with atomic_dir(directory, force) as tmp:
+        write_outputs(fit, tmp)
+    return pathlib.Path(directory)
+
+
+def write_outputs(fit: Fit, directory: pathlib.Path):
+    """Write the output files into the existing (temporary) `directory`; see `save`. Only
+    process 0 of a multi-process run writes (the others' `directory` is scratch)."""
+    if not sharding.is_writer():
+        return
+
+    fit.summary().to_csv(directory / "summary.csv", index=False)
+    fit.lsq.to_csv(directory / "lsq.csv", index=False)
+    (directory / "posterior.nc").write_bytes(_netcdf_bytes(_with_answers(fit, _attach_attrs(fit))))
+    pngs = figures.render_png(fit)
+    (directory / "figures").mkdir()
+    for name, png in pngs.items():
+        (directory / "figures" / f"{name}.png").write_bytes(png)
+    write_report(fit, directory / "report.html", force=True, pngs=pngs)
+
+
+def _with_answers(fit: Fit, idata):
+    """A copy of `idata` with the groups `cilium_stiffness` and `contrasts` (draws, dims
+    (chain, draw, group); attrs `reference_length_um`, `reference`)."""
+    out = idata.copy()
+    with warnings.catch_warnings():  # ArviZ warns that these groups are not in its scheme
+        warnings.simplefilter("ignore", UserWarning)
+        for name in ("cilium_stiffness", "contrasts"):
+            if name in out.groups():
+                delattr(out, name)
+        out.add_groups(cilium_stiffness=fit.cilium_stiffness().draws, contrasts=fit.contrasts().draws)
+    return out
+
+
+def _attach_attrs(fit: Fit):
+    """`fit.idata`, its posterior's `jaxcilia` attribute set to the fit's metadata (JSON; `load`)."""
+    meta = {
+        "settings": _settings_to_dict(fit.settings),
+        "reference_length_um": fit.reference_length_um,
+        "calibration_csv": None if fit.calibration is None else fit.calibration.to_csv(index=False),
+        "sampler": dataclasses.asdict(fit.sampler),
+        "base": base_to_dict(fit.base),
+        "cohort_csv": fit.cohort.table.to_csv(index=False),
+        "reference": fit.reference,
+        "comparison": None if fit.comparison is None else fit.comparison.to_json(orient="split"),
+        "others": fit.others,
+        "info": fit.info,
+    }
+    fit.idata.posterior.attrs["jaxcilia"] = json.dumps(meta)
+    return fit.idata
+
+
+def load(directory) -> Fit:
+    """Read a `Fit` back from the directory `save` wrote (needs posterior.nc and lsq.csv).
+
+    Raises `InputError` naming the file for a missing, truncated or foreign side file.
+    """
+    directory = pathlib.Path(directory)
+    nc, lsq_csv = directory / "posterior.nc", directory / "lsq.csv"
+    for p in (nc, lsq_csv):
+        if not p.is_file():
+            raise InputError(f"{p}: missing; is {directory} a `jaxcilia fit` output directory?")
+    try:
+        idata = az.from_netcdf(str(nc), engine="h5netcdf")
+        meta = json.loads(idata.posterior.attrs["jaxcilia"])
+        cohort = read_cohort(pd.read_csv(io.StringIO(meta["cohort_csv"]), dtype=str, keep_default_na=False),
+                             reference=meta["reference"], name=str(nc))
+        comparison = None if meta["comparison"] is None else pd.read_json(io.StringIO(meta["comparison"]), orient="split")
+        settings, sampler = _settings_from_dict(meta["settings"]), _sampler_settings(meta["sampler"])
+        base, others, info = base_from_dict(meta["base"]), meta["others"], meta["info"]
+        calibration = (None if meta.get("calibration_csv") is None
+                       else pd.read_csv(io.StringIO(meta["calibration_csv"]), dtype={"session": str}))
+        reference_length_um = meta.get("reference_length_um")
+        for name in ("cilium_stiffness", "contrasts"):  # recomputed from the posterior
+            if name in idata.groups():
+                delattr(idata, name)
+    except InputError:
+        raise
+    except Exception as err:  # h5py/netCDF/JSON errors of a truncated or foreign file
+        raise InputError(f"{nc}: not a readable jaxcilia posterior ({type(err).__name__}: {err})") from None
+    try:
+        lsq_table = pd.read_csv(lsq_csv)
+    except Exception as err:
+        raise InputError(f"{lsq_csv}: not a readable CSV table ({type(err).__name__}: {err})") from None
+    absent = [c for c in lsq.COLUMNS if c not in lsq_table.columns]
+    if absent:
+        raise InputError(f"{lsq_csv}: missing column(s) {', '.join(absent)}; is it a `jaxcilia fit` lsq.csv?")
+    return Fit(idata, cohort, settings, sampler, base, lsq_table, comparison, others, info, calibration,
+               reference_length_um)
+
+
+def _netcdf_bytes(idata) -> bytes:
+    """`idata` as the netCDF-4 file `InferenceData.to_netcdf` writes (zlib-compressed numbers),
+    built in memory: HDF5 writing straight to a full disk crashes the process (issue 14)."""
+    tree = idata.to_datatree()
+    encoding = {
+        node.path: {name: {"zlib": True} for name, v in node.variables.items() if v.dtype.kind in "biufc"}
+        for node in tree.subtree if node.variables
+    }
+    return bytes(tree.to_netcdf(engine="h5netcdf", encoding=encoding))
+
+
+def _settings_to_dict(settings: ModelSettings) -> dict:
+    d = dataclasses.asdict(settings)
+    d["priors"] = [[name, type(prior).__name__, dataclasses.asdict(prior)] for name, prior in settings.priors]
+    return d
+
+
+def _settings_from_dict(d: dict) -> ModelSettings:
+    """`ModelSettings` from a saved dict; a file of an older release (no `likelihood`) was "fraction"."""
+    kinds = {"LogNormalPrior": M.LogNormalPrior, "HalfNormalPrior": M.HalfNormalPrior}
+    priors = tuple((name, kinds[kind](**fields)) for name, kind, fields in d.get("priors", []))
+    return ModelSettings(**{**d, "priors": priors})
+
+
+def _sampler_settings(d: dict) -> SamplerSettings:
+    """`SamplerSettings` from a saved dict; keys of older releases (`chain_method`) are dropped."""
+    return SamplerSettings(**{f.name: d[f.name] for f in dataclasses.fields(SamplerSettings) if f.name in d})
+
+
+def base_to_dict(base: P.Cilium) -> dict:
+    """A JSON-able copy of the parameter tree's scalar settings (inverse: `base_from_dict`)."""
+    out = {
+        part: {f.name: (getattr(getattr(base, part), f.name) if f.name == "n_shells" else float(getattr(getattr(base, part), f.name)))
+               for f in dataclasses.fields(cls)}
+        for part, cls in _BASE_PARTS.items()
+    }
+    g = base.drag_per_length_pN_s_per_um2
+    out["drag_per_length_pN_s_per_um2"] = None if g is None else float(g)
+    return out
+
+
+def base_from_dict(d: dict) -> P.Cilium:
+    """Rebuild the `Cilium` written by `base_to_dict`."""
+    parts = {part: cls(**d[part]) for part, cls in _BASE_PARTS.items()}
+    return P.Cilium(**parts, drag_per_length_pN_s_per_um2=d["drag_per_length_pN_s_per_um2"])
+
