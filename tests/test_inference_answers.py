@@ -2,8 +2,10 @@
 computation from the draws and the closed forms, the se² + σ_extra² likelihood, user priors,
 the calibrated k_T prior, the coverage flag, the stored posterior and the report's sentences."""
 
+import dataclasses
 import functools
 import re
+import types
 
 import arviz as az
 import equinox as eqx
@@ -18,10 +20,12 @@ from scipy import stats
 
 from jaxcilia.cli import main
 from jaxcilia.errors import InputError
-from jaxcilia.inference import Fit, diagnostics, fit, population, quantities
+from jaxcilia.inference import diagnostics, fit, population, quantities
 from jaxcilia.inference import model as M
-from jaxcilia.inference.fitting import _settings_from_dict, read_calibration
+from jaxcilia.inference.fitting import read_calibration
 from jaxcilia.inference.synthetic import PAPER_VALUES, simulate_cohort
+from jaxcilia.report import load, save
+from jaxcilia.report.outputs import _settings_from_dict
 from jaxcilia.models import cantilever, shell, stochastic
 from jaxcilia.params import Cilium
 
@@ -79,6 +83,55 @@ def test_cilium_stiffness_against_the_closed_forms():
     np.testing.assert_allclose(got.draws["cilium_EI_pN_um2"].values, post["EI_pN_um2"].values, rtol=1e-12)
     assert got.table().reference_length_um.eq(L).all()
     np.testing.assert_allclose(quantities.EI_eff_pN_um2(np.asarray(cantilever.k_classical(30.0, L)), L), 30.0, rtol=1e-12)
+
+
+def test_shares_and_msd_curves_against_the_closed_forms():
+    """shell-bb at the posterior medians: the trap's share of k_eff is k_T/(k_T + k_cil) with k_cil
+    of eq 6, the active share is eq 7's θ_bb term over the largest MSD∞ (`stochastic.msd_inf_active`);
+    the curves are eq 7 draw by draw."""
+    base, variant = Cilium(), population.get_variant("shell-bb")
+    kbt = float(base.kbt_pN_um)
+    rng = np.random.default_rng(3)
+    post = _posterior(rng, {"G_over_Ez": 1e-6, "theta_bb_um4_per_pN": 1e-5})
+    post["k_T_pN_per_um"] = (("chain", "draw"), np.exp(rng.normal(np.log(15.0), 0.1, (2, 300))))
+    length = np.array([3.0, 6.0, 9.0, 4.0, 8.0])
+    cohort = types.SimpleNamespace(groups=("untreated", "taxol"), length_um=length, group_index=np.array([0, 0, 0, 1, 1]))
+    got = quantities.shares(post, variant, base, cohort)
+    assert [s.group for s in got] == ["untreated", "taxol"]
+    k_T = np.median(post["k_T_pN_per_um"].values)
+    for s, rows in zip(got, ([0, 1, 2], [3, 4])):
+        L = length[rows]
+        G = np.median(post["G_over_Ez"].sel(group=s.group).values)
+        theta = np.median(post["theta_bb_um4_per_pN"].sel(group=s.group).values)
+        k = np.asarray(shell.k_cilium_shell(eqx.tree_at(lambda m: m.G_over_Ez, base.shell, G), L, kbt))
+        share = k_T / (k_T + k)
+        assert (s.length_min_um, s.length_max_um) == (L.min(), L.max())
+        assert s.trap_min == pytest.approx(share.min(), rel=1e-12) and s.trap_max == pytest.approx(share.max(), rel=1e-12)
+        total = np.asarray(stochastic.msd_inf_active(k, k_T, L, theta, kbt))
+        active = total - np.asarray(stochastic.msd_inf_active(k, k_T, L, 0.0, kbt))
+        assert s.active_max == pytest.approx(active.max() / total.max(), rel=1e-9)
+    passive = quantities.shares(post.drop_vars("theta_bb_um4_per_pN"), population.get_variant("shell"), base, cohort)
+    assert all(s.active_max is None for s in passive)
+    grid = np.array([2.0, 5.0, 10.0])
+    curves = quantities.msd_curves(post, variant, base, "taxol", grid, 7)
+    idx = np.linspace(0, 599, 7).astype(int)  # `thin`: evenly spaced flat draws
+    G = post["G_over_Ez"].sel(group="taxol").values.ravel()[idx, None]
+    theta = post["theta_bb_um4_per_pN"].sel(group="taxol").values.ravel()[idx, None]
+    k = np.asarray(shell.k_cilium_shell(eqx.tree_at(lambda m: m.G_over_Ez, base.shell, G), grid[None, :], kbt))
+    k_T = post["k_T_pN_per_um"].values.ravel()[idx, None]
+    np.testing.assert_allclose(curves, stochastic.msd_inf_active(k, k_T, grid[None, :], theta, kbt), rtol=1e-12)
+
+
+def test_contrast_rows_carry_group_reference_and_parameter():
+    post = _posterior(np.random.default_rng(4), {"G_over_Ez": 1e-6}, ("untreated", "taxol", "hif"))
+    c = quantities.contrasts(post, ["G_over_Ez"], "untreated")
+    rows = c.rows()
+    assert [(r.group, r.reference, r.parameter) for r in rows] == [("taxol", "untreated", "G_over_Ez"),
+                                                                    ("hif", "untreated", "G_over_Ez")]
+    for r in rows:
+        ratio = (post["G_over_Ez"].sel(group=r.group) / post["G_over_Ez"].sel(group="untreated")).values.ravel()
+        assert r.p_gt_1 == np.mean(ratio > 1) and r.direction == quantities.direction(r.p_gt_1)
+        assert r.q50 == pytest.approx(np.median(ratio), rel=1e-12)
 
 
 def test_eq7_inverted_for_the_cilium_stiffness():
@@ -268,7 +321,7 @@ def test_summary_rows_agree_with_the_typed_results(small):
 
 
 def test_posterior_file_has_named_dims_answers_and_var_names(small, tmp_path):
-    small.save(tmp_path / "fit")
+    save(small, tmp_path / "fit")
     idata = az.from_netcdf(tmp_path / "fit" / "posterior.nc")
     assert {"contrasts", "cilium_stiffness"} <= set(idata.groups())
     assert list(idata.contrasts.coords["group"].values) == ["taxol"]
@@ -284,9 +337,28 @@ def test_posterior_file_has_named_dims_answers_and_var_names(small, tmp_path):
     assert not any(i.startswith(("z_", "log_")) for i in table.index)
     pretty = small.az_summary()
     assert (pretty.loc[[i for i in pretty.index if i.startswith("G_over_Ez")], "mean"] != 0).all()
-    back = Fit.load(tmp_path / "fit")
+    back = load(tmp_path / "fit")
     assert back.reference_length_um == 6.0
     pd.testing.assert_frame_equal(back.summary(), small.summary())
+
+
+def test_fit_is_frozen_and_the_old_methods_forward_with_a_warning(small, tmp_path):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        small.reference_length_um = 4.0
+    other = dataclasses.replace(small, reference_length_um=4.0)
+    assert small.reference_length_um == 6.0 and other.reference_length_um == 4.0
+    expected = quantities.cilium_stiffness(small.idata.posterior, small.variant, small.base, 4.0).draws
+    xr.testing.assert_identical(other.cilium_stiffness().draws, expected)
+    with pytest.raises(InputError, match="--reference-length-um"):
+        dataclasses.replace(small, reference_length_um=500.0)
+    with pytest.warns(DeprecationWarning, match=r"jaxcilia\.report\.save\(fit"):
+        small.save(tmp_path / "old")
+    with pytest.warns(DeprecationWarning, match=r"jaxcilia\.report\.load\(directory"):
+        back = type(small).load(tmp_path / "old")
+    pd.testing.assert_frame_equal(back.summary(), small.summary())
+    with pytest.warns(DeprecationWarning, match=r"jaxcilia\.report\.write_report\(fit"):
+        path = small.report(tmp_path / "old.html")
+    assert "<title>jaxcilia report" in path.read_text()
 
 
 def test_report_states_the_answer_per_treatment(small, tmp_path, capsys):
@@ -304,7 +376,7 @@ def test_report_states_the_answer_per_treatment(small, tmp_path, capsys):
     assert "higher G/E_z means" in html and "95 % binomial band" in html
     assert "cilium stiffness against length" in html
     # the report command re-renders at another reference length and prints the answer
-    small.save(tmp_path / "fit")
+    save(small, tmp_path / "fit")
     code = main(["report", str(tmp_path / "fit"), "--reference-length-um", "4"])
     out = capsys.readouterr()
     assert "L = 4 µm" in out.out and "wrote" in out.out

@@ -12,8 +12,9 @@ from jaxcilia import _io
 
 from jaxcilia.cli import main
 from jaxcilia.errors import InputError
-from jaxcilia.inference import Fit, fit
-from jaxcilia.inference.fitting import SUMMARY_COLUMNS
+from jaxcilia.inference import fit
+from jaxcilia.report import load, save
+from jaxcilia.inference.summary import SUMMARY_COLUMNS
 from jaxcilia.inference.synthetic import PAPER_VALUES, simulate_cohort
 
 SMALL = dict(chains=4, warmup=150, samples=150, compare=False, progress_bar=False)
@@ -109,17 +110,17 @@ def test_a_second_fit_of_the_same_shape_compiles_nothing(result):
 
 def test_save_load_roundtrip_and_refusal(result, tmp_path):
     out = tmp_path / "fit"
-    result.save(out)
+    save(result, out)
     for name in ("report.html", "summary.csv", "posterior.nc", "lsq.csv", "figures/untreated_msd_vs_length.png"):
         assert (out / name).is_file(), name
     pd.testing.assert_frame_equal(pd.read_csv(out / "summary.csv"), result.summary(), check_dtype=False)
-    back = Fit.load(out)
+    back = load(out)
     pd.testing.assert_frame_equal(back.summary(), result.summary())
     assert back.settings == result.settings and back.converged == result.converged
     with pytest.raises(InputError, match="--force"):
-        result.save(out)
+        save(result, out)
     with pytest.raises(InputError, match="missing"):
-        Fit.load(tmp_path)
+        load(tmp_path)
 
 
 def test_cli_fit_exit_codes_and_report(cohort_csv, tmp_path, capsys):
@@ -145,7 +146,7 @@ def test_cli_fit_exit_codes_and_report(cohort_csv, tmp_path, capsys):
 @pytest.fixture(scope="module")
 def saved(result, tmp_path_factory):
     out = tmp_path_factory.mktemp("saved") / "fit"
-    result.save(out)
+    save(result, out)
     return out, 0 if result.converged else 3
 
 
@@ -156,7 +157,7 @@ def test_force_keeps_the_users_files_in_a_fit_folder(saved, tmp_path):
     (out / "figures" / "sketch.png").write_bytes(b"mine")
     owned = _io.owned_files(out)
     assert {"report.html", "summary.csv", "posterior.nc", "lsq.csv"} <= set(owned)
-    Fit.load(out).save(out, force=True)
+    save(load(out), out, force=True)
     assert (out / "cohort.csv").read_text() == "the user's copy\n"
     assert (out / "figures" / "sketch.png").read_bytes() == b"mine"
     assert _io.owned_files(out) == owned and _leftovers(tmp_path) == []
@@ -194,7 +195,7 @@ def test_corrupt_side_file_is_one_line(side, damage, saved, tmp_path, capsys):
 def test_full_disk_fit_output_is_one_line(saved, small_fs, capsys):
     """`posterior.nc` is built in memory: HDF5 writing onto a full disk crashed (exit 139)."""
     with pytest.raises(OSError, match="No space left"):
-        Fit.load(saved[0]).save(small_fs / "out")
+        save(load(saved[0]), small_fs / "out")
     assert list(small_fs.iterdir()) == []
     _run(["report", saved[0], "-o", small_fs / "r.html"], capsys, 1, "No space left on device")
     assert list(small_fs.iterdir()) == []

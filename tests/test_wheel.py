@@ -18,7 +18,7 @@ PROBE = r"""
 import json, pathlib, sys
 import jaxcilia
 from jaxcilia.inference._cli import DATA_DIR
-from jaxcilia.inference.demo import TRACE_SUFFIXES
+from jaxcilia.pipeline import TRACE_SUFFIXES
 traces = sorted(p.name for p in (DATA_DIR / "traces").glob("*") if p.suffix.lower() in TRACE_SUFFIXES)
 print(json.dumps({"package": jaxcilia.__file__, "data": str(DATA_DIR), "traces": traces,
                   "readme": (DATA_DIR / "README.md").read_text().count("SYNTHETIC"),
