@@ -43,14 +43,14 @@ import jax
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_compilation_cache_dir", sys.argv[1])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-from jaxcilia.inference import fit, fitting
+from jaxcilia.inference import fit, posterior
 nuts_s = []
 def timed_nuts(*args, **kwargs):  # the NUTS run alone (its trace and cache load included)
     start = time.perf_counter()
     out = jax.block_until_ready(run_nuts(*args, **kwargs))
     nuts_s.append(time.perf_counter() - start)
     return out
-run_nuts, fitting.run_nuts = fitting.run_nuts, timed_nuts
+run_nuts, posterior.run_nuts = posterior.run_nuts, timed_nuts
 t1 = time.perf_counter()
 f = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), compare=False, progress_bar=False)
 t2 = time.perf_counter()
@@ -163,12 +163,12 @@ def numpyro_potential(cohort, base):
     import jax
     from numpyro.infer.util import potential_energy
 
-    from jaxcilia.inference import fitting
+    from jaxcilia.inference import posterior
     from jaxcilia.inference.model import ModelSettings, cohort_model
 
     settings = ModelSettings("shell-bb")
     model = functools.partial(cohort_model, settings=settings, base=base, n_groups=len(cohort.groups))
-    kwargs = {**fitting._model_inputs(cohort, settings), "msd_obs_um2": cohort.msd_inf_um2}
+    kwargs = {**posterior._model_inputs(cohort, settings), "msd_obs_um2": cohort.msd_inf_um2}
     with jax.numpy_dtype_promotion("standard"):
         return lambda point: float(potential_energy(model, (), kwargs, point))
 
