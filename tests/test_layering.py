@@ -40,31 +40,31 @@ def _cli(path: pathlib.Path) -> bool:
     return path.name.endswith("_cli.py") or path.name == "cli.py" or "cli" in path.relative_to(PACKAGE).parts[:-1]
 
 
+def _violations(package: str, forbidden) -> list[str]:
+    """'file: scope imports module' for each import of a non-CLI module of `package` that
+    `forbidden(path, module, scope)` rejects."""
+    return [f"{path.name}: {scope or 'module level'} imports {module}"
+            for path in sorted((PACKAGE / package).rglob("*.py")) if not _cli(path)
+            for module, scope in _imports(path) if forbidden(path, module, scope)]
+
+
+def _is_report(module: str) -> bool:
+    return module == "jaxcilia.report" or module.startswith("jaxcilia.report.")
+
+
 def test_inference_never_imports_report():
-    bad = []
-    for path in sorted((PACKAGE / "inference").rglob("*.py")):
-        if _cli(path):
-            continue
-        for module, scope in _imports(path):
-            if (module == "jaxcilia.report" or module.startswith("jaxcilia.report.")) and (path.name, scope) not in FORWARDERS:
-                bad.append(f"{path.name}: {scope or 'module level'} imports {module}")
-    assert bad == []
+    assert _violations("inference", lambda path, m, scope: _is_report(m) and (path.name, scope) not in FORWARDERS) == []
 
 
 def test_the_forwarders_are_where_the_rule_expects_them():
     """The exemption above names real functions that really import `report` (and only those)."""
-    seen = {(p.name, s) for p in (PACKAGE / "inference").glob("*.py") for m, s in _imports(p)
-            if m.startswith("jaxcilia.report") and not _cli(p)}
+    seen = {(p.name, s) for p in (PACKAGE / "inference").glob("*.py") for m, s in _imports(p) if _is_report(m) and not _cli(p)}
     assert seen == FORWARDERS
 
 
 def test_report_imports_no_cli_module():
-    bad = []
-    for path in sorted((PACKAGE / "report").rglob("*.py")):
-        if _cli(path):
-            continue
-        for module, scope in _imports(path):
-            last = module.rsplit(".", 1)[-1]
-            if module == "jaxcilia.cli" or module.startswith("jaxcilia.cli.") or last.endswith("_cli") or last == "typer":
-                bad.append(f"{path.name}: {scope or 'module level'} imports {module}")
-    assert bad == []
+    def cli(path, module, scope):
+        last = module.rsplit(".", 1)[-1]
+        return module == "jaxcilia.cli" or module.startswith("jaxcilia.cli.") or last.endswith("_cli") or last == "typer"
+
+    assert _violations("report", cli) == []
