@@ -312,7 +312,7 @@ def test_report_states_the_answer_per_treatment(small, tmp_path, capsys):
 
 
 def test_cli_choices_are_the_library_choices():
-    from jaxcilia.inference import _cli
+    from jaxcilia.cli import fit as _cli
 
     assert _cli.MODELS == tuple(population.VARIANTS) and _cli.LIKELIHOODS == M.LIKELIHOODS
 

@@ -17,7 +17,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 PROBE = r"""
 import json, pathlib, sys
 import jaxcilia
-from jaxcilia.inference._cli import DATA_DIR
+from jaxcilia.cli.fit import DATA_DIR
 from jaxcilia.inference.demo import TRACE_SUFFIXES
 traces = sorted(p.name for p in (DATA_DIR / "traces").glob("*") if p.suffix.lower() in TRACE_SUFFIXES)
 print(json.dumps({"package": jaxcilia.__file__, "data": str(DATA_DIR), "traces": traces,

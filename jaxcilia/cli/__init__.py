@@ -12,15 +12,9 @@ from typing import Annotated
 
 import typer
 
-from . import _io
-from .analysis import _calibrate_cli as calibrate_cli
-from .analysis import _cli as analysis_cli
-from .cgmodel import _cli as cgmodel_cli
-from .errors import InputError
-from .inference import _cli as inference_cli
-from .inference import _design_cli as design_cli
-from .report import _cli as report_cli
-from .solvers import _cli as solvers_cli
+from .. import _io
+from ..errors import InputError
+from . import analyze, calibrate, design, dpd, fit, report, simulate
 
 app = typer.Typer(
     name="jaxcilia",
@@ -34,7 +28,7 @@ app.add_typer(simulate_app, name="simulate")
 
 def _show_version(value: bool):
     if value:
-        from . import __version__
+        from .. import __version__
 
         typer.echo(f"jaxcilia {__version__}")
         raise typer.Exit()
@@ -48,7 +42,7 @@ def _options(
     """Cilium mechanics from optically trapped tip fluctuations (units: pN, µm, s)."""
 
 
-for _module in (analysis_cli, calibrate_cli, inference_cli, design_cli, report_cli, solvers_cli, cgmodel_cli):
+for _module in (analyze, calibrate, fit, design, report, simulate, dpd):
     _module.register(app, simulate_app)  # each defines `register(app, simulate_app)`
 
 

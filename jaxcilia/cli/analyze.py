@@ -67,8 +67,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         Exit 0 when every fit converged; 3 when the cohort was written but some rows are
         flagged (status ≠ ok, MSD∞ NaN); 2 on bad input (nothing written).
         """
-        from .cohort import PSDOptions, _sources, analyze_traces
-        from .fit import FitOptions
+        from ..analysis.cohort import PSDOptions, _sources, analyze_traces
+        from ..analysis.fit import FitOptions
 
         if not traces and manifest is None:
             raise InputError("analyze: give trace files, a folder, a manifest or --manifest")
@@ -89,7 +89,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         with atomic_file(output) as fh:  # both written before either is renamed into place
             table.to_csv(fh, index=False)
             if plots is not None:
-                from .plots import write_trace_figures
+                from ..analysis.plots import write_trace_figures
 
                 with atomic_dir(plots, force) as tmp:  # renamed first: it is the one that may refuse
                     write_trace_figures(kept, tmp, model)

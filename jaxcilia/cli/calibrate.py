@@ -48,9 +48,9 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         diode-filtered Lorentzian fit gives f_c and D_V: β = √(k_BT/(γ D_V)), k_T = 2πγ f_c.
         `analyze --calibration` uses β, `fit --calibration` uses k_T.
         """
-        from ._cli import _check_options
-        from .calibration import calibrate as run
-        from .cohort import _sources
+        from .analyze import _check_options
+        from ..analysis.calibration import calibrate as run
+        from ..analysis.cohort import _sources
 
         _check_options(10.0, None, f_diode_hz, alpha_diode, 0)
         items = _sources(beads, None, channels)

@@ -7,7 +7,7 @@ import typer
 
 from .. import _progress
 from ..errors import InputError
-from ..solvers._cli import K_TRAP
+from .simulate import K_TRAP
 
 
 def _pair(field: str, text: str) -> tuple[float, float]:
@@ -58,8 +58,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     ):
         """Expected posterior sd (log), contraction and verdict per parameter, and P(detect) per contrast, of a planned study."""
         from .._io import atomic_file, refuse_existing
-        from . import design as D
-        from .synthetic import PAPER_VALUES
+        from ..inference import design as D
+        from ..inference.synthetic import PAPER_VALUES
 
         refuse_existing(output, force)
         names = [g.strip() for g in groups.split(",") if g.strip()]

@@ -7,7 +7,7 @@ import typer
 
 from .. import _progress
 from ..errors import InputError
-from ..solvers._cli import K_TRAP
+from .simulate import K_TRAP
 
 
 def _simulate_dpd(
@@ -37,8 +37,8 @@ def _simulate_dpd(
     from .. import _plausible as plausible
     from .. import params
     from .._io import hold
-    from ._builder import CGConfig, build
-    from ._run import TipRun, write_tip_trace
+    from ..cgmodel._builder import CGConfig, build
+    from ..cgmodel._run import TipRun, write_tip_trace
 
     hold(output, force, inputs=[checkpoint])
     if checkpoint is not None:

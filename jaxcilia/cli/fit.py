@@ -104,7 +104,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         Exit 0 when converged, 3 when the run finished but failed its convergence checks.
         """
         from .._io import hold
-        from .fitting import fit
+        from ..inference.fitting import fit
 
         hold(output, force, inputs=[cohort, *([calibration] if calibration else [])], folder=True)
         with warnings_to_stderr():
@@ -131,7 +131,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help="overwrite an existing output directory"),
     ):
         """The main job on the bundled SYNTHETIC data: raw QPD traces → cohort → fit → report."""
-        from .demo import run_demo
+        from ..inference.demo import run_demo
 
         with warnings_to_stderr():
             result = run_demo(output, data, warmup=warmup, samples=samples, chains=chains, seed=seed, compare=compare,

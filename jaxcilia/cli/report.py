@@ -18,7 +18,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         """Re-render report.html from DIR/posterior.nc and DIR/lsq.csv (exit 3 if that fit had not converged)."""
         from .._io import hold
         from ..inference.fitting import Fit, _reference_length
-        from .html import is_own_report, stiffness_sentences
+        from ..report.html import is_own_report, stiffness_sentences
 
         fit = Fit.load(directory)
         if reference_length_um is not None:

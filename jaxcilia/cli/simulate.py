@@ -44,7 +44,7 @@ def _option_error(command: str, err: ValueError) -> InputError:
 
 def _cilium(command, length_um, k_trap, theta_bb, G_over_Ez, J, alpha, drag, temperature_c, drag_model, drag_frequency_hz):
     from ..params import BasalBody, Cilium, Fluid, Geometry, ShellMaterial, Trap
-    from ._drag import DRAG_MODELS, with_explicit_drag
+    from ..solvers._drag import DRAG_MODELS, with_explicit_drag
 
     if drag_model not in DRAG_MODELS:
         raise InputError(f"simulate {command}: option --drag-model: {drag_model!r} is not one of {', '.join(DRAG_MODELS)}")
@@ -70,7 +70,7 @@ def _cilium(command, length_um, k_trap, theta_bb, G_over_Ez, J, alpha, drag, tem
 
 
 def _detector(command, sensitivity, sum_volts, noise, f3db, adc_bits, adc_range):
-    from ._detector import Detector
+    from ..solvers._detector import Detector
 
     try:
         return Detector(
@@ -125,7 +125,7 @@ def _write(command, output, fmt, force, xy_um, detector, positions, sample_rate_
     import numpy as np
 
     from ..analysis.io import write_manifest, write_trace
-    from ._detector import quadrant_voltages
+    from ..solvers._detector import quadrant_voltages
 
     output = pathlib.Path(output)
     single = output.suffix.lower() in _TRACE_SUFFIXES
@@ -239,7 +239,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         """
         import jax
 
-        from ._langevin import simulate_tip
+        from ..solvers._langevin import simulate_tip
 
         hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
         _in_ranges("langevin", **{"--k-trap-pn-per-um": k_trap, "--g-over-ez": g_over_ez, "--qpd-sensitivity-um": sensitivity})
@@ -294,7 +294,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         """
         import jax
 
-        from ._beam import simulate_beam
+        from ..solvers._beam import simulate_beam
 
         hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
         _in_ranges("beam", **{"--k-trap-pn-per-um": k_trap, "--g-over-ez": g_over_ez, "--qpd-sensitivity-um": sensitivity,
