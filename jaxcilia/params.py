@@ -11,13 +11,13 @@ naming the field) and under `jax.jit` by `check(tree)`, which attaches
 `eqx.error_if` to every constrained leaf (its result must be used).
 """
 
-import math
 from typing import Sequence
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from . import _defaults as D
 from . import units
 
 
@@ -118,15 +118,15 @@ class Fluid(_Checked):
     """
 
     temperature_K: jax.Array = eqx.field(
-        converter=_f64, default=units.ZERO_CELSIUS_K + units.EXPERIMENT_TEMPERATURE_C
+        converter=_f64, default=units.ZERO_CELSIUS_K + D.EXPERIMENT_TEMPERATURE_C
     )
     viscosity_pN_s_per_um2: jax.Array = eqx.field(
         converter=_f64,
-        default=float(units.water_viscosity_pN_s_per_um2(312.15)),
+        default=float(units.water_viscosity_pN_s_per_um2(units.ZERO_CELSIUS_K + D.EXPERIMENT_TEMPERATURE_C)),
     )
     density_pN_s2_per_um4: jax.Array = eqx.field(
         converter=_f64,
-        default=float(units.water_density_pN_s2_per_um4(312.15)),
+        default=float(units.water_density_pN_s2_per_um4(units.ZERO_CELSIUS_K + D.EXPERIMENT_TEMPERATURE_C)),
     )
 
     CONSTRAINTS = {
@@ -141,7 +141,7 @@ class Fluid(_Checked):
         return units.kbt_pN_um(self.temperature_K)
 
     @classmethod
-    def water(cls, temperature_c: float = units.EXPERIMENT_TEMPERATURE_C) -> "Fluid":
+    def water(cls, temperature_c: float = D.EXPERIMENT_TEMPERATURE_C) -> "Fluid":
         """Water at `temperature_c` °C, viscosity and density from `jaxcilia.units`."""
         t = units.celsius_to_kelvin(temperature_c)
         return cls(t, units.water_viscosity_pN_s_per_um2(t), units.water_density_pN_s2_per_um4(t))
@@ -154,7 +154,7 @@ class Trap(_Checked):
         k_T_pN_per_um: trap stiffness, pN/µm. Default 15.5 (paper's untreated fit, docs/science.md §6).
     """
 
-    k_T_pN_per_um: jax.Array = eqx.field(converter=_f64, default=15.5)
+    k_T_pN_per_um: jax.Array = eqx.field(converter=_f64, default=D.K_T_PN_PER_UM)
 
     CONSTRAINTS = {"k_T_pN_per_um": _NONNEG}
 
@@ -176,13 +176,13 @@ class ShellMaterial(_Checked):
             following the paper's "mechanically uncoupled" microtubules (its ref 21).
     """
 
-    E_z_pN_per_um2: jax.Array = eqx.field(converter=_f64, default=1e9)
-    G_over_Ez: jax.Array = eqx.field(converter=_f64, default=4.28e-6)
-    Ephi_over_Ez: jax.Array = eqx.field(converter=_f64, default=1.42e-3)
-    mu_z: jax.Array = eqx.field(converter=_f64, default=0.3)
-    wall_thickness_um: jax.Array = eqx.field(converter=_f64, default=2.7e-3)
-    radius_um: jax.Array = eqx.field(converter=_f64, default=12.5e-3)
-    n_shells: int = eqx.field(static=True, default=9)
+    E_z_pN_per_um2: jax.Array = eqx.field(converter=_f64, default=D.E_Z_PN_PER_UM2)
+    G_over_Ez: jax.Array = eqx.field(converter=_f64, default=D.G_OVER_EZ)
+    Ephi_over_Ez: jax.Array = eqx.field(converter=_f64, default=D.EPHI_OVER_EZ)
+    mu_z: jax.Array = eqx.field(converter=_f64, default=D.MU_Z)
+    wall_thickness_um: jax.Array = eqx.field(converter=_f64, default=D.WALL_THICKNESS_UM)
+    radius_um: jax.Array = eqx.field(converter=_f64, default=D.SHELL_RADIUS_UM)
+    n_shells: int = eqx.field(static=True, default=D.N_SHELLS)
 
     CONSTRAINTS = {
         "E_z_pN_per_um2": _POSITIVE,
@@ -214,9 +214,9 @@ class Geometry(_Checked):
             (1050 kg/m³, a protein–lipid mean): our choice.
     """
 
-    length_um: jax.Array = eqx.field(converter=_f64, default=5.0)
-    radius_um: jax.Array = eqx.field(converter=_f64, default=0.1)
-    density_pN_s2_per_um4: jax.Array = eqx.field(converter=_f64, default=1.05e-9)
+    length_um: jax.Array = eqx.field(converter=_f64, default=D.LENGTH_UM)
+    radius_um: jax.Array = eqx.field(converter=_f64, default=D.CILIUM_RADIUS_UM)
+    density_pN_s2_per_um4: jax.Array = eqx.field(converter=_f64, default=D.CILIUM_DENSITY_PN_S2_PER_UM4)
 
     CONSTRAINTS = {
         "length_um": _POSITIVE,
@@ -247,13 +247,13 @@ class BasalBody(_Checked):
             (equal to the bath: passive).
     """
 
-    J_pN_um_per_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    alpha_pN_um_per_rad2: jax.Array = eqx.field(converter=_f64, default=0.0)
-    damping_pN_um_s_per_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
-    inertia_pN_um_s2: jax.Array = eqx.field(converter=_f64, default=0.0)
-    theta_bb_um4_per_pN: jax.Array = eqx.field(converter=_f64, default=5.89e-6)
+    J_pN_um_per_rad: jax.Array = eqx.field(converter=_f64, default=D.J_PN_UM_PER_RAD)
+    alpha_pN_um_per_rad2: jax.Array = eqx.field(converter=_f64, default=D.ALPHA_PN_UM_PER_RAD2)
+    damping_pN_um_s_per_rad: jax.Array = eqx.field(converter=_f64, default=D.DAMPING_PN_UM_S_PER_RAD)
+    inertia_pN_um_s2: jax.Array = eqx.field(converter=_f64, default=D.INERTIA_PN_UM_S2)
+    theta_bb_um4_per_pN: jax.Array = eqx.field(converter=_f64, default=D.THETA_BB_UM4_PER_PN)
     temperature_K: jax.Array = eqx.field(
-        converter=_f64, default=units.ZERO_CELSIUS_K + units.EXPERIMENT_TEMPERATURE_C
+        converter=_f64, default=units.ZERO_CELSIUS_K + D.EXPERIMENT_TEMPERATURE_C
     )
 
     CONSTRAINTS = {

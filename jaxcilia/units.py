@@ -16,13 +16,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _x64  # noqa: F401
+from . import _defaults, _x64  # noqa: F401
 
 K_B_PN_UM_PER_K = 1.380649e-5
 """Boltzmann constant in pN·µm/K (exact SI value 1.380649e-23 J/K)."""
 
 ZERO_CELSIUS_K = 273.15
-EXPERIMENT_TEMPERATURE_C = 39.0
+EXPERIMENT_TEMPERATURE_C = _defaults.EXPERIMENT_TEMPERATURE_C
 """Temperature of the paper's experiments, °C."""
 
 PA_S_TO_PN_S_PER_UM2 = 1.0

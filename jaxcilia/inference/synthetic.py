@@ -7,10 +7,11 @@ generated here is synthetic and must be labelled so.
 import numpy as np
 import pandas as pd
 
+from .. import _defaults
 from ..params import Cilium
 from . import population
 
-PAPER_K_T_PN_PER_UM = 15.5
+PAPER_K_T_PN_PER_UM = _defaults.K_T_PN_PER_UM
 PAPER_VALUES: dict[str, dict[str, float]] = {
     "untreated": {"G_over_Ez": 4.28e-6, "theta_bb_um4_per_pN": 5.89e-6},
     "taxol": {"G_over_Ez": 4.04e-7, "theta_bb_um4_per_pN": 1.88e-5},

@@ -10,6 +10,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .. import _defaults as D
 from .. import _x64  # noqa: F401
 
 
@@ -30,12 +31,12 @@ class Detector(eqx.Module):
         adc_range_volts: ADC input span [0, range], V; samples are clipped to it. Default 10.
     """
 
-    sensitivity_um: jax.Array = eqx.field(converter=_f64, default=0.5)
-    sum_volts: jax.Array = eqx.field(converter=_f64, default=4.0)
-    noise_volts_rms: jax.Array = eqx.field(converter=_f64, default=0.0)
-    bandwidth_hz: jax.Array = eqx.field(converter=_f64, default=jnp.inf)
-    adc_bits: int | None = eqx.field(static=True, default=16)
-    adc_range_volts: jax.Array = eqx.field(converter=_f64, default=10.0)
+    sensitivity_um: jax.Array = eqx.field(converter=_f64, default=D.QPD_SENSITIVITY_UM)
+    sum_volts: jax.Array = eqx.field(converter=_f64, default=D.SUM_VOLTS)
+    noise_volts_rms: jax.Array = eqx.field(converter=_f64, default=D.NOISE_VOLTS_RMS)
+    bandwidth_hz: jax.Array = eqx.field(converter=_f64, default=D.DIODE_BANDWIDTH_HZ)
+    adc_bits: int | None = eqx.field(static=True, default=D.ADC_BITS)
+    adc_range_volts: jax.Array = eqx.field(converter=_f64, default=D.ADC_RANGE_VOLTS)
 
     def __check_init__(self):
         for name in ("sensitivity_um", "sum_volts", "bandwidth_hz", "adc_range_volts"):
