@@ -6,7 +6,7 @@ One set of equinox Modules is the single source of physical truth: the closed fo
 Every leaf is a float64 array, so `jax.grad`, `jax.vmap` and `eqx.tree_at` see through
 the tree; integers that change shapes are static fields.
 
-Values are checked twice: eagerly at construction (`__check_init__`, a `ValueError`
+Values are checked twice: eagerly at construction (`__check_init__`, an `InputError`
 naming the field) and under `jax.jit` by `check(tree)`, which attaches
 `eqx.error_if` to every constrained leaf (its result must be used).
 """
@@ -19,6 +19,7 @@ import jax.numpy as jnp
 
 from . import _defaults as D
 from . import units
+from .errors import InputError
 
 
 def _f64(x):
@@ -60,9 +61,7 @@ class _Checked(eqx.Module):
             if isinstance(value, jax.core.Tracer):
                 continue
             if _violation(kind, value):
-                raise ValueError(
-                    f"{type(self).__name__}.{name} must be {kind}, got {value!r}"
-                )
+                raise InputError(f"must be {kind}, got {value!r}", where=f"{type(self).__name__}.{name}")
 
 
 def _checked_module(module):
@@ -196,7 +195,7 @@ class ShellMaterial(_Checked):
     def __check_init__(self):
         super().__check_init__()
         if not (isinstance(self.n_shells, int) and self.n_shells >= 1):
-            raise ValueError(f"ShellMaterial.n_shells must be an integer >= 1, got {self.n_shells!r}")
+            raise InputError(f"must be an integer >= 1, got {self.n_shells!r}", where="ShellMaterial.n_shells")
 
     @property
     def mu_phi(self):
@@ -292,7 +291,7 @@ class Cilium(eqx.Module):
     def __check_init__(self):
         g = self.drag_per_length_pN_s_per_um2
         if g is not None and not isinstance(g, jax.core.Tracer) and _violation(_POSITIVE, g):
-            raise ValueError(f"Cilium.drag_per_length_pN_s_per_um2 must be {_POSITIVE}, got {g!r}")
+            raise InputError(f"must be {_POSITIVE}, got {g!r}", where="Cilium.drag_per_length_pN_s_per_um2")
 
     @property
     def kbt_pN_um(self):

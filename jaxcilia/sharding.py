@@ -35,8 +35,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .errors import EXIT_PROCESS_FAILED
+
 BATCH_AXIS = "batch"
-FAILED_EXIT = 4
+FAILED_EXIT = EXIT_PROCESS_FAILED
 """Exit status of a process whose multi-process run failed (a process could not join, or died)."""
 JOIN_TIMEOUT_S = 120
 """Default seconds to wait for every process to join (`JAXCILIA_JOIN_TIMEOUT_S`)."""

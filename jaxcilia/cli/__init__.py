@@ -1,6 +1,7 @@
-"""The `jaxcilia` command line (docs/contract.md §4). Each subpackage registers its own commands.
+"""The `jaxcilia` command line (docs/contract.md §4): one module per command, registered below.
 
-Start-up is cheap: the `_cli` modules below import only typer and the standard library; each
+Start-up is cheap: the command modules import only typer, the standard library and jax-free
+jaxcilia modules (`errors`, `_io`, `_progress`, `_plausible`, `_defaults`, `cli._options`); each
 command imports what it runs (JAX, numpyro, ArviZ, jax-md) inside its function, so `--help`,
 `--version` and a command's own `--help` load none of them.
 """
@@ -13,7 +14,7 @@ from typing import Annotated
 import typer
 
 from .. import _io
-from ..errors import InputError
+from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL_BASE, InputError
 from . import analyze, calibrate, design, dpd, fit, report, simulate
 
 app = typer.Typer(
@@ -103,20 +104,20 @@ def main(argv: list[str] | None = None) -> int:
             _io.check_interrupt()  # a Ctrl-C whose exception a callback swallowed
     except InputError as err:
         print(f"jaxcilia: error: {_one_line(err)}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except _io.Interrupted as err:
         print(f"jaxcilia: interrupted ({err}); nothing written", file=sys.stderr)
-        return 128 + err.signum
+        return EXIT_SIGNAL_BASE + err.signum
     except typer.Exit as err:
         return err.exit_code
     except SystemExit as err:
-        return err.code if isinstance(err.code, int) else 1
+        return err.code if isinstance(err.code, int) else EXIT_FAILED
     except OSError as err:
         line = _system_error(err)
         if line is None or os.environ.get("JAXCILIA_DEBUG"):
             raise
         print(f"jaxcilia: error: {_one_line(line)}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     except Exception as err:
         code = getattr(err, "exit_code", None)
         if code is not None and hasattr(err, "format_message"):  # click usage errors
@@ -129,8 +130,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"jaxcilia: error: unexpected {type(err).__name__}: {_one_line(err)[:300]} "
               "(JAXCILIA_DEBUG=1 shows the traceback; please report it)", file=sys.stderr)
-        return 1
-    return code if isinstance(code, int) else 0
+        return EXIT_FAILED
+    return code if isinstance(code, int) else EXIT_OK
 
 
 if __name__ == "__main__":

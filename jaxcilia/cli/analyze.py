@@ -8,9 +8,7 @@ import typer
 
 from .. import _io, _progress
 from .._io import atomic_dir, atomic_file, hold
-from ..errors import InputError
-
-EXIT_NOT_CONVERGED = 3
+from ..errors import EXIT_NOT_CONVERGED, InputError
 
 
 def register(app: typer.Typer, simulate_app: typer.Typer) -> None:

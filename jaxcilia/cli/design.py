@@ -5,9 +5,10 @@ from typing import Literal
 
 import typer
 
+from .. import _defaults as D
 from .. import _progress
 from ..errors import InputError
-from .simulate import K_TRAP
+from ._options import K_TRAP
 
 
 def _pair(field: str, text: str) -> tuple[float, float]:
@@ -44,7 +45,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         output: pathlib.Path = typer.Option(..., "-o", "--output", help="output CSV (one row per parameter and contrast)"),
         groups: str = typer.Option("untreated,taxol,hif_inhibitor", "--groups", help="groups, reference first (true values: the paper's, docs/science.md §6)"),
         n_per_group: int = typer.Option(25, "--n-per-group", help="cilia per group"),
-        k_T: float = typer.Option(15.5, *K_TRAP, help="trap stiffness k_T, pN/µm"),
+        k_T: float = typer.Option(D.K_T_PN_PER_UM, *K_TRAP, help="trap stiffness k_T, pN/µm"),
         length_range: str = typer.Option("2,10", "--length-range-um", help="uniform length range LOW,HIGH, µm"),
         length_sigma_um: float = typer.Option(0.3, "--length-sigma-um", help="length measurement error σ_L, µm"),
         msd_sigma_log: float = typer.Option(0.1, "--msd-sigma-log", help="relative MSD∞ error beyond the recording statistics"),

@@ -5,16 +5,17 @@ from typing import Literal
 
 import typer
 
+from .. import _defaults as D
 from .. import _progress
 from ..errors import InputError
-from .simulate import K_TRAP
+from ._options import K_TRAP
 
 
 def _simulate_dpd(
     output: pathlib.Path = typer.Option(..., "-o", "--output", help="Trace file to write (.h5, .npz, .csv, .tdms); x, y in µm."),
-    length_um: float = typer.Option(5.0, help="Cilium length L, µm."),
+    length_um: float = typer.Option(D.LENGTH_UM, help="Cilium length L, µm."),
     basal_body_temperature_K: float = typer.Option(None, "--basal-body-temperature-k", "--basal-body-temperature-K", help="Basal-body temperature T_bb, K (default: the bath's, 312.15 K)."),
-    k_T_pN_per_um: float = typer.Option(15.5, *K_TRAP, help="Trap stiffness k_T, pN/µm."),
+    k_T_pN_per_um: float = typer.Option(D.K_T_PN_PER_UM, *K_TRAP, help="Trap stiffness k_T, pN/µm."),
     persistence_um: float = typer.Option(None, help="Constant doublet persistence length, µm (default: the shell model's p(L))."),
     solvent: Literal["implicit", "dpd"] = typer.Option("implicit", help="'implicit' (Langevin beads) or 'dpd' (DPD water)."),
     base: Literal["cell", "fixed"] = typer.Option("cell", help="'cell' (basal body, MTs, cortex, bilayer) or 'fixed' (clamped)."),

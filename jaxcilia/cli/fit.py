@@ -14,9 +14,8 @@ import typing
 import typer
 
 from ..data import path as bundled_data
-from ..errors import InputError
+from ..errors import EXIT_NOT_CONVERGED, InputError
 
-NOT_CONVERGED_EXIT = 3
 DATA_DIR = bundled_data()
 MODELS = ("classical", "generalized", "shell", "shell-bb", "shell-drive")  # = tuple(population.VARIANTS), without importing jax
 """`population.VARIANTS` (not imported here: `--help` must not import JAX; a test checks they agree)."""
@@ -60,7 +59,7 @@ def finish(fit, out: pathlib.Path, files=("report.html", "summary.csv", "posteri
     if not fit.converged:
         failed = "; ".join(c.text for c in fit.checks if not c.passed)
         print(f"NOT CONVERGED: {failed}", file=sys.stderr)
-        raise SystemExit(NOT_CONVERGED_EXIT)  # click returns, not raises, typer.Exit when not standalone
+        raise SystemExit(EXIT_NOT_CONVERGED)  # click returns, not raises, typer.Exit when not standalone
 
 
 def register(app: typer.Typer, simulate_app: typer.Typer) -> None:

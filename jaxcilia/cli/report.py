@@ -5,6 +5,8 @@ import sys
 
 import typer
 
+from ..errors import EXIT_NOT_CONVERGED
+
 
 def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     @app.command("report")
@@ -32,4 +34,4 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         print(f"wrote {path}")
         if not fit.converged:
             print("NOT CONVERGED: see the report's Diagnostics", file=sys.stderr)
-            raise SystemExit(3)  # click returns, not raises, typer.Exit when not standalone
+            raise SystemExit(EXIT_NOT_CONVERGED)  # click returns, not raises, typer.Exit when not standalone

@@ -2,18 +2,17 @@
 
 import math
 import pathlib
-from typing import Annotated, Literal, Optional
+from typing import Annotated
 
 import typer
 
 from .. import _plausible as plausible
 from .. import _progress
+from .. import _defaults as D
 from .._io import atomic_dir, hold
 from ..errors import InputError
-
-K_TRAP = ("--k-trap-pn-per-um", "--k-trap-pN-per-um", "--k-T-pN-per-um", "--k-t-pn-per-um")
-"""The trap stiffness k_T (pN/µm), one name in every command (`simulate langevin|beam|dpd`, `design`):
-the first is canonical, the others (earlier spellings) still accepted."""
+from ._options import (BathOptions, CiliumId, CiliumOptions, DetectorOptions, Force, RecordingOptions, expand_options,
+                       option_error)
 
 _TRACE_SUFFIXES = (".h5", ".hdf5", ".npz", ".csv", ".tdms")
 _OPTION_OF_FIELD = {
@@ -35,51 +34,51 @@ _OPTION_OF_FIELD = {
 
 
 def _option_error(command: str, err: ValueError) -> InputError:
-    text = str(err)
-    for field, option in _OPTION_OF_FIELD.items():
-        if text.startswith(field):
-            return InputError(f"simulate {command}: option {option}: {text}")
-    return InputError(f"simulate {command}: {text}")
+    """The tree's refusal of a field (`InputError.where`, e.g. "Trap.k_T_pN_per_um"), placed at its option."""
+    err = err if isinstance(err, InputError) else InputError(str(err))
+    option = _OPTION_OF_FIELD.get(err.where)
+    return err.within(f"simulate {command}" if option is None else f"simulate {command}: option {option}")
 
 
-def _cilium(command, length_um, k_trap, theta_bb, G_over_Ez, J, alpha, drag, temperature_c, drag_model, drag_frequency_hz):
+def _cilium(command, cilium: CiliumOptions, bath: BathOptions, alpha: float):
     from ..params import BasalBody, Cilium, Fluid, Geometry, ShellMaterial, Trap
     from ..solvers._drag import DRAG_MODELS, with_explicit_drag
 
-    if drag_model not in DRAG_MODELS:
-        raise InputError(f"simulate {command}: option --drag-model: {drag_model!r} is not one of {', '.join(DRAG_MODELS)}")
-    if drag_model != "rft" and drag is not None:
-        raise InputError(f"simulate {command}: option --drag-per-length-pn-s-per-um2: give it or --drag-model {drag_model}, not both")
-    if drag_frequency_hz is not None and not (drag_frequency_hz > 0 and math.isfinite(drag_frequency_hz)):
-        raise InputError(f"simulate {command}: option --drag-frequency-hz: must be positive, got {drag_frequency_hz}")
-    if length_um > 0:  # a non-positive length is named by `Geometry`
-        plausible.length_um(f"simulate {command}", "option --length-um", length_um)
-    plausible.temperature_c(f"simulate {command}", "option --temperature-c", temperature_c)
+    where = f"simulate {command}"
+    if bath.drag_model not in DRAG_MODELS:
+        raise option_error(where, "--drag-model", f"{bath.drag_model!r} is not one of {', '.join(DRAG_MODELS)}")
+    if bath.drag_model != "rft" and bath.drag is not None:
+        raise option_error(where, "--drag-per-length-pn-s-per-um2", f"give it or --drag-model {bath.drag_model}, not both")
+    if bath.drag_frequency_hz is not None and not (bath.drag_frequency_hz > 0 and math.isfinite(bath.drag_frequency_hz)):
+        raise option_error(where, "--drag-frequency-hz", f"must be positive, got {bath.drag_frequency_hz}")
+    if cilium.length_um > 0:  # a non-positive length is named by `Geometry`
+        plausible.length_um(where, "option --length-um", cilium.length_um)
+    plausible.temperature_c(where, "option --temperature-c", bath.temperature_c)
     try:
         c = Cilium(
-            geometry=Geometry(length_um=length_um),
-            shell=ShellMaterial(G_over_Ez=G_over_Ez),
-            basal_body=BasalBody(J_pN_um_per_rad=J, alpha_pN_um_per_rad2=alpha, theta_bb_um4_per_pN=theta_bb),
-            trap=Trap(k_T_pN_per_um=k_trap),
-            fluid=Fluid.water(temperature_c),
-            drag_per_length_pN_s_per_um2=drag,
+            geometry=Geometry(length_um=cilium.length_um),
+            shell=ShellMaterial(G_over_Ez=cilium.g_over_ez),
+            basal_body=BasalBody(J_pN_um_per_rad=cilium.j_rot, alpha_pN_um_per_rad2=alpha, theta_bb_um4_per_pN=cilium.theta_bb),
+            trap=Trap(k_T_pN_per_um=cilium.k_trap),
+            fluid=Fluid.water(bath.temperature_c),
+            drag_per_length_pN_s_per_um2=bath.drag,
         )
     except ValueError as err:
         raise _option_error(command, err) from None
-    return with_explicit_drag(c, drag_model, drag_frequency_hz)
+    return with_explicit_drag(c, bath.drag_model, bath.drag_frequency_hz)
 
 
-def _detector(command, sensitivity, sum_volts, noise, f3db, adc_bits, adc_range):
+def _detector(command, d: DetectorOptions):
     from ..solvers._detector import Detector
 
     try:
         return Detector(
-            sensitivity_um=sensitivity,
-            sum_volts=sum_volts,
-            noise_volts_rms=noise,
-            bandwidth_hz=f3db,
-            adc_bits=None if adc_bits == 0 else adc_bits,
-            adc_range_volts=adc_range,
+            sensitivity_um=d.sensitivity,
+            sum_volts=d.sum_volts,
+            noise_volts_rms=d.noise,
+            bandwidth_hz=d.f3db,
+            adc_bits=None if d.adc_bits == 0 else d.adc_bits,
+            adc_range_volts=d.adc_range,
         )
     except ValueError as err:
         raise _option_error(command, err) from None
@@ -101,25 +100,26 @@ def _in_ranges(command: str, **values):
         lo, hi, hint = _RANGES[option]
         size = abs(value) if option == "--qpd-sensitivity-um" else value
         if not lo <= size <= hi:
-            raise InputError(f"simulate {command}: option {option}: {value:g} is outside {lo:g}–{hi:g} ({hint})")
+            raise option_error(f"simulate {command}", option, f"{value:g} is outside {lo:g}–{hi:g} ({hint})")
 
 
-def _n_samples(command, duration_s, sample_rate_hz, n_traces) -> int:
-    if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
-        raise InputError(f"simulate {command}: option --sample-rate-hz: must be positive, got {sample_rate_hz}")
-    plausible.sample_rate_hz(f"simulate {command}", "option --sample-rate-hz", sample_rate_hz)
-    n = int(round(duration_s * sample_rate_hz))
-    if not (math.isfinite(duration_s) and n >= 2):
-        raise InputError(f"simulate {command}: option --duration-s: need at least 2 samples, got {duration_s} s")
-    if n_traces < 1:
-        raise InputError(f"simulate {command}: option --n-traces: must be >= 1, got {n_traces}")
-    if n * n_traces > MAX_SAMPLES:
-        raise InputError(f"simulate {command}: option --duration-s: {n_traces} × {n} samples exceed {MAX_SAMPLES:g} "
-                         "(memory); shorten --duration-s or lower --n-traces / --sample-rate-hz")
+def _n_samples(command, r: RecordingOptions) -> int:
+    where = f"simulate {command}"
+    if not (r.sample_rate_hz > 0 and math.isfinite(r.sample_rate_hz)):
+        raise option_error(where, "--sample-rate-hz", f"must be positive, got {r.sample_rate_hz}")
+    plausible.sample_rate_hz(where, "option --sample-rate-hz", r.sample_rate_hz)
+    n = int(round(r.duration_s * r.sample_rate_hz))
+    if not (math.isfinite(r.duration_s) and n >= 2):
+        raise option_error(where, "--duration-s", f"need at least 2 samples, got {r.duration_s} s")
+    if r.n_traces < 1:
+        raise option_error(where, "--n-traces", f"must be >= 1, got {r.n_traces}")
+    if n * r.n_traces > MAX_SAMPLES:
+        raise option_error(where, "--duration-s", f"{r.n_traces} × {n} samples exceed {MAX_SAMPLES:g} "
+                           "(memory); shorten --duration-s or lower --n-traces / --sample-rate-hz")
     return n
 
 
-def _write(command, output, fmt, force, xy_um, detector, positions, sample_rate_hz, meta, seed):
+def _write(command, output, force, xy_um, detector, recording: RecordingOptions, meta):
     """Write each trace (volts through the detector, or positions) as one file or a folder + manifest."""
     import jax
     import numpy as np
@@ -127,13 +127,14 @@ def _write(command, output, fmt, force, xy_um, detector, positions, sample_rate_
     from ..analysis.io import write_manifest, write_trace
     from ..solvers._detector import quadrant_voltages
 
+    fmt, positions, sample_rate_hz = recording.fmt, recording.positions, recording.sample_rate_hz
     output = pathlib.Path(output)
     single = output.suffix.lower() in _TRACE_SUFFIXES
     if single and xy_um.shape[0] != 1:
-        raise InputError(f"simulate {command}: option -o: {output} is one file, but --n-traces is {xy_um.shape[0]}; give a folder")
+        raise option_error(f"simulate {command}", "-o", f"{output} is one file, but --n-traces is {xy_um.shape[0]}; give a folder")
     if not single and f".{fmt}" not in _TRACE_SUFFIXES:
-        raise InputError(f"simulate {command}: option --format: {fmt!r} is not one of h5, npz, csv, tdms")
-    keys = jax.random.split(jax.random.key(seed + 1), xy_um.shape[0])
+        raise option_error(f"simulate {command}", "--format", f"{fmt!r} is not one of h5, npz, csv, tdms")
+    keys = jax.random.split(jax.random.key(recording.seed + 1), xy_um.shape[0])
 
     def record(i, path):
         row = dict(meta, cilium_id=f"{meta['cilium_id']}_{i:03d}" if not single else meta["cilium_id"])
@@ -164,73 +165,21 @@ Output = Annotated[
     pathlib.Path,
     typer.Option("-o", "--output", help="A trace file (.h5, .npz, .csv, .tdms) for one trace, or a folder (traces + manifest.csv)."),
 ]
-Force = Annotated[bool, typer.Option("--force", help="Overwrite an existing output.")]
-LengthUm = Annotated[float, typer.Option("--length-um", help="Cilium length L, µm.")]
-KTrap = Annotated[float, typer.Option(*K_TRAP, help="Trap stiffness k_T, pN/µm.")]
-ThetaBB = Annotated[float, typer.Option("--theta-bb-um4-per-pn", "--theta-bb-um4-per-pN", help="Basal-body noise θ_bb = MSD_bb/γ₀, µm⁴/pN (eq 7).")]
-GOverEz = Annotated[float, typer.Option("--g-over-ez", "--G-over-Ez", help="Shell shear modulus ratio G/E_z (eqs 5, 30).")]
-JOption = Annotated[float, typer.Option("--j-pn-um-per-rad", "--J-pN-um-per-rad", help="Basal rotary stiffness J, pN·µm/rad (inf: clamped).")]
-Drag = Annotated[
-    Optional[float],
-    typer.Option("--drag-per-length-pn-s-per-um2", "--drag-per-length-pN-s-per-um2", help="Drag per length γ₀, pN·s/µm² (default: resistive-force theory)."),
-]
-DragModel = Annotated[
-    Literal["rft", "oseen-lamb"],
-    typer.Option("--drag-model", help="γ₀ from rft (resistive-force theory) or oseen-lamb (eqs 14, 15)."),
-]
-DragFreq = Annotated[
-    Optional[float],
-    typer.Option("--drag-frequency-hz", help="Frequency of the Oseen–Lamb drag, Hz (default: the tip corner frequency)."),
-]
-TempC = Annotated[float, typer.Option("--temperature-c", help="Bath temperature, °C.")]
-Duration = Annotated[float, typer.Option("--duration-s", help="Record length per trace, s.")]
-Rate = Annotated[float, typer.Option("--sample-rate-hz", help="QPD sample rate, Hz.")]
-NTraces = Annotated[int, typer.Option("--n-traces", help="Number of independent trapped tips.")]
-Seed = Annotated[int, typer.Option("--seed", help="PRNG seed (same seed, same traces).")]
-NoBB = Annotated[bool, typer.Option("--no-basal-body", help="Thermal noise only (no eq 7 basal-body noise).")]
-Positions = Annotated[bool, typer.Option("--positions", help="Write positions xy_um (µm) instead of QPD volts.")]
-Fmt = Annotated[Literal["h5", "npz", "csv", "tdms"], typer.Option("--format", help="File format inside an output folder.")]
-Treatment = Annotated[str, typer.Option("--treatment", help="Treatment label written to each trace.")]
-CiliumId = Annotated[str, typer.Option("--cilium-id", help="cilium_id (a prefix when several traces).")]
-Sensitivity = Annotated[float, typer.Option("--qpd-sensitivity-um", help="QPD sensitivity β, µm per unit normalised signal.")]
-SumVolts = Annotated[float, typer.Option("--sum-volts", help="Total QPD signal ΣQ, V.")]
-Noise = Annotated[float, typer.Option("--noise-volts-rms", help="White detector noise per quadrant, V rms.")]
-F3db = Annotated[float, typer.Option("--diode-f3db-hz", help="Diode first-order low-pass corner f_3dB, Hz (inf: none).")]
-AdcBits = Annotated[int, typer.Option("--adc-bits", help="ADC resolution, bits (0: no quantisation).")]
-AdcRange = Annotated[float, typer.Option("--adc-range-volts", help="ADC input span [0, range], V.")]
 
 
 def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     """Add `simulate langevin` and `simulate beam`."""
 
     @simulate_app.command("langevin")
+    @expand_options
     def langevin(
         output: Output = ...,
-        length_um: LengthUm = 5.0,
-        k_trap: KTrap = 15.5,
-        theta_bb: ThetaBB = 5.89e-6,
-        g_over_ez: GOverEz = 4.28e-6,
-        j_rot: JOption = math.inf,
-        drag: Drag = None,
-        drag_model: DragModel = "rft",
-        drag_frequency_hz: DragFreq = None,
-        temperature_c: TempC = 39.0,
+        cilium: CiliumOptions = CiliumOptions(),
+        bath: BathOptions = BathOptions(),
         mass: Annotated[float, typer.Option("--mass-pn-s2-per-um", "--mass-pN-s2-per-um", help="Effective tip mass m, pN·s²/µm (0: overdamped).")] = 0.0,
-        duration_s: Duration = 10.0,
-        sample_rate_hz: Rate = 1e4,
-        n_traces: NTraces = 1,
-        seed: Seed = 0,
-        no_basal_body: NoBB = False,
-        positions: Positions = False,
-        fmt: Fmt = "h5",
-        treatment: Treatment = "untreated",
+        recording: RecordingOptions = RecordingOptions(),
         cilium_id: CiliumId = "sim_langevin",
-        sensitivity: Sensitivity = 0.5,
-        sum_volts: SumVolts = 4.0,
-        noise: Noise = 0.0,
-        f3db: F3db = math.inf,
-        adc_bits: AdcBits = 16,
-        adc_range: AdcRange = 10.0,
+        detector: DetectorOptions = DetectorOptions(),
         force: Force = False,
     ):
         """Trapped-tip Langevin traces (eqs 2, 7; exact OU sampling) → QPD volts → trace files.
@@ -242,50 +191,32 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from ..solvers._langevin import simulate_tip
 
         hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
-        _in_ranges("langevin", **{"--k-trap-pn-per-um": k_trap, "--g-over-ez": g_over_ez, "--qpd-sensitivity-um": sensitivity})
-        c = _cilium("langevin", length_um, k_trap, theta_bb, g_over_ez, j_rot, 0.0, drag, temperature_c, drag_model, drag_frequency_hz)
-        det = _detector("langevin", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
-        n = _n_samples("langevin", duration_s, sample_rate_hz, n_traces)
+        _in_ranges("langevin", **{"--k-trap-pn-per-um": cilium.k_trap, "--g-over-ez": cilium.g_over_ez,
+                                  "--qpd-sensitivity-um": detector.sensitivity})
+        c = _cilium("langevin", cilium, bath, 0.0)
+        det = _detector("langevin", detector)
+        n = _n_samples("langevin", recording)
         if not (mass >= 0 and math.isfinite(mass)):
-            raise InputError(f"simulate langevin: option --mass-pn-s2-per-um: must be >= 0, got {mass}")
+            raise option_error("simulate langevin", "--mass-pn-s2-per-um", f"must be >= 0, got {mass}")
         xy = simulate_tip(
-            c, jax.random.key(seed), n, sample_rate_hz, n_traces, mass if mass > 0 else 0.0,
-            basal_body=not no_basal_body, progress=_progress.counter(n, "simulate langevin", unit="sample"),
+            c, jax.random.key(recording.seed), n, recording.sample_rate_hz, recording.n_traces, mass if mass > 0 else 0.0,
+            basal_body=not recording.no_basal_body, progress=_progress.counter(n, "simulate langevin", unit="sample"),
         )
-        meta = _meta(cilium_id, treatment, length_um, sample_rate_hz, temperature_c, f"synthetic-langevin-seed{seed}")
-        _write("langevin", output, fmt, force, xy, det, positions, sample_rate_hz, meta, seed)
+        _write("langevin", output, force, xy, det, recording, _meta(cilium_id, cilium, bath, recording, "langevin"))
 
     @simulate_app.command("beam")
+    @expand_options
     def beam(
         output: Output = ...,
-        length_um: LengthUm = 5.0,
-        k_trap: KTrap = 15.5,
-        theta_bb: ThetaBB = 5.89e-6,
-        g_over_ez: GOverEz = 4.28e-6,
-        j_rot: JOption = math.inf,
+        cilium: CiliumOptions = CiliumOptions(),
         alpha: Annotated[
             float, typer.Option("--alpha-pn-um-per-rad2", "--alpha-pN-um-per-rad2", help="Nonlinear base coefficient α of Jθ + αθ², pN·µm/rad² (needs finite J, --no-basal-body).")
-        ] = 0.0,
-        drag: Drag = None,
-        drag_model: DragModel = "rft",
-        drag_frequency_hz: DragFreq = None,
-        temperature_c: TempC = 39.0,
+        ] = D.ALPHA_PN_UM_PER_RAD2,
+        bath: BathOptions = BathOptions(),
         n_nodes: Annotated[int, typer.Option("--n-nodes", help="Finite-element nodes along the cilium, base included.")] = 32,
-        duration_s: Duration = 10.0,
-        sample_rate_hz: Rate = 1e4,
-        n_traces: NTraces = 1,
-        seed: Seed = 0,
-        no_basal_body: NoBB = False,
-        positions: Positions = False,
-        fmt: Fmt = "h5",
-        treatment: Treatment = "untreated",
+        recording: RecordingOptions = RecordingOptions(),
         cilium_id: CiliumId = "sim_beam",
-        sensitivity: Sensitivity = 0.5,
-        sum_volts: SumVolts = 4.0,
-        noise: Noise = 0.0,
-        f3db: F3db = math.inf,
-        adc_bits: AdcBits = 16,
-        adc_range: AdcRange = 10.0,
+        detector: DetectorOptions = DetectorOptions(),
         force: Force = False,
     ):
         """Stochastic Euler–Bernoulli beam (eq 8; exact modal stepping): tip traces → trace files.
@@ -297,31 +228,30 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from ..solvers._beam import simulate_beam
 
         hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
-        _in_ranges("beam", **{"--k-trap-pn-per-um": k_trap, "--g-over-ez": g_over_ez, "--qpd-sensitivity-um": sensitivity,
-                              "--n-nodes": n_nodes})
-        c = _cilium("beam", length_um, k_trap, theta_bb, g_over_ez, j_rot, alpha, drag, temperature_c, drag_model, drag_frequency_hz)
-        det = _detector("beam", sensitivity, sum_volts, noise, f3db, adc_bits, adc_range)
-        n = _n_samples("beam", duration_s, sample_rate_hz, n_traces)
+        _in_ranges("beam", **{"--k-trap-pn-per-um": cilium.k_trap, "--g-over-ez": cilium.g_over_ez,
+                              "--qpd-sensitivity-um": detector.sensitivity, "--n-nodes": n_nodes})
+        c = _cilium("beam", cilium, bath, alpha)
+        det = _detector("beam", detector)
+        n = _n_samples("beam", recording)
         if n_nodes < 2:
-            raise InputError(f"simulate beam: option --n-nodes: must be >= 2, got {n_nodes}")
-        if alpha != 0 and not no_basal_body:
-            raise InputError("simulate beam: option --alpha-pn-um-per-rad2: a nonlinear base needs --no-basal-body")
-        if alpha != 0 and math.isinf(j_rot):
-            raise InputError("simulate beam: option --alpha-pn-um-per-rad2: a nonlinear base needs a finite --j-pn-um-per-rad")
+            raise option_error("simulate beam", "--n-nodes", f"must be >= 2, got {n_nodes}")
+        if alpha != 0 and not recording.no_basal_body:
+            raise option_error("simulate beam", "--alpha-pn-um-per-rad2", "a nonlinear base needs --no-basal-body")
+        if alpha != 0 and math.isinf(cilium.j_rot):
+            raise option_error("simulate beam", "--alpha-pn-um-per-rad2", "a nonlinear base needs a finite --j-pn-um-per-rad")
         xy = simulate_beam(
-            c, jax.random.key(seed), n, sample_rate_hz, n_traces, n_nodes,
-            basal_body=not no_basal_body, progress=_progress.counter(n, "simulate beam", unit="sample"),
+            c, jax.random.key(recording.seed), n, recording.sample_rate_hz, recording.n_traces, n_nodes,
+            basal_body=not recording.no_basal_body, progress=_progress.counter(n, "simulate beam", unit="sample"),
         )
-        meta = _meta(cilium_id, treatment, length_um, sample_rate_hz, temperature_c, f"synthetic-beam-seed{seed}")
-        _write("beam", output, fmt, force, xy, det, positions, sample_rate_hz, meta, seed)
+        _write("beam", output, force, xy, det, recording, _meta(cilium_id, cilium, bath, recording, "beam"))
 
 
-def _meta(cilium_id, treatment, length_um, sample_rate_hz, temperature_c, session) -> dict:
+def _meta(cilium_id, cilium: CiliumOptions, bath: BathOptions, recording: RecordingOptions, model: str) -> dict:
     return {
         "cilium_id": cilium_id,
-        "treatment": treatment,
-        "length_um": length_um,
-        "sample_rate_hz": sample_rate_hz,
-        "temperature_c": temperature_c,
-        "session": session,
+        "treatment": recording.treatment,
+        "length_um": cilium.length_um,
+        "sample_rate_hz": recording.sample_rate_hz,
+        "temperature_c": bath.temperature_c,
+        "session": f"synthetic-{model}-seed{recording.seed}",
     }

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 
 from .. import _defaults as D
 from .. import _x64  # noqa: F401
+from ..errors import InputError
 
 
 def _f64(x):
@@ -42,11 +43,11 @@ class Detector(eqx.Module):
         for name in ("sensitivity_um", "sum_volts", "bandwidth_hz", "adc_range_volts"):
             value = getattr(self, name)
             if not isinstance(value, jax.core.Tracer) and not bool(value > 0):
-                raise ValueError(f"Detector.{name} must be positive, got {value!r}")
+                raise InputError(f"must be positive, got {value!r}", where=f"Detector.{name}")
         if not isinstance(self.noise_volts_rms, jax.core.Tracer) and not bool(self.noise_volts_rms >= 0):
-            raise ValueError(f"Detector.noise_volts_rms must be nonnegative, got {self.noise_volts_rms!r}")
+            raise InputError(f"must be nonnegative, got {self.noise_volts_rms!r}", where="Detector.noise_volts_rms")
         if self.adc_bits is not None and not (isinstance(self.adc_bits, int) and 1 <= self.adc_bits <= 32):
-            raise ValueError(f"Detector.adc_bits must be an integer in 1..32 or None, got {self.adc_bits!r}")
+            raise InputError(f"must be an integer in 1..32 or None, got {self.adc_bits!r}", where="Detector.adc_bits")
 
 
 def ideal_quadrants(xy_um, detector: Detector):
