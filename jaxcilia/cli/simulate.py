@@ -6,9 +6,9 @@ from typing import Annotated
 
 import typer
 
+from .. import _defaults as D
 from .. import _plausible as plausible
 from .. import _progress
-from .. import _defaults as D
 from .._io import atomic_dir, hold
 from ..errors import InputError
 from ._options import (BathOptions, CiliumId, CiliumOptions, DetectorOptions, Force, RecordingOptions, expand_options,
@@ -119,6 +119,15 @@ def _n_samples(command, r: RecordingOptions) -> int:
     return n
 
 
+def _checked(command, output, force, cilium: CiliumOptions, bath: BathOptions, alpha, recording: RecordingOptions,
+             detector: DetectorOptions, **ranges):
+    """The shared options checked, in order: the output, the ranges, the tree, the detector, the sample count."""
+    hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
+    _in_ranges(command, **{"--k-trap-pn-per-um": cilium.k_trap, "--g-over-ez": cilium.g_over_ez,
+                           "--qpd-sensitivity-um": detector.sensitivity}, **ranges)
+    return _cilium(command, cilium, bath, alpha), _detector(command, detector), _n_samples(command, recording)
+
+
 def _write(command, output, force, xy_um, detector, recording: RecordingOptions, meta):
     """Write each trace (volts through the detector, or positions) as one file or a folder + manifest."""
     import jax
@@ -190,12 +199,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         from ..solvers._langevin import simulate_tip
 
-        hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
-        _in_ranges("langevin", **{"--k-trap-pn-per-um": cilium.k_trap, "--g-over-ez": cilium.g_over_ez,
-                                  "--qpd-sensitivity-um": detector.sensitivity})
-        c = _cilium("langevin", cilium, bath, 0.0)
-        det = _detector("langevin", detector)
-        n = _n_samples("langevin", recording)
+        c, det, n = _checked("langevin", output, force, cilium, bath, D.ALPHA_PN_UM_PER_RAD2, recording, detector)
         if not (mass >= 0 and math.isfinite(mass)):
             raise option_error("simulate langevin", "--mass-pn-s2-per-um", f"must be >= 0, got {mass}")
         xy = simulate_tip(
@@ -227,12 +231,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         from ..solvers._beam import simulate_beam
 
-        hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
-        _in_ranges("beam", **{"--k-trap-pn-per-um": cilium.k_trap, "--g-over-ez": cilium.g_over_ez,
-                              "--qpd-sensitivity-um": detector.sensitivity, "--n-nodes": n_nodes})
-        c = _cilium("beam", cilium, bath, alpha)
-        det = _detector("beam", detector)
-        n = _n_samples("beam", recording)
+        c, det, n = _checked("beam", output, force, cilium, bath, alpha, recording, detector, **{"--n-nodes": n_nodes})
         if n_nodes < 2:
             raise option_error("simulate beam", "--n-nodes", f"must be >= 2, got {n_nodes}")
         if alpha != 0 and not recording.no_basal_body:
