@@ -36,7 +36,7 @@ def _show_version(value: bool):
 
 
 @app.callback()
-def _options(
+def _top_level(
     version: Annotated[bool, typer.Option("--version", callback=_show_version, is_eager=True,
                                           help="Print the jaxcilia version and exit.")] = False,
 ):
