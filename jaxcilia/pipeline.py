@@ -14,8 +14,10 @@ from ._io import atomic_dir, hold
 from .errors import InputError
 from .inference.fitting import fit
 from .report.outputs import write_outputs
+from .traces import SUFFIXES
 
-TRACE_SUFFIXES = (".h5", ".hdf5", ".npz", ".tdms")  # TODO(lead): traces.SUFFIXES
+TRACE_SUFFIXES = tuple(s for s in SUFFIXES if s != ".csv")
+"""The demo's trace files: every format but CSV, whose traces carry no metadata without a manifest."""
 
 
 def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare=True, force=False, progress=True):

@@ -9,7 +9,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .. import _defaults as D
 from .. import _x64  # noqa: F401
+from ..errors import InputError
 from ..traces import xy_um_to_qpd
 
 
@@ -30,22 +32,22 @@ class Detector(eqx.Module):
         adc_range_volts: ADC input span [0, range], V; samples are clipped to it. Default 10.
     """
 
-    sensitivity_um: jax.Array = eqx.field(converter=_f64, default=0.5)
-    sum_volts: jax.Array = eqx.field(converter=_f64, default=4.0)
-    noise_volts_rms: jax.Array = eqx.field(converter=_f64, default=0.0)
-    bandwidth_hz: jax.Array = eqx.field(converter=_f64, default=jnp.inf)
-    adc_bits: int | None = eqx.field(static=True, default=16)
-    adc_range_volts: jax.Array = eqx.field(converter=_f64, default=10.0)
+    sensitivity_um: jax.Array = eqx.field(converter=_f64, default=D.QPD_SENSITIVITY_UM)
+    sum_volts: jax.Array = eqx.field(converter=_f64, default=D.SUM_VOLTS)
+    noise_volts_rms: jax.Array = eqx.field(converter=_f64, default=D.NOISE_VOLTS_RMS)
+    bandwidth_hz: jax.Array = eqx.field(converter=_f64, default=D.DIODE_BANDWIDTH_HZ)
+    adc_bits: int | None = eqx.field(static=True, default=D.ADC_BITS)
+    adc_range_volts: jax.Array = eqx.field(converter=_f64, default=D.ADC_RANGE_VOLTS)
 
     def __check_init__(self):
         for name in ("sensitivity_um", "sum_volts", "bandwidth_hz", "adc_range_volts"):
             value = getattr(self, name)
             if not isinstance(value, jax.core.Tracer) and not bool(value > 0):
-                raise ValueError(f"Detector.{name} must be positive, got {value!r}")
+                raise InputError(f"must be positive, got {value!r}", where=f"Detector.{name}")
         if not isinstance(self.noise_volts_rms, jax.core.Tracer) and not bool(self.noise_volts_rms >= 0):
-            raise ValueError(f"Detector.noise_volts_rms must be nonnegative, got {self.noise_volts_rms!r}")
+            raise InputError(f"must be nonnegative, got {self.noise_volts_rms!r}", where="Detector.noise_volts_rms")
         if self.adc_bits is not None and not (isinstance(self.adc_bits, int) and 1 <= self.adc_bits <= 32):
-            raise ValueError(f"Detector.adc_bits must be an integer in 1..32 or None, got {self.adc_bits!r}")
+            raise InputError(f"must be an integer in 1..32 or None, got {self.adc_bits!r}", where="Detector.adc_bits")
 
 
 def ideal_quadrants(xy_um, detector: Detector):
