@@ -1,5 +1,6 @@
-"""Data flow one way: `inference` never imports `report` (except inside the three deprecated
-`Fit` forwarders, which import it when called), and `report` imports no CLI module."""
+"""Data flow one way (docs/architecture.md, "Layers"): each package imports only packages of its
+own layer or below; `inference` never imports `report` (except inside the three deprecated `Fit`
+forwarders, which import it when called), and `report` imports no CLI module."""
 
 import ast
 import pathlib
@@ -68,3 +69,33 @@ def test_report_imports_no_cli_module():
         return module == "jaxcilia.cli" or module.startswith("jaxcilia.cli.") or last.endswith("_cli") or last == "typer"
 
     assert _violations("report", cli) == []
+
+
+LAYERS = (
+    ("_x64", "_defaults", "errors", "units", "sharding", "_io", "_plausible", "_progress", "_lsq", "params", "data"),
+    ("models",),
+    ("traces", "dpd"),
+    ("analysis",),
+    ("solvers", "cgmodel"),
+    ("lammps",),
+    ("inference",),
+    ("report",),
+    ("pipeline",),
+    ("cli", "__main__", "__init__"),
+)
+"""The layers, bottom first, of every top-level module and package of jaxcilia."""
+
+
+def test_every_package_imports_only_its_layer_or_below():
+    rank = {name: i for i, layer in enumerate(LAYERS) for name in layer}
+    units = {p.relative_to(PACKAGE).parts[0].removesuffix(".py") for p in PACKAGE.rglob("*.py")}
+    assert units - set(rank) == set(), f"modules without a layer: {sorted(units - set(rank))}"
+    upward = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        here = path.relative_to(PACKAGE).parts[0].removesuffix(".py")
+        for module, scope in _imports(path):
+            if module.startswith("jaxcilia.") and (path.name, scope) not in FORWARDERS:
+                there = module.split(".")[1]
+                if there in rank and rank[there] > rank[here]:
+                    upward.append(f"{path.relative_to(PACKAGE)}: {scope or 'module level'} imports {module}")
+    assert upward == []
