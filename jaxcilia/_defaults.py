@@ -47,6 +47,14 @@ THETA_BB_UM4_PER_PN = 5.89e-6
 K_T_PN_PER_UM = 15.5
 """Trap stiffness k_T, pN/µm: the paper's untreated fit (docs/science.md §6)."""
 
+# The paper's per-treatment least-squares fits (docs/science.md §6), `shell-bb` variant
+PAPER_GROUP_VALUES: dict[str, dict[str, float]] = {
+    "untreated": {"G_over_Ez": G_OVER_EZ, "theta_bb_um4_per_pN": THETA_BB_UM4_PER_PN},
+    "taxol": {"G_over_Ez": 4.04e-7, "theta_bb_um4_per_pN": 1.88e-5},
+    "hif_inhibitor": {"G_over_Ez": 1.39e-6, "theta_bb_um4_per_pN": 3.192e-7},
+}
+"""G/E_z and θ_bb (µm⁴/pN) per treatment, with k_T = `K_T_PN_PER_UM` shared."""
+
 # Fluid (its viscosity and density follow from the temperature through `units`)
 EXPERIMENT_TEMPERATURE_C = 39.0
 """Temperature of the paper's experiments, °C: the bath's and the basal body's default."""

@@ -9,6 +9,7 @@ import typer
 from .. import _io, _progress
 from .._io import atomic_dir, atomic_file, hold
 from ..errors import EXIT_NOT_CONVERGED, InputError
+from ._options import option_error
 
 
 def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
@@ -103,15 +104,15 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
             raise SystemExit(EXIT_NOT_CONVERGED)
 
 
-def _check_options(window_tau, detrend, f_diode_hz, alpha_diode, seed):
+def _check_options(window_tau, detrend, f_diode_hz, alpha_diode, seed, command="analyze"):
     """Refuse option values outside their physical range (exit 2), naming the option."""
     if not (math.isfinite(window_tau) and 1.0 <= window_tau <= 1000.0):
-        raise InputError(f"option --window-tau: {window_tau:g} is outside 1–1000 relaxation times τ")
+        raise option_error(command, "--window-tau", f"{window_tau:g} is outside 1–1000 relaxation times τ")
     if detrend is not None and not 0 <= detrend <= 5:
-        raise InputError(f"option --detrend: degree {detrend} is outside 0–5")
+        raise option_error(command, "--detrend", f"degree {detrend} is outside 0–5")
     if not (f_diode_hz > 0 and not math.isnan(f_diode_hz)):
-        raise InputError(f"option --f-diode-hz: must be positive (inf: no diode filter), got {f_diode_hz:g}")
+        raise option_error(command, "--f-diode-hz", f"must be positive (inf: no diode filter), got {f_diode_hz:g}")
     if not 0.0 < alpha_diode <= 1.0:
-        raise InputError(f"option --alpha-diode: the unfiltered fraction α must be in (0, 1], got {alpha_diode:g}")
+        raise option_error(command, "--alpha-diode", f"the unfiltered fraction α must be in (0, 1], got {alpha_diode:g}")
     if not 0 <= seed < 2**32:
-        raise InputError(f"option --seed: must be in 0–2³²−1, got {seed}")
+        raise option_error(command, "--seed", f"must be in 0–2³²−1, got {seed}")

@@ -52,7 +52,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from ..traces import expand_sources as _sources
         from .analyze import _check_options
 
-        _check_options(10.0, None, f_diode_hz, alpha_diode, 0)
+        _check_options(10.0, None, f_diode_hz, alpha_diode, 0, command="calibrate")
         items = _sources(beads, None, channels)
         hold(output, force, inputs=[*beads, *(p for p, _ in items)])
         table = run(beads, bead_diameter_um=bead_diameter_um, viscosity_pa_s=viscosity_pa_s, temperature_K=temperature_k,

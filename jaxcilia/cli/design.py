@@ -7,15 +7,14 @@ import typer
 
 from .. import _defaults as D
 from .. import _progress
-from ..errors import InputError
-from ._options import K_TRAP
+from ._options import K_TRAP, option_error
 
 
 def _pair(field: str, text: str) -> tuple[float, float]:
     try:
         a, b = (float(x) for x in text.split(","))
     except ValueError:
-        raise InputError(f"--{field} {text!r}: two numbers separated by a comma") from None
+        raise option_error("design", f"--{field}", f"{text!r}: two numbers separated by a comma") from None
     return a, b
 
 
@@ -25,16 +24,16 @@ def _effects(groups: dict, reference: str, effects: list[str]) -> dict:
     for text in effects:
         parts = text.split(":")
         if len(parts) != 3:
-            raise InputError(f"--effect {text!r}: write GROUP:PARAMETER:FACTOR, e.g. taxol:G_over_Ez:0.5")
+            raise option_error("design", "--effect", f"{text!r}: write GROUP:PARAMETER:FACTOR, e.g. taxol:G_over_Ez:0.5")
         g, p, f = parts
         if g not in out:
-            raise InputError(f"--effect {text!r}: no group {g!r} (have {', '.join(out)})")
+            raise option_error("design", "--effect", f"{text!r}: no group {g!r} (have {', '.join(out)})")
         if p not in out[reference]:
-            raise InputError(f"--effect {text!r}: no parameter {p!r} (have {', '.join(out[reference])})")
+            raise option_error("design", "--effect", f"{text!r}: no parameter {p!r} (have {', '.join(out[reference])})")
         try:
             factor = float(f)
         except ValueError:
-            raise InputError(f"--effect {text!r}: FACTOR must be a number") from None
+            raise option_error("design", "--effect", f"{text!r}: FACTOR must be a number") from None
         out[g][p] = out[reference][p] * factor
     return out
 
@@ -65,10 +64,10 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         refuse_existing(output, force)
         names = [g.strip() for g in groups.split(",") if g.strip()]
         if not names:
-            raise InputError("--groups: at least one group")
+            raise option_error("design", "--groups", "at least one group")
         unknown = [g for g in names if g not in PAPER_VALUES]
         if unknown and model in ("shell", "shell-bb"):
-            raise InputError(f"--groups: no assumed true values for {unknown[0]!r}; known: {', '.join(PAPER_VALUES)} "
+            raise option_error("design", "--groups", f"no assumed true values for {unknown[0]!r}; known: {', '.join(PAPER_VALUES)} "
                              "(use jc.design in Python for other groups)")
         truth = _effects({g: PAPER_VALUES[g] for g in names}, names[0], effect)
         d = D.Design(groups=truth, n_per_group=n_per_group, k_T_pN_per_um=k_T, length_um=_pair("length-range-um", length_range),

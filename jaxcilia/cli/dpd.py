@@ -8,7 +8,7 @@ import typer
 from .. import _defaults as D
 from .. import _progress
 from ..errors import InputError
-from ._options import K_TRAP
+from ._options import K_TRAP, option_error
 
 
 def _simulate_dpd(
@@ -45,11 +45,11 @@ def _simulate_dpd(
     if checkpoint is not None:
         hold(checkpoint, force or resume, what="--checkpoint")  # rewritten as the run goes
     if resume and checkpoint is None:
-        raise InputError("--resume: needs --checkpoint PATH")
+        raise option_error("simulate dpd", "--resume", "needs --checkpoint PATH")
     if resume and not checkpoint.exists():
         raise InputError(f"{checkpoint}: checkpoint does not exist (drop --resume to start afresh)")
     if samples < 1 or every < 1 or checkpoint_every < 1:
-        raise InputError("--samples, --every and --checkpoint-every must be positive")
+        raise option_error("simulate dpd", "--samples, --every, --checkpoint-every", "must be positive")
     if length_um > 0:  # a non-positive length is named by `Geometry`
         plausible.length_um("simulate dpd", "option --length-um", length_um)
     if basal_body_temperature_K is not None:
@@ -60,7 +60,7 @@ def _simulate_dpd(
             ("--segments", segments, 1, 200, "bonds per doublet; a few to a few tens"),
             ("--ranks", ranks, 1, 100_000, "MPI ranks")):
         if value is not None and not (low < value <= high if isinstance(value, float) else low <= value <= high):
-            raise InputError(f"simulate dpd: option {option}: {value} is outside {low:g}–{high:g} ({hint})")
+            raise option_error("simulate dpd", option, f"{value} is outside {low:g}–{high:g} ({hint})")
     try:
         fluid = params.Fluid()
         cilium = params.Cilium(
@@ -72,9 +72,9 @@ def _simulate_dpd(
         raise InputError(str(e)) from e
     config = CGConfig(n_segments=segments, solvent=solvent, base=base, persistence_um=persistence_um)
     if engine not in ("jax", "lammps"):
-        raise InputError(f"--engine: expected 'jax' or 'lammps', got {engine!r}")
+        raise option_error("simulate dpd", "--engine", f"expected 'jax' or 'lammps', got {engine!r}")
     if ranks < 1 or (ranks > 1 and engine != "lammps"):
-        raise InputError(f"--ranks: must be ≥ 1, and > 1 only with --engine lammps (got {ranks})")
+        raise option_error("simulate dpd", "--ranks", f"must be ≥ 1, and > 1 only with --engine lammps (got {ranks})")
     model = build(cilium, config)
     if engine == "lammps":
         from ..lammps import simulate

@@ -14,7 +14,8 @@ import typing
 import typer
 
 from ..data import path as bundled_data
-from ..errors import EXIT_NOT_CONVERGED, InputError
+from ..errors import EXIT_NOT_CONVERGED
+from ._options import option_error
 
 DATA_DIR = bundled_data()
 MODELS = ("classical", "generalized", "shell", "shell-bb", "shell-drive")  # = tuple(population.VARIANTS), without importing jax
@@ -29,9 +30,9 @@ def _msd_error(text):
     try:
         value = float(text)
     except ValueError:
-        raise InputError(f"--msd-error {text!r}: a positive number (σ of log MSD∞), 'learn' or 'se'") from None
+        raise option_error("fit", "--msd-error", f"{text!r}: a positive number (σ of log MSD∞), 'learn' or 'se'") from None
     if not value > 0:
-        raise InputError(f"--msd-error {text!r}: must be positive")
+        raise option_error("fit", "--msd-error", f"{text!r}: must be positive")
     return value
 
 

@@ -23,11 +23,11 @@ from collections.abc import Callable, Mapping
 import equinox as eqx
 import jax.numpy as jnp
 
-from .. import _x64  # noqa: F401
+from .. import _defaults, _x64  # noqa: F401
 from ..models import basal_drive, cantilever, cilium, shell, stochastic
 from ..params import Cilium
 
-LITERATURE_G_OVER_EZ = 4.28e-6
+LITERATURE_G_OVER_EZ = _defaults.G_OVER_EZ
 """Untreated G/E_z of the paper's ref 18, held fixed in the paper's reference-group fit."""
 
 

@@ -12,11 +12,7 @@ from ..params import Cilium
 from . import population
 
 PAPER_K_T_PN_PER_UM = _defaults.K_T_PN_PER_UM
-PAPER_VALUES: dict[str, dict[str, float]] = {
-    "untreated": {"G_over_Ez": 4.28e-6, "theta_bb_um4_per_pN": 5.89e-6},
-    "taxol": {"G_over_Ez": 4.04e-7, "theta_bb_um4_per_pN": 1.88e-5},
-    "hif_inhibitor": {"G_over_Ez": 1.39e-6, "theta_bb_um4_per_pN": 3.192e-7},
-}
+PAPER_VALUES: dict[str, dict[str, float]] = _defaults.PAPER_GROUP_VALUES
 """Per-group least-squares values of the paper (docs/science.md §6), for the `shell-bb` variant."""
 
 
