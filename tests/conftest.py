@@ -1,4 +1,4 @@
-"""Test settings: CPU, float64, strict dtype promotion, persistent compilation cache."""
+"""Test settings: CPU, float64, strict dtype and rank promotion, persistent compilation cache."""
 
 import os
 import pathlib
@@ -9,6 +9,7 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
+jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update(
     "jax_compilation_cache_dir", str(pathlib.Path(__file__).resolve().parent.parent / ".jax_cache")
 )
