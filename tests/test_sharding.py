@@ -19,14 +19,14 @@ import numpy as np
 import jaxcilia as jc
 rng = np.random.default_rng(0)
 traces = [rng.standard_normal((n, 2)) for n in (300, 451, 512, 1000, 77, 640)]
-msd = [m.tolist() for m in jc.msd_batch(traces)]
+msd = [m.tolist() for m in jc.analysis.msd_batch(traces)]
 paths = jc.simulate_tip(jc.Cilium(), jax.random.PRNGKey(1), 2000, n_traces=4)
 f = jc.fit(sys.argv[2], chains=4, warmup=60, samples=60, compare=False, progress_bar=False)
 events = []
 record = lambda name, *_, **__: events.append(name)
 jax.monitoring.register_event_listener(record)
 jax.monitoring.register_event_duration_secs_listener(record)
-jc.msd_batch(traces)
+jc.analysis.msd_batch(traces)
 jc.simulate_tip(jc.Cilium(), jax.random.PRNGKey(2), 2000, n_traces=4)
 jc.fit(sys.argv[2], chains=4, warmup=60, samples=60, compare=False, progress_bar=False, seed=1)
 repeat = [e for e in events if "compil" in e or "trace" in e]  # before the summary's own first calls

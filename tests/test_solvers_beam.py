@@ -10,6 +10,7 @@ import jaxcilia as jc
 from jaxcilia import solvers
 from jaxcilia.analysis import msd_batch
 from jaxcilia.models import cilium as cm
+from jaxcilia.models import cantilever, hydro
 
 RATE_HZ = 1e4
 DT_S = 1.0 / RATE_HZ
@@ -27,7 +28,7 @@ def _tree(k_T=1.0, J=jnp.inf, theta_bb=0.0, drag=None):
 def test_equilibrium_tip_variance_is_exact(n_nodes, J):
     """k_BT/(k_cil + k_T), k_cil from eq 1a (clamped) or eq 1b (series L³/3EI + L²/J), any mesh."""
     c = _tree(J=J)
-    want = c.kbt_pN_um / (jc.k_rotary(cm.EI_pN_um2(c), c.geometry.length_um, J) + c.trap.k_T_pN_per_um)
+    want = c.kbt_pN_um / (cantilever.k_rotary(cm.EI_pN_um2(c), c.geometry.length_um, J) + c.trap.k_T_pN_per_um)
     np.testing.assert_allclose(solvers.tip_variance(c, n_nodes, basal_body=False), want, rtol=1e-9)
 
 
@@ -36,7 +37,7 @@ def test_mode_relaxation_times(n):
     """Without trap, clamped: τ_n = ζL⁴/(EI·C_n⁴) (here within 0.1 %, asked 5 %)."""
     c = _tree(k_T=0.0)
     rates = solvers.beam_modes(c, 16).rates
-    c_n = jc.cantilever_roots(3)[n - 1]
+    c_n = hydro.cantilever_roots(3)[n - 1]
     tau = cm.drag_per_length(c) * c.geometry.length_um**4 / (cm.EI_pN_um2(c) * c_n**4)
     assert abs(1.0 / rates[n - 1] / tau - 1) < 1e-3
 
@@ -60,7 +61,7 @@ def test_simulated_tip_variance_and_msd():
 def test_first_mode_relaxation_from_simulated_tip():
     """Untrapped tip autocovariance C(2τ₁)/C(τ₁) = e^{−1}: τ₁ = ζL⁴/(EI·C₁⁴) within 5 %."""
     c = _tree(k_T=0.0)
-    tau = float(cm.drag_per_length(c) * c.geometry.length_um**4 / (cm.EI_pN_um2(c) * jc.cantilever_roots(1)[0] ** 4))
+    tau = float(cm.drag_per_length(c) * c.geometry.length_um**4 / (cm.EI_pN_um2(c) * hydro.cantilever_roots(1)[0] ** 4))
     dt = tau / 4
     xy = np.asarray(solvers.simulate_beam(c, jax.random.key(1), 4000, 1.0 / dt, 16, 8, basal_body=False))
     x = xy.transpose(0, 2, 1).reshape(-1, xy.shape[1])

@@ -15,11 +15,11 @@ TIP_PATHS = ("drag_per_length_pN_s_per_um2", "trap.k_T_pN_per_um")
 
 
 def _perturbed(c, paths, factors):
-    return jc.from_unconstrained(c, paths, jc.to_unconstrained(c, paths) + jnp.log(jnp.array(factors)))
+    return jc.params.from_unconstrained(c, paths, jc.params.to_unconstrained(c, paths) + jnp.log(jnp.array(factors)))
 
 
 def _truth(c, paths):
-    return np.exp(np.asarray(jc.to_unconstrained(c, paths)))
+    return np.exp(np.asarray(jc.params.to_unconstrained(c, paths)))
 
 
 def test_beam_fit_recovers_EI_drag_and_trap():

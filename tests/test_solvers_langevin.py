@@ -16,6 +16,7 @@ from jaxcilia.analysis import fit as analysis_fit
 from jaxcilia.analysis import io, qpd
 from jaxcilia.analysis import msd_batch
 from jaxcilia.models import cilium as cm
+from jaxcilia.models import stochastic
 
 RATE_HZ = 1e4
 DT_S = 1.0 / RATE_HZ
@@ -47,9 +48,9 @@ def test_lyapunov_msd_equals_eq3(mass, basal_body):
     c = _active()
     lags = jnp.geomspace(1e-6, 1.0, 25)
     got = solvers.tip_msd(c, lags, mass, basal_body)
-    shape = jc.msd_trapped(lags, cm.k_eff(c), cm.drag(c), mass, c.kbt_pN_um)
-    plateau = cm.msd_inf(c) if basal_body else jc.msd_inf_passive(cm.k_eff(c), c.kbt_pN_um)
-    want = shape / jc.msd_inf_passive(cm.k_eff(c), c.kbt_pN_um) * plateau
+    shape = stochastic.msd_trapped(lags, cm.k_eff(c), cm.drag(c), mass, c.kbt_pN_um)
+    plateau = cm.msd_inf(c) if basal_body else stochastic.msd_inf_passive(cm.k_eff(c), c.kbt_pN_um)
+    want = shape / stochastic.msd_inf_passive(cm.k_eff(c), c.kbt_pN_um) * plateau
     np.testing.assert_allclose(got, want, rtol=1e-9)
 
 
@@ -70,7 +71,7 @@ def test_overdamped_simulation_matches_eq13_and_eq7(basal_body):
     expected = np.asarray(solvers.tip_msd(c, lags * DT_S, 0.0, basal_body))
     np.testing.assert_allclose(expected, cm.msd(c, lags * DT_S) if basal_body else expected)
     mean, se = _assert_agree(curves, expected)
-    thermal = float(jc.msd_inf_passive(cm.k_eff(c), c.kbt_pN_um))
+    thermal = float(stochastic.msd_inf_passive(cm.k_eff(c), c.kbt_pN_um))
     active = float(cm.msd_inf(c))
     assert active > 1.5 * thermal
     plateau = active if basal_body else thermal

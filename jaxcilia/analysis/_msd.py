@@ -75,7 +75,7 @@ def _msd_padded(r, n_valid, fft_n: int, per_axis: bool):
     length = r.shape[0]
     valid = (jnp.arange(length) < n_valid)[:, None]
     mean = jnp.sum(jnp.where(valid, r, 0.0), axis=0) / n_valid.astype(r.dtype)
-    r = jnp.where(valid, r - mean, 0.0)
+    r = jnp.where(valid, r - mean[None, :], 0.0)
     # head[τ] = Σ_{t<n−τ} r(t)² (a prefix sum read backwards), tail[τ] = Σ_{t≥τ} r(t)² (a
     # suffix sum; the zero padding adds nothing): no differences of large sums.
     squares = r**2 if per_axis else jnp.sum(r**2, axis=1, keepdims=True)

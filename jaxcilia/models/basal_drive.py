@@ -27,8 +27,10 @@ Units: EI pN·µm², ζ pN·s/µm², L µm, k pN/µm, u µm, τ s, ω rad/s.
 
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Complex
 
 from .. import _x64  # noqa: F401
+from .._typing import Floats
 from .shell import k_eff as _k_eff
 
 _SERIES_BELOW = 1.0
@@ -79,7 +81,9 @@ def _h_waves(big_omega, kappa):
     return jnp.sum(amp * at1, axis=-1)
 
 
-def transmissibility(omega_rad_per_s, EI_pN_um2, zeta_pN_s_per_um2, length_um, k_T_pN_per_um):
+def transmissibility(
+    omega_rad_per_s: Floats, EI_pN_um2: Floats, zeta_pN_s_per_um2: Floats, length_um: Floats, k_T_pN_per_um: Floats
+) -> Complex[Array, "*batch"]:
     """H(ω): tip displacement per unit base displacement at angular frequency ω (complex).
 
     Exact for the continuum clamped beam with a trap spring at the tip (module docstring):
@@ -123,7 +127,9 @@ def _static_share_sq(EI, length, k_T):
     return (k_cil / _k_eff(k_cil, k_T)) ** 2
 
 
-def active_variance_beam(var_u_um2, tau_bb_s, EI_pN_um2, zeta_pN_s_per_um2, length_um, k_T_pN_per_um):
+def active_variance_beam(
+    var_u_um2: Floats, tau_bb_s: Floats, EI_pN_um2: Floats, zeta_pN_s_per_um2: Floats, length_um: Floats, k_T_pN_per_um: Floats
+) -> Floats:
     """Var_bb = ∫|H|²S_u dω/2π for the OU base drive (module docstring), µm² per axis.
 
     In Ω = ωζL⁴/EI, b = ζL⁴/(EI τ_bb): Var_bb = ⟨u²⟩(2/π)∫₀^∞|H(Ω)|² b/(b² + Ω²) dΩ,
@@ -141,8 +147,10 @@ def active_variance_beam(var_u_um2, tau_bb_s, EI_pN_um2, zeta_pN_s_per_um2, leng
     return var_u * (2.0 / jnp.pi) * (inside + below)
 
 
-def active_variance_beam_cutoff(msd_bb_um2_s, omega_c_rad_per_s, EI_pN_um2, zeta_pN_s_per_um2, length_um,
-                                k_T_pN_per_um):
+def active_variance_beam_cutoff(
+    msd_bb_um2_s: Floats, omega_c_rad_per_s: Floats, EI_pN_um2: Floats, zeta_pN_s_per_um2: Floats, length_um: Floats,
+    k_T_pN_per_um: Floats,
+) -> Floats:
     """Var_bb for white base motion of intensity MSD_bb (µm²·s) cut off sharply at ω_c, µm² per axis.
 
     S_u = MSD_bb for |ω| < ω_c, 0 above: Var_bb = (MSD_bb/π)∫₀^{ω_c}|H|²dω, in Ω as in
@@ -159,7 +167,9 @@ def active_variance_beam_cutoff(msd_bb_um2_s, omega_c_rad_per_s, EI_pN_um2, zeta
     return msd_bb / (jnp.pi * scale) * inside
 
 
-def active_variance_lumped_cutoff(msd_bb_um2_s, omega_c_rad_per_s, k_cilium_pN_per_um, k_T_pN_per_um, drag_pN_s_per_um):
+def active_variance_lumped_cutoff(
+    msd_bb_um2_s: Floats, omega_c_rad_per_s: Floats, k_cilium_pN_per_um: Floats, k_T_pN_per_um: Floats, drag_pN_s_per_um: Floats
+) -> Floats:
     """Eq 7's single mode under the same cut-off white drive: k_cil²MSD_bb·arctan(γω_c/k_eff)/(πk_eff γ), µm².
 
     ω_c → ∞ is eq 7's k_cil²MSD_bb/(2k_eff γ), γ = γ₀L.
@@ -169,12 +179,14 @@ def active_variance_lumped_cutoff(msd_bb_um2_s, omega_c_rad_per_s, k_cilium_pN_p
             / (jnp.pi * k * drag_pN_s_per_um))
 
 
-def active_variance_quasi_static(var_u_um2, k_cilium_pN_per_um, k_T_pN_per_um):
+def active_variance_quasi_static(var_u_um2: Floats, k_cilium_pN_per_um: Floats, k_T_pN_per_um: Floats) -> Floats:
     """τ_bb → ∞ limit: the clamp's slow translation reaches the tip as ⟨u²⟩(k_cil/k_eff)², µm²."""
     return var_u_um2 * (k_cilium_pN_per_um / _k_eff(k_cilium_pN_per_um, k_T_pN_per_um)) ** 2
 
 
-def active_variance_lumped(var_u_um2, tau_bb_s, k_cilium_pN_per_um, k_T_pN_per_um, drag_pN_s_per_um):
+def active_variance_lumped(
+    var_u_um2: Floats, tau_bb_s: Floats, k_cilium_pN_per_um: Floats, k_T_pN_per_um: Floats, drag_pN_s_per_um: Floats
+) -> Floats:
     """Eq 7's one-mode picture driven by OU u: ⟨u²⟩(k_cil/k_eff)²·κτ_bb/(1 + κτ_bb), κ = k_eff/γ, µm².
 
     γ = γ₀L. At τ_bb → 0 with MSD_bb = 2⟨u²⟩τ_bb fixed this is eq 7's k_cil²MSD_bb/(2k_eff γ).
@@ -184,7 +196,10 @@ def active_variance_lumped(var_u_um2, tau_bb_s, k_cilium_pN_per_um, k_T_pN_per_u
     return active_variance_quasi_static(var_u_um2, k_cilium_pN_per_um, k_T_pN_per_um) * kt / (1.0 + kt)
 
 
-def msd_inf_driven(k_cilium_pN_per_um, k_T_pN_per_um, length_um, zeta_pN_s_per_um2, msd_bb_um2, tau_bb_s, kbt_pN_um):
+def msd_inf_driven(
+    k_cilium_pN_per_um: Floats, k_T_pN_per_um: Floats, length_um: Floats, zeta_pN_s_per_um2: Floats, msd_bb_um2: Floats, tau_bb_s: Floats,
+    kbt_pN_um: Floats,
+) -> Floats:
     """Tip MSD plateau per axis with an OU-driven clamp on the continuum beam, µm².
 
     MSD∞ = 2k_BT/k_eff + 2·Var_bb with ⟨u²⟩ = msd_bb/2 (msd_bb: the basal body's own per-axis
@@ -195,7 +210,7 @@ def msd_inf_driven(k_cilium_pN_per_um, k_T_pN_per_um, length_um, zeta_pN_s_per_u
     return 2.0 * kbt_pN_um / _k_eff(k_cilium_pN_per_um, k_T_pN_per_um) + 2.0 * var
 
 
-def msd_inf_slow_drive(k_cilium_pN_per_um, k_T_pN_per_um, msd_bb_um2, kbt_pN_um):
+def msd_inf_slow_drive(k_cilium_pN_per_um: Floats, k_T_pN_per_um: Floats, msd_bb_um2: Floats, kbt_pN_um: Floats) -> Floats:
     """Tip MSD plateau per axis for a slow (τ_bb ≫ γ₀L/k_eff and ≫ the beam's slowest time) basal drive, µm².
 
     MSD∞ = 2k_BT/k_eff + msd_bb·(k_cil/k_eff)², msd_bb = 2⟨u²⟩ the body's own per-axis MSD

@@ -6,16 +6,17 @@ what the solvers, the DPD builder and the inference models call.
 
 import jax.numpy as jnp
 
+from .._typing import Floats
 from ..params import Cilium
 from . import cantilever, hydro, shell, stochastic
 
 
-def EI_pN_um2(c: Cilium):
+def EI_pN_um2(c: Cilium) -> Floats:
     """Bending modulus of the axoneme, n·p(L)·k_BT (eqs 5, 30), pN·µm²."""
     return shell.EI_axoneme_pN_um2(c.shell, c.geometry.length_um, c.kbt_pN_um)
 
 
-def k_cilium(c: Cilium):
+def k_cilium(c: Cilium) -> Floats:
     """Tip stiffness of the cilium, shell-model EI with the rotary base J (eqs 1b, 6), pN/µm.
 
     J = ∞ (the default) is the clamped base of eq 6.
@@ -23,41 +24,41 @@ def k_cilium(c: Cilium):
     return cantilever.k_rotary(EI_pN_um2(c), c.geometry.length_um, c.basal_body.J_pN_um_per_rad)
 
 
-def k_eff(c: Cilium):
+def k_eff(c: Cilium) -> Floats:
     """k_eff = k_cil + k_T (eq 6), pN/µm."""
     return shell.k_eff(k_cilium(c), c.trap.k_T_pN_per_um)
 
 
-def drag_per_length(c: Cilium):
+def drag_per_length(c: Cilium) -> Floats:
     """γ₀, pN·s/µm²: the tree's value, or resistive-force theory when it is `None`."""
     if c.drag_per_length_pN_s_per_um2 is not None:
         return c.drag_per_length_pN_s_per_um2
     return hydro.rft_drag_per_length(c.fluid.viscosity_pN_s_per_um2, c.geometry.length_um, c.geometry.radius_um)
 
 
-def drag(c: Cilium):
+def drag(c: Cilium) -> Floats:
     """Total drag on the tip coordinate, γ = γ₀L (eq 7), pN·s/µm."""
     return drag_per_length(c) * c.geometry.length_um
 
 
-def msd_bb_um2_s(c: Cilium):
+def msd_bb_um2_s(c: Cilium) -> Floats:
     """Basal-body noise intensity MSD_bb = θ_bb·γ₀ (eq 7), µm²·s."""
     return c.basal_body.theta_bb_um4_per_pN * drag_per_length(c)
 
 
-def msd_inf(c: Cilium):
+def msd_inf(c: Cilium) -> Floats:
     """Tip MSD plateau per axis with the active basal body (eq 7), µm²."""
     return stochastic.msd_inf_active(
         k_cilium(c), c.trap.k_T_pN_per_um, c.geometry.length_um, c.basal_body.theta_bb_um4_per_pN, c.kbt_pN_um
     )
 
 
-def relaxation_time_s(c: Cilium):
+def relaxation_time_s(c: Cilium) -> Floats:
     """Overdamped relaxation time τ = γ/k_eff (eq 13), s."""
     return drag(c) / k_eff(c)
 
 
-def msd(c: Cilium, t_s, mass_pN_s2_per_um=0.0):
+def msd(c: Cilium, t_s: Floats, mass_pN_s2_per_um: Floats = 0.0) -> Floats:
     """Tip MSD(t) per axis (eq 3; eq 13 when the mass is 0), scaled to the eq 7 plateau, µm².
 
     With basal-body noise the Langevin eq 7 is still linear with white forcing, so the

@@ -6,33 +6,38 @@ density µ in pN·s²/µm², EI in pN·µm², angular frequency ω in rad/s.
 
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Float
 
 from .. import _x64  # noqa: F401
+from .._typing import Floats
 
 
-def reynolds_number(omega_rad_per_s, radius_um, density_pN_s2_per_um4, viscosity_pN_s_per_um2):
+def reynolds_number(omega_rad_per_s: Floats, radius_um: Floats, density_pN_s2_per_um4: Floats, viscosity_pN_s_per_um2: Floats) -> Floats:
     """Oscillatory Reynolds number Re = ω a² ρ/η (eq 14), dimensionless."""
     return omega_rad_per_s * radius_um**2 * density_pN_s2_per_um4 / viscosity_pN_s_per_um2
 
 
-def oseen_lamb_delta(reynolds):
+def oseen_lamb_delta(reynolds: Floats) -> Floats:
     """Δ = [1/2 − γ_E − ln(Re/4)]⁻¹ (eq 15), γ_E Euler's constant."""
     return 1.0 / (0.5 - np.euler_gamma - jnp.log(reynolds / 4.0))
 
 
-def oseen_lamb_xi(reynolds):
+def oseen_lamb_xi(reynolds: Floats) -> Floats:
     """Oseen–Lamb drag coefficient of a cylinder, Ξ(Re) = (4π/Re)[Δ − 0.87Δ³] (eq 15)."""
     delta = oseen_lamb_delta(reynolds)
     return 4.0 * jnp.pi / reynolds * (delta - 0.87 * delta**3)
 
 
-def added_mass_factor(omega_rad_per_s, radius_um, density_pN_s2_per_um4, viscosity_pN_s_per_um2, mass_per_length_pN_s2_per_um2):
+def added_mass_factor(
+    omega_rad_per_s: Floats, radius_um: Floats, density_pN_s2_per_um4: Floats, viscosity_pN_s_per_um2: Floats,
+    mass_per_length_pN_s2_per_um2: Floats,
+) -> Floats:
     """α_h = 1 + πρa²Ξ(Re)/(4µ) (SI, after eq 16): the fluid's loading on the beam's inertia."""
     re = reynolds_number(omega_rad_per_s, radius_um, density_pN_s2_per_um4, viscosity_pN_s_per_um2)
     return 1.0 + jnp.pi * density_pN_s2_per_um4 * radius_um**2 * oseen_lamb_xi(re) / (4.0 * mass_per_length_pN_s2_per_um2)
 
 
-def cantilever_roots(n_modes: int):
+def cantilever_roots(n_modes: int) -> Float[Array, "n_modes"]:
     """First `n_modes` roots C_n of cos C·cosh C = −1 (clamped–free beam), by Newton's method.
 
     1.8751, 4.6941, 7.8548, 10.9955, … Starts from (n − ½)π and iterates, in NumPy (the
@@ -46,18 +51,21 @@ def cantilever_roots(n_modes: int):
     return jnp.asarray(c)
 
 
-def omega_1(EI_pN_um2, mass_per_length_pN_s2_per_um2, length_um):
+def omega_1(EI_pN_um2: Floats, mass_per_length_pN_s2_per_um2: Floats, length_um: Floats) -> Floats:
     """Lowest bending eigenfrequency in vacuum, ω₁ = C₁²√(EI/(µL⁴)) ≈ 3.516√(EI/(µL⁴)), rad/s."""
     c1 = cantilever_roots(1)[0]
     return c1**2 * jnp.sqrt(EI_pN_um2 / (mass_per_length_pN_s2_per_um2 * length_um**4))
 
 
-def fluid_damping_rate(viscosity_pN_s_per_um2, mass_per_length_pN_s2_per_um2, added_mass):
+def fluid_damping_rate(viscosity_pN_s_per_um2: Floats, mass_per_length_pN_s2_per_um2: Floats, added_mass: Floats) -> Floats:
     """Γ' = 3πη/(µα_h) (SI, after eq 16), 1/s."""
     return 3.0 * jnp.pi * viscosity_pN_s_per_um2 / (mass_per_length_pN_s2_per_um2 * added_mass)
 
 
-def cantilever_psd_fluid(omega_rad_per_s, EI_pN_um2, length_um, radius_um, mass_per_length_pN_s2_per_um2, viscosity_pN_s_per_um2, density_pN_s2_per_um4, kbt_pN_um):
+def cantilever_psd_fluid(
+    omega_rad_per_s: Floats, EI_pN_um2: Floats, length_um: Floats, radius_um: Floats, mass_per_length_pN_s2_per_um2: Floats,
+    viscosity_pN_s_per_um2: Floats, density_pN_s2_per_um4: Floats, kbt_pN_um: Floats,
+) -> Floats:
     """First-mode tip PSD of a cantilever in a viscous fluid (eq 16, corrected), µm²·s/rad.
 
     PSD(ω) = 2DΓ'²/((ω_c² − ω²)² + ω²Γ'²), ω_c² = ω₁²/α_h, Γ' = 3πη/(µα_h),
@@ -77,7 +85,7 @@ def cantilever_psd_fluid(omega_rad_per_s, EI_pN_um2, length_um, radius_um, mass_
     return 2.0 * diffusion * gamma_rate**2 / ((wc2 - w**2) ** 2 + (w * gamma_rate) ** 2)
 
 
-def rft_drag_per_length(viscosity_pN_s_per_um2, length_um, radius_um):
+def rft_drag_per_length(viscosity_pN_s_per_um2: Floats, length_um: Floats, radius_um: Floats) -> Floats:
     """Perpendicular drag per length of a slender rod, ζ⊥ = 4πη/(ln(L/a) + 1/2), pN·s/µm².
 
     Resistive-force theory at leading slender-body order (Cox, J. Fluid Mech. 44, 1970);

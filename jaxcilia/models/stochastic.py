@@ -7,10 +7,13 @@ angular frequency ω in rad/s. MSD and variances are per axis (1-D), µm².
 import jax.numpy as jnp
 
 from .. import _x64  # noqa: F401
+from .._typing import Floats
 from .shell import k_eff as _k_eff
 
 
-def psd_trapped(omega_rad_per_s, k_pN_per_um, gamma_pN_s_per_um, mass_pN_s2_per_um, kbt_pN_um):
+def psd_trapped(
+    omega_rad_per_s: Floats, k_pN_per_um: Floats, gamma_pN_s_per_um: Floats, mass_pN_s2_per_um: Floats, kbt_pN_um: Floats
+) -> Floats:
     """Two-sided PSD of a trapped object, 2DΓ²/((ω₀² − ω²)² + Γ²ω²) (eq 12), µm²·s/rad.
 
     ω₀² = k/m, Γ = γ/m, D = k_BT/γ; written as 2k_BTγ/((k − mω²)² + γ²ω²) so m = 0 is
@@ -22,7 +25,7 @@ def psd_trapped(omega_rad_per_s, k_pN_per_um, gamma_pN_s_per_um, mass_pN_s2_per_
     )
 
 
-def lorentzian_psd_hz(f_hz, corner_hz, diffusion_um2_per_s):
+def lorentzian_psd_hz(f_hz: Floats, corner_hz: Floats, diffusion_um2_per_s: Floats) -> Floats:
     """One-sided overdamped PSD in Hz, D/(π²(f_c² + f²)), µm²/Hz (eq 12 with m = 0).
 
     f_c = k/(2πγ) is the corner frequency, D = k_BT/γ. ∫₀^∞ df gives k_BT/k.
@@ -47,7 +50,9 @@ def _cosh_sqrt_and_sinhc_sqrt(z):
     return cosh, sinhc
 
 
-def msd_trapped(t_s, k_pN_per_um, gamma_pN_s_per_um, mass_pN_s2_per_um, kbt_pN_um):
+def msd_trapped(
+    t_s: Floats, k_pN_per_um: Floats, gamma_pN_s_per_um: Floats, mass_pN_s2_per_um: Floats, kbt_pN_um: Floats
+) -> Floats:
     """MSD of a trapped object with inertia (eq 3), µm².
 
     MSD(t) = (2k_BT/k)(1 − e^{−Γt/2}(cosh Ωt + (Γ/2Ω) sinh Ωt)), Ω² = Γ²/4 − ω₀² (docs/science.md
@@ -82,17 +87,19 @@ def msd_trapped(t_s, k_pN_per_um, gamma_pN_s_per_um, mass_pN_s2_per_um, kbt_pN_u
     return 2.0 * kbt_pN_um / k * (1.0 - decay)
 
 
-def msd_overdamped(t_s, k_pN_per_um, gamma_pN_s_per_um, kbt_pN_um):
+def msd_overdamped(t_s: Floats, k_pN_per_um: Floats, gamma_pN_s_per_um: Floats, kbt_pN_um: Floats) -> Floats:
     """Overdamped MSD (2k_BT/k)(1 − e^{−kt/γ}) (eq 13; its "f_c" is f_T), µm²."""
     return -2.0 * kbt_pN_um / k_pN_per_um * jnp.expm1(-k_pN_per_um * jnp.asarray(t_s) / gamma_pN_s_per_um)
 
 
-def msd_inf_passive(k_eff_pN_per_um, kbt_pN_um):
+def msd_inf_passive(k_eff_pN_per_um: Floats, kbt_pN_um: Floats) -> Floats:
     """Thermal MSD plateau per axis, 2k_BT/k (limit of eqs 3 and 13), µm²."""
     return 2.0 * kbt_pN_um / k_eff_pN_per_um
 
 
-def msd_inf_active(k_cilium_pN_per_um, k_T_pN_per_um, length_um, theta_bb_um4_per_pN, kbt_pN_um):
+def msd_inf_active(
+    k_cilium_pN_per_um: Floats, k_T_pN_per_um: Floats, length_um: Floats, theta_bb_um4_per_pN: Floats, kbt_pN_um: Floats
+) -> Floats:
     """MSD plateau with an active basal body (eq 7), µm².
 
     MSD∞ = 2k_BT/k_eff + k_cil²·MSD_bb/(k_eff·γ) with γ = γ₀L and θ_bb = MSD_bb/γ₀:

@@ -216,7 +216,7 @@ def _advance(state, keys, block, phi, noise, observable, forcing, chunk, mesh):
         eta = jnp.einsum("pti,ji->tpj", xi, noise)  # increments η = S·ξ, (chunk, paths, n)
 
         def step(x, e):
-            new = (x * phi if phi.ndim == 1 else x @ phi.T) + e
+            new = (x * phi[None, :] if phi.ndim == 1 else x @ phi.T) + e
             return (new if forcing is None else new + forcing(x)), x @ observable
 
         x, ys = jax.lax.scan(step, x, eta)
