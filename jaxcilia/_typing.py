@@ -7,10 +7,13 @@ call together. tests/conftest.py checks every annotation at call time (jaxtyping
 with beartype); under `jit` or `vmap` the check runs once, at trace time, on the traced shapes.
 """
 
-from jaxtyping import ArrayLike, Float
+from jaxtyping import Array, ArrayLike, Float
 
 Floats = Float[ArrayLike, "*#batch"]
 """A float or an array of floats, broadcast against the other `Floats` of the call."""
 
 Scalar = Float[ArrayLike, ""]
 """One float: a Python or NumPy float or a 0-d array."""
+
+FloatLeaf = Float[Array, "*#batch"]
+"""A parameter-tree leaf: a float64 array, 0-d or a batch broadcast against its Module's other leaves."""

@@ -12,13 +12,15 @@ naming the field) and under `jax.jit` by `check(tree)`, which attaches
 """
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
 
 from . import units
+from ._typing import FloatLeaf
 
 
 def _f64(x):
@@ -117,14 +119,14 @@ class Fluid(_Checked):
             at 39 °C, `units.water_density_pN_s2_per_um4`.
     """
 
-    temperature_K: jax.Array = eqx.field(
+    temperature_K: FloatLeaf = eqx.field(
         converter=_f64, default=units.ZERO_CELSIUS_K + units.EXPERIMENT_TEMPERATURE_C
     )
-    viscosity_pN_s_per_um2: jax.Array = eqx.field(
+    viscosity_pN_s_per_um2: FloatLeaf = eqx.field(
         converter=_f64,
         default=float(units.water_viscosity_pN_s_per_um2(312.15)),
     )
-    density_pN_s2_per_um4: jax.Array = eqx.field(
+    density_pN_s2_per_um4: FloatLeaf = eqx.field(
         converter=_f64,
         default=float(units.water_density_pN_s2_per_um4(312.15)),
     )
@@ -154,7 +156,7 @@ class Trap(_Checked):
         k_T_pN_per_um: trap stiffness, pN/µm. Default 15.5 (paper's untreated fit, docs/science.md §6).
     """
 
-    k_T_pN_per_um: jax.Array = eqx.field(converter=_f64, default=15.5)
+    k_T_pN_per_um: FloatLeaf = eqx.field(converter=_f64, default=15.5)
 
     CONSTRAINTS = {"k_T_pN_per_um": _NONNEG}
 
@@ -176,12 +178,12 @@ class ShellMaterial(_Checked):
             following the paper's "mechanically uncoupled" microtubules (its ref 21).
     """
 
-    E_z_pN_per_um2: jax.Array = eqx.field(converter=_f64, default=1e9)
-    G_over_Ez: jax.Array = eqx.field(converter=_f64, default=4.28e-6)
-    Ephi_over_Ez: jax.Array = eqx.field(converter=_f64, default=1.42e-3)
-    mu_z: jax.Array = eqx.field(converter=_f64, default=0.3)
-    wall_thickness_um: jax.Array = eqx.field(converter=_f64, default=2.7e-3)
-    radius_um: jax.Array = eqx.field(converter=_f64, default=12.5e-3)
+    E_z_pN_per_um2: FloatLeaf = eqx.field(converter=_f64, default=1e9)
+    G_over_Ez: FloatLeaf = eqx.field(converter=_f64, default=4.28e-6)
+    Ephi_over_Ez: FloatLeaf = eqx.field(converter=_f64, default=1.42e-3)
+    mu_z: FloatLeaf = eqx.field(converter=_f64, default=0.3)
+    wall_thickness_um: FloatLeaf = eqx.field(converter=_f64, default=2.7e-3)
+    radius_um: FloatLeaf = eqx.field(converter=_f64, default=12.5e-3)
     n_shells: int = eqx.field(static=True, default=9)
 
     CONSTRAINTS = {
@@ -214,9 +216,9 @@ class Geometry(_Checked):
             (1050 kg/m³, a protein–lipid mean): our choice.
     """
 
-    length_um: jax.Array = eqx.field(converter=_f64, default=5.0)
-    radius_um: jax.Array = eqx.field(converter=_f64, default=0.1)
-    density_pN_s2_per_um4: jax.Array = eqx.field(converter=_f64, default=1.05e-9)
+    length_um: FloatLeaf = eqx.field(converter=_f64, default=5.0)
+    radius_um: FloatLeaf = eqx.field(converter=_f64, default=0.1)
+    density_pN_s2_per_um4: FloatLeaf = eqx.field(converter=_f64, default=1.05e-9)
 
     CONSTRAINTS = {
         "length_um": _POSITIVE,
@@ -247,12 +249,12 @@ class BasalBody(_Checked):
             (equal to the bath: passive).
     """
 
-    J_pN_um_per_rad: jax.Array = eqx.field(converter=_f64, default=math.inf)
-    alpha_pN_um_per_rad2: jax.Array = eqx.field(converter=_f64, default=0.0)
-    damping_pN_um_s_per_rad: jax.Array = eqx.field(converter=_f64, default=0.0)
-    inertia_pN_um_s2: jax.Array = eqx.field(converter=_f64, default=0.0)
-    theta_bb_um4_per_pN: jax.Array = eqx.field(converter=_f64, default=5.89e-6)
-    temperature_K: jax.Array = eqx.field(
+    J_pN_um_per_rad: FloatLeaf = eqx.field(converter=_f64, default=math.inf)
+    alpha_pN_um_per_rad2: FloatLeaf = eqx.field(converter=_f64, default=0.0)
+    damping_pN_um_s_per_rad: FloatLeaf = eqx.field(converter=_f64, default=0.0)
+    inertia_pN_um_s2: FloatLeaf = eqx.field(converter=_f64, default=0.0)
+    theta_bb_um4_per_pN: FloatLeaf = eqx.field(converter=_f64, default=5.89e-6)
+    temperature_K: FloatLeaf = eqx.field(
         converter=_f64, default=units.ZERO_CELSIUS_K + units.EXPERIMENT_TEMPERATURE_C
     )
 
@@ -285,7 +287,7 @@ class Cilium(eqx.Module):
     basal_body: BasalBody = eqx.field(default_factory=BasalBody)
     trap: Trap = eqx.field(default_factory=Trap)
     fluid: Fluid = eqx.field(default_factory=Fluid)
-    drag_per_length_pN_s_per_um2: jax.Array | None = eqx.field(
+    drag_per_length_pN_s_per_um2: FloatLeaf | None = eqx.field(
         default=None, converter=lambda x: None if x is None else _f64(x)
     )
 
@@ -317,7 +319,7 @@ def _parse(path: str | Path) -> Path:
     return tuple(path.split(".")) if isinstance(path, str) else tuple(path)
 
 
-def to_unconstrained(tree, paths: Sequence[str | Path]) -> jax.Array:
+def to_unconstrained(tree, paths: Sequence[str | Path]) -> Float[Array, " n_paths"]:
     """Log of the leaves at `paths` (e.g. ``"trap.k_T_pN_per_um"``), stacked, shape (len(paths),).
 
     Each named leaf must be a positive scalar.
@@ -325,7 +327,7 @@ def to_unconstrained(tree, paths: Sequence[str | Path]) -> jax.Array:
     return jnp.stack([jnp.log(_get(tree, _parse(p))) for p in paths])
 
 
-def from_unconstrained(tree, paths: Sequence[str | Path], z: jax.Array):
+def from_unconstrained(tree, paths: Sequence[str | Path], z: Float[ArrayLike, " n_paths"]):
     """Inverse of `to_unconstrained`: a copy of `tree` with the leaves at `paths` set to exp(z).
 
     Each path must name an existing array leaf (not a `None` field such as a drag left to

@@ -17,6 +17,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from .. import _x64  # noqa: F401
 from ..sharding import batch_mesh, map_batch, padded_size
@@ -99,7 +100,9 @@ def _as_trajectory(r) -> tuple[jax.Array, bool]:
     return (r[:, None], True) if r.ndim == 1 else (r, False)
 
 
-def exact_msd(r, *, per_axis: bool = False, lags=None) -> jax.Array:
+def exact_msd(
+    r: Float[ArrayLike, "n_samples *n_axes"], *, per_axis: bool = False, lags: Int[ArrayLike, " n_lags"] | Sequence[int] | None = None
+) -> Float[Array, "n_lags ..."]:
     """Exact MSD at every lag τ = 0 … N − 1 samples, µm² when r is in µm (the bare-array kernel of `msd`).
 
     Arguments:
@@ -126,8 +129,8 @@ class MSD(NamedTuple):
             (L,) for (N,) input or `summed=True` (the sum over axes |Δr|²).
     """
 
-    lag_s: np.ndarray
-    msd_um2: np.ndarray
+    lag_s: Float[np.ndarray, " n_lags"]
+    msd_um2: Float[np.ndarray, "n_lags *n_axes"]
 
     @property
     def x(self) -> np.ndarray:
@@ -140,7 +143,7 @@ class MSD(NamedTuple):
         return self.msd_um2[:, 1]
 
 
-def msd(r, sample_rate_hz: float | None = None, *, lags=None, summed: bool = False) -> MSD:
+def msd(r, sample_rate_hz: float | None = None, *, lags: Int[ArrayLike, " n_lags"] | Sequence[int] | None = None, summed: bool = False) -> MSD:
     """Exact MSD of a trajectory at every lag (or at `lags`), per axis, with its lag times.
 
     Arguments:
@@ -175,7 +178,9 @@ def _msd_chunk(block, n_valid, *, fft_n: int, per_axis: bool, lanes: int, mesh):
     return map_batch(local, block, n_valid, mesh=mesh)
 
 
-def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | None = None) -> list[np.ndarray]:
+def msd_batch(
+    trajectories: Sequence[Float[ArrayLike, "_ *n_axes"]], *, per_axis: bool = False, max_lag: int | None = None
+) -> list[Float[np.ndarray, "_ ..."]]:
     """`msd` of many trajectories of possibly different lengths, batched.
 
     Trajectories are grouped by `bucket_fft_size` of their length and zero-padded to the
@@ -228,7 +233,7 @@ def msd_batch(trajectories: Sequence, *, per_axis: bool = False, max_lag: int | 
     return results
 
 
-def log_lags(n_samples: int, num: int, min_lag: int = 1) -> np.ndarray:
+def log_lags(n_samples: int, num: int, min_lag: int = 1) -> Int[np.ndarray, " n_lags"]:
     """About `num` distinct integer lags, log-spaced from `min_lag` to n − 1 samples."""
     lags = np.unique(np.round(np.geomspace(min_lag, max(n_samples - 1, min_lag), num)).astype(np.int64))
     return lags[lags < n_samples]

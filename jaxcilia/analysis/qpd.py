@@ -42,7 +42,7 @@ def qpd_to_xy_um(qpd_volts, qpd_sensitivity_um, quadrant_order=DEFAULT_QUADRANT_
     `qpd_sensitivity_um` is one value or one per axis (x, y).
     """
     beta = jnp.broadcast_to(jnp.asarray(qpd_sensitivity_um, dtype=jnp.float64), (2,))
-    return normalised_signal(qpd_volts, quadrant_order) * beta
+    return normalised_signal(qpd_volts, quadrant_order) * beta[None, :]
 
 
 def detrend(xy_um, degree: int = 1):

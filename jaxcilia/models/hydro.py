@@ -37,7 +37,7 @@ def added_mass_factor(
     return 1.0 + jnp.pi * density_pN_s2_per_um4 * radius_um**2 * oseen_lamb_xi(re) / (4.0 * mass_per_length_pN_s2_per_um2)
 
 
-def cantilever_roots(n_modes: int) -> Float[Array, "n_modes"]:
+def cantilever_roots(n_modes: int) -> Float[Array, " n_modes"]:
     """First `n_modes` roots C_n of cos C·cosh C = −1 (clamped–free beam), by Newton's method.
 
     1.8751, 4.6941, 7.8548, 10.9955, … Starts from (n − ½)π and iterates, in NumPy (the

@@ -20,8 +20,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
+from jaxtyping import Array, ArrayLike, Float, PRNGKeyArray
 
 from .. import _x64  # noqa: F401
+from .._typing import Scalar
 from ..sharding import BATCH_AXIS, batch_mesh, map_batch, map_processes, padded_size
 
 
@@ -29,11 +31,11 @@ class AbstractLinearSDE(eqx.Module):
     """A stable linear SDE; subclasses give Σ and e^{At} (shapes (n, n))."""
 
     @abc.abstractmethod
-    def stationary_covariance(self) -> jax.Array:
+    def stationary_covariance(self) -> Float[Array, "n n"]:
         """Σ, the solution of AΣ + ΣAᵀ + Q_c = 0."""
 
     @abc.abstractmethod
-    def propagator(self, t_s) -> jax.Array:
+    def propagator(self, t_s: Scalar) -> Float[Array, "n n"]:
         """e^{A t} for a scalar time t ≥ 0 (s)."""
 
 
@@ -47,9 +49,9 @@ class DenseLinearSDE(AbstractLinearSDE):
             Kronecker system is well conditioned when rates differ by many decades.
     """
 
-    drift: jax.Array
-    noise_covariance: jax.Array
-    scale: jax.Array
+    drift: Float[Array, "n n"]
+    noise_covariance: Float[Array, "n n"]
+    scale: Float[Array, " n"]
 
     def stationary_covariance(self):
         d = self.scale
@@ -81,8 +83,8 @@ class ModalLinearSDE(AbstractLinearSDE):
         noise_covariance: R, (n, n), state units² per s.
     """
 
-    rates: jax.Array
-    noise_covariance: jax.Array
+    rates: Float[Array, " n"]
+    noise_covariance: Float[Array, "n n"]
 
     def stationary_covariance(self):
         return self.noise_covariance / (self.rates[:, None] + self.rates[None, :])
@@ -91,7 +93,7 @@ class ModalLinearSDE(AbstractLinearSDE):
         return jnp.diag(jnp.exp(-self.rates * t_s))
 
 
-def transition(system: AbstractLinearSDE, dt_s):
+def transition(system: AbstractLinearSDE, dt_s: Scalar) -> tuple[Float[Array, "n n"], Float[Array, "n n"]]:
     """Exact one-interval update: (Φ = e^{AΔ}, Q_Δ = Σ − ΦΣΦᵀ), the noise covariance of η."""
     sigma = system.stationary_covariance()
     phi = system.propagator(dt_s)
@@ -99,7 +101,7 @@ def transition(system: AbstractLinearSDE, dt_s):
     return phi, 0.5 * (q + q.T)
 
 
-def sqrt_psd(matrix):
+def sqrt_psd(matrix: Float[Array, "n n"]) -> Float[Array, "n n"]:
     """A square root S with S Sᵀ = `matrix` for a symmetric positive semi-definite matrix.
 
     By eigendecomposition, clipping round-off negative eigenvalues to 0 (a Cholesky
@@ -110,7 +112,9 @@ def sqrt_psd(matrix):
 
 
 @eqx.filter_jit
-def autocovariance(system: AbstractLinearSDE, lags_s, observable):
+def autocovariance(
+    system: AbstractLinearSDE, lags_s: Float[ArrayLike, "*lags"], observable: Float[ArrayLike, " n"]
+) -> Float[Array, "*lags"]:
     """Stationary C(τ) = cᵀe^{Aτ}Σc of y = cᵀX at each lag τ (s), shape of `lags_s`."""
     sigma_c = system.stationary_covariance() @ observable
     lags = jnp.asarray(lags_s, dtype=jnp.float64)
@@ -119,13 +123,18 @@ def autocovariance(system: AbstractLinearSDE, lags_s, observable):
 
 
 @eqx.filter_jit
-def msd(system: AbstractLinearSDE, lags_s, observable):
+def msd(
+    system: AbstractLinearSDE, lags_s: Float[ArrayLike, "*lags"], observable: Float[ArrayLike, " n"]
+) -> Float[Array, "*lags"]:
     """Exact stationary MSD(τ) = 2(C(0) − C(τ)) of y = cᵀX, per axis, at each lag (s)."""
     c0 = observable @ system.stationary_covariance() @ observable
     return 2.0 * (c0 - autocovariance(system, lags_s, observable))
 
 
-def simulate(system: AbstractLinearSDE, key, n_samples: int, dt_s, n_paths: int, observable, *, progress=None, forcing=None):
+def simulate(
+    system: AbstractLinearSDE, key: PRNGKeyArray, n_samples: int, dt_s: Scalar, n_paths: int,
+    observable: Float[ArrayLike, " n"], *, progress=None, forcing=None,
+) -> Float[Array, "n_paths n_samples"]:
     """Sample y = cᵀX at t = 0, Δ, …, (n_samples − 1)Δ for `n_paths` independent paths.
 
     Starts in the stationary distribution N(0, Σ) (no burn-in) and applies the exact
