@@ -339,7 +339,7 @@ def _expected(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: floa
     scales = jnp.stack([terms(flat, latent)[2][n][1] for n in OBSERVED])
     J_g = jax.jacfwd(locs)(flat, latent)  # (2, N, P)
     j_l = jax.jvp(lambda l: locs(flat, l), (latent,), (ones,))[1]  # (2, N): each loc has one latent
-    prec = w / scales**2  # (2, N)
+    prec = w[None, :] / scales**2  # (2, N)
     A = h_pop_gg + jnp.einsum("kn,knp,knq->pq", prec, J_g, J_g)
     B = h_pop_gl + jnp.einsum("kn,knp,kn->np", prec, J_g, j_l)
     d = h_pop_ll + jnp.sum(prec * j_l**2, axis=0)
