@@ -360,7 +360,7 @@ def _expected(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: floa
     P_g = len(variant.parameters)
 
     eps = jax.random.normal(jax.random.PRNGKey(0), (COHORTS, *loc0.shape))
-    noise = eps * jnp.sqrt(w) / scales  # a node standing for w cilia carries noise of sd s/√w
+    noise = eps * jnp.sqrt(w)[None, None, :] / scales[None]  # a node standing for w cilia carries noise of sd s/√w
 
     e0 = jnp.zeros_like(flat).at[0].set(1.0)
 
@@ -386,11 +386,11 @@ def _expected(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: floa
                 fg = fg + e0 * _newton(g1, g2)
                 gl = lambda x: jax.grad(expected_log_joint, argnums=1)(fg, x)
                 l = l + _newton(gl(l), jax.jvp(gl, (l,), (jnp.ones_like(l),))[1])  # diagonal in the lengths
-            return expected_log_joint(fg, l), jnp.sum(noise * (locs(fg, l) - loc0), axis=(1, 2))
+            return expected_log_joint(fg, l), jnp.sum(noise * (locs(fg, l) - loc0)[None], axis=(1, 2))
 
         f, r = jax.lax.map(value, t, batch_size=GRID_POINTS)
         f = f[None, :] + r.T - base_value  # (COHORTS, Q)
-        p = jnp.exp(f - jnp.max(f, axis=1, keepdims=True)) * area
+        p = jnp.exp(f - jnp.max(f, axis=1, keepdims=True)) * area[None, :]
         p = p / jnp.sum(p, axis=1, keepdims=True)
         m = p @ t
         dev = t[None] - m[:, None]
