@@ -70,7 +70,7 @@ def _h_series(big_omega, kappa):
 
 def _h_waves(big_omega, kappa):
     """H by the four waves e^{q_j x}, q_j⁴ = −iΩ, each scaled to be ≤ 1 on [0, 1] (any Ω ≥ 1)."""
-    angles = -np.pi / 8 + np.arange(4) * np.pi / 2
+    angles = (-np.pi / 8 + np.arange(4) * np.pi / 2).reshape((1,) * big_omega.ndim + (4,))
     q = big_omega[..., None] ** 0.25 * jnp.exp(1j * angles)  # (..., 4)
     grows = np.cos(angles) > 0
     at0 = jnp.where(grows, jnp.exp(-q), 1.0)  # e^{q(0 − 1)} or e^{0}
@@ -111,11 +111,11 @@ _LOG_OMEGA_MAX = np.log(1e10)
 
 def _h2_in_log_omega(log_lo, log_hi, EI, zeta, length, k_T):
     """Composite Gauss–Legendre nodes x = log Ω on [log_lo, log_hi]: (Ω, weights·Ω, |H(Ω)|²)."""
-    edges = log_lo[..., None] + (log_hi - log_lo)[..., None] * jnp.linspace(0.0, 1.0, _PANELS + 1)
+    edges = log_lo[..., None] + (log_hi - log_lo)[..., None] * jnp.linspace(0.0, 1.0, _PANELS + 1).reshape((1,) * log_lo.ndim + (-1,))
     half = 0.5 * (edges[..., 1:] - edges[..., :-1])
     mid = 0.5 * (edges[..., 1:] + edges[..., :-1])
-    x = (mid[..., None] + half[..., None] * _X_NODES).reshape(*mid.shape[:-1], -1)
-    w = (half[..., None] * _X_WEIGHTS).reshape(x.shape)
+    x = (mid[..., None] + half[..., None] * _X_NODES.reshape((1,) * mid.ndim + (-1,))).reshape(*mid.shape[:-1], -1)
+    w = (half[..., None] * _X_WEIGHTS.reshape((1,) * half.ndim + (-1,))).reshape(x.shape)
     big = jnp.exp(x)
     scale = (zeta * length**4 / EI)[..., None]
     h = transmissibility(big / scale, EI[..., None], zeta[..., None], length[..., None], k_T[..., None])
