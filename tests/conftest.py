@@ -1,7 +1,8 @@
 """Test settings: CPU, float64, strict dtype and rank promotion, checked array shapes, persistent compilation cache.
 
 The jaxtyping annotations of the science core (`CHECKED`) are checked at every call by beartype,
-installed as an import hook before any test imports jaxcilia (under jit/vmap: once, at trace time).
+installed as an import hook before any test imports jaxcilia (under jit/vmap: once, at trace time);
+`JAXCILIA_TYPECHECK=0` leaves them unchecked.
 """
 
 import os
@@ -18,7 +19,8 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 import jaxtyping  # noqa: E402
 
 CHECKED = ["jaxcilia.models", "jaxcilia.analysis._msd", "jaxcilia.solvers._linear", "jaxcilia.params"]
-jaxtyping.install_import_hook(CHECKED, "beartype.beartype(conf=beartype.BeartypeConf(is_pep484_tower=True))")
+if os.environ.get("JAXCILIA_TYPECHECK", "1") != "0":  # JAXCILIA_TYPECHECK=0: unchecked (to time the checks)
+    jaxtyping.install_import_hook(CHECKED, "beartype.beartype(conf=beartype.BeartypeConf(is_pep484_tower=True))")
 jax.config.update(
     "jax_compilation_cache_dir", str(pathlib.Path(__file__).resolve().parent.parent / ".jax_cache")
 )

@@ -1,5 +1,7 @@
 """The curated top level and the checked array annotations of the science core."""
 
+import os
+
 import jax.numpy as jnp
 import jaxtyping
 import numpy as np
@@ -24,6 +26,7 @@ def test_a_removed_name_still_works_with_a_deprecation_naming_its_home():
     assert "msd_inf_passive" not in dir(jc)
 
 
+@pytest.mark.skipif(os.environ.get("JAXCILIA_TYPECHECK", "1") == "0", reason="annotations unchecked (conftest.py)")
 def test_annotations_are_checked():
     # Shapes the arithmetic alone would accept or report differently: the annotation names the argument.
     with pytest.raises(jaxtyping.TypeCheckError, match="noise_covariance"):
