@@ -18,7 +18,9 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 
 import jaxtyping  # noqa: E402
 
-CHECKED = ["jaxcilia.models", "jaxcilia.analysis._msd", "jaxcilia.solvers._linear", "jaxcilia.params"]
+# Not `jaxcilia.params`: its fields pass through converters (unchecked by jaxtyping) and a bad value must reach
+# `__check_init__`, which gives the user's ValueError naming the field.
+CHECKED = ["jaxcilia.models", "jaxcilia.analysis._msd", "jaxcilia.solvers._linear"]
 if os.environ.get("JAXCILIA_TYPECHECK", "1") != "0":  # JAXCILIA_TYPECHECK=0: unchecked (to time the checks)
     jaxtyping.install_import_hook(CHECKED, "beartype.beartype(conf=beartype.BeartypeConf(is_pep484_tower=True))")
 jax.config.update(

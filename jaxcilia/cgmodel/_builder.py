@@ -460,7 +460,7 @@ def build(cilium: Cilium, config: CGConfig = CGConfig()) -> CGCilium:
     if members is not None:
         gt, gr = (config.body_friction_factor * g for g in _stokes(units, c.fluid, config.body_radius_um))
         Rb = R[members]
-        body = RigidSphere(members=jnp.asarray(members), offsets=Rb - jnp.mean(Rb, axis=0),
+        body = RigidSphere(members=jnp.asarray(members), offsets=Rb - jnp.mean(Rb, axis=0)[None, :],
                            bead_mass=jnp.asarray(mass * config.body_mass_factor),
                            kT=units.temperature(c.basal_body.temperature_K, c.fluid.temperature_K),
                            friction=gt, rot_friction=gr)

@@ -221,7 +221,7 @@ def dpd(system: DPDSystem):
             kT = system.table.kT.astype(dtype)
             v = jax.random.normal(kv, R.shape, dtype) * jnp.sqrt(kT * inv_m)[:, None]
             p = jnp.sum(m[:, None] * v, axis=0) / jnp.sum(m)
-            velocity = jnp.where(mobile, v - p, 0.0)
+            velocity = jnp.where(mobile, v - p[None, :], 0.0)
         V = jnp.asarray(velocity, dtype)
         bs = None
         if system.body is not None:

@@ -187,7 +187,7 @@ class _BaseTorque(eqx.Module):
 
     def __call__(self, z):
         theta = z @ self.slope
-        return -self.alpha * theta[..., None] ** 2 * self.gain
+        return -self.alpha * theta[..., None] ** 2 * self.gain[None, :]
 
 
 def simulate_beam(
