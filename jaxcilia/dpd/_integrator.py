@@ -195,7 +195,7 @@ def predict_positions(system: DPDSystem, state: DPDState):
 
 def _place_body(system, R, V, bs):
     body = system.body
-    R = R.at[body.members].set(jnp.mod(bs.position + _rigid.bead_arms(body, bs), system.box))
+    R = R.at[body.members].set(jnp.mod(bs.position[None, :] + _rigid.bead_arms(body, bs), system.box))
     return R, V.at[body.members].set(_rigid.bead_velocities(body, bs))
 
 

@@ -115,7 +115,7 @@ def bead_arms(body: RigidSphere, bs: BodyState):
 
 def bead_velocities(body: RigidSphere, bs: BodyState):
     """Bead velocities V + ω × Q b_k (K, 3)."""
-    return bs.velocity + jnp.cross(bs.omega, bead_arms(body, bs))
+    return bs.velocity[None, :] + jnp.cross(bs.omega, bead_arms(body, bs))
 
 
 def force_torque(body: RigidSphere, bs: BodyState, force):
