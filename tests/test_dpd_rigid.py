@@ -33,12 +33,12 @@ def sphere_run():
     n = fluid.n + offsets.shape[0]
     members = jnp.arange(fluid.n, n)
     centre = jnp.full(3, box / 2)
-    R = jnp.concatenate([R, centre + offsets])
+    R = jnp.concatenate([R, centre[None, :] + offsets])
     species = jnp.concatenate([fluid.species, jnp.ones(offsets.shape[0], jnp.int32)])
     table = D.PairTable([[25.0, 0.0], [0.0, 25.0]], [[4.5, 0.0], [0.0, 4.5]])
     body = D.RigidSphere(members, offsets, jnp.asarray(1.0), jnp.asarray(2.0), jnp.asarray(20.0),
                          jnp.asarray(10.0))
-    tether = D.Tethers(members[:1], (centre + offsets)[:1], 5.0)
+    tether = D.Tethers(members[:1], (centre[None, :] + offsets)[:1], 5.0)
     inv_mass = jnp.where(jnp.arange(n) < fluid.n, 1.0, 0.0)
     system = D.DPDSystem(table, box=box, species=species, inv_mass=inv_mass, dt=0.02, body=body,
                          bonded=(tether,))

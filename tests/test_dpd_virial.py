@@ -116,7 +116,7 @@ def test_rigid_body_internal_forces_leave_no_virial():
     body = D.RigidSphere(jnp.arange(n), offsets, jnp.asarray(1.0), jnp.asarray(1.0),
                          jnp.asarray(1.0), jnp.asarray(1.0))
     centre = jnp.array([4.8, 0.1, 2.5])  # beads wrap across the boundary
-    R = np.mod(np.asarray(centre + offsets), BOX)
+    R = np.mod(np.asarray(centre[None, :] + offsets), BOX)
     table = D.PairTable(25.0, 4.5)
     plain = system_with(n=n, body=body, inv_mass=jnp.zeros(n), table=table,
                         external=D.ConstantForce([0.3, -2.0, 1.0]))

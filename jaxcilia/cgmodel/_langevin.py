@@ -47,7 +47,7 @@ def _noise_key(seed, step):
 
 def _place_body(model, R, V, bs):
     body = model.system.body
-    R = R.at[body.members].set(bs.position + _rigid.bead_arms(body, bs))
+    R = R.at[body.members].set(bs.position[None, :] + _rigid.bead_arms(body, bs))
     return R, V.at[body.members].set(_rigid.bead_velocities(body, bs))
 
 

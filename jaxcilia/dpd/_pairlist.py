@@ -176,7 +176,7 @@ def build(grid: Grid, cap: Capacity, R) -> PairList:
 
     # Candidates (N, C, words, B): the t-th particle of each window, t = word·B + bit.
     n_words = -(-cap.window // _BITS)
-    t = jnp.arange(n_words * _BITS, dtype=jnp.int32).reshape(n_words, _BITS)
+    t = jnp.arange(n_words * _BITS, dtype=jnp.int32).reshape(1, 1, n_words, _BITS)
     cand = base[..., None, None] + _wrap(first[..., None, None] + t, cnt[..., None, None])
     X32 = Xs.astype(jnp.float32)  # the skin absorbs float32 round-off in the list test
     r2 = sum(minimum_image(x[:, None, None, None] - x[cand], jnp.float32(box)) ** 2 for x in X32.T)
