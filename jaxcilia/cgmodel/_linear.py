@@ -64,8 +64,8 @@ def _coordinates(model: CGCilium, mobile):
         members = body.members
         centre = jnp.mean(R0[members], axis=0)
         k = _cross_matrix(q[n + 3:n + 6])
-        arms = (R0[members] - centre) @ (jnp.eye(3) + k + 0.5 * k @ k).T  # exp([φ]×) to 2nd order
-        return R.at[members].set(centre + q[n:n + 3] + arms)
+        arms = (R0[members] - centre[None, :]) @ (jnp.eye(3) + k + 0.5 * k @ k).T  # exp([φ]×) to 2nd order
+        return R.at[members].set((centre + q[n:n + 3])[None, :] + arms)
 
     return n, positions
 
