@@ -11,14 +11,16 @@ naming the field) and under `jax.jit` by `check(tree)`, which attaches
 `eqx.error_if` to every constrained leaf (its result must be used).
 """
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
 
 from . import _defaults as D
 from . import units
+from ._typing import FloatLeaf
 from .errors import InputError
 
 
@@ -116,14 +118,14 @@ class Fluid(_Checked):
             at 39 °C, `units.water_density_pN_s2_per_um4`.
     """
 
-    temperature_K: jax.Array = eqx.field(
+    temperature_K: FloatLeaf = eqx.field(
         converter=_f64, default=units.ZERO_CELSIUS_K + D.EXPERIMENT_TEMPERATURE_C
     )
-    viscosity_pN_s_per_um2: jax.Array = eqx.field(
+    viscosity_pN_s_per_um2: FloatLeaf = eqx.field(
         converter=_f64,
         default=float(units.water_viscosity_pN_s_per_um2(units.ZERO_CELSIUS_K + D.EXPERIMENT_TEMPERATURE_C)),
     )
-    density_pN_s2_per_um4: jax.Array = eqx.field(
+    density_pN_s2_per_um4: FloatLeaf = eqx.field(
         converter=_f64,
         default=float(units.water_density_pN_s2_per_um4(units.ZERO_CELSIUS_K + D.EXPERIMENT_TEMPERATURE_C)),
     )
@@ -153,7 +155,7 @@ class Trap(_Checked):
         k_T_pN_per_um: trap stiffness, pN/µm. Default 15.5 (paper's untreated fit, docs/science.md §6).
     """
 
-    k_T_pN_per_um: jax.Array = eqx.field(converter=_f64, default=D.K_T_PN_PER_UM)
+    k_T_pN_per_um: FloatLeaf = eqx.field(converter=_f64, default=D.K_T_PN_PER_UM)
 
     CONSTRAINTS = {"k_T_pN_per_um": _NONNEG}
 
@@ -175,12 +177,12 @@ class ShellMaterial(_Checked):
             following the paper's "mechanically uncoupled" microtubules (its ref 21).
     """
 
-    E_z_pN_per_um2: jax.Array = eqx.field(converter=_f64, default=D.E_Z_PN_PER_UM2)
-    G_over_Ez: jax.Array = eqx.field(converter=_f64, default=D.G_OVER_EZ)
-    Ephi_over_Ez: jax.Array = eqx.field(converter=_f64, default=D.EPHI_OVER_EZ)
-    mu_z: jax.Array = eqx.field(converter=_f64, default=D.MU_Z)
-    wall_thickness_um: jax.Array = eqx.field(converter=_f64, default=D.WALL_THICKNESS_UM)
-    radius_um: jax.Array = eqx.field(converter=_f64, default=D.SHELL_RADIUS_UM)
+    E_z_pN_per_um2: FloatLeaf = eqx.field(converter=_f64, default=D.E_Z_PN_PER_UM2)
+    G_over_Ez: FloatLeaf = eqx.field(converter=_f64, default=D.G_OVER_EZ)
+    Ephi_over_Ez: FloatLeaf = eqx.field(converter=_f64, default=D.EPHI_OVER_EZ)
+    mu_z: FloatLeaf = eqx.field(converter=_f64, default=D.MU_Z)
+    wall_thickness_um: FloatLeaf = eqx.field(converter=_f64, default=D.WALL_THICKNESS_UM)
+    radius_um: FloatLeaf = eqx.field(converter=_f64, default=D.SHELL_RADIUS_UM)
     n_shells: int = eqx.field(static=True, default=D.N_SHELLS)
 
     CONSTRAINTS = {
@@ -213,9 +215,9 @@ class Geometry(_Checked):
             (1050 kg/m³, a protein–lipid mean): our choice.
     """
 
-    length_um: jax.Array = eqx.field(converter=_f64, default=D.LENGTH_UM)
-    radius_um: jax.Array = eqx.field(converter=_f64, default=D.CILIUM_RADIUS_UM)
-    density_pN_s2_per_um4: jax.Array = eqx.field(converter=_f64, default=D.CILIUM_DENSITY_PN_S2_PER_UM4)
+    length_um: FloatLeaf = eqx.field(converter=_f64, default=D.LENGTH_UM)
+    radius_um: FloatLeaf = eqx.field(converter=_f64, default=D.CILIUM_RADIUS_UM)
+    density_pN_s2_per_um4: FloatLeaf = eqx.field(converter=_f64, default=D.CILIUM_DENSITY_PN_S2_PER_UM4)
 
     CONSTRAINTS = {
         "length_um": _POSITIVE,
@@ -246,12 +248,12 @@ class BasalBody(_Checked):
             (equal to the bath: passive).
     """
 
-    J_pN_um_per_rad: jax.Array = eqx.field(converter=_f64, default=D.J_PN_UM_PER_RAD)
-    alpha_pN_um_per_rad2: jax.Array = eqx.field(converter=_f64, default=D.ALPHA_PN_UM_PER_RAD2)
-    damping_pN_um_s_per_rad: jax.Array = eqx.field(converter=_f64, default=D.DAMPING_PN_UM_S_PER_RAD)
-    inertia_pN_um_s2: jax.Array = eqx.field(converter=_f64, default=D.INERTIA_PN_UM_S2)
-    theta_bb_um4_per_pN: jax.Array = eqx.field(converter=_f64, default=D.THETA_BB_UM4_PER_PN)
-    temperature_K: jax.Array = eqx.field(
+    J_pN_um_per_rad: FloatLeaf = eqx.field(converter=_f64, default=D.J_PN_UM_PER_RAD)
+    alpha_pN_um_per_rad2: FloatLeaf = eqx.field(converter=_f64, default=D.ALPHA_PN_UM_PER_RAD2)
+    damping_pN_um_s_per_rad: FloatLeaf = eqx.field(converter=_f64, default=D.DAMPING_PN_UM_S_PER_RAD)
+    inertia_pN_um_s2: FloatLeaf = eqx.field(converter=_f64, default=D.INERTIA_PN_UM_S2)
+    theta_bb_um4_per_pN: FloatLeaf = eqx.field(converter=_f64, default=D.THETA_BB_UM4_PER_PN)
+    temperature_K: FloatLeaf = eqx.field(
         converter=_f64, default=units.ZERO_CELSIUS_K + D.EXPERIMENT_TEMPERATURE_C
     )
 
@@ -284,7 +286,7 @@ class Cilium(eqx.Module):
     basal_body: BasalBody = eqx.field(default_factory=BasalBody)
     trap: Trap = eqx.field(default_factory=Trap)
     fluid: Fluid = eqx.field(default_factory=Fluid)
-    drag_per_length_pN_s_per_um2: jax.Array | None = eqx.field(
+    drag_per_length_pN_s_per_um2: FloatLeaf | None = eqx.field(
         default=None, converter=lambda x: None if x is None else _f64(x)
     )
 
@@ -316,7 +318,7 @@ def _parse(path: str | Path) -> Path:
     return tuple(path.split(".")) if isinstance(path, str) else tuple(path)
 
 
-def to_unconstrained(tree, paths: Sequence[str | Path]) -> jax.Array:
+def to_unconstrained(tree, paths: Sequence[str | Path]) -> Float[Array, " n_paths"]:
     """Log of the leaves at `paths` (e.g. ``"trap.k_T_pN_per_um"``), stacked, shape (len(paths),).
 
     Each named leaf must be a positive scalar.
@@ -324,7 +326,7 @@ def to_unconstrained(tree, paths: Sequence[str | Path]) -> jax.Array:
     return jnp.stack([jnp.log(_get(tree, _parse(p))) for p in paths])
 
 
-def from_unconstrained(tree, paths: Sequence[str | Path], z: jax.Array):
+def from_unconstrained(tree, paths: Sequence[str | Path], z: Float[ArrayLike, " n_paths"]):
     """Inverse of `to_unconstrained`: a copy of `tree` with the leaves at `paths` set to exp(z).
 
     Each path must name an existing array leaf (not a `None` field such as a drag left to

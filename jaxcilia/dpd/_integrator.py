@@ -195,7 +195,7 @@ def predict_positions(system: DPDSystem, state: DPDState):
 
 def _place_body(system, R, V, bs):
     body = system.body
-    R = R.at[body.members].set(jnp.mod(bs.position + _rigid.bead_arms(body, bs), system.box))
+    R = R.at[body.members].set(jnp.mod(bs.position[None, :] + _rigid.bead_arms(body, bs), system.box))
     return R, V.at[body.members].set(_rigid.bead_velocities(body, bs))
 
 
@@ -221,7 +221,7 @@ def dpd(system: DPDSystem):
             kT = system.table.kT.astype(dtype)
             v = jax.random.normal(kv, R.shape, dtype) * jnp.sqrt(kT * inv_m)[:, None]
             p = jnp.sum(m[:, None] * v, axis=0) / jnp.sum(m)
-            velocity = jnp.where(mobile, v - p, 0.0)
+            velocity = jnp.where(mobile, v - p[None, :], 0.0)
         V = jnp.asarray(velocity, dtype)
         bs = None
         if system.body is not None:

@@ -52,7 +52,7 @@ def qpd_to_xy_um(qpd_volts, qpd_sensitivity_um, quadrant_order=DEFAULT_QUADRANT_
     `qpd_sensitivity_um` is one value or one per axis (x, y).
     """
     beta = jnp.broadcast_to(jnp.asarray(qpd_sensitivity_um, dtype=jnp.float64), (2,))
-    return normalised_signal(qpd_volts, quadrant_order) * beta
+    return normalised_signal(qpd_volts, quadrant_order) * beta[None, :]
 
 
 def volts_to_xy_um(volts, qpd_sensitivity_um, layout: str = "qpd", quadrant_order=DEFAULT_QUADRANT_ORDER,
