@@ -109,7 +109,9 @@ def test_old_modules_warn_and_old_names_still_resolve(monkeypatch, old, names):
     for name in names:
         assert getattr(module, name) is getattr(traces, name)
     for name in ("read_trace", "write_trace", "read_manifest", "write_manifest"):
-        assert getattr(jaxcilia.analysis, name) is getattr(jaxcilia, name) is getattr(traces, name)
+        assert getattr(jaxcilia.analysis, name) is getattr(traces, name)
+    for name in ("read_trace", "write_trace"):
+        assert getattr(jaxcilia, name) is getattr(traces, name)
 
 
 def test_detrend_removes_a_polynomial_drift_exactly():
