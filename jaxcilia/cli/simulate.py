@@ -11,9 +11,9 @@ from .. import _plausible as plausible
 from .. import _progress
 from .._io import atomic_dir, hold
 from ..errors import InputError
+from ..traces import SUFFIXES as _TRACE_SUFFIXES
 from ._options import (BathOptions, CiliumId, CiliumOptions, DetectorOptions, Force, RecordingOptions, expand_options,
                        option_error)
-from ..traces import SUFFIXES as _TRACE_SUFFIXES
 
 _OPTION_OF_FIELD = {
     "Geometry.length_um": "--length-um",

@@ -150,6 +150,11 @@ class Fit:
         post = self.idata.posterior
         return {k: quantities.thin(post[k].values.reshape(-1), n) for k in ("msd_extra_sd_um2", "msd_sigma_log") if k in post}
 
+    @property
+    def _typical_relative_se(self) -> float:
+        """The median relative standard error se/MSD∞ of the cohort's rows."""
+        return float(np.median(self.cohort.msd_inf_se_um2 / self.cohort.msd_inf_um2))
+
     def replicate_msd(self, mean_um2: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """New observations around (draws, …) mean plateaus, µm², with the fit's likelihood at a
         typical row (the median se of the cohort); one noise draw per posterior draw."""
@@ -157,12 +162,11 @@ class Fit:
         eps = rng.standard_normal((n,) + (1,) * (mean_um2.ndim - 1))
         noise = {k: v.reshape((n,) + (1,) * (mean_um2.ndim - 1)) for k, v in self.noise_draws(n).items()}
         if self.settings.likelihood == "se+extra":
-            rel_se = float(np.median(self.cohort.msd_inf_se_um2 / self.cohort.msd_inf_um2))
-            return mean_um2 + np.sqrt((rel_se * mean_um2) ** 2 + noise["msd_extra_sd_um2"] ** 2) * eps
+            return mean_um2 + np.sqrt((self._typical_relative_se * mean_um2) ** 2 + noise["msd_extra_sd_um2"] ** 2) * eps
         if self.settings.msd_error == "learn":
             sigma = noise["msd_sigma_log"]
         elif self.settings.msd_error == "se":
-            sigma = float(np.median(self.cohort.msd_inf_se_um2 / self.cohort.msd_inf_um2))
+            sigma = self._typical_relative_se
         else:
             sigma = float(self.settings.msd_error)
         return mean_um2 * np.exp(sigma * eps)
@@ -176,7 +180,7 @@ class Fit:
         if self.settings.msd_error == "learn":
             return float(post["msd_sigma_log"].median())
         if self.settings.msd_error == "se":
-            return float(np.median(self.cohort.msd_inf_se_um2 / self.cohort.msd_inf_um2))
+            return self._typical_relative_se
         return float(self.settings.msd_error)
 
     def contraction(self) -> pd.DataFrame:
@@ -186,7 +190,6 @@ class Fit:
     def predictive(self) -> pd.DataFrame:
         """Prior and posterior predictive coverage per group."""
         return diagnostics.predictive_checks(self.idata)
-
 
     def shares(self) -> tuple[quantities.Shares, ...]:
         """Per group, the trap's share of k_eff and the active term's of MSD∞ at the posterior
