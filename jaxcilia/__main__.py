@@ -23,24 +23,26 @@ def use_every_core():
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={host_cores()}".strip()
 
 
+_ENVIRONMENT = ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID", "SLURM_STEP_NUM_TASKS",
+                "OMPI_COMM_WORLD_SIZE", "JAXCILIA_JOIN_TIMEOUT_S", "JAXCILIA_HEARTBEAT_TIMEOUT_S")
+"""The variables that describe a multi-process run (docs/contract.md §6.1)."""
+
+
 def run() -> int:
     use_every_core()
     from .cli import main
 
-    if not _joining():
+    if not any(v in os.environ for v in _ENVIRONMENT):  # no JAX imported for a one-process run
         return main()
-    from .sharding import run_joined  # a multi-process run, where the environment describes one
+    from .errors import EXIT_BAD_INPUT, InputError
+    from .sharding import joining, run_joined
 
-    return run_joined(main)
-
-
-def _joining() -> bool:
-    """`sharding.joining()` without importing JAX: whether the environment describes a multi-process run."""
-    if not any(os.environ.get(v) for v in ("JAX_COORDINATOR_ADDRESS", "SLURM_STEP_NUM_TASKS", "OMPI_COMM_WORLD_SIZE")):
-        return False
-    from .sharding import joining
-
-    return joining()
+    try:
+        joined = joining()  # checks the environment first (`sharding.check_environment`)
+    except InputError as err:
+        print(f"jaxcilia: error: {err}; nothing run", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return run_joined(main) if joined else main()
 
 
 if __name__ == "__main__":

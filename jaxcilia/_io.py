@@ -16,6 +16,7 @@ space that is deleted afterwards.
 """
 
 import contextlib
+import errno
 import fcntl
 import json
 import os
@@ -23,6 +24,7 @@ import pathlib
 import re
 import shutil
 import signal
+import socket
 import sys
 import tempfile
 import threading
@@ -185,10 +187,92 @@ def _clean_stale(path: pathlib.Path):
             tmp.unlink(missing_ok=True)
 
 
+_NO_FLOCK = (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL)
+"""`flock` errors of a file system that has no such locks (some network and FUSE mounts)."""
+
+
+def _record() -> str:
+    """What a lock file holds: who holds it, so that a stale one can be recognised."""
+    return f"jaxcilia-lock pid={os.getpid()} host={socket.gethostname()}\n"
+
+
+def _holder(lock: pathlib.Path) -> tuple[int, str] | None:
+    """(pid, host) of a jaxcilia lock file, or None (not one of ours, unreadable, or an empty one)."""
+    try:
+        m = re.fullmatch(r"jaxcilia-lock pid=(\d+) host=(\S*)\n", lock.read_text())
+    except (OSError, UnicodeDecodeError):
+        return None
+    return (int(m.group(1)), m.group(2)) if m else None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    return True
+
+
+def _in_use(path: pathlib.Path, lock: pathlib.Path) -> InputError:
+    who = _holder(lock)
+    by = f"pid {who[0]} on {who[1]}, " if who else ""
+    return InputError(f"{path}: output in use by another jaxcilia run ({by}lock {lock.name})")
+
+
+def _take_exclusive(path: pathlib.Path, lock: pathlib.Path) -> int:
+    """The lock without `flock`: create `lock` exclusively, taking over one whose holder (this
+    host, by pid) is gone; a holder on another host is trusted to be alive."""
+    for _ in range(3):
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            who = _holder(lock)
+            if who is None or who[1] != socket.gethostname() or _alive(who[0]):
+                raise _in_use(path, lock) from None
+            lock.unlink(missing_ok=True)  # stale: its run was killed
+            continue
+        os.write(fd, _record().encode())
+        return fd
+    raise _in_use(path, lock)
+
+
+def _take(path: pathlib.Path, lock: pathlib.Path) -> int:
+    """An open descriptor of `lock`, held with `flock` (released by the system however the run ends)."""
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as err:  # read-only, no permission: name the output, not our lock
+            raise type(err)(err.errno, err.strerror, str(path)) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise _in_use(path, lock) from None
+        except OSError as err:
+            os.close(fd)
+            if err.errno not in _NO_FLOCK:
+                raise
+            if os.stat(lock).st_size == 0:  # the empty file we just created
+                lock.unlink(missing_ok=True)
+            return _take_exclusive(path, lock)
+        try:
+            if os.stat(lock).st_ino == os.fstat(fd).st_ino:
+                os.ftruncate(fd, 0)
+                os.write(fd, _record().encode())
+                return fd
+        except FileNotFoundError:
+            pass
+        os.close(fd)  # the holder removed the lock file as we opened it: take a fresh one
+
+
 @contextlib.contextmanager
 def _locked(path: pathlib.Path):
     """Hold the lock of output `path` (`.NAME.jaxcilia-lock` beside it; reentrant in a process).
 
+    The lock file records its holder's pid and host; one left by a killed run blocks nothing
+    (the system released its `flock`; without `flock`, a dead pid on this host marks it stale).
     The parent folders are created if missing and removed again if the block fails.
     """
     if not _is_writer():  # only the writer of a multi-process run touches the target
@@ -205,22 +289,7 @@ def _locked(path: pathlib.Path):
     made = _make_parents(path.parent)
     lock = path.parent / f".{path.name}{_LOCK}"
     try:
-        while True:
-            try:
-                fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
-            except OSError as err:  # read-only, no permission: name the output, not our lock
-                raise type(err)(err.errno, err.strerror, str(path)) from None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                os.close(fd)
-                raise InputError(f"{path}: output in use by another jaxcilia run (lock {lock.name})") from None
-            try:
-                if os.stat(lock).st_ino == os.fstat(fd).st_ino:
-                    break
-            except FileNotFoundError:
-                pass
-            os.close(fd)  # the holder removed the lock file as we opened it: take a fresh one
+        fd = _take(path, lock)
         _held[key] = [fd, 1]
         try:
             _clean_stale(path)
@@ -228,7 +297,7 @@ def _locked(path: pathlib.Path):
         finally:
             del _held[key]
             with contextlib.suppress(OSError):
-                if os.fstat(fd).st_size == 0:  # our lock files are empty; never remove a user's file
+                if _holder(lock) == (os.getpid(), socket.gethostname()):  # never remove a user's file
                     lock.unlink()
             os.close(fd)
     except BaseException:
@@ -294,6 +363,48 @@ def claim(path, force: bool, *, inputs=(), folder: bool = False, what: str = "ou
         yield path
 
 
+def _side_record(path: pathlib.Path) -> pathlib.Path:
+    return path.parent / f".{path.name}.jaxcilia-side.json"
+
+
+def owned_side_files(path) -> set[str]:
+    """Names of the files beside `path` that jaxcilia wrote as its side files (its record), possibly none."""
+    try:
+        names = json.loads(_side_record(pathlib.Path(path)).read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return set()
+    return {n for n in names if isinstance(n, str) and "/" not in n}
+
+
+def claim_side_files(path, existing, force: bool, resume: bool = False):
+    """Refuse the side files of output `path` (checkpoint data, logs, samples) that are in the way:
+    any that jaxcilia did not write (by the record beside `path`), and, unless `force` or
+    `resume`, any at all. Call it before writing anything."""
+    path, owned = pathlib.Path(path), owned_side_files(path)
+    for f in map(pathlib.Path, existing):
+        if f.name not in owned or f.is_symlink():
+            raise InputError(f"{f}: exists and was not written by jaxcilia; move it away (nothing written)")
+        if not (force or resume):
+            raise InputError(f"{f}: output exists; pass --force to start afresh (nothing written)")
+
+
+def record_side_files(path, names) -> None:
+    """Add `names` (files beside `path`) to its record of side files, before they are written."""
+    path = pathlib.Path(path)
+    names = sorted(owned_side_files(path) | {pathlib.Path(n).name for n in names})
+    with atomic_file(_side_record(path)) as fh:
+        json.dump({"written_by": "jaxcilia", "files": names}, fh, indent=1)
+
+
+def temporary_beside(path) -> pathlib.Path:
+    """A fresh, empty temporary file beside `path`, named as `atomic_file` names its own (so that
+    `claim` removes it if a killed run leaves it), for a program that writes the file itself."""
+    path = pathlib.Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP)
+    os.close(fd)
+    return pathlib.Path(tmp)
+
+
 def _write_marker(folder: pathlib.Path, files):
     text = json.dumps({"written_by": "jaxcilia", "files": sorted(set(files))}, indent=1)
     tmp = folder / f"{MARKER}.{os.getpid()}{_TMP}"
@@ -347,17 +458,30 @@ def _files(folder: pathlib.Path) -> list[str]:
     )
 
 
+def _link_in(folder: pathlib.Path, name: str) -> pathlib.Path | None:
+    """The first symbolic link on the way from `folder` to `folder/name` (`name` itself included), or None."""
+    here = folder
+    for part in pathlib.PurePosixPath(name).parts:
+        here = here / part
+        if here.is_symlink():
+            return here
+    return None
+
+
 def _commit_into(tmp: pathlib.Path, path: pathlib.Path, files: list[str]):
     """Move `files` from `tmp` into the existing jaxcilia folder `path`, removing only the files
     it listed before; a file there that jaxcilia did not write refuses the whole commit."""
     old = owned_files(path) or []
     for f in files:
-        target, parent = path / f, (path / f).parent
+        target = path / f
+        if (link := _link_in(path, f)) is not None:
+            raise InputError(f"{link}: a link in the way of output {f}, not written by jaxcilia; nothing written")
+        parent = target.parent
         while parent != path:
-            if parent.is_symlink() or (parent.exists() and not parent.is_dir()):
+            if parent.exists() and not parent.is_dir():
                 raise InputError(f"{parent}: in the way of output {f} and not written by jaxcilia; nothing written")
             parent = parent.parent
-        if (target.exists() or target.is_symlink()) and f not in old:
+        if target.exists() and f not in old:
             raise InputError(f"{target}: exists and was not written by jaxcilia; move it away (nothing written)")
     _write_marker(path, [*old, *files])  # a crash mid-commit leaves every file listed as ours
     for f in files:
@@ -365,7 +489,7 @@ def _commit_into(tmp: pathlib.Path, path: pathlib.Path, files: list[str]):
         os.replace(tmp / f, path / f)
     for f in set(old) - set(files):
         target = path / f
-        if target.is_file() or target.is_symlink():
+        if _link_in(path, f) is None and target.is_file():  # never through, nor of, a link: jaxcilia writes none
             target.unlink()
         parent = target.parent
         while parent != path:  # folders emptied of our files (figures/)
@@ -392,12 +516,9 @@ def atomic_dir(path: str | os.PathLike, force: bool):
     with _locked(path):
         _check_target(path, force, True, agree=not force)
         tmp = pathlib.Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP))
-        try:
+        try:  # a write that fails anywhere in here (the commit too) is reported against `path`
             _write_marker(tmp, [])  # marks the temporary as ours for `_clean_stale`
-            try:
-                yield tmp
-            except OSError as err:
-                raise _named(err, path) from None
+            yield tmp
             check_interrupt()
             files = _files(tmp)
             problem = _target_problem(path, force, folder=True)  # again, writer only: no collective
@@ -409,6 +530,8 @@ def atomic_dir(path: str | os.PathLike, force: bool):
                 _write_marker(tmp, files)
                 os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
                 os.rename(tmp, path)
+        except OSError as err:
+            raise _named(err, path) from None
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 

@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from .errors import EXIT_PROCESS_FAILED
+from .errors import EXIT_PROCESS_FAILED, InputError
 
 BATCH_AXIS = "batch"
 FAILED_EXIT = EXIT_PROCESS_FAILED
@@ -51,21 +51,65 @@ _GATHERS = itertools.count()
 _LOCAL = contextvars.ContextVar("jaxcilia_process_local", default=False)
 
 
-def _env_int(var: str, default: int | None = None) -> int | None:
+_CLUSTERS = (("SLURM_STEP_NUM_TASKS", ("SLURM_JOB_ID", "SLURM_PROCID", "SLURM_STEP_NODELIST"), "an srun step"),
+             ("OMPI_COMM_WORLD_SIZE", ("OMPI_MCA_orte_hnp_uri", "OMPI_COMM_WORLD_RANK"), "an Open MPI job"))
+"""(task-count variable, the variables a real job sets beside it, the job) of the clusters JAX detects."""
+
+
+def _env_int(var: str, default: int | None = None, low: int = 0) -> int | None:
     value = os.environ.get(var)
     if value is None:
         return default
     try:
-        return int(value)
+        number = int(value)
     except ValueError:
-        raise SystemExit(f"jaxcilia: error: {var} must be an integer, got {value!r}") from None
+        raise InputError(f"{var}={value!r}: must be an integer") from None
+    if number < low:
+        raise InputError(f"{var}={value!r}: must be ≥ {low}")
+    return number
+
+
+def check_environment() -> None:
+    """Refuse an inconsistent or partial multi-process environment (`InputError`, exit 2) before
+    anything joins or starts: counts and timeouts that are not positive integers, a process id
+    not below the process count, a process id or count without `JAX_COORDINATOR_ADDRESS`, an
+    address that is not HOST:PORT, a Slurm or Open MPI task count without the job around it."""
+    count = _env_int("JAX_NUM_PROCESSES", low=1)
+    index = _env_int("JAX_PROCESS_ID")
+    for var in ("JAXCILIA_JOIN_TIMEOUT_S", "JAXCILIA_HEARTBEAT_TIMEOUT_S"):
+        _env_int(var, low=1)
+    address = os.environ.get("JAX_COORDINATOR_ADDRESS")
+    tasks = {var: _env_int(var, low=1) for var, _, _ in _CLUSTERS}
+    in_job = any(tasks[var] is not None and all(v in os.environ for v in needs) for var, needs, _ in _CLUSTERS)
+    if not address:
+        for var in ("JAX_NUM_PROCESSES", "JAX_PROCESS_ID"):
+            if var in os.environ:
+                raise InputError(f"{var} is set but JAX_COORDINATOR_ADDRESS is not: give the coordinator's HOST:PORT "
+                                 "(the same on every process), or unset it for one process")
+    else:
+        host, _, port = address.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise InputError(f"JAX_COORDINATOR_ADDRESS={address!r}: must be HOST:PORT (port 1–65535)")
+        if (count is None or index is None) and not in_job:
+            missing = " and ".join(v for v, n in (("JAX_NUM_PROCESSES", count), ("JAX_PROCESS_ID", index)) if n is None)
+            raise InputError(f"JAX_COORDINATOR_ADDRESS is set but {missing} not: a run outside Slurm or Open MPI "
+                             "needs both on every process")
+    if count is not None and index is not None and index >= count:
+        raise InputError(f"JAX_PROCESS_ID={index}: must be below JAX_NUM_PROCESSES={count} (processes 0 … {count - 1})")
+    for var, needs, job in _CLUSTERS:
+        if (tasks[var] or 1) > 1 and not all(v in os.environ for v in needs):
+            missing = ", ".join(v for v in needs if v not in os.environ)
+            raise InputError(f"{var}={tasks[var]} but {missing} unset: not {job}; start jaxcilia through its "
+                             f"launcher, or unset {var} for one process")
 
 
 def joining() -> bool:
     """Whether the environment asks for a multi-process run: `JAX_COORDINATOR_ADDRESS` is set, or
-    this is one task of a Slurm step (`srun`) or Open MPI job of several tasks."""
+    this is one task of a Slurm step (`srun`) or Open MPI job of several tasks (checked first,
+    `check_environment`)."""
+    check_environment()
     return bool(os.environ.get("JAX_COORDINATOR_ADDRESS")) or any(
-        (_env_int(var) or 1) > 1 for var in ("SLURM_STEP_NUM_TASKS", "OMPI_COMM_WORLD_SIZE"))
+        (_env_int(var) or 1) > 1 for var, _, _ in _CLUSTERS)
 
 
 def join() -> bool:
@@ -76,7 +120,8 @@ def join() -> bool:
     cluster JAX detects (Slurm, Open MPI). Every process must join within
     `JAXCILIA_JOIN_TIMEOUT_S` (default `JOIN_TIMEOUT_S`), and a process silent for
     `JAXCILIA_HEARTBEAT_TIMEOUT_S` (default `HEARTBEAT_TIMEOUT_S`) counts as dead; either
-    failure aborts the survivors (see `run_joined`). Call it before any JAX computation.
+    failure aborts the survivors (see `run_joined`); a join that fails outright exits
+    `FAILED_EXIT` with one line. Call it before any JAX computation.
     """
     if not joining():
         return False
@@ -88,7 +133,8 @@ def join() -> bool:
             initialization_timeout=_env_int("JAXCILIA_JOIN_TIMEOUT_S", JOIN_TIMEOUT_S),
             heartbeat_timeout_seconds=_env_int("JAXCILIA_HEARTBEAT_TIMEOUT_S", HEARTBEAT_TIMEOUT_S))
     except (ValueError, RuntimeError) as err:  # e.g. no coordinator address and no cluster detected
-        raise SystemExit(f"jaxcilia: error: cannot join the multi-process run: {err}".splitlines()[0]) from None
+        print(f"jaxcilia: error: cannot join the multi-process run: {err}".splitlines()[0], file=sys.stderr)
+        raise SystemExit(FAILED_EXIT) from None
     return True
 
 

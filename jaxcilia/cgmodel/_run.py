@@ -13,8 +13,8 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-from tqdm.auto import tqdm
 
+from .. import _progress
 from .._io import atomic_file, refuse_existing
 from ..dpd import Simulation
 from ..dpd._rigid import body_kinetic_temperature
@@ -91,7 +91,7 @@ class TipRun:
     def sample(self, n_samples: int, every: int, chunk: int = 1000, progress=False):
         """Advance `n_samples × every` steps; return (tips (n, 3) r_c, body k_BT (n,))."""
         tips, temps = [], []
-        with tqdm(total=n_samples, disable=not progress, unit="sample") as bar:
+        with _progress.bar(n_samples, "dpd", unit="sample", enabled=progress) as bar:
             done = 0
             while done < n_samples:
                 n = min(chunk, n_samples - done)

@@ -75,11 +75,14 @@ def _one_line(text) -> str:
 
 
 _SYSTEM_ERRNOS = {errno.ENOSPC: "disk full", errno.EROFS: "read-only", errno.EACCES: "permission denied",
-                  errno.EPERM: "permission denied", errno.EDQUOT: "disk quota exceeded"}
+                  errno.EPERM: "permission denied", errno.EDQUOT: "disk quota exceeded",
+                  errno.ENOTDIR: "a parent is not a folder", errno.ENAMETOOLONG: "file name too long",
+                  errno.ELOOP: "too many levels of links", errno.EISDIR: "is a folder", errno.EFBIG: "file too large"}
 
 
 def _system_error(err: OSError) -> str | None:
-    """One line for a refused write (full disk, read-only, no permission), or None for other errors."""
+    """One line for a refused write (full disk, read-only, no permission, a path the system cannot
+    hold: a parent that is a file, a name too long), or None for other errors."""
     text = _one_line(err)
     if err.errno in _SYSTEM_ERRNOS:
         where = err.filename or "output"

@@ -7,9 +7,12 @@ restart file every `checkpoint_every` samples, and resumes from it. One rank run
 under the `mpiexec` of the `mpich` wheel, with the same commands written as a script.
 
 Checkpoint layout for `checkpoint=PATH`: PATH (the restart file, replaced atomically),
-PATH.data and PATH.in (the exported system and the last script), and PATH.tips.<step>.txt
-(the samples of the segment that started at <step>). On resume, the samples up to the restart
-file's step are kept and the run continues from it with fresh seeds (seed + step).
+PATH.data, PATH.in and PATH.log (the exported system, the last script and LAMMPS's log of a
+multi-rank run), and PATH.tips.<step>.txt (the samples of the segment that started at <step>).
+On resume, the samples up to the restart file's step are kept and the run continues from it
+with fresh seeds (seed + step). The side files are part of the output (docs/contract.md §7):
+one in the way is refused unless jaxcilia wrote it (`_io.claim_side_files`), and, when not
+resuming, unless `force`.
 """
 
 import ctypes
@@ -20,14 +23,15 @@ import os
 import pathlib
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 import tempfile
 import threading
 
 import numpy as np
-from tqdm.auto import tqdm
 
+from .. import _io, _progress
 from ..cgmodel._builder import CGCilium
 from ..errors import InputError
 from ._export import export
@@ -63,8 +67,9 @@ def lammps_instance(log="none"):
     return lammps.lammps(cmdargs=["-screen", "none", "-log", str(log), "-nocite"])
 
 
-def _executables(launcher):
-    """(launcher argv, lmp binary, environment) for a multi-rank run."""
+def _executables(launcher, ranks):
+    """(launcher argv, lmp binary, environment) for a multi-rank run; `InputError` for a launcher
+    that is not there, or more ranks than this machine's cores under the default `mpiexec`."""
     import lammps
 
     lmp = pathlib.Path(lammps.__file__).parent / "lmp"
@@ -78,6 +83,11 @@ def _executables(launcher):
     env = dict(os.environ)
     env["LD_LIBRARY_PATH"] = ":".join(p for p in (libdir, env.get("LD_LIBRARY_PATH", "")) if p)
     argv = shlex.split(launcher) if launcher is not None else [str(mpiexec), "-n"]
+    if not argv or shutil.which(argv[0]) is None:
+        raise InputError(f"launcher: {launcher!r}: no such program on PATH (e.g. 'srun --mpi=pmi2 -n', 'mpirun -np')")
+    if launcher is None and ranks > (cores := len(os.sched_getaffinity(0))):
+        raise InputError(f"ranks: {ranks} ranks on the {cores} cores of this machine: mpiexec runs every rank "
+                         "here; give at most that many, or a --launcher that spans several machines")
     return argv, str(lmp), env
 
 
@@ -171,18 +181,23 @@ def simulate(model: CGCilium, n_samples: int, every: int, *, seed: int = 1, rank
         raise InputError(f"{checkpoint}: checkpoint does not exist (drop resume to start afresh)")
     if not resume and checkpoint.exists() and not force:
         raise InputError(f"{checkpoint}: checkpoint exists; resume it, or pass --force to start afresh")
+    launch = _executables(launcher, ranks) if ranks > 1 else None
     try:
         start = _restart_step(checkpoint) if resume else 0
         pattern = f"{glob.escape(str(checkpoint))}.tips.*.txt"
+        data, script, log = (pathlib.Path(f"{checkpoint}.{ext}") for ext in ("data", "in", "log"))
+        tips_file = f"{checkpoint}.tips.{start}.txt"
+        ours = [tips_file, *([] if resume else [data]), *([script, log] if ranks > 1 else [])]
+        _io.claim_side_files(checkpoint, [p for p in (*ours, *([] if resume else glob.glob(pattern)))
+                                          if os.path.lexists(p)], force, resume)
+        _io.record_side_files(checkpoint, ours)
         if not resume:
             for old in glob.glob(pattern):
                 os.remove(old)
         prior = _read_samples(pattern, start)
         ex = export(model, seed=seed + start)
-        data = pathlib.Path(f"{checkpoint}.data")
         if not resume:
             data.write_text(ex.data)
-        tips_file = f"{checkpoint}.tips.{start}.txt"
         tbb = "c_tbb" if model.system.body is not None else "v_tbb"
         source = f"read_restart {checkpoint}" if resume else f"read_data {data}"
         head = ex.setup(source) + ex.dynamics + ex.observe + [
@@ -193,8 +208,9 @@ def simulate(model: CGCilium, n_samples: int, every: int, *, seed: int = 1, rank
             chunks.append(min(checkpoint_every, left))
             left -= chunks[-1]
         runner = _in_process if ranks == 1 else _mpiexec
-        with tqdm(total=n_samples, initial=len(prior), disable=not progress, unit="sample") as bar:
-            runner(head, chunks, every, checkpoint, bar, ranks=ranks, timeout_s=timeout_s, launcher=launcher)
+        with _progress.bar(n_samples, "lammps", unit="sample", enabled=progress) as bar:
+            bar.update(len(prior))
+            runner(head, chunks, every, checkpoint, bar, ranks=ranks, timeout_s=timeout_s, launch=launch)
         rows = _read_samples(pattern, np.inf)[:n_samples]
     finally:
         if tmp is not None:
@@ -205,28 +221,39 @@ def simulate(model: CGCilium, n_samples: int, every: int, *, seed: int = 1, rank
 
 def _in_process(head, chunks, every, checkpoint, bar, **_):
     lmp = lammps_instance()
+    tmp = _io.temporary_beside(checkpoint)
     try:
         lmp.commands_list(head)
         for n in chunks:
             lmp.command(f"run {n * every}")
-            lmp.command(f"write_restart {checkpoint}.tmp")
-            os.replace(f"{checkpoint}.tmp", checkpoint)
+            lmp.command(f"write_restart {tmp}")
+            os.replace(tmp, checkpoint)
             bar.update(n)
     except Exception as e:
         raise RuntimeError(f"LAMMPS failed: {e}") from e
     finally:
         lmp.close()
+        tmp.unlink(missing_ok=True)
 
 
-def _mpiexec(head, chunks, every, checkpoint, bar, *, ranks, timeout_s, launcher):
-    argv, lmp, env = _executables(launcher)
+def _mpiexec(head, chunks, every, checkpoint, bar, *, ranks, timeout_s, launch):
+    argv, lmp, env = launch
+    tmp = _io.temporary_beside(checkpoint)
     body = []
     for k, n in enumerate(chunks):
-        body += [f"run {n * every}", f"write_restart {checkpoint}.tmp",
-                 f"shell mv {checkpoint}.tmp {checkpoint}", f'print "JAXCILIA_SAMPLES {n}"']
+        body += [f"run {n * every}", f"write_restart {tmp}",
+                 f"shell mv {tmp} {checkpoint}", f'print "JAXCILIA_SAMPLES {n}"']
     script = pathlib.Path(f"{checkpoint}.in")
     script.write_text("\n".join(head + body) + "\n")
     cmd = [*argv, str(ranks), lmp, "-in", str(script), "-log", f"{checkpoint}.log", "-nocite"]
+    try:
+        _watch(cmd, env, bar, timeout_s)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _watch(cmd, env, bar, timeout_s):
+    """Run the launcher's `cmd`, moving `bar` on LAMMPS's sample lines (its last lines in the error)."""
     tail = []
     with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env) as proc:
         watchdog = threading.Timer(timeout_s, proc.kill) if timeout_s is not None else None

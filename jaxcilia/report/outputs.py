@@ -11,6 +11,7 @@ import pathlib
 import warnings
 
 import arviz as az
+import numpy as np
 import pandas as pd
 
 from .. import params as P
@@ -112,6 +113,7 @@ def load(directory) -> Fit:
         calibration = (None if meta.get("calibration_csv") is None
                        else pd.read_csv(io.StringIO(meta["calibration_csv"]), dtype={"session": str}))
         reference_length_um = meta.get("reference_length_um")
+        _check_stored_cohort(cohort, idata, nc)
         for name in ("cilium_stiffness", "contrasts"):  # recomputed from the posterior
             if name in idata.groups():
                 delattr(idata, name)
@@ -128,6 +130,24 @@ def load(directory) -> Fit:
         raise InputError(f"{lsq_csv}: missing column(s) {', '.join(absent)}; is it a `jaxcilia fit` lsq.csv?")
     return Fit(idata, cohort, settings, sampler, base, lsq_table, comparison, others, info, calibration,
                reference_length_um)
+
+
+def _check_stored_cohort(cohort, idata, nc: pathlib.Path):
+    """Refuse a stored cohort that is not the one the posterior was drawn from (an edited file):
+    its cilia, groups, sessions, lengths and MSD∞ must be the posterior's own."""
+    coords, data = idata.posterior.coords, idata.constant_data
+    labels = {"cilium": cohort.cilium_ids, "group": cohort.groups, "session": cohort.sessions}
+    numbers = {"length_um": (data["length_obs_um"], cohort.length_um),
+               "msd_inf_um2": (idata.observed_data["msd_inf_um2"], cohort.msd_inf_um2),
+               "treatment": (data["group_index"], cohort.group_index)}
+    for dim, values in labels.items():
+        if ([str(v) for v in coords[dim].values] if dim in coords else []) != list(values):
+            raise InputError(f"{nc}: the stored cohort's {dim}s differ from the posterior's (an edited file?); "
+                             "fit the cohort again")
+    for column, (stored, values) in numbers.items():
+        if np.shape(stored) != np.shape(values) or not np.allclose(stored, values, rtol=1e-9, atol=0):
+            raise InputError(f"{nc}: the stored cohort's {column} differs from the posterior's (an edited file?); "
+                             "fit the cohort again")
 
 
 def _netcdf_bytes(idata) -> bytes:
