@@ -37,6 +37,7 @@ BENCH_SHORT := \
 	"calibration.py --quick --sbc-draws 20 --cohorts 1 --n-per-group 10 --tag short" \
 	"design.py --cohorts 1 --warmup 200 --samples 200" \
 	"multiprocess.py --cohorts 2 --processes 1 2 --n-per-group 5" \
+	"cohort_scale.py --sizes 100 1000 --warmup 50 --samples 50" \
 	"dpd.py validate --box 5 --steps 2000" \
 	"dpd.py speed --sizes 3000 --steps 50 --skins 0.3" \
 	"dpd.py viscosity --box 4 --steps 2000 --nemd-steps 2000 --blocks 4" \

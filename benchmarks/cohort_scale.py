@@ -1,0 +1,119 @@
+"""How `jaxcilia fit` grows with the cohort: time, memory and the cost of one gradient from 100 to
+10,000 cilia (issue 30 item 5; target: 10,000 cilia with small sampler settings in under 3 min
+on 2 cores).
+
+Each size runs in a fresh Python process on one host device per core (as the `jaxcilia`
+command sets up) with its own empty compilation cache, on a synthetic cohort of three groups
+(`inference.synthetic.simulate_cohort`). The child times every stage of the fit and of writing
+its folder — least squares, NUTS, predictive draws, the LOO integral, the summary, `save`
+(report, figures, posterior.nc) — and the compiled gradient of the model's potential (the
+median of repeated calls after a warm-up call). Peak memory is the child's maximum resident
+set. The peer of every size is the smallest one: the table gives each stage's time and the
+gradient's cost per cilium relative to it, so linear growth reads 1.0 and a super-linear
+stage stands out.
+
+Usage: python benchmarks/cohort_scale.py [--sizes 100 1000 10000] [--warmup 100] [--samples 100] [--chains 2]
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+
+from jaxcilia.__main__ import host_cores
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+CHILD = r"""
+import functools, json, resource, sys, tempfile, time
+import jax
+jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_compilation_cache_dir", sys.argv[1])
+import numpy as np
+from numpyro.infer.util import potential_energy
+from jaxcilia.inference import fitting, posterior, sampler, synthetic
+from jaxcilia.report import save
+
+n, warmup, samples, chains = map(int, sys.argv[2:6])
+stages = {}
+def timed(module, name, label):
+    inner = getattr(module, name)
+    @functools.wraps(inner)
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        out = jax.block_until_ready(inner(*args, **kwargs))
+        stages[label] = stages.get(label, 0.0) + time.perf_counter() - start
+        return out
+    setattr(module, name, wrapper)
+for module, name, label in ((fitting.lsq, "paper_protocol", "least squares"), (posterior, "run_nuts", "NUTS"),
+                            (posterior, "prior_predictive", "predictive"), (posterior, "posterior_predictive", "predictive"),
+                            (posterior, "integrated_log_likelihood", "LOO integral")):
+    timed(module, name, label)
+groups = len(synthetic.PAPER_VALUES)
+cohort = synthetic.simulate_cohort(np.random.default_rng(0), n_per_group=-(-n // groups))[:n]
+cohort["cilium_id"] = [f"c{i:05d}" for i in range(len(cohort))]
+start = time.perf_counter()
+fit = fitting.fit(cohort, chains=chains, warmup=warmup, samples=samples, compare=False, progress_bar=False)
+stages["fit"] = time.perf_counter() - start
+start = time.perf_counter()
+fit.summary()
+stages["summary"] = time.perf_counter() - start
+start = time.perf_counter()
+save(fit, tempfile.mkdtemp() + "/out")
+stages["save (report)"] = time.perf_counter() - start
+
+key = sampler.ModelKey(fit.settings, len(fit.cohort.groups), len(fit.cohort.sessions))
+data = {**posterior._model_inputs(fit.cohort, fit.settings), "base": fit.base,
+        "msd_obs_um2": jax.numpy.asarray(fit.cohort.msd_inf_um2)}
+with jax.numpy_dtype_promotion("standard"):
+    z = jax.tree.map(lambda v: v[0], sampler.initial_points(jax.random.PRNGKey(0), data, key=key, chains=1))
+    grad = jax.jit(jax.grad(lambda z, data: potential_energy(sampler.bound_model(key), (), data, z)))
+    jax.block_until_ready(grad(z, data))
+    times = []
+    for _ in range(30):
+        start = time.perf_counter()
+        jax.block_until_ready(grad(z, data))
+        times.append(time.perf_counter() - start)
+stages["gradient"] = float(np.median(times))
+print(json.dumps({"n": len(cohort), "stages": stages,
+                  "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+SHOWN = ("least squares", "NUTS", "predictive", "LOO integral", "fit", "summary", "save (report)")
+
+
+def measure(n: int, warmup: int, samples: int, chains: int) -> dict:
+    env = os.environ | {"XLA_FLAGS": f"--xla_force_host_platform_device_count={host_cores()}",
+                        "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
+    with tempfile.TemporaryDirectory() as cache:
+        out = subprocess.run([sys.executable, "-c", CHILD, cache, str(n), str(warmup), str(samples), str(chains)],
+                             env=env, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        raise SystemExit(f"n = {n}: the fit failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 3000, 10000])
+    ap.add_argument("--warmup", type=int, default=100)
+    ap.add_argument("--samples", type=int, default=100)
+    ap.add_argument("--chains", type=int, default=2)
+    args = ap.parse_args()
+    print(f"{args.chains} chains × ({args.warmup} warmup + {args.samples} samples), {host_cores()} cores, "
+          f"load {os.getloadavg()[0]:.1f}")
+    rows = [measure(n, args.warmup, args.samples, args.chains) for n in sorted(args.sizes)]
+    peer = rows[0]
+    print(f"{'cilia':>7} " + " ".join(f"{s:>13}" for s in SHOWN) + f" {'peak MB':>8} {'grad ms':>8} {'grad/cilium vs peer':>20}")
+    for r in rows:
+        per = (r["stages"]["gradient"] / r["n"]) / (peer["stages"]["gradient"] / peer["n"])
+        print(f"{r['n']:>7} " + " ".join(f"{r['stages'].get(s, 0.0):>12.1f}s" for s in SHOWN)
+              + f" {r['maxrss_mb']:>8.0f} {1e3 * r['stages']['gradient']:>8.3f} {per:>20.2f}")
+    print(f"load at the end {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
