@@ -30,21 +30,80 @@ import threading
 from .errors import InputError
 
 
-def read_csv_table(source, name: str, what: str = "file"):
+def read_csv_table(source, name: str, what: str = "file", **options):
     """A CSV file as a table of strings (or a DataFrame, copied); one-line `InputError`s naming `name`.
 
-    Every value stays a string (`keep_default_na=False`), so the caller validates and names each field.
+    Every value stays a string (`keep_default_na=False`), so the caller validates and names each
+    field. The file is decoded by `csv_text` and its header checked by `distinct_columns`;
+    `options` go to `pandas.read_csv`.
     """
+    import io
+
     import pandas as pd
 
     if isinstance(source, pd.DataFrame):
+        distinct_columns(name, [str(c) for c in source.columns])
         return source.copy()
     if not pathlib.Path(os.fspath(source)).is_file():
         raise InputError(f"{name}: no such {what}")
+    text = csv_text(source, name)
+    distinct_columns(name, csv_header(text))
     try:
-        return pd.read_csv(source, dtype=str, keep_default_na=False)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        return pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False, **options)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError) as err:
         raise InputError(f"{name}: not a readable CSV table ({err})") from None
+
+
+def csv_text(path, name: str, max_bytes: int | None = None) -> str:
+    """A CSV file's text as labs save it: UTF-8 with or without Excel's byte-order mark, UTF-16 with
+    its mark, else Windows-1252/Latin-1 (Excel's Western "CSV"); CR, LF and CRLF line ends alike.
+
+    `max_bytes`: decode only the file's start (enough for its header). Raises `InputError`
+    naming `name` and the encoding for a file that is none of these.
+    """
+    import codecs
+
+    with open(os.fspath(path), "rb") as fh:
+        raw = fh.read(-1 if max_bytes is None else max_bytes)
+    if raw.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+        try:
+            return raw.decode("utf-16")
+        except UnicodeDecodeError as err:
+            raise InputError(f"{name}: starts with a UTF-16 byte-order mark but is not UTF-16 (byte {err.start}); "
+                             "save it as CSV UTF-8") from None
+    if raw.startswith(codecs.BOM_UTF8):
+        try:
+            return raw[len(codecs.BOM_UTF8):].decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise InputError(f"{name}: starts with a UTF-8 byte-order mark but is not UTF-8 (byte {err.start + 3}); "
+                             "save it as CSV UTF-8") from None
+    if b"\x00" in raw:
+        raise InputError(f"{name}: holds NUL bytes (UTF-16 or UTF-32 without a byte-order mark, or not a text "
+                         "file); save it as CSV UTF-8")
+    for encoding in ("utf-8", "cp1252"):
+        try:
+            return raw.decode(encoding)
+        except UnicodeDecodeError:
+            pass
+    return raw.decode("latin-1")  # every byte is a Latin-1 character
+
+
+def csv_header(text: str) -> list[str]:
+    """The column names of a CSV text's first row, stripped."""
+    import csv
+
+    return [c.strip() for c in next(csv.reader(text.splitlines()[:1]), [])]
+
+
+def distinct_columns(name: str, columns) -> None:
+    """Refuse a table whose header names one column twice (blank names, Excel's trailing empty columns, aside)."""
+    seen: dict[str, int] = {}
+    for i, c in enumerate(columns, start=1):
+        c = str(c).strip()
+        if c and c in seen:
+            raise InputError(f"{name}: column {c!r} appears twice in the header (columns {seen[c]} and {i}); "
+                             "keep one")
+        seen.setdefault(c, i)
 
 
 def _sharding():

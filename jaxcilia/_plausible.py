@@ -20,6 +20,11 @@ SAMPLE_RATE_HZ = (100.0, 1e8)
 POSITION_RMS_UM = (1e-5, 5.0)
 """The rms tip excursion per axis about its mean, µm: the trap's linear range is ~0.3 µm, so
 more than 5 is nm (or β in nm per unit); under 0.01 nm is m."""
+K_TRAP_PN_PER_UM = (1e-3, 1e4)
+"""An optical trap's stiffness, pN/µm (traps are ~0.01–1000 pN/µm; 1.55e7 is pN/m, 1.55e-5 N/m)."""
+BETA_UM = (1e-3, 50.0)
+"""A detector sensitivity β, µm per unit of the sum-normalised signal (a bead or tip moves the
+signal by ~1 per ~0.1–1 µm; 500 is nm per unit)."""
 
 
 def _where(where: str, field: str) -> str:
@@ -58,6 +63,30 @@ def sample_rate_hz(where: str, field: str, x: float) -> float:
     if not lo <= x <= hi:
         hint = " (looks like kHz: give Hz)" if x < lo else " (no QPD samples that fast)"
         raise InputError(f"{_where(where, field)} = {x:g} is implausible for a sample rate in Hz (expected {lo:g}–{hi:g}){hint}")
+    return x
+
+
+def trap_stiffness(where: str, field: str, x: float, cause: str = "") -> float:
+    """Refuse a k_T (pN/µm) outside `K_TRAP_PN_PER_UM`; `cause` names the input most likely responsible."""
+    lo, hi = K_TRAP_PN_PER_UM
+    if not (x > 0 and math.isfinite(x)):
+        raise InputError(f"{_where(where, field)} = {x:g}: a trap stiffness must be positive, pN/µm")
+    if not lo <= x <= hi:
+        hint = cause or (" (looks like pN/m: divide by 1e6)" if x > hi else " (looks like N/m or pN/nm: give pN/µm)")
+        raise InputError(f"{_where(where, field)} = {x:g} is implausible for an optical trap in pN/µm "
+                         f"(expected {lo:g}–{hi:g}){hint}")
+    return x
+
+
+def sensitivity_um(where: str, field: str, x: float, cause: str = "") -> float:
+    """Refuse a β (µm per unit signal) outside `BETA_UM`; `cause` names the input most likely responsible."""
+    lo, hi = BETA_UM
+    if not (x > 0 and math.isfinite(x)):
+        raise InputError(f"{_where(where, field)} = {x:g}: a detector sensitivity must be positive, µm per unit signal")
+    if not lo <= x <= hi:
+        hint = cause or (" (looks like nm per unit: give µm)" if x > hi else " (looks like mm or m per unit: give µm)")
+        raise InputError(f"{_where(where, field)} = {x:g} is implausible for a detector sensitivity in µm per unit "
+                         f"signal (expected {lo:g}–{hi:g}){hint}")
     return x
 
 

@@ -19,7 +19,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
+from .. import _validate as validate
 from .. import _x64  # noqa: F401
+from ..errors import InputError
 from ..sharding import batch_mesh, map_batch, padded_size
 
 _LADDER = (8, 9, 10, 12, 15)
@@ -156,15 +158,20 @@ def msd(r, sample_rate_hz: float | None = None, *, lags: Int[ArrayLike, " n_lags
     Returns:
         `MSD(lag_s, msd_um2)`, NumPy arrays; MSD(0) = 0 and it equals the direct O(N²) sum to
         ~1e-13 of its largest value at every lag (`exact_msd`).
+
+    Raises:
+        InputError: r not real, finite (N,) or (N, d) with 2 ≤ N and d ≤ N (a transposed array is
+            named as such), a sample rate not positive, lags outside 0 … N − 1 (`jaxcilia._validate`).
     """
     if sample_rate_hz is None and hasattr(r, "xy_um"):
         r, sample_rate_hz = r.xy_um, r.sample_rate_hz
-    if sample_rate_hz is None or not float(sample_rate_hz) > 0:
-        raise ValueError(f"msd needs a positive sample_rate_hz (or a Trace), got {sample_rate_hz!r}")
-    values = np.asarray(exact_msd(r, per_axis=not summed, lags=lags))
-    n = np.shape(r)[0]
-    lag = np.arange(n) if lags is None else np.asarray(lags)
-    return MSD(lag / float(sample_rate_hz), values)
+    if sample_rate_hz is None:
+        raise InputError("argument sample_rate_hz: required unless r is a Trace", where="msd")
+    rate = validate.number("msd", "argument sample_rate_hz", sample_rate_hz, positive=True)
+    r = validate.samples("msd", "argument r", r)
+    lag = np.arange(r.shape[0]) if lags is None else validate.lags("msd", "argument lags", lags, r.shape[0])
+    values = np.asarray(exact_msd(r, per_axis=not summed, lags=None if lags is None else lag))
+    return MSD(lag / rate, values)
 
 
 @functools.partial(jax.jit, static_argnames=("fft_n", "per_axis", "lanes", "mesh"))

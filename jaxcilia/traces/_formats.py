@@ -8,7 +8,7 @@ import pathlib
 
 import numpy as np
 
-from .._io import atomic_file
+from .._io import atomic_file, csv_header, csv_text, distinct_columns
 from ..errors import InputError
 from ._metadata import METADATA_KEYS
 
@@ -102,9 +102,13 @@ def _pick(where: str, available: list[str], channels, joiner) -> dict:
 
 
 def _read_csv(path: pathlib.Path, channels):
+    import io
+
     import pandas as pd
 
-    table = pd.read_csv(path, dtype=np.float64, engine="c", float_precision="round_trip")
+    text = csv_text(path, str(path))
+    distinct_columns(str(path), csv_header(text))
+    table = pd.read_csv(io.StringIO(text), dtype=np.float64, engine="c", float_precision="round_trip")
     table.columns = [str(c).strip() for c in table.columns]
     chosen = _pick(str(path), list(table.columns), channels, lambda n: n)
     return {k: table[cols].to_numpy(np.float64) for k, cols in chosen.items()}, {}

@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .._io import atomic_file, refuse_existing
+from .._io import atomic_file, csv_header, csv_text, read_csv_table, refuse_existing
 from ..errors import InputError
 from . import SUFFIXES
 from ._metadata import clean_metadata, missing
@@ -20,17 +20,14 @@ def read_manifest(path: str | os.PathLike) -> list[dict]:
 
     Required columns: `trace_file, cilium_id, treatment, length_um, sample_rate_hz`;
     optional: `qpd_sensitivity_um, session, channels, temperature_c, quadrant_order,
-    recording`. Empty cells are dropped; fields are CSV (quote a cell holding commas).
+    recording`. Empty cells are dropped; fields are CSV (quote a cell holding commas); the file
+    may be saved as Excel saves it (`_io.csv_text`: a byte-order mark, CRLF, Windows-1252).
     Raises `InputError` naming the manifest, row (1 = first data row) and field for a missing
-    column or cell, a bad value or a repeated `cilium_id` (allowed once per `recording`).
+    column or cell, a column named twice, a bad value or a repeated `cilium_id` (allowed once
+    per `recording`).
     """
-    import pandas as pd
-
     path = pathlib.Path(path)
-    try:
-        table = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
-    except Exception as err:
-        raise InputError(f"{path}: unreadable manifest ({type(err).__name__}: {err})") from None
+    table = read_csv_table(path, str(path), "manifest", skipinitialspace=True)
     table.columns = [str(c).strip() for c in table.columns]
     absent = [c for c in MANIFEST_REQUIRED if c not in table.columns]
     if absent:
@@ -61,9 +58,7 @@ def _is_manifest(path) -> bool:
     path = pathlib.Path(path)
     if path.suffix.lower() != ".csv" or not path.is_file():
         return False
-    with open(path) as fh:
-        header = fh.readline()
-    return "trace_file" in [c.strip() for c in header.split(",")]
+    return "trace_file" in csv_header(csv_text(path, str(path), max_bytes=1 << 16))
 
 
 def _folder(path: pathlib.Path) -> list[tuple[str, dict | None]]:

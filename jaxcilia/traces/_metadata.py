@@ -6,6 +6,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from .. import _plausible as plausible
+from .. import _validate as validate
 from ..errors import InputError
 from ._qpd import parse_quadrant_order
 
@@ -32,13 +33,7 @@ def missing(value) -> bool:
 
 
 def _float(where: str, field: str, value, *, positive: bool) -> float:
-    try:
-        x = float(np.asarray(value).item()) if not isinstance(value, str) else float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: field {field}: not a number ({value!r})") from None
-    if not math.isfinite(x) or (positive and x <= 0):
-        raise InputError(f"{where}: field {field}: must be {'positive and ' if positive else ''}finite, got {x!r}")
-    return x
+    return validate.number(where, f"field {field}", value, positive=positive, text=True)
 
 
 def _sensitivity(where: str, value) -> tuple[float, float]:
@@ -48,9 +43,7 @@ def _sensitivity(where: str, value) -> tuple[float, float]:
         parts = list(np.atleast_1d(np.asarray(value)))
     if len(parts) not in (1, 2):
         raise InputError(f"{where}: field qpd_sensitivity_um: need one value or one per axis, got {value!r}")
-    beta = [_float(where, "qpd_sensitivity_um", p, positive=False) for p in parts]
-    if any(b == 0 for b in beta):
-        raise InputError(f"{where}: field qpd_sensitivity_um: must be nonzero, got {value!r}")
+    beta = [validate.number(where, "field qpd_sensitivity_um", p, nonzero=True, text=True) for p in parts]
     return (beta[0], beta[-1])
 
 

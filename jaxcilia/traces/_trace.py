@@ -43,6 +43,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from .. import _plausible as plausible
+from .. import _validate as validate
 from .._io import refuse_existing
 from ..errors import InputError
 from ..units import EXPERIMENT_TEMPERATURE_C
@@ -100,20 +101,7 @@ def _validate_data(where: str, data: dict) -> tuple[str, np.ndarray]:
         raise InputError(f"{where}: field qpd/xysum/xy_um: need exactly one of qpd (N×4 volts), xysum (N×3 volts: "
                          "X, Y, SUM) or xy_um (N×2 µm)")
     (key, array), = data.items()
-    array = np.asarray(array)
-    width = len(COLUMNS[key])
-    if array.ndim != 2 or array.shape[1] != width or not np.issubdtype(array.dtype, np.number):
-        raise InputError(f"{where}: field {key}: expected a numeric N×{width} array, got shape {array.shape}")
-    array = array.astype(np.float64)
-    if array.shape[0] < 2:
-        raise InputError(f"{where}: field {key}: needs at least 2 samples, has {array.shape[0]}")
-    bad = ~np.isfinite(array)
-    if bad.any():
-        row, col = np.argwhere(bad)[0]
-        raise InputError(
-            f"{where}: field {key}: {int(bad.sum())} non-finite sample(s) (NaN/inf), first at sample {row}, column {col}"
-        )
-    return key, array
+    return key, validate.samples(where, f"field {key}", array, width=len(COLUMNS[key]))
 
 
 def read_trace(path: str | os.PathLike, manifest_row: Mapping | None = None, *,

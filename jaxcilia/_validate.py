@@ -1,0 +1,97 @@
+"""The one check of a numeric input, for every entry point (docs/contract.md §6.1).
+
+Arrays must be real numbers (not bool, complex, text or objects), finite, of the documented
+shape and orientation and long enough; scalars real, finite (and positive where asked). The
+physical ranges and their unit-mistake hints are `_plausible`'s. Every refusal is an
+`InputError` "WHERE: FIELD: what is wrong", WHERE the file, row or function, FIELD the field,
+column, option or argument.
+"""
+
+import math
+
+import numpy as np
+
+from .errors import InputError
+
+
+def _dtype_problem(dtype: np.dtype) -> str | None:
+    if dtype == np.bool_:
+        return "boolean values, not numbers"
+    if np.issubdtype(dtype, np.complexfloating):
+        return "complex values: samples and parameters are real"
+    if not np.issubdtype(dtype, np.number):
+        return f"not numeric (dtype {dtype})"
+    return None
+
+
+def number(where: str, field: str, value, *, positive: bool = False, nonzero: bool = False,
+           text: bool = False) -> float:
+    """`value` (a real number or a one-element array; with `text`, also a numeric text, as files
+    hold) as a finite float. Refuses bool, complex, None, NaN/inf, and (when asked) values ≤ 0 or 0.
+    """
+    if text and isinstance(value, (bytes, np.bytes_)):
+        value = value.decode("utf-8", "replace")
+    elif text and isinstance(value, np.ndarray) and value.dtype.kind in "USO" and value.size == 1:
+        return number(where, field, value.reshape(()).item(), positive=positive, nonzero=nonzero, text=text)
+    if text and isinstance(value, str):
+        try:
+            x = float(value.strip())
+        except ValueError:
+            raise InputError(f"{field}: not a number ({value!r})", where=where) from None
+    else:
+        a = np.asarray(value) if value is not None else np.asarray(np.nan, dtype=object)
+        problem = _dtype_problem(a.dtype) if value is not None else "missing"
+        if problem is None and a.size != 1:
+            problem = f"one number expected, got shape {a.shape}"
+        if problem is not None:
+            raise InputError(f"{field}: {problem} ({value!r})", where=where)
+        x = float(a.reshape(()))
+    if not math.isfinite(x) or (positive and x <= 0) or (nonzero and x == 0):
+        want = "positive and finite" if positive else "nonzero and finite" if nonzero else "finite"
+        raise InputError(f"{field}: must be {want}, got {x!r}", where=where)
+    return x
+
+
+def samples(where: str, field: str, value, *, width: int | None = None, min_samples: int = 2) -> np.ndarray:
+    """`value` as a finite float64 array of N ≥ `min_samples` samples: (N, width), or (N,) / (N, d).
+
+    A (width, N) array, or a (d, N) one with d > N and d > 3 axes, is refused as transposed (the hint names `.T`).
+    """
+    a = np.asarray(value)
+    problem = _dtype_problem(a.dtype)
+    if problem is not None:
+        raise InputError(f"{field}: {problem}", where=where)
+    want = f"N × {width}" if width else "(N,) or (N, d)"
+    if width is not None:
+        if a.ndim == 2 and a.shape[0] == width and a.shape[1] != width:
+            raise InputError(f"{field}: shape {a.shape} looks transposed: samples go in rows, {want} (pass .T)", where=where)
+        if a.ndim != 2 or a.shape[1] != width:
+            raise InputError(f"{field}: expected a numeric {want} array, got shape {a.shape}", where=where)
+    elif a.ndim == 2 and a.shape[1] > max(a.shape[0], 3):
+        raise InputError(f"{field}: shape {a.shape} looks transposed: samples go in rows, (N, d) with N ≥ d "
+                         "(pass .T)", where=where)
+    elif a.ndim not in (1, 2):
+        raise InputError(f"{field}: expected {want} samples, got shape {a.shape}", where=where)
+    if a.shape[0] < min_samples:
+        raise InputError(f"{field}: needs at least {min_samples} samples, has {a.shape[0]}", where=where)
+    a = a.astype(np.float64)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        first = np.argwhere(bad)[0]
+        at = f"sample {first[0]}" + (f", column {first[1]}" if a.ndim == 2 else "")
+        raise InputError(f"{field}: {int(bad.sum())} non-finite sample(s) (NaN/inf), first at {at}", where=where)
+    return a
+
+
+def lags(where: str, field: str, value, n_samples: int) -> np.ndarray:
+    """Integer lags 0 ≤ τ < `n_samples` (samples), as int64."""
+    a = np.asarray(value)
+    if a.dtype == np.bool_ or not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
+        raise InputError(f"{field}: integer lags in samples expected (dtype {a.dtype})", where=where)
+    if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)) or not np.all(a == np.round(a)):
+        raise InputError(f"{field}: a non-empty 1-D array of whole numbers of samples expected", where=where)
+    out = a.astype(np.int64)
+    if out.min() < 0 or out.max() >= n_samples:
+        raise InputError(f"{field}: lags must lie in 0 … {n_samples - 1} samples (the trajectory has {n_samples}), "
+                         f"got {out.min()} … {out.max()}", where=where)
+    return out
