@@ -1,7 +1,7 @@
 """The cohort table (docs/contract.md §3): read, validate and index it for the fits.
 
 One row per cilium: `cilium_id`, `treatment`, `length_um`, `msd_inf_um2`, optionally
-`msd_inf_se_um2`, `session`, `trace_file` (the schema and its row checks:
+`msd_inf_se_um2`, `session`, `trace_file`, `temperature_c` (the schema and its row checks:
 `jaxcilia.traces.check_cohort_row`). Every problem raises `InputError` naming the source, the
 line (header = line 1) and the field.
 """
@@ -9,12 +9,15 @@ line (header = line 1) and the field.
 import dataclasses
 import os
 
+import equinox as eqx
 import numpy as np
 import pandas as pd
 
 from .. import _plausible as plausible
+from .. import units
 from .._io import read_csv_table
 from ..errors import InputError
+from ..params import Cilium
 from ..traces import COHORT_OPTIONAL as OPTIONAL  # noqa: F401  (the schema, kept under its old names here)
 from ..traces import COHORT_REQUIRED as REQUIRED
 from ..traces import PLAUSIBLE_MSD_UM2, check_cohort_row  # noqa: F401
@@ -36,6 +39,7 @@ class Cohort:
         msd_inf_se_um2: (N,) their standard errors, µm², or None when the column is absent.
         sessions: session labels (empty when the column is absent).
         session_index: (N,) int, or None.
+        temperature_c: (N,) each cilium's bath temperature, °C, or None when the column is absent.
     """
 
     table: pd.DataFrame
@@ -46,6 +50,7 @@ class Cohort:
     msd_inf_se_um2: np.ndarray | None
     sessions: tuple[str, ...]
     session_index: np.ndarray | None
+    temperature_c: np.ndarray | None = None
 
     @property
     def reference(self) -> str:
@@ -54,6 +59,13 @@ class Cohort:
     @property
     def cilium_ids(self) -> tuple[str, ...]:
         return tuple(self.table["cilium_id"])
+
+    def physics(self, base: Cilium) -> Cilium:
+        """`base` at each cilium's own temperature: `fluid.temperature_K` an (N,) leaf, so that its
+        k_BT (eq 7: MSD∞ = 2k_BT/k_eff + …) is per cilium; `base` itself without `temperature_c`."""
+        if self.temperature_c is None:
+            return base
+        return eqx.tree_at(lambda c: c.fluid.temperature_K, base, units.celsius_to_kelvin(self.temperature_c))
 
 
 def read_cohort(source, reference: str = "untreated", name: str | None = None, min_per_group: int = 1) -> Cohort:
@@ -112,4 +124,5 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None, m
         msd_inf_se_um2=table["msd_inf_se_um2"].to_numpy(np.float64) if has_se else None,
         sessions=sessions,
         session_index=np.array([sessions.index(s) for s in table["session"]], dtype=np.int64) if sessions else None,
+        temperature_c=table["temperature_c"].to_numpy(np.float64) if "temperature_c" in table else None,
     )

@@ -89,7 +89,7 @@ def fit_stage(stage: str, fn, layout: list[Slot], base: Cilium, cohort: Cohort, 
     rows = np.isin(np.asarray(cohort.groups)[cohort.group_index], groups).astype(np.float64)
     z_fixed = np.array([np.log(fixed[s]) if s in fixed else PRIORS[s[1]].loc for s in layout])
     free = np.array([s in free_slots for s in layout])
-    args = (base, *(
+    args = (cohort.physics(base), *(
         jnp.asarray(a)
         for a in (z_fixed, free, cohort.length_um, cohort.msd_inf_um2, cohort.group_index, rows)
     ))

@@ -88,7 +88,7 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     """
     variant = population.get_variant(settings.variant)
     key = ModelKey(settings, len(cohort.groups), len(cohort.sessions))
-    inputs = {**_model_inputs(cohort, settings, calibration), "base": base}
+    inputs = {**_model_inputs(cohort, settings, calibration), "base": cohort.physics(base)}
     observed = jnp.asarray(cohort.msd_inf_um2)
     data = {**inputs, "msd_obs_um2": observed}
     k_init, k_run, k_prior, k_post = jax.random.split(jax.random.PRNGKey(sampler.seed), 4)

@@ -231,7 +231,7 @@ def measured_stiffness(idata, variant: population.Variant, base, cohort) -> pd.D
         k_T = flat("k_T_pN_per_um")[:, None] * np.ones((n, len(cohort.length_um)))
     theta = (flat("theta_bb_um4_per_pN")[:, cohort.group_index] if variant.active else np.zeros_like(k_T))
     length = flat("length_true_um")
-    k = np.asarray(population.k_cilium_from_msd(cohort.msd_inf_um2[None, :], length, k_T, theta, float(base.kbt_pN_um)))
+    k = np.asarray(population.k_cilium_from_msd(cohort.msd_inf_um2[None, :], length, k_T, theta, np.asarray(cohort.physics(base).kbt_pN_um)))
     q05, q50, q95 = np.nanquantile(k, [(1 - LEVEL) / 2, 0.5, (1 + LEVEL) / 2], axis=0)
     return pd.DataFrame(dict(cilium_id=list(cohort.cilium_ids), group=[cohort.groups[i] for i in cohort.group_index],
                              length_um=np.median(length, axis=0), k_q05=q05, k_q50=q50, k_q95=q95))

@@ -2,8 +2,9 @@
 
 One row per cilium. Required columns: `cilium_id` and `treatment` (labels, non-empty),
 `length_um` (µm, positive, plausible) and `msd_inf_um2` (the tip plateau per axis, µm², within
-`PLAUSIBLE_MSD_UM2`); optional: `msd_inf_se_um2` (µm², positive), `session` (label) and
-`trace_file` (text, may be empty). `analyze` writes these first and then its cross-checks and
+`PLAUSIBLE_MSD_UM2`); optional: `msd_inf_se_um2` (µm², positive), `session` (label),
+`trace_file` (text, may be empty) and `temperature_c` (the bath's, °C, within
+`_plausible.TEMPERATURE_C`: `fit` takes each cilium's k_BT from it). `analyze` writes these first and then its cross-checks and
 diagnostics, `COHORT_COLUMNS`; a reader ignores columns it does not know.
 """
 
@@ -11,10 +12,11 @@ import math
 from collections.abc import Mapping
 
 from .. import _plausible as plausible
+from .. import _validate as validate
 from ..errors import InputError
 
 COHORT_REQUIRED = ("cilium_id", "treatment", "length_um", "msd_inf_um2")
-COHORT_OPTIONAL = ("msd_inf_se_um2", "session", "trace_file")
+COHORT_OPTIONAL = ("msd_inf_se_um2", "session", "trace_file", "temperature_c")
 COHORT_COLUMNS = (
     *COHORT_REQUIRED,
     *COHORT_OPTIONAL,
@@ -46,7 +48,6 @@ COHORT_COLUMNS = (
     "n_samples",
     "sample_rate_hz",
     "duration_s",
-    "temperature_c",
     "n_recordings",
 )
 """Every column `analyze` writes, in order: the schema's own columns first."""
@@ -93,8 +94,8 @@ def check_cohort_row(where: str, record: Mapping, columns) -> dict:
         columns: the table's columns (which optional fields it has).
 
     Raises:
-        InputError: an empty label, a number that is not positive, an implausible length or
-            plateau, naming `where` and the field.
+        InputError: an empty label, a number that is not positive, an implausible length,
+            plateau or temperature (kelvin for °C), naming `where` and the field.
     """
     row = {
         "cilium_id": _label(where, "cilium_id", record["cilium_id"]),
@@ -108,4 +109,7 @@ def check_cohort_row(where: str, record: Mapping, columns) -> dict:
         row["session"] = _label(where, "session", record["session"])
     if "trace_file" in columns:
         row["trace_file"] = "" if record["trace_file"] is None else str(record["trace_file"])
+    if "temperature_c" in columns:
+        row["temperature_c"] = plausible.temperature_c(
+            where, "temperature_c", validate.number(where, "temperature_c", record["temperature_c"], text=True))
     return row
