@@ -28,6 +28,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from .. import _plausible as plausible
+from .. import _validate as validate
 from ..errors import InputError
 
 CALIBRATION_COLUMNS = (
@@ -158,11 +159,12 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
     for option, value, lo, hi, hint in (
             ("--bead-diameter-um", bead_diameter_um, 0.05, 50.0, "a trapped bead is ~0.1–10 µm; looks like nm"),
             ("--viscosity-pa-s", viscosity_pa_s, 1e-5, 10.0, "water is ~7e-4–1e-3 Pa·s; looks like mPa·s or cP")):
-        if not (math.isfinite(value) and lo <= value <= hi):
+        if not lo <= validate.number("calibrate", f"option {option}", value) <= hi:
             raise InputError(f"calibrate: option {option}: {value:g} is outside {lo:g}–{hi:g} ({hint})")
     if temperature_K is not None:
-        plausible.temperature_k("calibrate", "option --temperature-k", temperature_K)
-    if height_um is not None and not height_um > 0.5 * bead_diameter_um:
+        plausible.temperature_k("calibrate", "option --temperature-k",
+                                validate.number("calibrate", "option --temperature-k", temperature_K))
+    if height_um is not None and not validate.number("calibrate", "option --height-um", height_um) > 0.5 * bead_diameter_um:
         raise InputError(f"calibrate: option --height-um: the centre height {height_um:g} µm must exceed the radius "
                          f"{0.5 * bead_diameter_um:g} µm")
     items = expand_sources(sources, None, channels)
@@ -196,14 +198,33 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
             "height_um": math.nan if height_um is None else height_um,
             "n_files": len(own), "files": ";".join(pathlib.Path(b.path).name for b in own),
         })
+        _check_derived(rows[-1], viscosity_pa_s)
     return pd.DataFrame(rows, columns=list(CALIBRATION_COLUMNS))
+
+
+WATER_VISCOSITY_MAX_PA_S = 0.01
+"""Above this η (ten times water's), a calibration outside any trap names `--viscosity-pa-s` (mPa·s given as Pa·s?)."""
+
+
+def _check_derived(row: Mapping, viscosity_pa_s: float) -> None:
+    """Refuse a session whose k_T or β is outside any plausible trap (`_plausible`), naming the likely
+    input: k_T = 2π·3πηd·f_c and β = √(k_BT/(3πηd·D_s)), so η in mPa·s gives k_T 1000× and β 1/√1000×."""
+    where = f"calibrate: session {row['session']}"
+    if viscosity_pa_s > WATER_VISCOSITY_MAX_PA_S:
+        cause = f" (--viscosity-pa-s {viscosity_pa_s:g} looks like mPa·s: water is ~8.9e-4 Pa·s at 25 °C)"
+    else:
+        cause = " (check --bead-diameter-um, --viscosity-pa-s and the bead files' sample_rate_hz)"
+    plausible.trap_stiffness(where, "calibrated k_T_pN_per_um", row["k_T_pN_per_um"], cause)
+    for axis in "xy":
+        plausible.sensitivity_um(where, f"calibrated beta_{axis}_um_per_V", row[f"beta_{axis}_um_per_V"], cause)
 
 
 def read_session_table(source, columns, name: str, *, positive: bool = False) -> dict[str, tuple[float, ...]]:
     """Rows of a calibration table (`jaxcilia calibrate`): {session: (value per column)}.
 
     `source` is a path or a DataFrame; every value must be a finite nonzero number (positive if
-    `positive`), sessions unique; extra columns are ignored. `InputError`s name `name`, line and field.
+    `positive`; k_T and β within `_TABLE_RANGES`), sessions unique, no column named twice; extra
+    columns are ignored. `InputError`s name `name`, line and field.
     """
     from .._io import read_csv_table
 
@@ -225,9 +246,14 @@ def read_session_table(source, columns, name: str, *, positive: bool = False) ->
             if not (math.isfinite(x) and (x > 0 if positive else x != 0)):
                 raise InputError(f"{name} line {i}: {c} must be a {'positive' if positive else 'nonzero'} number, "
                                  f"got {rec[c]!r}")
-            values.append(x)
+            values.append(_TABLE_RANGES.get(c, lambda where, field, x: x)(f"{name} line {i}", c, x))
         out[session] = tuple(values)
     return out
+
+
+_TABLE_RANGES = {"k_T_pN_per_um": plausible.trap_stiffness, "beta_x_um_per_V": plausible.sensitivity_um,
+                 "beta_y_um_per_V": plausible.sensitivity_um}
+"""The physical range of a calibration table's column (`_plausible`; a k_T in pN/m, a negative or nm β are refused)."""
 
 
 def read_calibration(path: str | os.PathLike) -> dict[str, tuple[float, float]]:

@@ -10,7 +10,7 @@ import numpy as np
 
 from .._io import atomic_file, csv_header, csv_text, distinct_columns
 from ..errors import InputError
-from ._metadata import METADATA_KEYS
+from ._metadata import METADATA_KEYS, _text
 
 _QPD_COLUMNS = ("qpd_1", "qpd_2", "qpd_3", "qpd_4")
 _XYSUM_COLUMNS = ("x_volts", "y_volts", "sum_volts")
@@ -42,7 +42,8 @@ def _read_h5(path: pathlib.Path, channels):
     with h5py.File(path, "r") as f:
         attrs = dict(f.attrs)
         if "Bluelake version" in attrs:
-            return _read_bluelake(path, channels)
+            kinds = {c: _text(f[c].attrs.get("Kind", "")) for c in channels or () if isinstance(f.get(c), h5py.Dataset)}
+            return _read_bluelake(path, channels, kinds)
         if channels is None:
             return {k: np.asarray(f[k][()]) for k in COLUMNS if k in f}, attrs
         absent = [c for c in channels if c not in f or not isinstance(f[c], h5py.Dataset)]
@@ -53,25 +54,55 @@ def _read_h5(path: pathlib.Path, channels):
         return _stacked(str(path), channels, [f[c][()] for c in channels]), attrs
 
 
-def _read_bluelake(path: pathlib.Path, channels):
-    """A Lumicks Bluelake file, through `lumicks.pylake`: the `group/channel` series `channels` names."""
+BLUELAKE_JITTER = 0.01
+"""Largest spread of a Bluelake time series' sample intervals, as a fraction of their mean, read as regular sampling."""
+
+
+def _bluelake_rate(path: pathlib.Path, name: str, kind: str, series) -> tuple[float, int]:
+    """(sample rate Hz, first timestamp ns) of one Bluelake series: a `Continuous` channel's own
+    rate, a `TimeSeries`' from its timestamps (regular within `BLUELAKE_JITTER`); time tags refused."""
+    if kind == "TimeTags":
+        raise InputError(f"{path}: field channels: {name!r} holds time tags (photon arrivals), not a sampled series")
+    stamps = np.asarray(series.timestamps, dtype=np.int64)
+    if len(stamps) < 2:
+        raise InputError(f"{path}: field channels: Bluelake series {name!r} has {len(stamps)} sample(s)")
+    if series.sample_rate is not None:
+        return float(series.sample_rate), int(stamps[0])
+    step = np.diff(stamps).astype(np.float64)
+    if not step.min() > 0 or (step.max() - step.min()) > BLUELAKE_JITTER * step.mean():
+        raise InputError(f"{path}: field channels: Bluelake series {name!r} is not regularly sampled (intervals "
+                         f"{step.min():g}–{step.max():g} ns); the MSD needs a constant sample rate")
+    return 1e9 / float(step.mean()), int(stamps[0])
+
+
+def _read_bluelake(path: pathlib.Path, channels, kinds: dict):
+    """A Lumicks Bluelake file, through `lumicks.pylake`: the `group/channel` series `channels` names,
+    `Continuous` or regular `TimeSeries`, sampled alike (one rate and one start)."""
     try:
         from lumicks import pylake
     except ImportError:
         raise InputError(f"{path}: a Lumicks Bluelake file needs lumicks.pylake ({VENDOR_EXTRA})") from None
     if channels is None:
         raise InputError(f"{path}: field channels: name the Bluelake series to read, e.g. "
-                         "'Force HF/Force 1x;Force HF/Force 1y' (2: x, y µm; 3: X, Y, SUM; 4: quadrants)")
+                         "'Bead position/Bead 1 X;Bead position/Bead 1 Y' (2: x, y µm; 3: X, Y, SUM volts; "
+                         "4: quadrant volts)")
     f = pylake.File(str(path))
-    series = []
-    for c in channels:
-        group, _, name = c.partition("/")
-        try:
-            series.append(f[group][name])
-        except KeyError:
-            raise InputError(f"{path}: field channels: no Bluelake series {c!r}") from None
-    meta = {"sample_rate_hz": float(series[0].sample_rate)}
-    return _stacked(str(path), channels, [np.asarray(s.data, np.float64) for s in series]), meta
+    try:
+        series = []
+        for c in channels:
+            group, _, name = c.partition("/")
+            try:
+                series.append(f[group][name])
+            except KeyError:
+                raise InputError(f"{path}: field channels: no Bluelake series {c!r}") from None
+        clocks = [_bluelake_rate(path, c, kinds.get(c, ""), s) for c, s in zip(channels, series)]
+        if len(set(clocks)) != 1:
+            listed = ", ".join(f"{c}: {r:g} Hz from {t} ns" for c, (r, t) in zip(channels, clocks))
+            raise InputError(f"{path}: field channels: the series are not sampled together ({listed})")
+        data = [np.asarray(s.data, np.float64) for s in series]
+    finally:
+        f.h5.close()  # pylake keeps its h5py file open otherwise
+    return _stacked(str(path), channels, data), {"sample_rate_hz": clocks[0][0]}
 
 
 def _read_npz(path: pathlib.Path, channels):
