@@ -71,7 +71,6 @@ def _npz(tmp_path, name, **arrays):
     [
         ("nan", "nan.npz: field xy_um: 1 non-finite"),
         ("zero_sum", "zero_sum.npz: field qpd: quadrant sum is zero"),
-        ("short", "short.npz (axis x): field n_samples"),
         ("no_length", "no_length.npz: field length_um: missing"),
         ("junk", "junk.npz: unreadable"),
     ],
@@ -86,8 +85,6 @@ def test_bad_input_exits_2_names_file_and_writes_nothing(tmp_path, traces, capsy
         q = _qpd_from_xy(xy, 0.25)
         q[7] = 0.0
         bad = _npz(tmp_path, "zero_sum.npz", qpd=q, meta={"qpd_sensitivity_um": 0.25})
-    elif case == "short":
-        bad = _npz(tmp_path, "short.npz", xy_um=xy[:500])
     elif case == "no_length":
         bad = _npz(tmp_path, "no_length.npz", xy_um=xy, meta={"length_um": None})
     else:
@@ -116,3 +113,77 @@ def test_unconverged_rows_are_flagged_with_exit_3(tmp_path, traces):
 
 def test_no_traces_is_an_error(tmp_path):
     assert main(["analyze", "-o", str(tmp_path / "c.csv")]) == 2
+
+
+def test_short_trace_is_a_flagged_row_with_its_fix_and_the_rest_is_analysed(tmp_path, traces, capsys):
+    day = {"meta": {"session": "day1"}}
+    good = _npz(tmp_path, "good.npz", xy_um=traces[0], **day)
+    short = _npz(tmp_path, "short.npz", xy_um=traces[1][:500], **day)
+    out = tmp_path / "cohort.csv"
+    assert main(["analyze", short, good, "-o", str(out)]) == 3  # written, some rows flagged
+    cohort = pd.read_csv(out)
+    assert list(cohort["cilium_id"]) == ["short", "good"] and cohort.loc[1, "status"] == "ok"
+    flag = cohort.loc[0, "status"]
+    assert flag.startswith("too_short: axis ") and "needs at least" in flag and "window_tau ≤" in flag, flag
+    assert np.isnan(cohort.loc[0, "msd_inf_um2"]) and cohort.loc[0, "n_samples"] == 500
+    assert cohort.loc[0, "length_um"] == 4.0 and cohort.loc[0, "treatment"] == "untreated"
+    printed = capsys.readouterr()
+    assert "short.npz: too_short" in printed.err and "a smaller --window-tau" in printed.err
+    assert "1 flagged" in printed.out
+    alone = analyze_traces([good])  # the good row is what it is without the short trace
+    np.testing.assert_allclose(cohort.loc[1, "msd_inf_um2"], alone["msd_inf_um2"][0], rtol=1e-12)
+    # `fit` skips the flagged row with one warning that names it; a cohort of flagged rows only is refused
+    from jaxcilia.errors import InputError
+    from jaxcilia.inference import read_cohort
+
+    with pytest.warns(UserWarning, match=r"skipped 1 row\(s\) flagged by analyze.*line 2 short: too_short"):
+        kept = read_cohort(out)
+    assert list(kept.table["cilium_id"]) == ["good"]
+    with pytest.raises(InputError, match="every row is flagged"):
+        read_cohort(cohort.iloc[:1])
+
+
+def test_every_trace_is_checked_before_any_is_analysed(tmp_path, traces, monkeypatch):
+    import jaxcilia.analysis.cohort as cohort_module
+
+    calls = []
+    monkeypatch.setattr(cohort_module, "analyze_trace", lambda *a, **k: calls.append(a) or pytest.fail("analysed"))
+    paths = [_npz(tmp_path, "a.npz", xy_um=traces[0]), _npz(tmp_path, "b.npz", xy_um=traces[1], meta={"length_um": None})]
+    with pytest.raises(Exception, match="b.npz: field length_um: missing"):
+        analyze_traces(paths)
+    assert calls == []
+
+
+def test_window_rule_and_recording_time(traces):
+    import math
+
+    from jaxcilia.analysis import recording_time_s
+    from jaxcilia.analysis.fit import FitOptions, TraceTooShort, fit_window
+    from jaxcilia.models import cilium as cil
+    from jaxcilia.models import hydro
+    from jaxcilia.params import Cilium, Geometry, Trap
+
+    x = traces[0][:700, 0]
+    with pytest.raises(TraceTooShort) as info:
+        fit_window(x, DT_S)
+    e = info.value
+    lag = max(math.ceil(10 * e.tau_samples), 8)
+    assert e.needed_samples == 2 * 20 * lag and e.n_samples == 700
+    assert recording_time_s(e.tau_samples * DT_S, sample_rate_hz=1 / DT_S) == pytest.approx(e.needed_samples * DT_S, rel=1e-12)
+    # the largest window the message offers fits this very trace; a slightly larger one does not
+    w = math.floor(e.max_window_tau * 100) / 100
+    assert fit_window(x, DT_S, FitOptions(window_tau=w))[0] is not None
+    with pytest.raises(TraceTooShort):
+        fit_window(x, DT_S, FitOptions(window_tau=e.max_window_tau * 1.01))
+    # limits: 40·window_tau·τ without sampling, the 8-sample floor for a fast tip; arrays elementwise
+    assert recording_time_s(0.01) == pytest.approx(4.0, rel=1e-15)
+    assert recording_time_s(0.01, window_tau=3.0) == pytest.approx(1.2, rel=1e-15)
+    assert recording_time_s(1e-6, sample_rate_hz=1e4) == pytest.approx(2 * 20 * 8 / 1e4, rel=1e-15)
+    np.testing.assert_allclose(recording_time_s(np.array([0.01, 0.02])), [4.0, 8.0], rtol=1e-15)
+    # a parameter tree: τ = γ₀L/(k_T + k_cil(L)) (eq 13, §4.2), so a softer trap needs a longer recording
+    c, soft = Cilium(geometry=Geometry(length_um=4.0)), Cilium(geometry=Geometry(length_um=4.0), trap=Trap(k_T_pN_per_um=1.0))
+    for tip in (c, soft):
+        gamma = hydro.rft_drag_per_length(tip.fluid.viscosity_pN_s_per_um2, 4.0, tip.geometry.radius_um) * 4.0
+        tau = gamma / (float(cil.k_cilium(tip)) + float(tip.trap.k_T_pN_per_um))
+        assert recording_time_s(tip) == pytest.approx(400 * float(tau), rel=1e-12)
+    assert recording_time_s(soft) > recording_time_s(c)

@@ -14,6 +14,12 @@ by inverse-variance weights, its se 1/√Σ(1/se²); `n_recordings` counts them,
 lists them (`;`), `n_samples` and `duration_s` add up, other numbers are plain means, and
 `k_eff_pN_per_um` = 2k_BT/MSD∞ again. They must share treatment and session; one flagged
 recording flags the cilium's row (drop it from the manifest to use the others).
+
+Every trace is read and screened (`screen_trace`: metadata, and its length against the fit
+window of each axis) before any is analysed, so bad input is refused in seconds; a trace too
+short for its fit window is not refused but becomes a flagged row (`status` "too_short: …"
+with the recording time it needs and the largest `window_tau` that fits it), and the rest of
+the cohort is analysed.
 """
 
 import dataclasses
@@ -28,7 +34,7 @@ from .. import units
 from ..errors import InputError
 from ..traces import COHORT_COLUMNS, Trace, expand_sources, read_trace
 from ._detrend import detrend
-from .fit import AxisFit, FitOptions, fit_axis
+from .fit import AxisFit, FitOptions, TraceTooShort, fit_axis, fit_window
 from .psd import PSDFit, fit_allan, fit_psd
 
 AXES = ("x", "y")
@@ -196,6 +202,34 @@ def combine_recordings(rows: list[dict]) -> list[dict]:
     return out
 
 
+def screen_trace(trace: Trace, options: FitOptions = FitOptions(), detrend_degree: int | None = None) -> dict | None:
+    """The cheap checks of one trace before its analysis: None if it can be analysed, else its
+    flagged row (status "too_short: …", NaN results) when an axis is shorter than its fit window.
+
+    Raises:
+        InputError: a missing `treatment` or `length_um`.
+    """
+    _require_cohort_fields(trace)
+    xy = trace.xy_um if detrend_degree is None else detrend(trace.xy_um, detrend_degree)
+    short = []
+    for j, name in enumerate(AXES):
+        try:
+            fit_window(xy[:, j], trace.dt_s, options, f"axis {name}")
+        except TraceTooShort as err:
+            short.append(err)
+    if not short:
+        return None
+    worst = max(short, key=lambda e: e.needed_samples)
+    row = dict.fromkeys(COHORT_COLUMNS, math.nan)
+    row.update(
+        cilium_id=trace.cilium_id, treatment=trace.treatment, length_um=trace.length_um, session=trace.session,
+        trace_file=trace.path, method="", status=f"too_short: {worst}", axis="", n_samples=trace.n_samples,
+        sample_rate_hz=trace.sample_rate_hz, duration_s=trace.n_samples * trace.dt_s,
+        temperature_c=trace.temperature_c, n_recordings=1, recording=trace.recording,
+    )
+    return row
+
+
 def _require_cohort_fields(trace: Trace):
     for field in ("treatment", "length_um"):
         if getattr(trace, field) is None:
@@ -252,18 +286,23 @@ def analyze_traces(
     if calibration is not None and not isinstance(calibration, dict):
         calibration = read_calibration(calibration)
 
+    def screen(i):
+        return screen_trace(read_trace(*items[i], calibration=calibration), options, detrend_degree)
+
     def one(i):
+        if flagged[i] is not None:
+            return flagged[i]
         trace = read_trace(*items[i], calibration=calibration)
-        _require_cohort_fields(trace)
         result = analyze_trace(trace, axis=axis, options=options, psd_options=psd_options, detrend_degree=detrend_degree)
         return result if keep is not None or sharding.process_count() == 1 else result.row
 
-    # the traces are split over the processes of a multi-process run and the rows gathered
+    # the traces are split over the processes of a multi-process run and the rows gathered;
+    # every trace is screened first, so bad input is refused before the long analysis starts
+    flagged = _raise_first(sharding.map_objects(
+        screen, len(items), lambda own: _progress.iterate(own, "check", unit="trace", enabled=progress)))
     wrap = lambda own: _progress.iterate(own, "analyze", unit="trace", enabled=progress)
     rows, seen = [], {}
-    for outcome in sharding.map_objects(one, len(items), wrap):
-        if isinstance(outcome, Exception):
-            raise outcome
+    for outcome in _raise_first(sharding.map_objects(one, len(items), wrap)):
         result = outcome if isinstance(outcome, TraceAnalysis) else None
         row = outcome.row if result is not None else outcome
         key = row["cilium_id"], row.get("recording")
@@ -272,10 +311,18 @@ def analyze_traces(
             raise InputError(f"{row['trace_file']}: field cilium_id: {row['cilium_id']!r} already used by {seen[key]}{hint}")
         seen[key] = row["trace_file"]
         rows.append(row)
-        if keep is not None:
+        if keep is not None and result is not None:
             keep.append(result)
         plausible.distinct_labels(row["trace_file"], "field treatment", [r["treatment"] for r in rows])
     return pd.DataFrame(combine_recordings(rows), columns=list(COHORT_COLUMNS))
+
+
+def _raise_first(outcomes: list) -> list:
+    """`sharding.map_objects` results, raising the first exception among them (in item order)."""
+    for outcome in outcomes:
+        if isinstance(outcome, Exception):
+            raise outcome
+    return outcomes
 
 
 def _refuse_repeats(items):

@@ -39,6 +39,7 @@ from ._msd import bucket_fft_size, log_lags, msd_batch
 MODELS = ("overdamped", "inertial")
 SE_METHODS = ("bootstrap", "subsets")
 MIN_BLOCKS = 20
+MIN_WINDOW_LAGS = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,6 +200,63 @@ def _nan_fit(status, x_eq, se_eq, lags_s=np.zeros(0), msd_um2=np.zeros(0)) -> Ax
     return AxisFit(**fields)
 
 
+def _window_lags(tau_samples, window_tau):
+    """Largest fitted lag in samples: ⌈window_tau·τ⌉, at least `MIN_WINDOW_LAGS` (round-off guarded)."""
+    return np.maximum(np.ceil(window_tau * np.asarray(tau_samples, dtype=np.float64) * (1.0 - 1e-12)), MIN_WINDOW_LAGS)
+
+
+def recording_time_s(tip, *, window_tau: float = 10.0, sample_rate_hz: float = math.inf):
+    """Shortest recording the MSD fit accepts, s (the window rule, docs/science.md §7.2).
+
+    The fit needs 2·`MIN_BLOCKS` blocks of its largest lag ℓ = max(⌈window_tau·τ·f_s⌉, 8)
+    samples: T = 2·MIN_BLOCKS·ℓ/f_s, i.e. T = 40·window_tau·τ (400 τ by default) when f_s → ∞.
+
+    Arguments:
+        tip: the relaxation time τ = γ/k_eff of eq 13 (s, scalar or array), or a `params.Cilium`
+            (its trap stiffness, length and drag give τ through `models.cilium.relaxation_time_s`).
+        window_tau: the largest fitted lag in units of τ (`FitOptions.window_tau`).
+        sample_rate_hz: f_s, Hz; ∞ (default) drops the 8-sample floor and the rounding.
+
+    Returns:
+        T in s (a float for a scalar τ, else an array of τ's shape).
+    """
+    from ..params import Cilium
+
+    if isinstance(tip, Cilium):
+        from ..models.cilium import relaxation_time_s
+
+        tip = relaxation_time_s(tip)
+    tau_s = np.asarray(tip, dtype=np.float64)
+    if math.isinf(sample_rate_hz):
+        out = 2.0 * MIN_BLOCKS * window_tau * tau_s
+    else:
+        out = 2.0 * MIN_BLOCKS * _window_lags(tau_s * sample_rate_hz, window_tau) / sample_rate_hz
+    return float(out) if out.ndim == 0 else out
+
+
+class TraceTooShort(InputError):
+    """A trace shorter than its MSD fit window needs (`fit_window`); an `InputError` with the numbers.
+
+    Attributes: n_samples, needed_samples, tau_samples (the τ guess), max_window_tau (the largest
+    `window_tau` this trace allows, 0 if none).
+    """
+
+    def __init__(self, where: str, n: int, tau_samples: int, dt_s: float, window_tau: float):
+        lag_max = int(_window_lags(tau_samples, window_tau))
+        self.n_samples, self.tau_samples = n, tau_samples
+        self.needed_samples = 2 * MIN_BLOCKS * lag_max
+        fits = n // (2 * MIN_BLOCKS)
+        self.max_window_tau = fits / tau_samples if fits >= MIN_WINDOW_LAGS else 0.0
+        shorter = (f"or fit a shorter window (window_tau ≤ {math.floor(self.max_window_tau * 100) / 100:g})"
+                   if self.max_window_tau >= 1.0 else "no window of ≥ 1 τ fits it")
+        super().__init__(
+            f"field n_samples: {n} samples ({n * dt_s:.3g} s), but the fit window (lags ≤ {lag_max} samples = "
+            f"{window_tau:g} × τ guess {tau_samples * dt_s * 1e3:.3g} ms) needs at least {self.needed_samples} "
+            f"({self.needed_samples * dt_s:.3g} s): record at least {self.needed_samples * dt_s:.3g} s, {shorter}",
+            where=where,
+        )
+
+
 def fit_window(x_um, dt_s: float, options: FitOptions = FitOptions(), where: str = "trace"):
     """The fitted lags (samples) and block length for one axis; see the module docstring.
 
@@ -206,7 +264,8 @@ def fit_window(x_um, dt_s: float, options: FitOptions = FitOptions(), where: str
     `n_lags` entries (so fits of any trace share one compiled program): the distinct
     log-spaced lags, then repeats of the last with weight 0. `lags` is None when the MSD
     never reaches (1 − 1/e) of 2⟨x²⟩ within N/10 lags (no plateau).
-    Raises `InputError` naming `where` when the trace is shorter than the window needs.
+    Raises `TraceTooShort` (an `InputError`) naming `where` when the trace is shorter than the
+    window needs (`recording_time_s`).
     """
     x = np.asarray(x_um, dtype=np.float64)
     n = x.shape[0]
@@ -216,13 +275,9 @@ def fit_window(x_um, dt_s: float, options: FitOptions = FitOptions(), where: str
     hit = np.flatnonzero(search >= (1.0 - math.exp(-1.0)) * plateau)
     if plateau <= 0 or hit.size == 0:
         return None, None, 0, curve
-    lag_max = max(int(math.ceil(options.window_tau * (hit[0] + 1))), 8)
-    need = 2 * MIN_BLOCKS * lag_max
-    if n < need:
-        raise InputError(
-            f"{where}: field n_samples: {n} samples, but the fit window (lags ≤ {lag_max} samples = "
-            f"{options.window_tau:g} × τ guess) needs at least {need}"
-        )
+    lag_max = int(_window_lags(hit[0] + 1, options.window_tau))
+    if n < 2 * MIN_BLOCKS * lag_max:
+        raise TraceTooShort(where, n, int(hit[0] + 1), dt_s, options.window_tau)
     target = int(options.block_factor * lag_max)
     block = min((bucket_fft_size(target) + 1) // 2, n // MIN_BLOCKS)
     distinct = log_lags(lag_max + 1, options.n_lags)

@@ -63,8 +63,10 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     ):
         """Traces → MSD(τ) → MSD∞ ± se per trace (µm², per axis), with PSD and Allan cross-checks.
 
-        Exit 0 when every fit converged; 3 when the cohort was written but some rows are
-        flagged (status ≠ ok, MSD∞ NaN); 2 on bad input (nothing written).
+        Every trace is checked (metadata, length against its fit window) before any is
+        analysed. Exit 0 when every fit converged; 3 when the cohort was written but some rows
+        are flagged (status ≠ ok, MSD∞ NaN: a fit that did not converge, or a trace too short
+        for its fit window); 2 on bad input (nothing written).
         """
         from ..analysis.cohort import PSDOptions, analyze_traces
         from ..analysis.fit import FitOptions
@@ -96,6 +98,11 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         flagged = table[table["status"] != "ok"]
         for _, row in flagged.iterrows():
             _progress.warn(f"{row['trace_file']}: {row['status']}")
+        short = int(flagged["status"].str.contains("too_short").sum())
+        if short:
+            _progress.warn(f"{short} trace(s) too short for the fit window, written as flagged rows: record longer, or "
+                           "re-run with a smaller --window-tau (each row's status gives the time needed and the "
+                           "largest window_tau that fits)")
         repeated = int((table["n_recordings"] > 1).sum())
         _progress.wrote(f"{output} ({len(table)} {'cilium' if len(table) == 1 else 'cilia'}{f', {repeated} averaged over repeated recordings' if repeated else ''}"
                         f"{f', {len(flagged)} flagged' if len(flagged) else ''})" + (f" and {plots}/" if plots is not None else ""))

@@ -3,11 +3,13 @@
 One row per cilium: `cilium_id`, `treatment`, `length_um`, `msd_inf_um2`, optionally
 `msd_inf_se_um2`, `session`, `trace_file` (the schema and its row checks:
 `jaxcilia.traces.check_cohort_row`). Every problem raises `InputError` naming the source, the
-line (header = line 1) and the field.
+line (header = line 1) and the field. Rows that `analyze` flagged (a `status` column, value
+≠ "ok", NaN plateaus) are skipped with one warning that names them.
 """
 
 import dataclasses
 import os
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -76,9 +78,10 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None, m
         raise InputError(f"{name}: missing column(s) {', '.join(missing)}")
     if len(raw) == 0:
         raise InputError(f"{name}: no rows")
+    raw = _without_flagged(raw, name)
     has_se = "msd_inf_se_um2" in raw.columns
-    rows = [check_cohort_row(f"{name} line {i + 2}", rec, raw.columns) for i, rec in enumerate(raw.to_dict("records"))]
-    table = pd.DataFrame(rows)
+    rows = [check_cohort_row(f"{name} line {i + 2}", rec, raw.columns) for i, rec in zip(raw.index, raw.to_dict("records"))]
+    table = pd.DataFrame(rows, index=raw.index)
     dup = table["cilium_id"][table["cilium_id"].duplicated()]
     if len(dup):
         line = int(dup.index[0]) + 2
@@ -101,6 +104,7 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None, m
             f"{name}: treatment {small.index[0]!r} has {int(small.iloc[0])} cilium/cilia; "
             f"each group needs at least {min_per_group} to fit its own parameters"
         )
+    table = table.reset_index(drop=True)
     groups = (reference, *[g for g in present if g != reference])
     sessions = tuple(dict.fromkeys(table["session"])) if "session" in table else ()
     return Cohort(
@@ -113,3 +117,22 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None, m
         sessions=sessions,
         session_index=np.array([sessions.index(s) for s in table["session"]], dtype=np.int64) if sessions else None,
     )
+
+
+def _without_flagged(raw: pd.DataFrame, name: str) -> pd.DataFrame:
+    """The rows `analyze` did not flag (`status` empty or "ok"); one warning names the others.
+
+    Raises `InputError` when every row is flagged.
+    """
+    if "status" not in raw.columns:
+        return raw
+    status = raw["status"].fillna("").astype(str).str.strip()
+    flagged = ~status.isin(["", "ok"])
+    if not flagged.any():
+        return raw
+    listed = "; ".join(f"line {i + 2} {raw.at[i, 'cilium_id']!s}: {status[i]}" for i in raw.index[flagged])
+    if flagged.all():
+        raise InputError(f"{name}: every row is flagged by analyze (status ≠ ok), nothing to fit: {listed}")
+    warnings.warn(f"{name}: skipped {int(flagged.sum())} row(s) flagged by analyze (status ≠ ok; re-analyse them "
+                  f"to include them): {listed}", stacklevel=3)
+    return raw[~flagged]
