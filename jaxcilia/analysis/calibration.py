@@ -14,6 +14,11 @@ information (d, η and T are taken as exact). Several files of one session are c
 axis by inverse-variance means, and the session's `k_T_pN_per_um` is the inverse-variance
 mean of its two axes (se 1/√Σw).
 
+With `model="hydro"` the spectrum is the hydrodynamically correct one (`psd.HydroBead`,
+docs/science.md §7.5): frequency-dependent Stokes drag with the fluid's density ρ_f and the
+bead's mass (density ρ_b), and, at height h, the frequency-dependent near-wall form in place of
+Faxén's static factor; γ in β and k_T is then the bulk 3πηd.
+
 `calibrate` writes one row per session (`CALIBRATION_COLUMNS`); `jaxcilia analyze
 --calibration` reads β from it (`read_calibration`) and `jaxcilia fit --calibration` reads
 `session, k_T_pN_per_um, k_T_se_pN_per_um`.
@@ -49,6 +54,7 @@ CALIBRATION_COLUMNS = (
     "bead_diameter_um",
     "viscosity_pa_s",
     "height_um",
+    "model",
     "n_files",
     "files",
 )
@@ -65,9 +71,28 @@ def stokes_drag_pN_s_per_um(diameter_um: float, viscosity_pa_s: float, height_um
     return gamma / (1.0 - 9.0 / 16.0 * r + r**3 / 8.0 - 45.0 / 256.0 * r**4 - r**5 / 16.0)
 
 
+MODELS = ("lorentzian", "hydro")
+BEAD_DENSITY_KG_M3 = 1050.0
+"""Default bead density, kg/m³ (polystyrene; silica is ~2000)."""
+
+
+def hydro_bead(diameter_um: float, viscosity_pa_s: float, fluid_density_kg_m3: float, bead_density_kg_m3: float,
+               height_um: float | None = None):
+    """The `psd.HydroBead` of a sphere: f_ν = η/(πρ_f R²), f_m = 3πηd/(2π·(4/3)πR³ρ_b) (Hz), ℓ/R."""
+    from .psd import HydroBead
+
+    r_um = 0.5 * diameter_um
+    kg_m3 = 1e-12  # pN·s²/µm⁴ per kg/m³ (docs/science.md §2)
+    f_nu = viscosity_pa_s / (math.pi * fluid_density_kg_m3 * kg_m3 * r_um**2)
+    mass = 4.0 / 3.0 * math.pi * r_um**3 * bead_density_kg_m3 * kg_m3
+    f_m = stokes_drag_pN_s_per_um(diameter_um, viscosity_pa_s) / (2.0 * math.pi * mass)
+    return HydroBead(f_nu, f_m, None if height_um is None else height_um / r_um)
+
+
 @dataclasses.dataclass(frozen=True)
 class BeadCalibration:
-    """One bead file's per-axis result (x, y): β µm/unit signal, k_T pN/µm, f_c Hz, with se."""
+    """One bead file's per-axis result (x, y): β µm/unit signal, k_T pN/µm, f_c Hz, with se;
+    `spectra`: per axis (f Hz, periodogram signal²/Hz, fit mask, fitted model signal²/Hz)."""
 
     path: str
     session: str
@@ -78,24 +103,42 @@ class BeadCalibration:
     corner_hz: tuple[float, float]
     gamma_pN_s_per_um: float
     temperature_K: float
+    spectra: tuple = ()
+    n_segments: int = 8
+    model: str = "lorentzian"
 
 
 def calibrate_bead(signal, sample_rate_hz: float, *, bead_diameter_um: float, viscosity_pa_s: float,
                    temperature_K: float, height_um: float | None = None, f_diode_hz: float = math.inf,
                    alpha_diode: float = 1.0, fit_diode: bool = False, n_segments: int = 8,
-                   path: str = "", session: str = ""):
-    """β and k_T per axis from one bead's detector signal (N, 2) (the module's equations)."""
-    from .. import units
-    from .psd import fit_psd
+                   model: str = "lorentzian", fluid_density_kg_m3: float | None = None,
+                   bead_density_kg_m3: float = BEAD_DENSITY_KG_M3, f_min_hz: float | None = None,
+                   f_max_hz: float | None = None, path: str = "", session: str = ""):
+    """β and k_T per axis from one bead's detector signal (N, 2) (the module's equations).
 
+    f_min_hz, f_max_hz: the fitted band (default `psd.fit_psd`'s: the 2nd bin to 0.45 f_s).
+    `model` "lorentzian" (γ Faxén-corrected at `height_um`) or "hydro" (`hydro_bead`; the fluid's
+    density defaults to water's at `temperature_K`, `units.water_density_pN_s2_per_um4`).
+    """
+    from .. import units
+    from .psd import fit_psd, psd_model_hz
+
+    if model not in MODELS:
+        raise InputError(f"option model: {model!r} is not one of {', '.join(MODELS)}")
     signal = np.asarray(signal, dtype=np.float64)
-    gamma = stokes_drag_pN_s_per_um(bead_diameter_um, viscosity_pa_s, height_um)
+    bead = None
+    if model == "hydro":
+        if fluid_density_kg_m3 is None:
+            fluid_density_kg_m3 = float(units.water_density_pN_s2_per_um4(temperature_K)) * 1e12
+        bead = hydro_bead(bead_diameter_um, viscosity_pa_s, fluid_density_kg_m3, bead_density_kg_m3, height_um)
+    gamma = stokes_drag_pN_s_per_um(bead_diameter_um, viscosity_pa_s, None if model == "hydro" else height_um)
     kbt = float(units.kbt_pN_um(temperature_K))
     d_um2_per_s = kbt / gamma
-    beta, beta_se, k, k_se, fc = [], [], [], [], []
+    beta, beta_se, k, k_se, fc, spectra = [], [], [], [], [], []
     for axis, name in enumerate("xy"):
-        fit, _ = fit_psd(signal[:, axis] - signal[:, axis].mean(), sample_rate_hz, kbt, n_segments=n_segments,
-                         f_diode_hz=f_diode_hz, alpha_diode=alpha_diode, fit_diode=fit_diode)
+        fit, (f_hz, power, mask) = fit_psd(signal[:, axis] - signal[:, axis].mean(), sample_rate_hz, kbt,
+                                           n_segments=n_segments, f_diode_hz=f_diode_hz, alpha_diode=alpha_diode,
+                                           fit_diode=fit_diode, bead=bead, f_min_hz=f_min_hz, f_max_hz=f_max_hz)
         if not fit.converged:
             raise InputError(f"{path}: axis {name}: the bead's power-spectrum fit did not converge "
                              "(is it a trapped bead? check --f-diode-hz and the sample rate)")
@@ -105,8 +148,9 @@ def calibrate_bead(signal, sample_rate_hz: float, *, bead_diameter_um: float, vi
         k.append(2.0 * math.pi * gamma * fit.corner_hz)
         k_se.append(2.0 * math.pi * gamma * fit.corner_se_hz)
         fc.append(fit.corner_hz)
+        spectra.append((f_hz, power, mask, psd_model_hz(fit, f_hz, sample_rate_hz, bead)))
     return BeadCalibration(path, session, tuple(beta), tuple(beta_se), tuple(k), tuple(k_se), tuple(fc), gamma,
-                           float(temperature_K))
+                           float(temperature_K), tuple(spectra), n_segments, model)
 
 
 def _weighted(values, ses) -> tuple[float, float]:
@@ -115,7 +159,7 @@ def _weighted(values, ses) -> tuple[float, float]:
     return float(np.sum(w * np.asarray(values)) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))
 
 
-def _bead_signal(path, row: Mapping | None, session: str | None):
+def _bead_signal(path, row: Mapping | None, session: str | None, sample_rate_hz: float | None = None):
     """(signal (N, 2), sample rate, session, temperature °C) of a bead file: its detector signal, unscaled."""
     from ..traces import read_trace
 
@@ -123,6 +167,8 @@ def _bead_signal(path, row: Mapping | None, session: str | None):
     row["qpd_sensitivity_um"] = "1"  # the signal itself: β is what this calibration finds
     if session is not None:
         row["session"] = session
+    if sample_rate_hz is not None and not row.get("sample_rate_hz"):
+        row["sample_rate_hz"] = sample_rate_hz
     trace = read_trace(path, row)
     if trace.qpd is None and trace.xysum is None:
         raise InputError(f"{path}: field xy_um: a bead file must hold detector signals (qpd or X/Y/SUM), not positions")
@@ -134,11 +180,14 @@ def _bead_signal(path, row: Mapping | None, session: str | None):
 def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float, viscosity_pa_s: float,
               temperature_K: float | None = None, height_um: float | None = None, session: str | None = None,
               f_diode_hz: float = math.inf, alpha_diode: float = 1.0, fit_diode: bool = False,
-              channels: str | None = None, progress: bool = False):
+              channels: str | None = None, progress: bool = False, sample_rate_hz: float | None = None,
+              model: str = "lorentzian", fluid_density_kg_m3: float | None = None,
+              bead_density_kg_m3: float = BEAD_DENSITY_KG_M3, keep: list | None = None):
     """Bead files (or a manifest, or a folder) → calibration `DataFrame`, one row per session.
 
     Arguments:
-        sources: bead trace files, a folder of them, or a manifest CSV (as `analyze_traces`).
+        sources: bead trace files, folders of them, or manifest CSVs (as `analyze_traces`; a
+            bead manifest needs only `trace_file`: no cilium columns).
         bead_diameter_um: d, µm. viscosity_pa_s: η, Pa·s (water at 25 °C: 8.9e-4).
         temperature_K: T for k_BT; default each file's `temperature_c`.
         height_um: bead centre height above the surface (Faxén correction); None: bulk.
@@ -146,6 +195,10 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
         f_diode_hz, alpha_diode, fit_diode: the diode filter, as in `psd.fit_psd`.
         channels: the data columns of files whose manifest row names none (as `analyze_traces`).
         progress: a progress bar on stderr.
+        sample_rate_hz: f_s (Hz) of every file whose manifest row gives none; it overrides the
+            file's own attribute, as a manifest cell does (for files without attributes).
+        model, fluid_density_kg_m3, bead_density_kg_m3: the spectrum (`calibrate_bead`).
+        keep: if a list, each file's `BeadCalibration` is appended to it (for the figures).
 
     Returns:
         a DataFrame with `CALIBRATION_COLUMNS`.
@@ -153,7 +206,7 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
     import pandas as pd
 
     from .. import _progress, units
-    from ..traces import expand_sources
+    from ..traces import BEAD_MANIFEST_REQUIRED, expand_sources
 
     for option, value, lo, hi, hint in (
             ("--bead-diameter-um", bead_diameter_um, 0.05, 50.0, "a trapped bead is ~0.1–10 µm; looks like nm"),
@@ -165,14 +218,21 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
     if height_um is not None and not height_um > 0.5 * bead_diameter_um:
         raise InputError(f"calibrate: option --height-um: the centre height {height_um:g} µm must exceed the radius "
                          f"{0.5 * bead_diameter_um:g} µm")
-    items = expand_sources(sources, None, channels)
+    if model == "hydro" and height_um is not None and height_um < 0.75 * bead_diameter_um:
+        raise InputError(f"calibrate: option --height-um: the near-wall hydrodynamic model (first order in R/h) "
+                         f"needs the centre at least 0.75 d = {0.75 * bead_diameter_um:g} µm above the surface")
+    items = expand_sources(sources, None, channels, required=BEAD_MANIFEST_REQUIRED)
     beads = []
     for path, row in _progress.iterate(items, "calibrate", unit="file", enabled=progress):
-        signal, rate, name, temp_c = _bead_signal(path, row, session)
+        signal, rate, name, temp_c = _bead_signal(path, row, session, sample_rate_hz)
         t_k = temperature_K if temperature_K is not None else float(units.celsius_to_kelvin(temp_c))
         beads.append(calibrate_bead(signal, rate, bead_diameter_um=bead_diameter_um, viscosity_pa_s=viscosity_pa_s,
                                     temperature_K=t_k, height_um=height_um, f_diode_hz=f_diode_hz,
-                                    alpha_diode=alpha_diode, fit_diode=fit_diode, path=str(path), session=name))
+                                    alpha_diode=alpha_diode, fit_diode=fit_diode, model=model,
+                                    fluid_density_kg_m3=fluid_density_kg_m3, bead_density_kg_m3=bead_density_kg_m3,
+                                    path=str(path), session=name))
+    if keep is not None:
+        keep.extend(beads)
     rows = []
     for name in dict.fromkeys(b.session for b in beads):
         own = [b for b in beads if b.session == name]
@@ -193,7 +253,7 @@ def calibrate(sources: str | os.PathLike | Iterable, *, bead_diameter_um: float,
             "gamma_pN_s_per_um": own[0].gamma_pN_s_per_um,
             "temperature_K": float(np.mean([b.temperature_K for b in own])),
             "bead_diameter_um": bead_diameter_um, "viscosity_pa_s": viscosity_pa_s,
-            "height_um": math.nan if height_um is None else height_um,
+            "height_um": math.nan if height_um is None else height_um, "model": model,
             "n_files": len(own), "files": ";".join(pathlib.Path(b.path).name for b in own),
         })
     return pd.DataFrame(rows, columns=list(CALIBRATION_COLUMNS))

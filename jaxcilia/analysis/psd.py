@@ -8,19 +8,34 @@ H²(f) = α² + (1 − α²)/(1 + f²/f_d²). Both are summed in closed form wit
     Σ_n 1/(a² + (f + n f_s)²) = (π/(a f_s))·(1 − c²)/(1 + c² − 2c cos(2πf/f_s)),  c = e^{−2πa/f_s},
 
 after splitting the filtered Lorentzian into partial fractions over f_c and f_d.
+
+A bead calibrated with the hydrodynamically correct model (`HydroBead`; Berg-Sørensen &
+Flyvbjerg 2004, eq D2) has the one-sided PSD `hydro_psd_hz`
+
+    P(f) = (D/π²)·Re g / [(f_c + f·Im g − f²/f_m)² + (f·Re g)²],   g = γ(f)/γ₀,
+
+(`models.hydro.sphere_drag_ratio`; f_m = γ₀/(2πm) with the bead's own mass m, the fluid's added
+mass being in Im g), which is the Lorentzian when f_ν, f_m → ∞. Its images are summed for
+|n| ≤ M = `HYDRO_IMAGES`, and the farther ones, where f + n f_s ≈ n f_s, as the integral
+(2/f_s)∫_{(M+½)f_s}^∞ P(F)H²(F) dF (tested against 40× as many images to 1e-5, and against the
+Lorentzian's closed form in its limit).
 The fit maximises the Whittle (Gamma) likelihood of the segment-averaged periodogram;
 standard errors come from its Fisher information (periodogram ordinates are independent).
 """
 
 import dataclasses
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .. import _lsq, _x64  # noqa: F401
+from ..models.hydro import sphere_drag_ratio
 from ..models.stochastic import msd_inf_passive
+
+HYDRO_IMAGES = 100
 
 
 def _image_sum(f_hz, a_hz, fs_hz):
@@ -40,6 +55,41 @@ def aliased_psd_hz(f_hz, corner_hz, diffusion_um2_per_s, sample_rate_hz, f_diode
     images = _image_sum(f_hz, fc, sample_rate_hz)
     filtered = jnp.where(jnp.isinf(fd), 0.0, _image_sum(f_hz, jnp.where(jnp.isinf(fd), 1.0, fd), sample_rate_hz))
     return diffusion_um2_per_s / jnp.pi**2 * (alpha_diode**2 * images + lowpass * (images - filtered))
+
+
+class HydroBead(NamedTuple):
+    """The bead of a hydrodynamically correct spectrum: f_ν = η/(πρ_fluid R²) and f_m = γ₀/(2πm)
+    (Hz), and the centre height over the radius ℓ/R (None: bulk)."""
+
+    f_nu_hz: float
+    f_m_hz: float
+    height_over_radius: float | None = None
+
+
+def hydro_psd_hz(f_hz, corner_hz, diffusion_um2_per_s, bead: HydroBead):
+    """One-sided PSD of a trapped bead with frequency-dependent drag and inertia, µm²/Hz (module docstring)."""
+    f = jnp.abs(f_hz)
+    g = sphere_drag_ratio(f, bead.f_nu_hz, bead.height_over_radius)
+    den = (corner_hz + f * g.imag - f**2 / bead.f_m_hz) ** 2 + (f * g.real) ** 2
+    return diffusion_um2_per_s / jnp.pi**2 * g.real / den
+
+
+def _diode(f_hz, f_diode_hz, alpha_diode):
+    """H²(f) = α² + (1 − α²)/(1 + f²/f_d²) (1 for f_d = ∞)."""
+    return alpha_diode**2 + (1.0 - alpha_diode**2) / (1.0 + (f_hz / f_diode_hz) ** 2)
+
+
+def aliased_hydro_psd_hz(f_hz, corner_hz, diffusion_um2_per_s, sample_rate_hz, bead: HydroBead,
+                         f_diode_hz=jnp.inf, alpha_diode=1.0):
+    """`hydro_psd_hz`·H² summed over its images (module docstring), µm²/Hz, 0 ≤ f ≤ f_s/2."""
+    f_hz = jnp.asarray(f_hz)
+    n = jnp.arange(-HYDRO_IMAGES, HYDRO_IMAGES + 1, dtype=jnp.float64).reshape((1,) * f_hz.ndim + (-1,))
+    f = f_hz[..., None] + n * sample_rate_hz
+    near = jnp.sum(hydro_psd_hz(f, corner_hz, diffusion_um2_per_s, bead) * _diode(f, f_diode_hz, alpha_diode), axis=-1)
+    # the images beyond: (2/f_s)∫ P·H² dF from (M + ½)f_s, a log-spaced trapezoid over 8 decades
+    u = jnp.linspace(0.0, jnp.log(1e8), 400) + jnp.log((HYDRO_IMAGES + 0.5) * sample_rate_hz)
+    far = jnp.exp(u) * hydro_psd_hz(jnp.exp(u), corner_hz, diffusion_um2_per_s, bead) * _diode(jnp.exp(u), f_diode_hz, alpha_diode)
+    return near + 2.0 / sample_rate_hz * jnp.trapezoid(far, u)
 
 
 def periodogram(x_um, sample_rate_hz: float, n_segments: int = 8):
@@ -82,23 +132,36 @@ class PSDFit:
     alpha_diode: float
 
 
-def _model(theta, f_hz, fs_hz, f_diode_hz, alpha_diode):
+def _spectrum(f_hz, corner_hz, diffusion, fs_hz, f_diode_hz, alpha_diode, bead: HydroBead | None):
+    """The aliased, diode-filtered model: Lorentzian (`bead` None) or hydrodynamically correct."""
+    if bead is None:
+        return aliased_psd_hz(f_hz, corner_hz, diffusion, fs_hz, f_diode_hz, alpha_diode)
+    return aliased_hydro_psd_hz(f_hz, corner_hz, diffusion, fs_hz, bead, f_diode_hz, alpha_diode)
+
+
+def psd_model_hz(fit: "PSDFit", f_hz, sample_rate_hz: float, bead: HydroBead | None = None):
+    """The fitted model of `fit_psd` at f_hz (µm²/Hz, or signal²/Hz): for plots and residuals."""
+    return np.asarray(_spectrum(jnp.asarray(f_hz), fit.corner_hz, fit.diffusion_um2_per_s, sample_rate_hz,
+                                fit.f_diode_hz, fit.alpha_diode, bead))
+
+
+def _model(theta, f_hz, fs_hz, f_diode_hz, alpha_diode, bead):
     """θ = (ln f_c, ln D) with a fixed diode, or (ln f_c, ln D, ln f_d, logit α) fitting it."""
     if theta.shape[0] == 4:
         f_diode_hz, alpha_diode = jnp.exp(theta[2]), jax.nn.sigmoid(theta[3])
-    return aliased_psd_hz(f_hz, jnp.exp(theta[0]), jnp.exp(theta[1]), fs_hz, f_diode_hz, alpha_diode)
+    return _spectrum(f_hz, jnp.exp(theta[0]), jnp.exp(theta[1]), fs_hz, f_diode_hz, alpha_diode, bead)
 
 
 @jax.jit
-def _whittle_fit(f_hz, power, mask, n_avg, fs_hz, f_diode_hz, alpha_diode, theta0):
+def _whittle_fit(f_hz, power, mask, n_avg, fs_hz, f_diode_hz, alpha_diode, theta0, bead):
     """Minimise Σ n (P/S + ln S) over masked bins; θ, converged, Fisher covariance of θ."""
 
     def nll(theta, _):
-        s = _model(theta, f_hz, fs_hz, f_diode_hz, alpha_diode)
+        s = _model(theta, f_hz, fs_hz, f_diode_hz, alpha_diode, bead)
         return n_avg * jnp.sum(mask * (power / s + jnp.log(s)))
 
     def fisher(theta):
-        jac = jax.jacfwd(lambda th: jnp.log(_model(th, f_hz, fs_hz, f_diode_hz, alpha_diode)))(theta)
+        jac = jax.jacfwd(lambda th: jnp.log(_model(th, f_hz, fs_hz, f_diode_hz, alpha_diode, bead)))(theta)
         return n_avg * (jac * mask[:, None]).T @ jac
 
     sol = _lsq.minimise(nll, theta0, rtol=1e-10, atol=1e-12, max_steps=500, information=fisher)
@@ -130,8 +193,10 @@ def fit_psd(
     f_diode_hz: float = math.inf,
     alpha_diode: float = 1.0,
     fit_diode: bool = False,
+    bead: HydroBead | None = None,
 ) -> tuple[PSDFit, tuple]:
-    """Fit the aliased (and optionally diode-filtered) Lorentzian to one axis.
+    """Fit the aliased (and optionally diode-filtered) Lorentzian to one axis, or with `bead` the
+    hydrodynamically correct spectrum (module docstring).
 
     Arguments:
         x_um: positions, µm. sample_rate_hz: Hz. kbt_pN_um: k_BT, pN·µm.
@@ -140,6 +205,7 @@ def fit_psd(
         f_diode_hz, alpha_diode: diode low-pass H² = α² + (1 − α²)/(1 + f²/f_d²); fixed
             (∞, 1: none), or the starting point when `fit_diode`.
         fit_diode: fit f_d and α too (needs f_c well below f_d and a long trace).
+        bead: a `HydroBead` for the hydrodynamically correct model (None: the Lorentzian).
 
     Returns:
         (PSDFit, (f_hz, psd_um2_per_hz, mask)) — the periodogram is kept for plots.
@@ -154,9 +220,11 @@ def fit_psd(
         fd0 = f_diode_hz if math.isfinite(f_diode_hz) else 0.25 * sample_rate_hz
         a0 = min(max(alpha_diode, 0.05), 0.95)
         theta0 += [math.log(fd0), math.log(a0 / (1.0 - a0))]
+    band = mask > 0  # only the fitted bins are evaluated
     theta, ok, cov = _whittle_fit(
-        jnp.asarray(f_hz), jnp.asarray(power), jnp.asarray(mask), float(n_avg), float(sample_rate_hz),
+        jnp.asarray(f_hz[band]), jnp.asarray(power[band]), jnp.asarray(mask[band]), float(n_avg), float(sample_rate_hz),
         float(f_diode_hz), float(alpha_diode), jnp.asarray(theta0),
+        None if bead is None else HydroBead(*(None if v is None else float(v) for v in bead)),
     )
     theta, cov = np.asarray(theta), np.asarray(cov)
     fc, d = np.exp(theta[:2])

@@ -2,12 +2,12 @@
 
 import math
 import pathlib
-from typing import Annotated, Optional
+from typing import Annotated, Literal, Optional
 
 import typer
 
-from .. import _progress
-from .._io import atomic_file, hold
+from .. import _io, _progress
+from .._io import atomic_dir, atomic_file, hold
 
 
 def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
@@ -37,6 +37,25 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         channels: Annotated[
             Optional[str], typer.Option("--channels", help="Data columns/datasets (as in analyze): 4 quadrants or 3 X;Y;SUM.")
         ] = None,
+        sample_rate_hz: Annotated[
+            Optional[float], typer.Option("--sample-rate-hz", help="Sample rate f_s, Hz, of every file whose manifest "
+                                                                  "row gives none (overrides the file's attribute).")
+        ] = None,
+        model: Annotated[
+            Literal["lorentzian", "hydro"],
+            typer.Option("--model", help="Spectrum: lorentzian (constant Stokes drag) or hydro (frequency-dependent "
+                                         "drag and bead inertia, Berg-Sørensen & Flyvbjerg 2004).")
+        ] = "lorentzian",
+        bead_density_kg_m3: Annotated[
+            float, typer.Option("--bead-density-kg-m3", help="Bead density ρ_b, kg/m³, for --model hydro (polystyrene 1050).")
+        ] = 1050.0,
+        fluid_density_kg_m3: Annotated[
+            Optional[float], typer.Option("--fluid-density-kg-m3", help="Fluid density ρ_f, kg/m³, for --model hydro "
+                                                                        "(default: water at the temperature).")
+        ] = None,
+        plots: Annotated[
+            Optional[pathlib.Path], typer.Option("--plots", help="Folder for per-bead spectrum figures with fit and residuals (PNG).")
+        ] = None,
         f_diode_hz: Annotated[float, typer.Option("--f-diode-hz", help="QPD diode low-pass corner, Hz (inf: none).")] = math.inf,
         alpha_diode: Annotated[float, typer.Option("--alpha-diode", help="Unfiltered fraction α of the diode response.")] = 1.0,
         fit_diode: Annotated[bool, typer.Option("--fit-diode", help="Fit f_diode and α too (start: the values above).")] = False,
@@ -45,22 +64,46 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         """Bead power spectra → detector sensitivity β (µm/V) and trap stiffness k_T (pN/µm) per session.
 
         Stokes drag γ = 3πηd (Faxén-corrected with --height-um); per axis, the aliased,
-        diode-filtered Lorentzian fit gives f_c and D_V: β = √(k_BT/(γ D_V)), k_T = 2πγ f_c.
+        diode-filtered Lorentzian fit (or with --model hydro the hydrodynamically correct
+        spectrum) gives f_c and D_V: β = √(k_BT/(γ D_V)), k_T = 2πγ f_c.
         `analyze --calibration` uses β, `fit --calibration` uses k_T.
         """
-        from ..analysis.calibration import calibrate as run
+        from ..errors import InputError
+        from ..traces import BEAD_MANIFEST_REQUIRED
         from ..traces import expand_sources as _sources
+        from ._options import option_error
         from .analyze import _check_options
 
         _check_options(10.0, None, f_diode_hz, alpha_diode, 0, command="calibrate")
-        items = _sources(beads, None, channels)
-        hold(output, force, inputs=[*beads, *(p for p, _ in items)])
+        for option, value in (("--sample-rate-hz", sample_rate_hz), ("--bead-density-kg-m3", bead_density_kg_m3),
+                              ("--fluid-density-kg-m3", fluid_density_kg_m3)):
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise option_error("calibrate", option, f"must be a positive number, got {value:g}")
+        items = _sources(beads, None, channels, required=BEAD_MANIFEST_REQUIRED)
+        inputs = [*beads, *(p for p, _ in items)]
+        hold(output, force, inputs=inputs)
+        if plots is not None:
+            if _io.same_or_inside(output, plots):
+                raise InputError(f"{plots}: --plots must not be, or hold, the -o output {output}")
+            hold(plots, force, inputs=inputs, folder=True, what="--plots")
+        from ..analysis.calibration import calibrate as run
+
+        kept = [] if plots is not None else None
         table = run(beads, bead_diameter_um=bead_diameter_um, viscosity_pa_s=viscosity_pa_s, temperature_K=temperature_k,
                     height_um=height_um, session=session, f_diode_hz=f_diode_hz, alpha_diode=alpha_diode,
-                    fit_diode=fit_diode, progress=True, channels=channels)
-        with atomic_file(output) as fh:
+                    fit_diode=fit_diode, progress=True, channels=channels, sample_rate_hz=sample_rate_hz, model=model,
+                    fluid_density_kg_m3=fluid_density_kg_m3, bead_density_kg_m3=bead_density_kg_m3, keep=kept)
+        figures = []
+        with atomic_file(output) as fh:  # both written before either is renamed into place
             table.to_csv(fh, index=False)
+            if plots is not None:
+                from ..analysis.plots import write_bead_figures
+
+                with atomic_dir(plots, force) as tmp:
+                    figures = write_bead_figures(kept, tmp)
         for _, r in table.iterrows():
             _progress.wrote(f"{output}: session {r['session']}: β = {r['beta_x_um_per_V']:.4g}, {r['beta_y_um_per_V']:.4g} "
                             f"µm/V, k_T = {r['k_T_pN_per_um']:.4g} ± {r['k_T_se_pN_per_um']:.2g} pN/µm "
                             f"({r['n_files']} file(s))")
+        if plots is not None:
+            _progress.wrote(f"{plots}/: spectrum, fit and residuals per bead: {', '.join(figures)}")

@@ -92,3 +92,25 @@ def rft_drag_per_length(viscosity_pN_s_per_um2: Floats, length_um: Floats, radiu
     our choice for γ₀ = γ/L when the tree does not fix it.
     """
     return 4.0 * jnp.pi * viscosity_pN_s_per_um2 / (jnp.log(length_um / radius_um) + 0.5)
+
+
+def sphere_drag_ratio(f_hz: Floats, f_nu_hz: Floats, height_over_radius: Floats | None = None):
+    """Complex γ(f)/γ₀ of a sphere (radius R) oscillating at f in a viscous fluid (docs/science.md §7.5).
+
+    Bulk (Stokes 1851; Berg-Sørensen & Flyvbjerg 2004, eq D4):
+    1 + (1 − i)√(f/f_ν) − (2i/9)(f/f_ν), f_ν = η/(πρR²) (the penetration depth equals R). With the
+    centre at height ℓ = `height_over_radius`·R above a wall, it is divided by the frequency-
+    dependent first-order Faxén factor (Berg-Sørensen & Flyvbjerg 2004, App. D; Tolić-Nørrelykke
+    et al., Rev. Sci. Instrum. 77, 103101, 2006, eq D6)
+    1 − (9/16)(R/ℓ)[1 − ((1 − i)/3)√(f/f_ν) + (2i/9)(f/f_ν) − (4/3)(1 − e^{−(1−i)(2ℓ−R)/δ})],
+    δ = R/√(f/f_ν), which is 1 − 9R/(16ℓ) at f = 0. Re is the dissipative part; Im < 0 carries
+    the added mass (half the displaced fluid) and the Basset force.
+    """
+    ratio = jnp.asarray(f_hz / f_nu_hz, dtype=jnp.complex128)
+    root = jnp.sqrt(ratio)
+    stokes = 1.0 + (1.0 - 1j) * root - (2j / 9.0) * ratio
+    if height_over_radius is None:
+        return stokes
+    depth = (2.0 * height_over_radius - 1.0) * root
+    wall = 1.0 - (1.0 - 1j) / 3.0 * root + (2j / 9.0) * ratio - 4.0 / 3.0 * (1.0 - jnp.exp(-(1.0 - 1j) * depth))
+    return stokes / (1.0 - 9.0 / 16.0 / height_over_radius * wall)

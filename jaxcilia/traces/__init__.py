@@ -20,7 +20,7 @@ __getattr__, _, _names = lazy_loader.attach(
     submod_attrs={
         "_cohort": ["COHORT_COLUMNS", "COHORT_OPTIONAL", "COHORT_REQUIRED", "PLAUSIBLE_MSD_UM2", "check_cohort_row",
                     "positive_number"],
-        "_manifest": ["MANIFEST_REQUIRED", "expand_sources", "read_manifest", "write_manifest"],
+        "_manifest": ["BEAD_MANIFEST_REQUIRED", "MANIFEST_REQUIRED", "expand_sources", "read_manifest", "write_manifest"],
         "_metadata": ["METADATA_KEYS"],
         "_qpd": ["DEFAULT_QUADRANT_ORDER", "normalised_signal", "parse_quadrant_order", "qpd_to_xy_um",
                  "volts_to_xy_um", "xy_um_to_qpd", "xysum_signal"],

@@ -13,12 +13,15 @@ from . import SUFFIXES
 from ._metadata import clean_metadata, missing
 
 MANIFEST_REQUIRED = ("trace_file", "cilium_id", "treatment", "length_um", "sample_rate_hz")
+BEAD_MANIFEST_REQUIRED = ("trace_file",)
+"""A bead manifest (`calibrate`) needs no cilium columns; the sample rate may come from the file or an option."""
 
 
-def read_manifest(path: str | os.PathLike) -> list[dict]:
+def read_manifest(path: str | os.PathLike, required=MANIFEST_REQUIRED) -> list[dict]:
     """Read a manifest CSV into one dict per row, `trace_file` made absolute.
 
-    Required columns: `trace_file, cilium_id, treatment, length_um, sample_rate_hz`;
+    Required columns (`required`): `trace_file, cilium_id, treatment, length_um, sample_rate_hz`
+    (a bead manifest: `BEAD_MANIFEST_REQUIRED`);
     optional: `qpd_sensitivity_um, session, channels, temperature_c, quadrant_order,
     recording`. Empty cells are dropped; fields are CSV (quote a cell holding commas).
     Raises `InputError` naming the manifest, row (1 = first data row) and field for a missing
@@ -32,7 +35,7 @@ def read_manifest(path: str | os.PathLike) -> list[dict]:
     except Exception as err:
         raise InputError(f"{path}: unreadable manifest ({type(err).__name__}: {err})") from None
     table.columns = [str(c).strip() for c in table.columns]
-    absent = [c for c in MANIFEST_REQUIRED if c not in table.columns]
+    absent = [c for c in required if c not in table.columns]
     if absent:
         raise InputError(f"{path}: missing manifest column(s) {', '.join(absent)}")
     if table.empty:
@@ -41,12 +44,12 @@ def read_manifest(path: str | os.PathLike) -> list[dict]:
     for i, record in enumerate(table.to_dict("records"), start=1):
         where = f"{path} row {i}"
         record = {k: v.strip() for k, v in record.items() if not missing(v)}
-        for c in MANIFEST_REQUIRED:
+        for c in required:
             if c not in record:
                 raise InputError(f"{where}: field {c}: empty")
         clean_metadata(where, record)
-        cid = record["cilium_id"], record.get("recording")
-        if cid in seen:
+        cid = record.get("cilium_id"), record.get("recording")
+        if cid[0] is not None and cid in seen:
             again = "" if cid[1] is None else f" with recording {cid[1]!r}"
             hint = "" if cid[1] is not None else " (a repeated recording of one cilium needs a recording column)"
             raise InputError(f"{where}: field cilium_id: {cid[0]!r}{again} repeats row {seen[cid]}{hint}")
@@ -66,39 +69,41 @@ def _is_manifest(path) -> bool:
     return "trace_file" in [c.strip() for c in header.split(",")]
 
 
-def _folder(path: pathlib.Path) -> list[tuple[str, dict | None]]:
+def _folder(path: pathlib.Path, required=MANIFEST_REQUIRED) -> list[tuple[str, dict | None]]:
     """A folder's traces: its `manifest.csv` when it has one (what `simulate` writes), else every trace file in it."""
     if _is_manifest(path / "manifest.csv"):
-        return [(row["trace_file"], row) for row in read_manifest(path / "manifest.csv")]
+        return [(row["trace_file"], row) for row in read_manifest(path / "manifest.csv", required)]
     files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in SUFFIXES and not _is_manifest(p))
     if not files:
         raise InputError(f"{path}: folder holds no trace files ({', '.join(SUFFIXES)}) and no manifest.csv")
     return [(str(p), None) for p in files]
 
 
-def expand_sources(sources, manifest=None, channels: str | None = None) -> list[tuple[str, dict | None]]:
+def expand_sources(sources, manifest=None, channels: str | None = None,
+                   required=MANIFEST_REQUIRED) -> list[tuple[str, dict | None]]:
     """(path, manifest row or None) of every trace: files, folders and manifests, in order.
 
     `sources` is a path or an iterable of them: trace files, folders (their `manifest.csv`,
     else every trace file in them) and manifest CSVs (recognised by their `trace_file`
     column); `manifest` is one more manifest, read first. `channels` (as the manifest
-    column) applies to every trace whose row names none. What `analyze` and `calibrate` read.
+    column) applies to every trace whose row names none; `required`: the manifests' required
+    columns (`read_manifest`). What `analyze` and `calibrate` read.
 
     Raises:
         InputError: nothing given, a folder without traces, or a bad manifest (`read_manifest`).
     """
     items: list[tuple[str, dict | None]] = []
     if manifest is not None:
-        items += [(row["trace_file"], row) for row in read_manifest(manifest)]
+        items += [(row["trace_file"], row) for row in read_manifest(manifest, required)]
     if sources is not None:
         if isinstance(sources, (str, os.PathLike)):
             sources = [sources]
         for p in sources:
             path = pathlib.Path(p)
             if path.is_dir():
-                items += _folder(path)
+                items += _folder(path, required)
             elif _is_manifest(path):
-                items += [(row["trace_file"], row) for row in read_manifest(path)]
+                items += [(row["trace_file"], row) for row in read_manifest(path, required)]
             else:
                 items.append((str(p), None))
     if not items:
