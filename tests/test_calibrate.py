@@ -16,7 +16,7 @@ import pytest
 
 from jaxcilia import units
 from jaxcilia.analysis import analyze_traces, calibrate
-from jaxcilia.analysis.calibration import CALIBRATION_COLUMNS, stokes_drag_pN_s_per_um
+from jaxcilia.analysis.calibration import CALIBRATION_COLUMNS, calibrate_bead, stokes_drag_pN_s_per_um
 from jaxcilia.cli import main
 from jaxcilia.solvers import DenseLinearSDE, Detector, quadrant_voltages, simulate
 from jaxcilia.traces import read_trace, write_manifest, write_trace
@@ -40,6 +40,12 @@ def bead_xy(seed: int, k=K_TRUE) -> np.ndarray:
 def bead_volts(seed: int) -> np.ndarray:
     det = Detector(sensitivity_um=BETA, adc_bits=None)
     return np.asarray(quadrant_voltages(jax.random.key(100 + seed), bead_xy(seed), det, FS_HZ))
+
+
+def bead_xysum_signal(seed: int) -> np.ndarray:
+    """The sum-normalised X/SUM, Y/SUM signal of bead `seed`'s X/Y/SUM outputs (what calibration fits)."""
+    v = _xysum(bead_volts(seed))
+    return v[:, :2] / v[:, 2:]
 
 
 def _xysum(q):
@@ -140,3 +146,45 @@ def test_positions_file_is_not_a_bead(tmp_path):
     write_trace(tmp_path / "p.h5", xy_um=bead_xy(3), metadata={"sample_rate_hz": FS_HZ, "session": "a"})
     with pytest.raises(Exception, match="detector signals"):
         calibrate([tmp_path / "p.h5"], bead_diameter_um=1.0, viscosity_pa_s=ETA)
+
+
+def test_plain_bead_folder_and_bead_manifest_with_sample_rate_option(beads, tmp_path, capsys):
+    """CSV bead files without attributes: a plain folder (`--sample-rate-hz`, `--session`) and a bead
+    manifest of only `trace_file, session` give the numbers of the same volts read from HDF5."""
+    folder = tmp_path / "plain"
+    folder.mkdir()
+    write_trace(folder / "b0.csv", xysum=_xysum(bead_volts(0)), metadata={"sample_rate_hz": FS_HZ})
+    write_trace(folder / "b1.csv", xysum=_xysum(bead_volts(1)), metadata={"sample_rate_hz": FS_HZ})
+    common = ["--bead-diameter-um", str(D_UM), "--viscosity-pa-s", str(ETA), "--temperature-k", str(T_K)]
+    out, figs = tmp_path / "cal.csv", tmp_path / "spectra"
+    assert main(["calibrate", str(folder), *common, "-o", str(out)]) == 2  # no rate: one line naming the field
+    assert "field sample_rate_hz: missing" in capsys.readouterr().err
+    assert main(["calibrate", str(folder), *common, "--sample-rate-hz", str(FS_HZ), "--session", "day1", "-o", str(out),
+                 "--plots", str(figs)]) == 0
+    printed = capsys.readouterr().out
+    assert "b0.png" in printed and "b1.png" in printed and "residuals" in printed
+    assert sorted(p.name for p in figs.glob("*.png")) == ["b0.png", "b1.png"]
+    plain = pd.read_csv(out)
+    assert list(plain.model) == ["lorentzian"]
+    same = calibrate([beads / "bead_a.h5", beads / "bead_b.npz"], bead_diameter_um=D_UM, viscosity_pa_s=ETA,
+                     temperature_K=T_K, session="day1")  # the same volts, read from HDF5/npz with attributes
+    for c in ("beta_x_um_per_V", "beta_y_um_per_V", "k_T_pN_per_um", "k_T_se_pN_per_um"):
+        assert plain[c][0] == pytest.approx(same[c][0], rel=1e-9), c
+    # a bead manifest needs no cilium columns (no fake treatment or length_um)
+    (folder / "beads.csv").write_text("trace_file,session\nb0.csv,day1\nb1.csv,day2\n")
+    table = calibrate([folder / "beads.csv"], bead_diameter_um=D_UM, viscosity_pa_s=ETA, temperature_K=T_K,
+                      sample_rate_hz=FS_HZ)
+    assert list(table.session) == ["day1", "day2"] and list(table.n_files) == [1, 1]
+    # --model hydro with its densities reaches the hydrodynamic fit (which tests/test_calibrate_pylake.py checks)
+    out_h = tmp_path / "hydro.csv"
+    assert main(["calibrate", str(folder / "b0.csv"), *common, "--sample-rate-hz", str(FS_HZ), "--session", "d",
+                 "--model", "hydro", "--fluid-density-kg-m3", "990", "--bead-density-kg-m3", "2000", "-o", str(out_h)]) == 0
+    r = pd.read_csv(out_h).iloc[0]
+    bead = calibrate_bead(bead_xysum_signal(0), FS_HZ, bead_diameter_um=D_UM, viscosity_pa_s=ETA, temperature_K=T_K,
+                          model="hydro", fluid_density_kg_m3=990.0, bead_density_kg_m3=2000.0)
+    assert r.model == "hydro" and r.k_T_x_pN_per_um == pytest.approx(bead.k_T_pN_per_um[0], rel=1e-9)
+    for option, value in (("--sample-rate-hz", "-5"), ("--model", "lorentz")):
+        assert main(["calibrate", str(folder), *common, option, value, "-o", str(tmp_path / "x.csv")]) == 2
+        assert option in capsys.readouterr().err
+    with pytest.raises(Exception, match="0.75 d"):
+        calibrate([beads / "bead_a.h5"], bead_diameter_um=D_UM, viscosity_pa_s=ETA, model="hydro", height_um=0.6)
