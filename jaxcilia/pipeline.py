@@ -34,7 +34,7 @@ def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare
         raise InputError(f"{data}: no trace files ({', '.join(TRACE_SUFFIXES)}); run scripts/make_bundled_data.py")
     hold(output, force, inputs=[data, *traces], folder=True)
     with atomic_dir(output, force) as tmp:
-        print(f"analysing {len(traces)} raw QPD traces in {data} (synthetic, see jaxcilia/data/README.md)", file=sys.stderr)
+        print(f"analysing {len(traces)} raw QPD traces in {data} (synthetic, see data/README.md)", file=sys.stderr)
         cohort = analyze_traces(traces, progress=progress)
         cohort.to_csv(tmp / "cohort.csv", index=False)
         result = fit(cohort, warmup=warmup, samples=samples, chains=chains, seed=seed, compare=compare,

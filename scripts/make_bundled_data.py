@@ -1,14 +1,14 @@
-"""Regenerate the bundled SYNTHETIC data in jaxcilia/data/ (see jaxcilia/data/README.md). Fixed seeds.
+"""Regenerate the bundled SYNTHETIC data in data/ (see data/README.md). Fixed seeds.
 
-1. `jaxcilia/data/synthetic_cohort.csv`: 3 groups × 25 cilia from the closed-form population model
+1. `data/synthetic_cohort.csv`: 3 groups × 25 cilia from the closed-form population model
    (`jaxcilia.inference.synthetic.simulate_cohort`, eq 7 on eqs 5/6) at the paper's values
    (docs/science.md §6), lengths uniform on 2–10 µm, measured length ± 0.3 µm, 10 % log-normal MSD∞ error.
-2. `jaxcilia/data/traces/*.h5`: 3 groups × 12 trapped tips, 0.5 s at 10 kHz of raw QPD quadrant
+2. `data/traces/*.h5`: 3 groups × 12 trapped tips, 0.5 s at 10 kHz of raw QPD quadrant
    voltages: exact Ornstein–Uhlenbeck tip paths of eq 7 (`jaxcilia.solvers.simulate_tip`)
    through the QPD detector model (`jaxcilia.solvers.quadrant_voltages`, 16-bit ADC),
    written by `jaxcilia.analysis.write_trace`. `jaxcilia demo` analyses these.
 
-Usage: python scripts/make_bundled_data.py [--out jaxcilia/data] [--force]
+Usage: python scripts/make_bundled_data.py [--out data] [--force]
 """
 
 import argparse
@@ -75,7 +75,7 @@ def make_traces(out: pathlib.Path, force: bool):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=str(pathlib.Path(__file__).resolve().parent.parent / "jaxcilia" / "data"))
+    ap.add_argument("--out", default=str(pathlib.Path(__file__).resolve().parent.parent / "data"))
     ap.add_argument("--force", action="store_true")
     args = ap.parse_args()
     out = pathlib.Path(args.out)

@@ -10,6 +10,7 @@ import pathlib
 import shutil
 import subprocess
 import sys
+import tomllib
 import zipfile
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -32,7 +33,8 @@ def _build_wheel(tmp_path):
     src.mkdir()
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy(ROOT / name, src)
-    shutil.copytree(ROOT / "jaxcilia", src / "jaxcilia", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for name in ("jaxcilia", "data"):
+        shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     out = tmp_path / "wheel"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
                     "-q", "-w", str(out), str(src)], check=True, timeout=300, capture_output=True)
@@ -40,14 +42,22 @@ def _build_wheel(tmp_path):
     return wheel
 
 
+def test_pyproject_lists_every_package_and_data_has_one_copy():
+    """The explicit package list of pyproject.toml (needed for the data/ mapping) misses none."""
+    listed = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    tree = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "jaxcilia").rglob("__init__.py")}
+    assert set(listed) == tree | {"jaxcilia._data"}
+    assert not (ROOT / "jaxcilia" / "data").exists() and not (ROOT / "jaxcilia" / "_data").exists()
+
+
 def test_every_bundled_file_is_in_the_wheel_and_the_demo_finds_it(tmp_path):
     wheel = _build_wheel(tmp_path)
-    bundled = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "jaxcilia" / "data").rglob("*")
+    bundled = sorted(p.relative_to(ROOT / "data").as_posix() for p in (ROOT / "data").rglob("*")
                      if p.is_file() and "__pycache__" not in p.parts)
-    assert {"jaxcilia/data/README.md", "jaxcilia/data/synthetic_cohort.csv"} <= set(bundled)
+    assert {"README.md", "synthetic_cohort.csv"} <= set(bundled)
     assert sum(f.endswith(".h5") for f in bundled) == 36
     names = set(zipfile.ZipFile(wheel).namelist())
-    assert [f for f in bundled if f not in names] == []
+    assert [f for f in bundled if f"jaxcilia/_data/{f}" not in names] == []
 
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
@@ -59,7 +69,7 @@ def test_every_bundled_file_is_in_the_wheel_and_the_demo_finds_it(tmp_path):
     assert run.returncode == 0, run.stderr[-2000:]
     got = json.loads(run.stdout.strip().splitlines()[-1])
     assert pathlib.Path(got["package"]).is_relative_to(site)
-    assert pathlib.Path(got["data"]) == site / "jaxcilia" / "data"
+    assert pathlib.Path(got["data"]) == site / "jaxcilia" / "_data"
     assert not any((elsewhere / p).resolve() == ROOT for p in got["path"])
     assert len(got["traces"]) == 36 and got["traces"][0] == "hif_inhibitor_00.h5"
     assert got["readme"] >= 1 and got["cohort_lines"] == 76
