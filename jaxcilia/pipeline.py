@@ -20,7 +20,7 @@ TRACE_SUFFIXES = tuple(s for s in SUFFIXES if s != ".csv")
 """The demo's trace files: every format but CSV, whose traces carry no metadata without a manifest."""
 
 
-def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare=True, force=False, progress=True):
+def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare=False, force=False, progress=True):
     """Analyse every trace file in `data`, fit the cohort, and write everything to `output`.
 
     Writes `cohort.csv` (the analysis table) beside the `fit` outputs (docs/contract.md §5.1).

@@ -66,9 +66,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         Exit 0 when every fit converged; 3 when the cohort was written but some rows are
         flagged (status ≠ ok, MSD∞ NaN); 2 on bad input (nothing written).
         """
-        from ..analysis.cohort import PSDOptions, analyze_traces
-        from ..analysis.fit import FitOptions
-        from ..traces import expand_sources as _sources
+        from ..traces import expand_sources as _sources  # jax-free: the checks come before JAX
 
         if not traces and manifest is None:
             raise InputError("analyze: give trace files, a folder, a manifest or --manifest")
@@ -79,6 +77,9 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
             if _io.same_or_inside(output, plots):
                 raise InputError(f"{plots}: --plots must not be, or hold, the -o output {output}")
             hold(plots, force, inputs=inputs, folder=True, what="--plots")
+        from ..analysis.cohort import PSDOptions, analyze_traces
+        from ..analysis.fit import FitOptions
+
         options = FitOptions(model=model, se_method=se_method, window_tau=window_tau, seed=seed)
         psd = PSDOptions(f_diode_hz=f_diode_hz, alpha_diode=alpha_diode, fit_diode=fit_diode)
         kept = [] if plots is not None else None

@@ -48,13 +48,14 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         diode-filtered Lorentzian fit gives f_c and D_V: β = √(k_BT/(γ D_V)), k_T = 2πγ f_c.
         `analyze --calibration` uses β, `fit --calibration` uses k_T.
         """
-        from ..analysis.calibration import calibrate as run
-        from ..traces import expand_sources as _sources
+        from ..traces import expand_sources as _sources  # jax-free: the checks come before JAX
         from .analyze import _check_options
 
         _check_options(10.0, None, f_diode_hz, alpha_diode, 0, command="calibrate")
         items = _sources(beads, None, channels)
         hold(output, force, inputs=[*beads, *(p for p, _ in items)])
+        from ..analysis.calibration import calibrate as run
+
         table = run(beads, bead_diameter_um=bead_diameter_um, viscosity_pa_s=viscosity_pa_s, temperature_K=temperature_k,
                     height_um=height_um, session=session, f_diode_hz=f_diode_hz, alpha_diode=alpha_diode,
                     fit_diode=fit_diode, progress=True, channels=channels)

@@ -58,10 +58,11 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     ):
         """Expected posterior sd (log), contraction and verdict per parameter, and P(detect) per contrast, of a planned study."""
         from .._io import atomic_file, refuse_existing
+
+        refuse_existing(output, force)  # before JAX
         from ..inference import design as D
         from ..inference.synthetic import PAPER_VALUES
 
-        refuse_existing(output, force)
         names = [g.strip() for g in groups.split(",") if g.strip()]
         if not names:
             raise option_error("design", "--groups", "at least one group")

@@ -32,14 +32,8 @@ def _simulate_dpd(
     launcher: str = typer.Option(None, help="MPI launcher before the rank count, e.g. 'srun --mpi=pmi2 -n' (default: the mpich wheel's 'mpiexec -n')."),
 ):
     """Simulate a trapped coarse-grained cilium (docs/science.md §5) and write its tip trace (units: µm, s, K)."""
-    import jax
-    import numpy as np
-
     from .. import _plausible as plausible
-    from .. import params
     from .._io import hold
-    from ..cgmodel._builder import CGConfig, build
-    from ..cgmodel._run import TipRun, write_tip_trace
 
     hold(output, force, inputs=[checkpoint])
     if checkpoint is not None:
@@ -61,6 +55,13 @@ def _simulate_dpd(
             ("--ranks", ranks, 1, 100_000, "MPI ranks")):
         if value is not None and not (low < value <= high if isinstance(value, float) else low <= value <= high):
             raise option_error("simulate dpd", option, f"{value} is outside {low:g}–{high:g} ({hint})")
+    import jax  # the checks above need no JAX
+    import numpy as np
+
+    from .. import params
+    from ..cgmodel._builder import CGConfig, build
+    from ..cgmodel._run import TipRun, write_tip_trace
+
     try:
         fluid = params.Fluid()
         cilium = params.Cilium(

@@ -94,7 +94,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         length_sigma_um: float = typer.Option(0.3, "--length-sigma-um", help="length measurement error σ_L, µm"),
         session_effect: bool = typer.Option(False, "--session-effect", help="per-session trap-stiffness random effect"),
         pooling: bool = typer.Option(False, "--pooling", help="partial pooling of per-group log parameters"),
-        compare: bool = typer.Option(True, "--compare/--no-compare", help="also fit the other variants for PSIS-LOO"),
+        compare: bool = typer.Option(False, "--compare/--no-compare", help="also fit the other four variants for the PSIS-LOO comparison (default: the chosen --model only)"),
         progress: bool = typer.Option(True, "--progress/--quiet", help="progress lines and bars on stderr"),
         force: bool = typer.Option(False, "--force", help="overwrite an existing output directory"),
     ):
@@ -104,14 +104,19 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         Exit 0 when converged, 3 when the run finished but failed its convergence checks.
         """
         from .._io import hold
+        from ..inference.cohort import MIN_PER_GROUP_FIT, read_cohort
+
+        # jax-free checks first (a refusal in about a second): the output, then the cohort's rows and --reference
+        hold(output, force, inputs=[cohort, *([calibration] if calibration else [])], folder=True)
+        msd_error = _msd_error(msd_error)
+        table = read_cohort(cohort, reference, min_per_group=MIN_PER_GROUP_FIT)
         from ..inference.fitting import fit
         from ..report import save
 
-        hold(output, force, inputs=[cohort, *([calibration] if calibration else [])], folder=True)
         with warnings_to_stderr():
             result = fit(
-                cohort, model, reference=reference, chains=chains, warmup=warmup, samples=samples, seed=seed,
-                msd_error=_msd_error(msd_error), length_sigma_um=length_sigma_um, session_effect=session_effect,
+                table, model, reference=reference, chains=chains, warmup=warmup, samples=samples, seed=seed,
+                msd_error=msd_error, length_sigma_um=length_sigma_um, session_effect=session_effect,
                 pooling=pooling, compare=compare, likelihood=likelihood, priors=prior or None, calibration=calibration,
                 reference_length_um=reference_length_um, progress_bar=progress,
             )
@@ -128,10 +133,13 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         samples: int = typer.Option(500, "--samples", help="posterior draws per chain"),
         chains: int = typer.Option(4, "--chains", help="NUTS chains"),
         seed: int = typer.Option(0, "--seed", help="random seed"),
-        compare: bool = typer.Option(True, "--compare/--no-compare", help="also fit the other variants for PSIS-LOO"),
+        compare: bool = typer.Option(False, "--compare/--no-compare", help="also fit the other four variants for the PSIS-LOO comparison (default: shell-bb only)"),
         force: bool = typer.Option(False, "--force", help="overwrite an existing output directory"),
     ):
         """The main job on the bundled SYNTHETIC data: raw QPD traces → cohort → fit → report."""
+        from .._io import hold
+
+        hold(output, force, inputs=[data], folder=True)  # before JAX; `run_demo` holds it again (reentrant)
         from ..pipeline import run_demo
 
         with warnings_to_stderr():

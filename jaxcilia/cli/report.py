@@ -21,15 +21,18 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         import dataclasses
 
         from .._io import hold
-        from ..report.html import is_own_report, stiffness_sentences, write_report
+        from ..report._files import fit_files, is_own_report
+
+        inputs = fit_files(directory)  # the checks first, before JAX
+        target = output or directory / "report.html"
+        in_place = output is None and is_own_report(target)  # re-rendering its own report needs no --force
+        hold(target, force or in_place, inputs=inputs)
+        from ..report.html import stiffness_sentences, write_report
         from ..report.outputs import load
 
         fit = load(directory)
         if reference_length_um is not None:
             fit = dataclasses.replace(fit, reference_length_um=reference_length_um)
-        target = output or directory / "report.html"
-        in_place = output is None and is_own_report(target)  # re-rendering its own report needs no --force
-        hold(target, force or in_place, inputs=[directory / "posterior.nc", directory / "lsq.csv"])
         path = write_report(fit, target, force=True)
         for line in stiffness_sentences(fit):
             print(line)

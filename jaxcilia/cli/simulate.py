@@ -125,7 +125,8 @@ def _checked(command, output, force, cilium: CiliumOptions, bath: BathOptions, a
     hold(output, force, folder=pathlib.Path(output).suffix.lower() not in _TRACE_SUFFIXES)
     _in_ranges(command, **{"--k-trap-pn-per-um": cilium.k_trap, "--g-over-ez": cilium.g_over_ez,
                            "--qpd-sensitivity-um": detector.sensitivity}, **ranges)
-    return _cilium(command, cilium, bath, alpha), _detector(command, detector), _n_samples(command, recording)
+    n = _n_samples(command, recording)  # the checks above need no JAX; the tree's and the detector's do
+    return _cilium(command, cilium, bath, alpha), _detector(command, detector), n
 
 
 def _write(command, output, force, xy_um, detector, recording: RecordingOptions, meta):
@@ -195,13 +196,13 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         The session field is set to "synthetic-langevin-seed<S>" to label the data.
         """
+        c, det, n = _checked("langevin", output, force, cilium, bath, D.ALPHA_PN_UM_PER_RAD2, recording, detector)
+        if not (mass >= 0 and math.isfinite(mass)):
+            raise option_error("simulate langevin", "--mass-pn-s2-per-um", f"must be >= 0, got {mass}")
         import jax
 
         from ..solvers._langevin import simulate_tip
 
-        c, det, n = _checked("langevin", output, force, cilium, bath, D.ALPHA_PN_UM_PER_RAD2, recording, detector)
-        if not (mass >= 0 and math.isfinite(mass)):
-            raise option_error("simulate langevin", "--mass-pn-s2-per-um", f"must be >= 0, got {mass}")
         xy = simulate_tip(
             c, jax.random.key(recording.seed), n, recording.sample_rate_hz, recording.n_traces, mass if mass > 0 else 0.0,
             basal_body=not recording.no_basal_body, progress=_progress.counter(n, "simulate langevin", unit="sample"),
@@ -227,10 +228,6 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         The session field is set to "synthetic-beam-seed<S>" to label the data.
         """
-        import jax
-
-        from ..solvers._beam import simulate_beam
-
         c, det, n = _checked("beam", output, force, cilium, bath, alpha, recording, detector, **{"--n-nodes": n_nodes})
         if n_nodes < 2:
             raise option_error("simulate beam", "--n-nodes", f"must be >= 2, got {n_nodes}")
@@ -238,6 +235,10 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
             raise option_error("simulate beam", "--alpha-pn-um-per-rad2", "a nonlinear base needs --no-basal-body")
         if alpha != 0 and math.isinf(cilium.j_rot):
             raise option_error("simulate beam", "--alpha-pn-um-per-rad2", "a nonlinear base needs a finite --j-pn-um-per-rad")
+        import jax
+
+        from ..solvers._beam import simulate_beam
+
         xy = simulate_beam(
             c, jax.random.key(recording.seed), n, recording.sample_rate_hz, recording.n_traces, n_nodes,
             basal_body=not recording.no_basal_body, progress=_progress.counter(n, "simulate beam", unit="sample"),

@@ -2,7 +2,7 @@
 
 `fit(cohort)` validates its settings, runs the paper's least-squares protocol (`lsq`), samples
 the numpyro model (`model.cohort_model`) with NUTS (`posterior.sample_posterior`: prior and
-posterior predictive draws, pointwise log-likelihoods) and — unless `compare=False` — samples
+posterior predictive draws, pointwise log-likelihoods) and — with `compare=True` — samples
 the other variants for a PSIS-LOO comparison. The returned `Fit` (`result`) holds everything
 needed to write and re-render the outputs of docs/contract.md §5.1 (`jaxcilia.report.save`;
 `jaxcilia.report.load` reads them back). What the fit answers — the cilium's own stiffness per
@@ -109,7 +109,7 @@ def fit(
     length_sigma_um: float = 0.3,
     session_effect: bool = False,
     pooling: bool = False,
-    compare: bool = True,
+    compare: bool = False,
     base: P.Cilium | None = None,
     target_accept: float = 0.99,
     progress_bar: bool = True,
@@ -130,7 +130,8 @@ def fit(
         length_sigma_um: σ of the length measurement, µm.
         session_effect: a per-session trap-stiffness random effect (needs a `session` column).
         pooling: partial pooling of per-group log parameters.
-        compare: also fit the other variants for the PSIS-LOO comparison.
+        compare: also fit the other four variants for the PSIS-LOO comparison (`Fit.comparison`;
+            off by default: one variant, the chosen one, is fitted; docs/contract.md §4).
         base: the `Cilium` tree with the fixed physics (E_z, µ_z, n shells, temperature).
         target_accept, progress_bar: sampler details (`progress_bar` also prints a line per model on stderr).
         likelihood: "se+extra" (default: σ² = se² + σ_extra², `model`) or "fraction"; None picks
@@ -182,6 +183,7 @@ def fit(
             idatas[name] = sample_posterior(cohort, dataclasses.replace(settings, variant=name), sampler, base, table)
             checks = diagnostics.convergence_checks(idatas[name])
             others[name] = {"converged": all(c.passed for c in checks), "checks": [c.text for c in checks]}
+        say(f"PSIS-LOO comparison of {len(names)} models")
         comparison = compare_variants(idatas)
     return Fit(idata, cohort, settings, sampler, base, lsq_table, comparison, others, calibration=table,
                reference_length_um=L_ref)

@@ -259,16 +259,6 @@ def render(fit, pngs: dict[str, bytes] | None = None) -> str:
     return _ENV.get_template("report.html").render(**context)
 
 
-def is_own_report(path) -> bool:
-    """Whether `path` is a report jaxcilia rendered (its title starts "jaxcilia report")."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(4096)
-    except OSError:
-        return False
-    return b"<title>jaxcilia report" in head
-
-
 def write_report(fit, path, force: bool = False, pngs: dict[str, bytes] | None = None) -> pathlib.Path:
     """Render the report of `fit` to `path` atomically; refuses an existing file unless `force`."""
     path = refuse_existing(path, force)

@@ -24,6 +24,7 @@ from ..inference.model import ModelSettings
 from ..inference.posterior import SamplerSettings
 from ..inference.result import Fit
 from . import figures
+from ._files import fit_files
 from .html import write_report
 
 _BASE_PARTS = {
@@ -96,11 +97,7 @@ def load(directory) -> Fit:
 
     Raises `InputError` naming the file for a missing, truncated or foreign side file.
     """
-    directory = pathlib.Path(directory)
-    nc, lsq_csv = directory / "posterior.nc", directory / "lsq.csv"
-    for p in (nc, lsq_csv):
-        if not p.is_file():
-            raise InputError(f"{p}: missing; is {directory} a `jaxcilia fit` output directory?")
+    nc, lsq_csv = fit_files(directory)
     try:
         idata = az.from_netcdf(str(nc), engine="h5netcdf")
         meta = json.loads(idata.posterior.attrs["jaxcilia"])

@@ -85,7 +85,7 @@ def expand_sources(sources, manifest=None, channels: str | None = None) -> list[
     column) applies to every trace whose row names none. What `analyze` and `calibrate` read.
 
     Raises:
-        InputError: nothing given, a folder without traces, or a bad manifest (`read_manifest`).
+        InputError: nothing given, a missing file, a folder without traces, or a bad manifest (`read_manifest`).
     """
     items: list[tuple[str, dict | None]] = []
     if manifest is not None:
@@ -99,6 +99,8 @@ def expand_sources(sources, manifest=None, channels: str | None = None) -> list[
                 items += _folder(path)
             elif _is_manifest(path):
                 items += [(row["trace_file"], row) for row in read_manifest(path)]
+            elif not path.exists():  # refused here, before a command imports JAX to read the others
+                raise InputError(f"{p}: no such file")
             else:
                 items.append((str(p), None))
     if not items:

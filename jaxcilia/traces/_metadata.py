@@ -7,7 +7,6 @@ import numpy as np
 
 from .. import _plausible as plausible
 from ..errors import InputError
-from ._qpd import parse_quadrant_order
 
 METADATA_KEYS = (
     "sample_rate_hz",
@@ -77,6 +76,8 @@ def clean_metadata(where: str, raw: Mapping) -> dict:
         elif key == "qpd_sensitivity_um":
             meta[key] = _sensitivity(where, value)
         elif key == "quadrant_order":
+            from ._qpd import parse_quadrant_order  # imports JAX: not before a refusal (issue 31)
+
             try:
                 meta[key] = parse_quadrant_order(_text(value))
             except ValueError as err:
