@@ -7,7 +7,7 @@ BENCH_STAMP := $(VENV)/.jaxcilia-bench-installed
 DEMO_DIR ?= demo_out
 JOBS ?= 2
 
-.PHONY: install demo test bench
+.PHONY: install demo test bench browser
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,7 +24,16 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/jaxcilia demo -o $(DEMO_DIR) --force
 
-test: $(STAMP)
+# The headless browser of tests/test_report_browser.py (Debian's chromium and chromium-driver),
+# installed where this runs as root with apt-get; quietly nothing elsewhere (the test then skips).
+browser:
+	@if ! command -v chromedriver >/dev/null 2>&1 && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+		echo "installing chromium and chromium-driver for tests/test_report_browser.py"; \
+		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver) \
+			>/dev/null 2>&1 || echo "could not install chromium; tests/test_report_browser.py will skip"; \
+	fi
+
+test: $(STAMP) browser
 	$(PY) -m pytest -n $(JOBS) --dist loadfile -q --durations=15
 
 # `make bench`: every benchmark at a short setting, each printing its ratio to its peer where it

@@ -34,7 +34,7 @@ import time
 from jaxcilia.__main__ import host_cores
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-COHORT = ROOT / "jaxcilia" / "data" / "synthetic_cohort.csv"
+COHORT = ROOT / "data" / "synthetic_cohort.csv"
 
 CHILD = r"""
 import json, sys, time

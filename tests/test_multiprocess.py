@@ -25,8 +25,8 @@ import pytest
 from jaxcilia.sharding import FAILED_EXIT
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-TRACES = sorted(str(p) for p in (ROOT / "jaxcilia" / "data" / "traces").glob("*.h5"))[:3]
-COHORT = str(ROOT / "jaxcilia" / "data" / "synthetic_cohort.csv")
+TRACES = sorted(str(p) for p in (ROOT / "data" / "traces").glob("*.h5"))[:3]
+COHORT = str(ROOT / "data" / "synthetic_cohort.csv")
 LIMIT_S = 420
 """Hard wall-clock limit of one multi-process run (the CI machine may be shared and slow)."""
 

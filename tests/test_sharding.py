@@ -40,7 +40,7 @@ print(json.dumps({"devices": jax.device_count(), "msd": msd, "paths": np.asarray
 def _run(devices: int) -> dict:
     env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
     out = subprocess.run(
-        [sys.executable, "-c", SCRIPT, str(ROOT / ".jax_cache"), str(ROOT / "jaxcilia" / "data" / "synthetic_cohort.csv")],
+        [sys.executable, "-c", SCRIPT, str(ROOT / ".jax_cache"), str(ROOT / "data" / "synthetic_cohort.csv")],
         env=env, capture_output=True, text=True, check=True, timeout=900,
     )
     return json.loads(out.stdout.strip().splitlines()[-1])

@@ -104,11 +104,12 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         Exit 0 when converged, 3 when the run finished but failed its convergence checks.
         """
         from .._io import hold
-        from ..inference.cohort import MIN_PER_GROUP_FIT, read_cohort
 
         # jax-free checks first (a refusal in about a second): the output, then the cohort's rows and --reference
         hold(output, force, inputs=[cohort, *([calibration] if calibration else [])], folder=True)
         msd_error = _msd_error(msd_error)
+        from ..inference.cohort import MIN_PER_GROUP_FIT, read_cohort  # pandas, no JAX
+
         table = read_cohort(cohort, reference, min_per_group=MIN_PER_GROUP_FIT)
         from ..inference.fitting import fit
         from ..report import save
