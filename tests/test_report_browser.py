@@ -28,7 +28,7 @@ def report(tmp_path_factory):
     from jaxcilia.inference import fit
     from jaxcilia.report import save
 
-    result = fit(bundled("synthetic_cohort.csv"), chains=2, warmup=100, samples=100, progress_bar=False)
+    result = fit(bundled("synthetic_cohort.csv"), chains=2, warmup=50, samples=50, progress_bar=False)  # converged or not
     return save(result, tmp_path_factory.mktemp("fit") / "out") / "report.html"
 
 
