@@ -20,7 +20,7 @@ TRACE_SUFFIXES = tuple(s for s in SUFFIXES if s != ".csv")
 """The demo's trace files: every format but CSV, whose traces carry no metadata without a manifest."""
 
 
-def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare=True, force=False, progress=True):
+def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare=False, force=False, progress=True):
     """Analyse every trace file in `data`, fit the cohort, and write everything to `output`.
 
     Writes `cohort.csv` (the analysis table) beside the `fit` outputs (docs/contract.md §5.1).
@@ -34,7 +34,7 @@ def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare
         raise InputError(f"{data}: no trace files ({', '.join(TRACE_SUFFIXES)}); run scripts/make_bundled_data.py")
     hold(output, force, inputs=[data, *traces], folder=True)
     with atomic_dir(output, force) as tmp:
-        print(f"analysing {len(traces)} raw QPD traces in {data} (synthetic, see jaxcilia/data/README.md)", file=sys.stderr)
+        print(f"analysing {len(traces)} raw QPD traces in {data} (synthetic, see data/README.md)", file=sys.stderr)
         cohort = analyze_traces(traces, progress=progress)
         cohort.to_csv(tmp / "cohort.csv", index=False)
         result = fit(cohort, warmup=warmup, samples=samples, chains=chains, seed=seed, compare=compare,
