@@ -243,8 +243,9 @@ class TraceTooShort(InputError):
 
     def __init__(self, where: str, n: int, tau_samples: int, dt_s: float, window_tau: float):
         lag_max = int(_window_lags(tau_samples, window_tau))
+        needed_s = recording_time_s(tau_samples * dt_s, window_tau=window_tau, sample_rate_hz=1.0 / dt_s)
         self.n_samples, self.tau_samples = n, tau_samples
-        self.needed_samples = 2 * MIN_BLOCKS * lag_max
+        self.needed_samples = round(needed_s / dt_s)
         fits = n // (2 * MIN_BLOCKS)
         self.max_window_tau = fits / tau_samples if fits >= MIN_WINDOW_LAGS else 0.0
         shorter = (f"or fit a shorter window (window_tau ≤ {math.floor(self.max_window_tau * 100) / 100:g})"
@@ -252,7 +253,7 @@ class TraceTooShort(InputError):
         super().__init__(
             f"field n_samples: {n} samples ({n * dt_s:.3g} s), but the fit window (lags ≤ {lag_max} samples = "
             f"{window_tau:g} × τ guess {tau_samples * dt_s * 1e3:.3g} ms) needs at least {self.needed_samples} "
-            f"({self.needed_samples * dt_s:.3g} s): record at least {self.needed_samples * dt_s:.3g} s, {shorter}",
+            f"({needed_s:.3g} s): record at least {needed_s:.3g} s, {shorter}",
             where=where,
         )
 
