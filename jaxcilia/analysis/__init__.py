@@ -3,7 +3,8 @@
 Stable entry points (docs/contract.md §8): `msd` (per-axis MSD with its lag times, exported as
 `jc.msd`; `exact_msd` is the bare-array kernel), `msd_batch`, `fit_axis` (MSD∞ of one axis),
 `fit_psd`, `fit_allan`, `analyze_traces` (files, a folder or a manifest → cohort DataFrame, what
-`jaxcilia analyze` writes) and `calibrate` (bead power spectra → β and k_T per session, what
+`jaxcilia analyze` writes), `recording_time_s` (the shortest recording the fit accepts, for a
+relaxation time or a `Cilium`) and `calibrate` (bead power spectra → β and k_T per session, what
 `jaxcilia calibrate` writes). Trace files and the QPD conversion live in `jaxcilia.traces`;
 `read_trace`, `write_trace`, `read_manifest`, `write_manifest`, `Trace`, `normalised_signal`
 and `qpd_to_xy_um` are also reachable here. Names are imported on first use (`lazy_loader`, PEP 562).
