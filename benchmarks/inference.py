@@ -166,7 +166,7 @@ def numpyro_potential(cohort, base):
     from jaxcilia.inference import posterior
     from jaxcilia.inference.model import ModelSettings, cohort_model
 
-    settings = ModelSettings("shell-bb")
+    settings = ModelSettings()
     model = functools.partial(cohort_model, settings=settings, base=base, n_groups=len(cohort.groups))
     kwargs = {**posterior._model_inputs(cohort, settings), "msd_obs_um2": cohort.msd_inf_um2}
     with jax.numpy_dtype_promotion("standard"):

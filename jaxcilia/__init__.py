@@ -8,8 +8,7 @@ The top level holds what a user needs, each name meaning one thing: the paramete
 (`Cilium` and its parts), the trace files (`read_trace`, `write_trace`), the analysis (`msd`,
 `MSD`, `analyze_traces`, `calibrate`), the population fit (`read_cohort`, `fit`, `Fit`), the
 simulations (`simulate_tip`, `simulate_beam`) and the subpackages. The closed forms live in
-`jaxcilia.models.<module>` (e.g. `jaxcilia.models.stochastic.msd_inf_passive`); names the top level
-exported before keep working there with a DeprecationWarning naming their home (`_MOVED`).
+`jaxcilia.models.<module>` (e.g. `jaxcilia.models.stochastic.msd_inf_passive`).
 """
 
 import sys
@@ -32,23 +31,6 @@ _exports, __dir__, __all__ = lazy_loader.attach(
                 "traces", "units"],
 )
 
-# Names the top level exported before issue 15, each kept working (with a DeprecationWarning) at its home.
-_MOVED = {
-    **dict.fromkeys(["check", "from_unconstrained", "to_unconstrained"], "params"),
-    **dict.fromkeys(["EI_eff_classical", "EI_eff_rotary", "base_angle_rad", "deflection", "k_classical", "k_rotary",
-                     "k_variable_EI", "tip_deflection"], "models.cantilever"),
-    **dict.fromkeys(["added_mass_factor", "cantilever_psd_fluid", "cantilever_roots", "fluid_damping_rate", "omega_1",
-                     "oseen_lamb_delta", "oseen_lamb_xi", "reynolds_number", "rft_drag_per_length"], "models.hydro"),
-    **dict.fromkeys(["EI_axoneme_pN_um2", "k_cilium_shell", "k_eff", "p_inf_um", "persistence_length_um"],
-                    "models.shell"),
-    **dict.fromkeys(["lorentzian_psd_hz", "msd_inf_active", "msd_inf_passive", "msd_overdamped", "msd_trapped",
-                     "psd_trapped"], "models.stochastic"),
-    **dict.fromkeys(["fit_axis", "fit_psd", "msd_batch"], "analysis"),
-    **dict.fromkeys(["read_manifest", "write_manifest"], "traces"),
-    **dict.fromkeys(["Detector", "fit_msd_curve", "quadrant_voltages"], "solvers"),
-}
-
-
 def __getattr__(name):
     if name == "__version__":  # read on demand: importlib.metadata costs more than the rest of `import jaxcilia`
         from importlib.metadata import PackageNotFoundError, version
@@ -57,11 +39,4 @@ def __getattr__(name):
             return version("jaxcilia")
         except PackageNotFoundError:  # a source tree that was never installed
             return "0+unknown"
-    if name in _MOVED:
-        import importlib
-        import warnings
-
-        home = f"{__name__}.{_MOVED[name]}"
-        warnings.warn(f"jaxcilia.{name} is deprecated: use {home}.{name}", DeprecationWarning, stacklevel=2)
-        return getattr(importlib.import_module(home), name)
     return _exports(name)

@@ -11,6 +11,7 @@ naming the field) and under `jax.jit` by `check(tree)`, which attaches
 `eqx.error_if` to every constrained leaf (its result must be used).
 """
 
+import dataclasses
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -326,15 +327,40 @@ def to_unconstrained(tree, paths: Sequence[str | Path]) -> Float[Array, " n_path
     return jnp.stack([jnp.log(_get(tree, _parse(p))) for p in paths])
 
 
-def from_unconstrained(tree, paths: Sequence[str | Path], z: Float[ArrayLike, " n_paths"]):
-    """Inverse of `to_unconstrained`: a copy of `tree` with the leaves at `paths` set to exp(z).
+def with_leaves(tree, paths: Sequence[str | Path], values):
+    """A copy of `tree` with the leaves at `paths` (e.g. ``"shell.G_over_Ez"``) set to `values`.
 
     Each path must name an existing array leaf (not a `None` field such as a drag left to
-    resistive-force theory: set it first).
+    resistive-force theory: set it first). Values may be arrays (a batch of trees).
     """
     parsed = [_parse(p) for p in paths]
-    return eqx.tree_at(
-        lambda t: [_get(t, p) for p in parsed],
-        tree,
-        [jnp.exp(z[i]) for i in range(len(parsed))],
-    )
+    return eqx.tree_at(lambda t: [_get(t, p) for p in parsed], tree, list(values))
+
+
+def from_unconstrained(tree, paths: Sequence[str | Path], z: Float[ArrayLike, " n_paths"]):
+    """Inverse of `to_unconstrained`: a copy of `tree` with the leaves at `paths` set to exp(z)
+    (`with_leaves`)."""
+    return with_leaves(tree, paths, [jnp.exp(z[i]) for i in range(len(paths))])
+
+
+# ---------------------------------------------------------------------------------------
+# The tree ↔ a JSON-able dict
+
+
+def to_dict(tree: eqx.Module) -> dict:
+    """The tree's fields as nested dicts of Python numbers (its Modules as dicts, array leaves as
+    floats, static integers and `None` as they are); inverse: `from_dict`."""
+    def value(v):
+        if isinstance(v, eqx.Module):
+            return to_dict(v)
+        return v if v is None or isinstance(v, int) else float(v)
+
+    return {f.name: value(getattr(tree, f.name)) for f in dataclasses.fields(tree)}
+
+
+def from_dict(cls: type, d: dict):
+    """The `cls` tree (e.g. `Cilium`) that `to_dict` wrote; each Module field is rebuilt as the
+    type of `cls()`'s part of that name."""
+    default = cls()
+    parts = {name: from_dict(type(getattr(default, name)), v) if isinstance(v, dict) else v for name, v in d.items()}
+    return cls(**parts)

@@ -20,12 +20,11 @@ from scipy import stats
 
 from jaxcilia.cli import main
 from jaxcilia.errors import InputError
-from jaxcilia.inference import diagnostics, fit, population, quantities
+from jaxcilia.inference import diagnostics, fit, noise, population, quantities, variants
 from jaxcilia.inference import model as M
 from jaxcilia.inference.fitting import read_calibration
 from jaxcilia.inference.synthetic import PAPER_VALUES, simulate_cohort
 from jaxcilia.report import load, save
-from jaxcilia.report.outputs import _settings_from_dict
 from jaxcilia.models import cantilever, shell, stochastic
 from jaxcilia.params import Cilium
 
@@ -139,9 +138,10 @@ def test_eq7_inverted_for_the_cilium_stiffness():
     k = np.array([0.05, 0.7, 3.0, 20.0])
     k_T, L, theta, kbt = 15.5, np.array([2.0, 5.0, 8.0, 3.0]), 2e-5, 4.3097e-3
     msd = np.asarray(stochastic.msd_inf_active(k, k_T, L, theta, kbt))
-    np.testing.assert_allclose(population.k_cilium_from_msd(msd, L, k_T, theta, kbt), k, rtol=1e-9)
+    np.testing.assert_allclose(variants.ShellBB().k_cilium_from_msd(msd, L, k_T, {"theta_bb_um4_per_pN": theta}, kbt), k,
+                               rtol=1e-9)
     msd0 = np.asarray(stochastic.msd_inf_active(k, k_T, L, 0.0, kbt))
-    np.testing.assert_allclose(population.k_cilium_from_msd(msd0, L, k_T, 0.0, kbt), 2 * kbt / msd0 - k_T, rtol=1e-12)
+    np.testing.assert_allclose(variants.Shell().k_cilium_from_msd(msd0, L, k_T, {}, kbt), 2 * kbt / msd0 - k_T, rtol=1e-12)
 
 
 def test_coverage_band_flags_the_fixed_ten_percent_symptom():
@@ -169,7 +169,7 @@ def test_se_plus_extra_log_density_matches_scipy():
     """MSD∞_obs ~ N(MSD∞(L), se² + σ_extra²), σ_extra = scale·z, z ~ HalfNormal(1); the user's
     k_T prior replaces the default."""
     prior = M.LogNormalPrior(12.0, 0.05, "test")
-    settings = M.ModelSettings("shell", likelihood="se+extra", priors=(("k_T_pN_per_um", prior),))
+    settings = M.ModelSettings(variants.Shell(), noise.SEPlusExtra(), priors=(("k_T_pN_per_um", prior),))
     z = {"z_k_T_pN_per_um": jnp.asarray(0.3), "z_G_over_Ez": jnp.array([0.1, -0.4]), "z_msd_extra_sd": jnp.asarray(0.7),
          "length_mu_log": jnp.array([1.2, 1.9]), "length_sd_log": jnp.array([0.3, 0.6]),
          "log_length_true_um": jnp.log(jnp.array([2.7, 3.8, 7.1, 9.0]))}
@@ -229,8 +229,15 @@ def test_cli_refuses_a_bad_prior_and_a_bad_choice(tmp_path, capsys):
 
 
 def test_old_saved_settings_read_as_fraction():
-    assert _settings_from_dict({"variant": "shell-bb", "msd_error": 0.1, "length_sigma_um": 0.3, "session_effect": False,
-                                "pooling": False}).likelihood == "fraction"
+    old = M.ModelSettings.from_dict({"variant": "shell-bb", "msd_error": 0.1, "length_sigma_um": 0.3,
+                                     "session_effect": False, "pooling": False})
+    assert old.noise == noise.FixedFraction(0.1) and old.variant == variants.ShellBB()
+    earlier = {"variant": "shell", "msd_error": 0.1, "likelihood": "se+extra", "length_sigma_um": 0.3,
+               "session_effect": False, "pooling": False, "priors": [], "calibrated": False}
+    assert M.ModelSettings.from_dict(earlier).noise == noise.SEPlusExtra()
+    for settings in (M.ModelSettings(), M.ModelSettings(variants.Classical(), noise.LearntFraction(), pooling=True),
+                     M.ModelSettings(variants.ShellDrive(), noise.SEPlusExtra(), priors=(("G_over_Ez", M.PRIORS["G_over_Ez"]),))):
+        assert M.ModelSettings.from_dict(settings.as_dict()) == settings
 
 
 # --- fits (tiny) ----------------------------------------------------------------------------
@@ -248,7 +255,7 @@ def _extra_cohort(rng, extra_um2, n=40):
 def test_se_plus_extra_recovers_a_known_extra_scatter():
     truth = 3e-5  # µm², 5 % of the plateau, ten times the recording se
     result = fit(_extra_cohort(np.random.default_rng(4), truth), "classical", seed=3, **TINY)
-    assert result.settings.likelihood == "se+extra"
+    assert result.noise == noise.SEPlusExtra()
     row = result.summary().set_index("parameter").loc["msd_extra_sd_um2"]
     assert row.q05 < truth < row.q95
     assert 0.7 < row.q50 / truth < 1.4
@@ -259,10 +266,11 @@ def test_cohort_without_se_falls_back_to_fraction_with_a_warning():
                          variant="classical").drop(columns="msd_inf_se_um2")
     with pytest.warns(UserWarning, match="no msd_inf_se_um2"):
         result = fit(df, "classical", **{**TINY, "warmup": 20, "samples": 20})
-    assert result.settings.likelihood == "fraction" and result.settings.msd_error == 0.1
-    with pytest.raises(InputError, match="--likelihood se\\+extra"):
+    assert result.noise == noise.FixedFraction(0.1)
+    with pytest.raises(InputError, match="no msd_inf_se_um2 column") as err:
         fit(df, "classical", likelihood="se+extra", **TINY)
-    with pytest.raises(InputError, match="--msd-error"):
+    assert err.value.where == "noise"
+    with pytest.raises(InputError, match="^msd_error: .*not 'se\\+extra'"):
         fit(simulate_cohort(np.random.default_rng(5), GROUPS, n_per_group=3), likelihood="se+extra", msd_error=0.1, **TINY)
 
 
@@ -342,23 +350,15 @@ def test_posterior_file_has_named_dims_answers_and_var_names(small, tmp_path):
     pd.testing.assert_frame_equal(back.summary(), small.summary())
 
 
-def test_fit_is_frozen_and_the_old_methods_forward_with_a_warning(small, tmp_path):
+def test_fit_is_frozen(small):
     with pytest.raises(dataclasses.FrozenInstanceError):
         small.reference_length_um = 4.0
     other = dataclasses.replace(small, reference_length_um=4.0)
     assert small.reference_length_um == 6.0 and other.reference_length_um == 4.0
     expected = quantities.cilium_stiffness(small.idata.posterior, small.variant, small.base, 4.0).draws
     xr.testing.assert_identical(other.cilium_stiffness().draws, expected)
-    with pytest.raises(InputError, match="--reference-length-um"):
+    with pytest.raises(InputError, match="^reference_length_um: 500.0"):
         dataclasses.replace(small, reference_length_um=500.0)
-    with pytest.warns(DeprecationWarning, match=r"jaxcilia\.report\.save\(fit"):
-        small.save(tmp_path / "old")
-    with pytest.warns(DeprecationWarning, match=r"jaxcilia\.report\.load\(directory"):
-        back = type(small).load(tmp_path / "old")
-    pd.testing.assert_frame_equal(back.summary(), small.summary())
-    with pytest.warns(DeprecationWarning, match=r"jaxcilia\.report\.write_report\(fit"):
-        path = small.report(tmp_path / "old.html")
-    assert "<title>jaxcilia report" in path.read_text()
 
 
 def test_report_states_the_answer_per_treatment(small, tmp_path, capsys):
@@ -386,7 +386,7 @@ def test_report_states_the_answer_per_treatment(small, tmp_path, capsys):
 def test_cli_choices_are_the_library_choices():
     from jaxcilia.cli import fit as _cli
 
-    assert _cli.MODELS == tuple(population.VARIANTS) and _cli.LIKELIHOODS == M.LIKELIHOODS
+    assert _cli.MODELS == tuple(population.VARIANTS) and _cli.LIKELIHOODS == noise.LIKELIHOODS
 
 
 @pytest.mark.parametrize("extra, named", [

@@ -13,6 +13,7 @@ from jaxcilia import _io
 from jaxcilia.cli import main
 from jaxcilia.errors import InputError
 from jaxcilia.inference import fit
+from jaxcilia.inference.noise import SEPlusExtra
 from jaxcilia.report import load, save
 from jaxcilia.inference.summary import SUMMARY_COLUMNS
 from jaxcilia.inference.synthetic import PAPER_VALUES, simulate_cohort
@@ -66,7 +67,7 @@ def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
     from jaxcilia.inference import population
     from jaxcilia.params import Cilium
 
-    assert result.settings.likelihood == "se+extra"
+    assert result.noise == SEPlusExtra()
     post, ll = result.idata.posterior, result.idata.log_likelihood["msd_inf_um2"]
     cohort, variant = result.cohort, population.get_variant("shell-bb")
     for chain, draw, i in ((0, 3, 0), (1, 70, 7), (3, 149, 15)):

@@ -27,7 +27,7 @@ def test_jacobian_se_matches_replicate_spread():
     """Across 40 noisy replicates the sd of log G/E_z estimates agrees with the mean Jacobian se
     (sd of a sample sd of 40 is ≈ 11 %; tolerance 35 %)."""
     v = population.get_variant("shell")
-    fn, layout = lsq._residual_fn(v.name, 2), lsq._layout(v, ("untreated", "taxol"))
+    fn, layout = lsq._residual_fn(v, 2), lsq._layout(v, ("untreated", "taxol"))
     logs, ses = [], []
     for seed in range(40):
         df = simulate_cohort(np.random.default_rng(100 + seed), GROUPS, n_per_group=15, length_sigma_um=0.0,

@@ -13,6 +13,7 @@ from scipy import stats
 
 from jaxcilia.inference import model as M
 from jaxcilia.inference import population
+from jaxcilia.inference.noise import FixedFraction, LearntFraction
 from jaxcilia.params import Cilium
 
 L_OBS = jnp.array([2.5, 4.0, 7.0, 9.5])
@@ -21,7 +22,7 @@ MSD = jnp.array([5.0e-4, 5.3e-4, 5.5e-4, 5.4e-4])
 
 
 def test_log_density_matches_scipy():
-    settings = M.ModelSettings(variant="shell-bb", msd_error=0.1, length_sigma_um=0.3)
+    settings = M.ModelSettings(variant=population.get_variant("shell-bb"), noise=FixedFraction(0.1), length_sigma_um=0.3)
     z = {"z_k_T_pN_per_um": jnp.asarray(0.3), "z_G_over_Ez": jnp.array([0.1, -0.4]),
          "z_theta_bb_um4_per_pN": jnp.array([-0.2, 0.5]),
          "length_mu_log": jnp.array([1.2, 1.9]), "length_sd_log": jnp.array([0.3, 0.6]),
@@ -50,7 +51,7 @@ def test_log_density_matches_scipy():
 @pytest.mark.parametrize("variant", ["classical", "shell-bb"])
 def test_prior_predictive_noise_is_the_stated_lognormal(variant):
     """log(MSD_obs / MSD∞(L_true; θ)) over 4000 prior draws: mean 0 ± 4 se, sd 0.1 within 4 se."""
-    settings = M.ModelSettings(variant=variant, msd_error=0.1)
+    settings = M.ModelSettings(variant=population.get_variant(variant), noise=FixedFraction(0.1))
     model = functools.partial(M.cohort_model, settings=settings, base=Cilium(), n_groups=2)
     draws = Predictive(model, num_samples=4000)(jax.random.PRNGKey(0), L_OBS, GROUP)
     v = population.get_variant(variant)
@@ -68,7 +69,7 @@ def test_prior_predictive_noise_is_the_stated_lognormal(variant):
 
 
 def test_session_effect_and_learned_sigma_sites():
-    settings = M.ModelSettings(msd_error="learn", session_effect=True, pooling=True)
+    settings = M.ModelSettings(noise=LearntFraction(), session_effect=True, pooling=True)
     model = functools.partial(M.cohort_model, settings=settings, base=Cilium(), n_groups=2, n_sessions=2)
     draws = Predictive(model, num_samples=200)(jax.random.PRNGKey(1), L_OBS, GROUP, session_index=jnp.array([0, 1, 0, 1]))
     for site in ("msd_sigma_log", "session_sd_log_k_T", "z_session", "tau_log_G_over_Ez", "G_over_Ez"):

@@ -1,6 +1,5 @@
 """Data flow one way (docs/architecture.md, "Layers"): each package imports only packages of its
-own layer or below; `inference` never imports `report` (except inside the three deprecated `Fit`
-forwarders, which import it when called), and `report` imports no CLI module."""
+own layer or below; `inference` never imports `report`, and `report` imports no CLI module."""
 
 import ast
 import pathlib
@@ -8,7 +7,6 @@ import pathlib
 import jaxcilia
 
 PACKAGE = pathlib.Path(jaxcilia.__file__).resolve().parent
-FORWARDERS = {("result.py", "Fit.save"), ("result.py", "Fit.report"), ("result.py", "Fit.load")}
 
 
 def _imports(path: pathlib.Path):
@@ -54,13 +52,7 @@ def _is_report(module: str) -> bool:
 
 
 def test_inference_never_imports_report():
-    assert _violations("inference", lambda path, m, scope: _is_report(m) and (path.name, scope) not in FORWARDERS) == []
-
-
-def test_the_forwarders_are_where_the_rule_expects_them():
-    """The exemption above names real functions that really import `report` (and only those)."""
-    seen = {(p.name, s) for p in (PACKAGE / "inference").glob("*.py") for m, s in _imports(p) if _is_report(m) and not _cli(p)}
-    assert seen == FORWARDERS
+    assert _violations("inference", lambda path, m, scope: _is_report(m)) == []
 
 
 def test_report_imports_no_cli_module():
@@ -95,7 +87,7 @@ def test_every_package_imports_only_its_layer_or_below():
     for path in sorted(PACKAGE.rglob("*.py")):
         here = path.relative_to(PACKAGE).parts[0].removesuffix(".py")
         for module, scope in _imports(path):
-            if module.startswith("jaxcilia.") and (path.name, scope) not in FORWARDERS:
+            if module.startswith("jaxcilia."):
                 there = module.split(".")[1]
                 if there in rank and rank[there] > rank[here]:
                     upward.append(f"{path.relative_to(PACKAGE)}: {scope or 'module level'} imports {module}")

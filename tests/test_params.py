@@ -265,6 +265,3 @@ def test_tree_passes_through_jit():
 def test_public_names_are_exported():
     for name in ("Cilium", "Fluid", "Trap", "ShellMaterial", "Geometry", "BasalBody"):
         assert getattr(jc, name) is getattr(params, name)
-    for name in ("check", "to_unconstrained", "from_unconstrained"):  # moved off the top level (issue 15)
-        with pytest.warns(DeprecationWarning, match=f"use jaxcilia.params.{name}"):
-            assert getattr(jc, name) is getattr(params, name)

@@ -15,15 +15,13 @@ from jaxcilia.solvers import _linear
 
 def test_top_level_names_are_few_and_each_means_one_thing():
     assert len(jc.__all__) < 30 and len(set(jc.__all__)) == len(jc.__all__)
-    assert not set(jc._MOVED) & set(jc.__all__)  # e.g. k_eff, msd_inf_*: reached through jaxcilia.models.<module>
     assert jc.msd.__module__ == "jaxcilia.analysis._msd"  # the empirical MSD, not solvers.msd or models.cilium.msd
 
 
-def test_a_removed_name_still_works_with_a_deprecation_naming_its_home():
-    with pytest.warns(DeprecationWarning, match=r"jaxcilia\.models\.stochastic\.msd_inf_passive"):
-        moved = jc.msd_inf_passive
-    assert moved is stochastic.msd_inf_passive
-    assert "msd_inf_passive" not in dir(jc)
+def test_the_closed_forms_live_in_their_modules_only():
+    for name in ("msd_inf_passive", "k_eff", "check", "from_unconstrained", "fit_axis", "Detector"):
+        assert not hasattr(jc, name) and name not in dir(jc)
+    assert stochastic.msd_inf_passive.__module__ == "jaxcilia.models.stochastic"
 
 
 @pytest.mark.skipif(os.environ.get("JAXCILIA_TYPECHECK", "1") == "0", reason="annotations unchecked (conftest.py)")

@@ -138,8 +138,6 @@ def test_oseen_lamb_drag():
     c = jc.Cilium()
     f_c = float(cm.k_eff(c) / (2 * np.pi * cm.drag(c)))
     np.testing.assert_allclose(cm.corner_frequency_hz(c), f_c, rtol=1e-14)
-    assert solvers.corner_frequency_hz is cm.corner_frequency_hz  # the old public path
-    assert solvers.oseen_lamb_drag_per_length is cm.oseen_lamb_drag_per_length
     fl = c.fluid
     re = 2 * np.pi * f_c * c.geometry.radius_um**2 * fl.density_pN_s2_per_um4 / fl.viscosity_pN_s_per_um2
     delta = 1.0 / (0.5 - np.euler_gamma - np.log(re / 4))

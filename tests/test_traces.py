@@ -1,7 +1,6 @@
 """Trace files: round trips in every format, QPD → µm, manifests, and named errors."""
 
 import importlib
-import sys
 
 import numpy as np
 import pytest
@@ -99,15 +98,10 @@ def test_expand_sources_reads_folders_manifests_and_files_in_order(tmp_path):
         expand_sources(None)
 
 
-@pytest.mark.parametrize("old, names", [("jaxcilia.analysis.io", ["read_trace", "write_trace", "read_manifest",
-                                                                  "write_manifest", "Trace", "SUFFIXES"]),
-                                        ("jaxcilia.analysis.qpd", ["normalised_signal", "qpd_to_xy_um"])])
-def test_old_modules_warn_and_old_names_still_resolve(monkeypatch, old, names):
-    monkeypatch.delitem(sys.modules, old, raising=False)
-    with pytest.warns(DeprecationWarning, match="use jaxcilia.traces"):
-        module = importlib.import_module(old)
-    for name in names:
-        assert getattr(module, name) is getattr(traces, name)
+@pytest.mark.parametrize("old", ["jaxcilia.analysis.io", "jaxcilia.analysis.qpd"])
+def test_the_old_modules_are_gone_and_the_names_resolve_at_home(old):
+    with pytest.raises(ModuleNotFoundError):
+        importlib.import_module(old)
     for name in ("read_trace", "write_trace", "read_manifest", "write_manifest"):
         assert getattr(jaxcilia.analysis, name) is getattr(traces, name)
     for name in ("read_trace", "write_trace"):

@@ -9,6 +9,7 @@ CLI and `params` cannot drift apart; a command may override one by its parameter
 imports no JAX.
 """
 
+import contextlib
 import dataclasses
 import functools
 import inspect
@@ -123,3 +124,16 @@ def option_error(command: str, option: str, message: str) -> InputError:
     """The one form of a refused option: `COMMAND: option OPTION: MESSAGE`."""
     return InputError(message, where=f"{command}: option {option}")
 
+
+
+@contextlib.contextmanager
+def at_options(command: str, options: dict[str, str]):
+    """Library errors placed at the CLI's options: an `InputError` whose `where` is an argument
+    named in `options` ({argument: option}) is raised again as `option_error(command, option, …)`."""
+    try:
+        yield
+    except InputError as err:
+        option = options.get(err.where)
+        if option is None:
+            raise
+        raise option_error(command, option, err.message) from None

@@ -59,6 +59,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         """Expected posterior sd (log), contraction and verdict per parameter, and P(detect) per contrast, of a planned study."""
         from .._io import atomic_file, refuse_existing
         from ..inference import design as D
+        from ..inference import population
         from ..inference.synthetic import PAPER_VALUES
 
         refuse_existing(output, force)
@@ -66,7 +67,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         if not names:
             raise option_error("design", "--groups", "at least one group")
         unknown = [g for g in names if g not in PAPER_VALUES]
-        if unknown and model in ("shell", "shell-bb"):
+        if unknown and set(population.get_variant(model).parameters) <= {p for v in PAPER_VALUES.values() for p in v}:
             raise option_error("design", "--groups", f"no assumed true values for {unknown[0]!r}; known: {', '.join(PAPER_VALUES)} "
                              "(use jc.design in Python for other groups)")
         truth = _effects({g: PAPER_VALUES[g] for g in names}, names[0], effect)

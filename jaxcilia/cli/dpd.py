@@ -5,17 +5,17 @@ from typing import Literal
 
 import typer
 
-from .. import _defaults as D
 from .. import _progress
 from ..errors import InputError
-from ._options import K_TRAP, option_error
+from ._options import BathOptions, CiliumOptions, expand_options, option_error
 
 
+@expand_options
 def _simulate_dpd(
     output: pathlib.Path = typer.Option(..., "-o", "--output", help="Trace file to write (.h5, .npz, .csv, .tdms); x, y in µm."),
-    length_um: float = typer.Option(D.LENGTH_UM, help="Cilium length L, µm."),
+    cilium: CiliumOptions = CiliumOptions(),
+    bath: BathOptions = BathOptions(),
     basal_body_temperature_K: float = typer.Option(None, "--basal-body-temperature-k", "--basal-body-temperature-K", help="Basal-body temperature T_bb, K (default: the bath's, 312.15 K)."),
-    k_T_pN_per_um: float = typer.Option(D.K_T_PN_PER_UM, *K_TRAP, help="Trap stiffness k_T, pN/µm."),
     persistence_um: float = typer.Option(None, help="Constant doublet persistence length, µm (default: the shell model's p(L))."),
     solvent: Literal["implicit", "dpd"] = typer.Option("implicit", help="'implicit' (Langevin beads) or 'dpd' (DPD water)."),
     base: Literal["cell", "fixed"] = typer.Option("cell", help="'cell' (basal body, MTs, cortex, bilayer) or 'fixed' (clamped)."),
@@ -31,15 +31,20 @@ def _simulate_dpd(
     ranks: int = typer.Option(1, help="MPI ranks of an --engine lammps run (1: in-process; more: mpiexec)."),
     launcher: str = typer.Option(None, help="MPI launcher before the rank count, e.g. 'srun --mpi=pmi2 -n' (default: the mpich wheel's 'mpiexec -n')."),
 ):
-    """Simulate a trapped coarse-grained cilium (docs/science.md §5) and write its tip trace (units: µm, s, K)."""
+    """Simulate a trapped coarse-grained cilium (docs/science.md §5) and write its tip trace (units: µm, s, K).
+
+    The tree's options are those of simulate langevin|beam; θ_bb is refused (DPD's activity is T_bb).
+    """
+    import equinox as eqx
     import jax
     import numpy as np
 
+    from .. import _defaults as D
     from .. import _plausible as plausible
-    from .. import params
     from .._io import hold
     from ..cgmodel._builder import CGConfig, build
     from ..cgmodel._run import TipRun, write_tip_trace
+    from .simulate import _cilium
 
     hold(output, force, inputs=[checkpoint])
     if checkpoint is not None:
@@ -50,32 +55,27 @@ def _simulate_dpd(
         raise InputError(f"{checkpoint}: checkpoint does not exist (drop --resume to start afresh)")
     if samples < 1 or every < 1 or checkpoint_every < 1:
         raise option_error("simulate dpd", "--samples, --every, --checkpoint-every", "must be positive")
-    if length_um > 0:  # a non-positive length is named by `Geometry`
-        plausible.length_um("simulate dpd", "option --length-um", length_um)
+    if cilium.theta_bb != D.THETA_BB_UM4_PER_PN:
+        raise option_error("simulate dpd", "--theta-bb-um4-per-pn", "the DPD basal body is active through "
+                           "--basal-body-temperature-k, not eq 7's θ_bb")
     if basal_body_temperature_K is not None:
         plausible.temperature_k("simulate dpd", "option --basal-body-temperature-k", basal_body_temperature_K)
     for option, value, low, high, hint in (
-            ("--k-trap-pn-per-um", k_T_pN_per_um, 0.0, 1e4, "an optical trap is ~0.1–1000 pN/µm; looks like pN/m"),
+            ("--k-trap-pn-per-um", cilium.k_trap, 0.0, 1e4, "an optical trap is ~0.1–1000 pN/µm; looks like pN/m"),
             ("--persistence-um", persistence_um, 0.0, 1e6, "microtubule doublets: ~10²–10⁴ µm; looks like nm"),
             ("--segments", segments, 1, 200, "bonds per doublet; a few to a few tens"),
             ("--ranks", ranks, 1, 100_000, "MPI ranks")):
         if value is not None and not (low < value <= high if isinstance(value, float) else low <= value <= high):
             raise option_error("simulate dpd", option, f"{value} is outside {low:g}–{high:g} ({hint})")
-    try:
-        fluid = params.Fluid()
-        cilium = params.Cilium(
-            geometry=params.Geometry(length_um=length_um),
-            basal_body=params.BasalBody(temperature_K=fluid.temperature_K if basal_body_temperature_K is None
-                                        else basal_body_temperature_K),
-            trap=params.Trap(k_T_pN_per_um=k_T_pN_per_um), fluid=fluid)
-    except ValueError as e:
-        raise InputError(str(e)) from e
+    tree = _cilium("dpd", cilium, bath, alpha=0.0)
+    tree = eqx.tree_at(lambda c: c.basal_body.temperature_K, tree,
+                       tree.fluid.temperature_K if basal_body_temperature_K is None else basal_body_temperature_K)
     config = CGConfig(n_segments=segments, solvent=solvent, base=base, persistence_um=persistence_um)
     if engine not in ("jax", "lammps"):
         raise option_error("simulate dpd", "--engine", f"expected 'jax' or 'lammps', got {engine!r}")
     if ranks < 1 or (ranks > 1 and engine != "lammps"):
         raise option_error("simulate dpd", "--ranks", f"must be ≥ 1, and > 1 only with --engine lammps (got {ranks})")
-    model = build(cilium, config)
+    model = build(tree, config)
     if engine == "lammps":
         from ..lammps import simulate
 
@@ -83,7 +83,7 @@ def _simulate_dpd(
                        checkpoint_every=checkpoint_every, resume=resume, force=force, progress=True,
                        launcher=launcher)
         write_tip_trace(output, model, out.tips, every, cilium_id=output.stem, force=force)
-        _progress.wrote(f"{output} ({samples} samples on LAMMPS, {ranks} rank(s), L = {length_um:g} µm)")
+        _progress.wrote(f"{output} ({samples} samples on LAMMPS, {ranks} rank(s), L = {cilium.length_um:g} µm)")
         return
     key = jax.random.key(seed)
     if resume:
@@ -102,7 +102,7 @@ def _simulate_dpd(
             run.save(checkpoint, np.concatenate(chunks), force=True)
     tips = np.concatenate(chunks)[:samples]
     write_tip_trace(output, model, tips, every, cilium_id=output.stem, force=force)
-    _progress.wrote(f"{output} ({samples} samples, L = {length_um:g} µm)")
+    _progress.wrote(f"{output} ({samples} samples, L = {cilium.length_um:g} µm)")
 
 
 def register(app, simulate_app):

@@ -15,25 +15,18 @@ import typer
 
 from ..data import path as bundled_data
 from ..errors import EXIT_NOT_CONVERGED
-from ._options import option_error
+from ._options import at_options
 
 DATA_DIR = bundled_data()
 MODELS = ("classical", "generalized", "shell", "shell-bb", "shell-drive")  # = tuple(population.VARIANTS), without importing jax
 """`population.VARIANTS` (not imported here: `--help` must not import JAX; a test checks they agree)."""
 LIKELIHOODS = ("se+extra", "fraction")
-"""`model.LIKELIHOODS` (likewise)."""
-
-
-def _msd_error(text):
-    if text is None or text in ("learn", "se"):
-        return text
-    try:
-        value = float(text)
-    except ValueError:
-        raise option_error("fit", "--msd-error", f"{text!r}: a positive number (σ of log MSD∞), 'learn' or 'se'") from None
-    if not value > 0:
-        raise option_error("fit", "--msd-error", f"{text!r}: must be positive")
-    return value
+"""`noise.LIKELIHOODS` (likewise)."""
+FIT_OPTIONS = {"model": "--model", "noise": "--likelihood", "likelihood": "--likelihood", "msd_error": "--msd-error",
+               "length_sigma_um": "--length-sigma-um", "session_effect": "--session-effect",
+               "reference_length_um": "--reference-length-um", "chains": "--chains", "warmup": "--warmup",
+               "samples": "--samples", "seed": "--seed"}
+"""`fit`'s arguments (`InputError.where`) → the option that sets each (`at_options`)."""
 
 
 @contextlib.contextmanager
@@ -108,10 +101,10 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         from ..report import save
 
         hold(output, force, inputs=[cohort, *([calibration] if calibration else [])], folder=True)
-        with warnings_to_stderr():
+        with warnings_to_stderr(), at_options("fit", FIT_OPTIONS):
             result = fit(
                 cohort, model, reference=reference, chains=chains, warmup=warmup, samples=samples, seed=seed,
-                msd_error=_msd_error(msd_error), length_sigma_um=length_sigma_um, session_effect=session_effect,
+                msd_error=msd_error, length_sigma_um=length_sigma_um, session_effect=session_effect,
                 pooling=pooling, compare=compare, likelihood=likelihood, priors=prior or None, calibration=calibration,
                 reference_length_um=reference_length_um, progress_bar=progress,
             )

@@ -6,6 +6,7 @@ import sys
 import typer
 
 from ..errors import EXIT_NOT_CONVERGED
+from ._options import at_options
 
 
 def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
@@ -26,7 +27,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         fit = load(directory)
         if reference_length_um is not None:
-            fit = dataclasses.replace(fit, reference_length_um=reference_length_um)
+            with at_options("report", {"reference_length_um": "--reference-length-um"}):
+                fit = dataclasses.replace(fit, reference_length_um=reference_length_um)
         target = output or directory / "report.html"
         in_place = output is None and is_own_report(target)  # re-rendering its own report needs no --force
         hold(target, force or in_place, inputs=[directory / "posterior.nc", directory / "lsq.csv"])

@@ -10,8 +10,11 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
         "cohort": ["Cohort", "read_cohort"],
         "fitting": ["fit"],
         "model": ["PRIORS", "ModelSettings", "cohort_model"],
+        "noise": ["AbstractNoise", "FixedFraction", "FractionFromSE", "LearntFraction", "SEPlusExtra"],
         "population": ["VARIANTS", "Variant", "get_variant", "msd_inf"],
         "quantities": ["CiliumStiffness", "ContrastRow", "Contrasts", "Shares"],
         "result": ["Fit"],
+        "posterior": ["SamplerSettings"],
+        "variants": ["AbstractVariant", "Classical", "Generalized", "Shell", "ShellBB", "ShellDrive"],
     },
 )

@@ -71,6 +71,7 @@ from ..params import Cilium
 from ..traces import positive_number as cohort_positive
 from . import diagnostics, population
 from .model import LENGTH_PRIORS, PRIORS, ModelSettings, cohort_model
+from .noise import FractionFromSE
 from .sampler import LENGTH_SITE
 from .synthetic import PAPER_K_T_PN_PER_UM, PAPER_VALUES
 
@@ -322,7 +323,7 @@ def _expected(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: floa
     latent = log_L.reshape(-1)
     data = dict(length_obs_um=x["lengths"].reshape(-1), group_index=jnp.repeat(jnp.arange(G), M),
                 msd_obs_um2=jnp.full(G * M, 1e-3), msd_rel_se=x["sigma"].reshape(-1), base=base)
-    key = (ModelSettings(variant_name, "se", length_sigma_um), G)
+    key = (ModelSettings(population.get_variant(variant_name), FractionFromSE(), length_sigma_um), G)
     w = (x["n"][:, None] * x["weights"]).reshape(-1)
     terms = lambda fg, l: _site_terms(fg, l, unravel, data, key)
 
@@ -625,11 +626,13 @@ def _first_crossing(values, scores, threshold):
 
 def detection_limits(design: Design, k_T_grid=(1.0, 3.0, 10.0, 30.0), n_grid=(10, 25, 50, 100, 200), group: str | None = None,
                      base: Cilium | None = None, method: str = "laplace") -> pd.DataFrame:
-    """Smallest θ_bb a design identifies, and smallest G/E_z effect it detects, per k_T × cilia per group.
+    """Smallest activity a design identifies, and smallest stiffness effect it detects, per k_T × cilia per group.
 
-    θ_bb: the reference group's θ_bb at which its expected contraction first reaches the weak
-    (0.1) and the identified (0.9) thresholds, scanning 1e-9–1e-2 µm⁴/pN. G/E_z effect: the
-    smallest fold change of `group`'s G/E_z below the reference's (default: the second group)
+    Activity (the variant's `active` parameter, e.g. θ_bb; columns `<name>_weak`,
+    `<name>_identified`): the reference group's value at which its expected contraction first reaches the weak
+    (0.1) and the identified (0.9) thresholds, scanning 1e-9–1e-2 (its units). Stiffness effect
+    (the variant's `stiffness` parameter, e.g. G/E_z; column `<name>_fold_detected_<group>`): the
+    smallest fold change of `group`'s value below the reference's (default: the second group)
     whose 90 % interval excludes 1 with probability `DETECT_POWER` while the treated G/E_z is
     at least weakly identified (a tiny G/E_z makes k_cil vanish, and an "effect" as wide as
     the prior is not a detection), scanning 1.05–1000-fold.
@@ -650,23 +653,24 @@ def detection_limits(design: Design, k_T_grid=(1.0, 3.0, 10.0, 30.0), n_grid=(10
         for n in n_grid:
             d = dataclasses.replace(design, k_T_pN_per_um=float(k), n_per_group=float(n))
             row = dict(k_T_pN_per_um=float(k), n_per_group=int(n))
-            if variant.active:
-                j = labels.index((ref, "theta_bb_um4_per_pN"))
-                scan = [dataclasses.replace(d, groups={**d.groups, ref: {**d.groups[ref], "theta_bb_um4_per_pN": float(t)}})
+            active, stiff = variant.active, variant.stiffness
+            if active is not None:
+                j = labels.index((ref, active))
+                scan = [dataclasses.replace(d, groups={**d.groups, ref: {**d.groups[ref], active: float(t)}})
                         for t in thetas]
                 many = _moments_many(scan, base, grid=method == "grid")
                 c = [_frame(s, _pick(many, i)).contraction.iloc[j] for i, s in enumerate(scan)]
-                row["theta_bb_weak_um4_per_pN"] = _first_crossing(thetas, c, diagnostics.WEAK)
-                row["theta_bb_identified_um4_per_pN"] = _first_crossing(thetas, c, diagnostics.IDENTIFIED)
-            if group is not None and "G_over_Ez" in variant.parameters:
-                g_ref = d.groups[ref]["G_over_Ez"]
-                scan = [dataclasses.replace(d, groups={**d.groups, group: {**d.groups[group], "G_over_Ez": g_ref / f}})
+                row[f"{active}_weak"] = _first_crossing(thetas, c, diagnostics.WEAK)
+                row[f"{active}_identified"] = _first_crossing(thetas, c, diagnostics.IDENTIFIED)
+            if group is not None:
+                g_ref = d.groups[ref][stiff]
+                scan = [dataclasses.replace(d, groups={**d.groups, group: {**d.groups[group], stiff: g_ref / f}})
                         for f in folds]
                 many = _moments_many(scan, base, grid=method == "grid")
                 frames = [_frame(s, _pick(many, i)).set_index(["group", "parameter"]) for i, s in enumerate(scan)]
-                power = [f.loc[(group, f"ratio_vs_{ref}:G_over_Ez"), "p_detect"]
-                         if f.loc[(group, "G_over_Ez"), "contraction"] >= diagnostics.WEAK else 0.0 for f in frames]
-                row[f"G_over_Ez_fold_detected_{group}"] = _first_crossing(folds, np.asarray(power), DETECT_POWER)
+                power = [f.loc[(group, f"ratio_vs_{ref}:{stiff}"), "p_detect"]
+                         if f.loc[(group, stiff), "contraction"] >= diagnostics.WEAK else 0.0 for f in frames]
+                row[f"{stiff}_fold_detected_{group}"] = _first_crossing(folds, np.asarray(power), DETECT_POWER)
             rows.append(row)
     return pd.DataFrame(rows)
 

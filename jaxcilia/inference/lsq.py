@@ -27,7 +27,7 @@ from .. import _lsq
 from ..params import Cilium
 from .cohort import Cohort
 from .model import PRIORS
-from .population import Variant, get_variant, msd_inf
+from .variants import AbstractVariant
 
 MAX_CONDITION = 1e10
 COLUMNS = (
@@ -50,25 +50,24 @@ class StageResult:
     n_obs: int
 
 
-def _layout(variant: Variant, groups) -> list[Slot]:
+def _layout(variant: AbstractVariant, groups) -> list[Slot]:
     """Order of the full log-parameter vector: k_T, then each parameter for each group."""
     return [K_T, *[(g, n) for n in variant.parameters for g in groups]]
 
 
 @functools.cache
-def _residual_fn(variant_name: str, n_groups: int):
+def _residual_fn(variant: AbstractVariant, n_groups: int):
     """Residuals on all rows; args = (base, z_fixed, free mask, length, msd, group index, row weight).
 
     Cached, and the data (with the `Cilium` tree) passed as arguments, so that every fit of the
     same variant and group count reuses one compiled solver."""
-    variant = get_variant(variant_name)
 
     def residuals(z, args):
         base, z_fixed, free, length, msd, group_index, weight = args
         zf = jnp.where(free, z, z_fixed)
         logs = zf[1:].reshape(len(variant.parameters), n_groups)
         per_group = {n: jnp.exp(logs[j])[group_index] for j, n in enumerate(variant.parameters)}
-        model = msd_inf(variant, base, length, jnp.exp(zf[0]), per_group)
+        model = variant.msd_inf(base, length, jnp.exp(zf[0]), per_group)
         return (jnp.log(model) - jnp.log(msd)) * weight
 
     return residuals
@@ -113,12 +112,12 @@ def fit_stage(stage: str, fn, layout: list[Slot], base: Cilium, cohort: Cohort, 
     )
 
 
-def paper_protocol(variant: Variant, base: Cilium, cohort: Cohort) -> list[StageResult]:
+def paper_protocol(variant: AbstractVariant, base: Cilium, cohort: Cohort) -> list[StageResult]:
     """The reference, per-group and joint stages described in the module docstring."""
     ref, others = cohort.reference, cohort.groups[1:]
     ref_fixed = {(ref, n): v for n, v in variant.reference_fixed.items()}
     ref_free = [(ref, n) for n in variant.parameters if n not in variant.reference_fixed]
-    fn, layout = _residual_fn(variant.name, len(cohort.groups)), _layout(variant, cohort.groups)
+    fn, layout = _residual_fn(variant, len(cohort.groups)), _layout(variant, cohort.groups)
     first = fit_stage("reference", fn, layout, base, cohort, [ref], [K_T, *ref_free], ref_fixed)
     stages = [first]
     k_T = {K_T: first.free[K_T][0]}

@@ -12,16 +12,16 @@ Generative story, per cilium i in group g(i):
   µ_L and τ_L, and the measured length is L_obs,i ~ N(L_i, σ_L). This is how a length
   measurement arises; it lets each group's length distribution (which a drug may change)
   shrink a noisy measurement towards the lengths typical of its group.
-- the measured plateau, by `likelihood`:
-  - "se+extra" (what `fit` uses by default): MSD∞_obs,i ~ N(MSD∞(L_i; k_T, x_g(i)), σ_i²) with
+- the measured plateau, by the settings' `noise` (`noise`: one class per likelihood):
+  - `SEPlusExtra` (what `fit` uses by default): MSD∞_obs,i ~ N(MSD∞(L_i; k_T, x_g(i)), σ_i²) with
     σ_i² = se_i² + σ_extra²: each row's own standard error from trace analysis plus one learnt
     extra scatter σ_extra (`msd_extra_sd_um2`, µm²) for what the recording statistics do not
     hold (cilium-to-cilium variation, length and calibration errors). Its prior is weakly
     informative, σ_extra ~ HalfNormal(`EXTRA_SD_SCALE` × the median measured MSD∞): an extra
     scatter up to about the plateau itself.
-  - "fraction" (the older default): log MSD∞_obs,i ~ N(log MSD∞(L_i; ...), σ_i), a multiplicative
-    error with σ_i fixed (`msd_error`, default 0.1 = 10 %), learnt (`msd_error="learn"`,
-    `msd_sigma_log`) or from the per-row standard error (`msd_error="se"`, σ_i = se_i/MSD∞_i).
+  - the "fraction" likelihoods: log MSD∞_obs,i ~ N(log MSD∞(L_i; ...), σ_i), a multiplicative
+    error with σ_i fixed (`FixedFraction`, default 0.1 = 10 %), learnt (`LearntFraction`,
+    `msd_sigma_log`) or from the per-row standard error (`FractionFromSE`, σ_i = se_i/MSD∞_i).
 - with `calibrated`, each session s has its own trap stiffness with the calibrated prior
   log k_T,s ~ N(log k_cal,s, se_cal,s/k_cal,s) (`jaxcilia calibrate`); `k_T_pN_per_um` is then
   the geometric mean of the session stiffnesses over the cilia, a cohort-typical value.
@@ -36,7 +36,7 @@ their scale by a `deterministic` site, which suits NUTS and makes a uniform init
 (`log_length_true_um`) and start at the measured lengths: each is pinned by its own
 measurement, where centring is the better geometry.
 
-The physics is `population.msd_inf`; this module only states distributions.
+The physics is the variant's `msd_inf` (`variants`); this module only states distributions.
 """
 
 import dataclasses
@@ -46,13 +46,14 @@ import re
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import numpyro
 import numpyro.distributions as dist
 
 from ..errors import InputError
 from ..params import Cilium
-from . import population
-
+from .noise import EXTRA_SD_SCALE, AbstractNoise, FixedFraction, noise_from_dict
+from .variants import DEFAULT_VARIANT, VARIANTS, AbstractVariant
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,14 +108,11 @@ LENGTH_PRIORS = {
 """Per-group population of true lengths: µ_L ~ N(log 5 µm, 0.75) (primary cilia 1–20 µm), τ_L ~
 HalfNormal(0.5) (a group's lengths spread up to a few-fold)."""
 MSD_SIGMA_PRIOR = LogNormalPrior(0.1, 0.5, "multiplicative MSD∞ error: the paper's ~10 %, learnable")
-EXTRA_SD_SCALE = 0.5
-"""σ_extra ~ HalfNormal(EXTRA_SD_SCALE × median measured MSD∞), µm² (the "se+extra" likelihood)."""
 SCALE_PRIORS: dict[str, HalfNormalPrior] = {
     "msd_extra_sd_um2": HalfNormalPrior(
         float("nan"), f"extra MSD∞ scatter, µm²: HalfNormal({EXTRA_SD_SCALE:g} × the cohort's median MSD∞) unless set"),
     "session_sd_log_k_T": HalfNormalPrior(0.1, "session spread of log k_T (a 10 % calibration spread)"),
 }
-LIKELIHOODS = ("se+extra", "fraction")
 POOLING_TAU_SCALE = 1.0
 """Half-normal scale of the between-group spread of a log parameter under partial pooling."""
 
@@ -124,23 +122,21 @@ class ModelSettings:
     """Options of `cohort_model` (all documented in the module docstring).
 
     Fields:
-        variant: model variant name (`population.VARIANTS`).
-        msd_error: a float (fixed σ of log MSD∞, default 0.1), "learn", or "se".
+        variant: the model variant (`variants`, default `ShellBB`).
+        noise: the likelihood (`noise`); the model's default is `FixedFraction(0.1)`, `fit`'s
+            `SEPlusExtra`.
         length_sigma_um: σ_L of the length measurement, µm (default 0.3, depth of focus).
         session_effect: per-session trap-stiffness random effect.
         pooling: partial pooling of the per-group log parameters.
-        likelihood: "fraction" (log-normal, σ from `msd_error`) or "se+extra" (normal,
-            σ² = se² + σ_extra²). The model's default is "fraction"; `fit`'s is "se+extra".
         priors: ((name, `LogNormalPrior` | `HalfNormalPrior`), ...) replacing the defaults.
         calibrated: per-session k_T with calibrated priors (data `k_T_cal_log`, `k_T_cal_sd_log`).
     """
 
-    variant: str = population.DEFAULT_VARIANT
-    msd_error: float | str = 0.1
+    variant: AbstractVariant = VARIANTS[DEFAULT_VARIANT]
+    noise: AbstractNoise = FixedFraction()
     length_sigma_um: float = 0.3
     session_effect: bool = False
     pooling: bool = False
-    likelihood: str = "fraction"
     priors: tuple = ()
     calibrated: bool = False
 
@@ -148,11 +144,26 @@ class ModelSettings:
         """The prior of `name`: the user's (`priors`) or the default."""
         return dict(self.priors).get(name) or {**PRIORS, "msd_sigma_log": MSD_SIGMA_PRIOR, **SCALE_PRIORS}[name]
 
+    def as_dict(self) -> dict:
+        """A JSON-able form (variant and likelihood by name; inverse: `from_dict`)."""
+        return dict(variant=self.variant.name, msd_error=self.noise.msd_error, length_sigma_um=self.length_sigma_um,
+                    session_effect=self.session_effect, pooling=self.pooling, likelihood=self.noise.likelihood,
+                    priors=[[name, type(p).__name__, dataclasses.asdict(p)] for name, p in self.priors],
+                    calibrated=self.calibrated)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ModelSettings":
+        """The settings `as_dict` wrote (or an older release, `noise.noise_from_dict`)."""
+        kinds = {k.__name__: k for k in (LogNormalPrior, HalfNormalPrior)}
+        return cls(VARIANTS[d["variant"]], noise_from_dict(d), d["length_sigma_um"], d["session_effect"], d["pooling"],
+                   tuple((name, kinds[kind](**fields)) for name, kind, fields in d.get("priors", [])),
+                   d.get("calibrated", False))
+
 
 @functools.partial(jax.jit, static_argnums=0)
-def _mean_msd_um2(variant_name: str, base: Cilium, length_um, k_T_pN_per_um, params):
-    """`population.msd_inf`, jitted so that numpyro's eager model runs compile it once."""
-    return population.msd_inf(population.get_variant(variant_name), base, length_um, k_T_pN_per_um, params)
+def _mean_msd_um2(variant: AbstractVariant, base: Cilium, length_um, k_T_pN_per_um, params):
+    """`variant.msd_inf`, jitted so that numpyro's eager model runs compile it once."""
+    return variant.msd_inf(base, length_um, k_T_pN_per_um, params)
 
 
 def _log_normal(name: str, prior: LogNormalPrior):
@@ -205,14 +216,14 @@ def cohort_model(
         msd_obs_um2: (N,) observed MSD∞, µm², or None to simulate.
         settings: `ModelSettings`.
         base: parameter tree with the fixed physics (k_BT, shell settings).
-        msd_rel_se: (N,) per-row relative standard errors se/MSD∞ (needed when msd_error = "se").
-        msd_se_um2: (N,) per-row standard errors, µm² (needed for the "se+extra" likelihood).
-        msd_extra_scale_um2: the default HalfNormal scale of σ_extra, µm² ("se+extra").
+        msd_rel_se: (N,) per-row relative standard errors se/MSD∞ (`FractionFromSE`).
+        msd_se_um2: (N,) per-row standard errors, µm² (`SEPlusExtra`).
+        msd_extra_scale_um2: the default HalfNormal scale of σ_extra, µm² (`SEPlusExtra`).
         session_index: (N,) int session of each cilium (needed with session_effect or calibrated).
         n_sessions: number of sessions.
         k_T_cal_log, k_T_cal_sd_log: (n_sessions,) log calibrated k_T and its sd (calibrated).
     """
-    variant = population.get_variant(settings.variant)
+    variant = settings.variant
     if settings.calibrated:
         with numpyro.plate("session", n_sessions):
             z = numpyro.sample("z_k_T_session", dist.Normal(0.0, 1.0))
@@ -231,18 +242,8 @@ def cohort_model(
         k_T_row = k_T * jnp.exp(tau_s * eta[session_index])
     elif not settings.calibrated:
         k_T_row = k_T
-    if settings.likelihood == "se+extra":
-        prior = settings.prior("msd_extra_sd_um2")
-        scale = msd_extra_scale_um2 if math.isnan(prior.scale) else prior.scale
-        z = numpyro.sample("z_msd_extra_sd", dist.HalfNormal(1.0))  # non-centred: unit scale for NUTS
-        extra = numpyro.deterministic("msd_extra_sd_um2", scale * z)
-        sigma = jnp.sqrt(msd_se_um2**2 + extra**2)
-    elif settings.msd_error == "learn":
-        sigma = _positive("msd_sigma_log", _log_normal("msd_sigma_log", settings.prior("msd_sigma_log")))
-    elif settings.msd_error == "se":
-        sigma = msd_rel_se
-    else:
-        sigma = float(settings.msd_error)
+    sigma = settings.noise.sigma(settings.prior, msd_rel_se=msd_rel_se, msd_se_um2=msd_se_um2,
+                                 msd_extra_scale_um2=msd_extra_scale_um2)
     loc, scale = LENGTH_PRIORS["length_mu_log"]
     with numpyro.plate("group", n_groups):
         mu_L = numpyro.sample("length_mu_log", dist.Normal(loc, scale))
@@ -252,11 +253,28 @@ def cohort_model(
         length = numpyro.deterministic("length_true_um", jnp.exp(log_length))
         numpyro.sample("length_obs_um", dist.Normal(length, settings.length_sigma_um), obs=length_obs_um)
         rows = {name: value[group_index] for name, value in per_group.items()}
-        mean = _mean_msd_um2(variant.name, base, length, k_T_row, rows)
-        if settings.likelihood == "se+extra":
-            numpyro.sample("msd_inf_um2", dist.Normal(mean, sigma), obs=msd_obs_um2)
-        else:
-            numpyro.sample("msd_inf_um2", dist.LogNormal(jnp.log(mean), sigma), obs=msd_obs_um2)
+        settings.noise.observe(_mean_msd_um2(variant, base, length, k_T_row, rows), sigma, msd_obs_um2)
+
+
+SITE_DIMS = {
+    "log_length_true_um": ["cilium"], "length_true_um": ["cilium"], "msd_inf_um2": ["cilium"], "length_obs_um": ["cilium"],
+    "length_mu_log": ["group"], "length_sd_log": ["group"], "z_session": ["session"],
+    **{f.format("k_T_session_pN_per_um"): ["session"] for f in ("{}", "log_{}", "log10_{}")}, "z_k_T_session": ["session"],
+}
+"""ArviZ dims of the model's own sites (a variant's per-group sites: `AbstractVariant.dims`)."""
+
+
+def k_T_per_cilium(posterior, session_index, n_cilia: int) -> np.ndarray:
+    """(draws, N) trap stiffness of each cilium, pN/µm, from the posterior's k_T sites (chains
+    flattened): its session's calibrated k_T,s, k_T·exp(τ_s·η_s) with `session_effect`, else the
+    shared k_T — the model's k_T_row."""
+    flat = lambda name: posterior[name].values.reshape(-1, *posterior[name].shape[2:])
+    if "k_T_session_pN_per_um" in posterior:
+        return flat("k_T_session_pN_per_um")[:, session_index]
+    if "z_session" in posterior:
+        return flat("k_T_pN_per_um")[:, None] * np.exp(flat("session_sd_log_k_T")[:, None]
+                                                       * flat("z_session")[:, session_index])
+    return flat("k_T_pN_per_um")[:, None] * np.ones((flat("k_T_pN_per_um").shape[0], n_cilia))
 
 
 PRIOR_NAMES = (*PRIORS, "msd_sigma_log", *SCALE_PRIORS)

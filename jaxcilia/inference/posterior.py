@@ -17,7 +17,6 @@ from numpyro import handlers
 
 from .. import params as P
 from .. import sharding
-from . import population
 from . import model as M
 from .cohort import Cohort
 from .model import ModelSettings
@@ -42,12 +41,8 @@ class SamplerSettings:
 
 
 def _model_inputs(cohort: Cohort, settings: ModelSettings, calibration: pd.DataFrame | None = None) -> dict:
-    kw = dict(length_obs_um=jnp.asarray(cohort.length_um), group_index=jnp.asarray(cohort.group_index))
-    if settings.likelihood == "se+extra":
-        kw["msd_se_um2"] = jnp.asarray(cohort.msd_inf_se_um2)
-        kw["msd_extra_scale_um2"] = jnp.asarray(M.EXTRA_SD_SCALE * float(np.median(cohort.msd_inf_um2)))
-    elif settings.msd_error == "se":
-        kw["msd_rel_se"] = jnp.asarray(cohort.msd_inf_se_um2 / cohort.msd_inf_um2)
+    kw = dict(length_obs_um=jnp.asarray(cohort.length_um), group_index=jnp.asarray(cohort.group_index),
+              **settings.noise.inputs(cohort))
     if settings.session_effect or settings.calibrated:
         kw["session_index"] = jnp.asarray(cohort.session_index)
     if settings.calibrated:
@@ -56,16 +51,9 @@ def _model_inputs(cohort: Cohort, settings: ModelSettings, calibration: pd.DataF
     return kw
 
 
-def _dims(variant: population.Variant, settings: ModelSettings) -> dict:
-    dims = {"log_length_true_um": ["cilium"], "length_true_um": ["cilium"], "msd_inf_um2": ["cilium"],
-            "length_obs_um": ["cilium"], "length_mu_log": ["group"], "length_sd_log": ["group"], "z_session": ["session"],
-            "group_index": ["cilium"], "msd_inf_se_um2": ["cilium"], "session_index": ["cilium"],
-            "k_T_cal_pN_per_um": ["session"], "k_T_cal_se_pN_per_um": ["session"]}
-    for name in variant.parameters:
-        dims[name] = dims[f"log_{name}"] = dims[f"z_{name}"] = dims[f"log10_{name}"] = ["group"]
-    for name in ("k_T_session_pN_per_um", "log_k_T_session_pN_per_um", "log10_k_T_session_pN_per_um", "z_k_T_session"):
-        dims[name] = ["session"]
-    return dims
+_CONSTANT_DIMS = {"group_index": ["cilium"], "msd_inf_se_um2": ["cilium"], "session_index": ["cilium"],
+                  "k_T_cal_pN_per_um": ["session"], "k_T_cal_se_pN_per_um": ["session"]}
+"""ArviZ dims of the constant data `sample_posterior` stores."""
 
 
 def summary_var_names(posterior) -> list[str]:
@@ -86,7 +74,6 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     processes of a multi-process run (`sharding.map_processes`) and, within a process, over as
     many devices as divide their number (`sharding.divisor_mesh`).
     """
-    variant = population.get_variant(settings.variant)
     key = ModelKey(settings, len(cohort.groups), len(cohort.sessions))
     inputs = {**_model_inputs(cohort, settings, calibration), "base": base}
     observed = jnp.asarray(cohort.msd_inf_um2)
@@ -101,7 +88,7 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
             lambda i: run_nuts(keys[i], jax.tree.map(lambda z: z[i], z0), data, key=key, warmup=sampler.warmup,
                                samples=n, target_accept=sampler.target_accept,
                                progress_bar=sampler.progress_bar and sharding.is_writer(),
-                               label=f"{settings.variant} ({chains} chains)"), chains)
+                               label=f"{settings.variant.name} ({chains} chains)"), chains)
     flat_z = {k: v.reshape(chains * n, *v.shape[2:]) for k, v in run["z"].items()}
     flat = constrain(flat_z, data, key=key)
     posterior = {k: np.asarray(v).reshape(chains, n, *v.shape[1:]) for k, v in flat.items()}
@@ -125,7 +112,7 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     if calibration is not None:
         constant["k_T_cal_pN_per_um"] = calibration["k_T_pN_per_um"].to_numpy(float)
         constant["k_T_cal_se_pN_per_um"] = calibration["k_T_se_pN_per_um"].to_numpy(float)
-    dims = _dims(variant, settings)
+    dims = {**M.SITE_DIMS, **_CONSTANT_DIMS, **settings.variant.dims()}
     idata = az.from_dict(
         posterior=posterior,
         sample_stats=stats,
@@ -158,15 +145,7 @@ def _grid_spacing(cohort: Cohort, settings: ModelSettings, samples: dict) -> flo
     The trapezoid rule on a smooth, Gaussian-like integrand of width w with step h errs by
     about 2·exp(−2π²w²/h²): 5e-9 relative at h = w.
     """
-    if settings.likelihood == "se+extra":
-        extra = float(np.min(samples["msd_extra_sd_um2"]))
-        sigma = float(np.min(np.sqrt(cohort.msd_inf_se_um2**2 + extra**2) / cohort.msd_inf_um2))
-    elif settings.msd_error == "se":
-        sigma = float(np.min(cohort.msd_inf_se_um2 / cohort.msd_inf_um2))
-    elif settings.msd_error == "learn":
-        sigma = float(np.min(samples["msd_sigma_log"]))
-    else:
-        sigma = float(settings.msd_error)
+    sigma = settings.noise.narrowest(cohort, samples)
     slope = MAX_LOG_SLOPE * settings.length_sigma_um / float(np.min(cohort.length_um))
     return float(np.clip(sigma / slope, 2e-3, 0.1))
 

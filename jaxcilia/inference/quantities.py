@@ -4,8 +4,8 @@ The stiffness and the contrasts are computed from the posterior draws, draw by d
 function of a posterior is summarised after it is computed, never from summaries):
 
 - `cilium_stiffness`: at a reference length L_ref, the cilium's tip stiffness k_cil(L_ref)
-  (`Variant.k_cilium`: eq 1a, 1b or eqs 5–6), its bending modulus EI(L_ref)
-  (`Variant.bending_modulus`) and the persistence length L_p = EI/k_BT — the cilium's part of
+  (`AbstractVariant.k_cilium`: eq 1a, 1b or eqs 5–6), its bending modulus EI(L_ref)
+  (`AbstractVariant.bending_modulus`) and the persistence length L_p = EI/k_BT — the cilium's part of
   the trapped tip, without the trap (the total MSD∞ of eq 4a mostly measures k_T).
 - `contrasts`: each group's quantity over the reference group's, per draw; summarised by the
   median ratio, its central 90 % interval and P(ratio > 1) (the share of draws above 1).
@@ -13,7 +13,9 @@ function of a posterior is summarised after it is computed, never from summaries
   90 % interval then excludes 1), "probably higher/lower" beyond `PROBABLE`, else "unclear".
   `Contrasts.rows` gives them as typed `ContrastRow`s (group, reference, parameter, …).
 - `shares`: at the posterior medians, the trap's share of k_eff and the active basal-body
-  term's share of MSD∞ per group (`Shares`); `msd_curves`: draws of the mean MSD∞(L).
+  term's share of MSD∞ per group (`Shares`, `AbstractVariant.active_part`); `msd_curves`: draws
+  of the mean MSD∞(L); `measured_stiffness`: each cilium's own k_cil from its plateau
+  (`AbstractVariant.k_cilium_from_msd`).
 """
 
 import dataclasses
@@ -23,7 +25,8 @@ import pandas as pd
 import xarray as xr
 
 from ..models import cantilever
-from . import population
+from .model import k_T_per_cilium
+from .variants import AbstractVariant
 
 LEVEL = 0.9
 """Central interval reported for every quantity (5 % and 95 % quantiles)."""
@@ -31,6 +34,14 @@ CLEAR = 0.95
 PROBABLE = 0.8
 STIFFNESS = ("cilium_k_pN_per_um", "cilium_EI_pN_um2", "cilium_persistence_length_um")
 """The cilium-stiffness quantities (variables of `CiliumStiffness.draws`)."""
+MEANING = {
+    "k_T_pN_per_um": "trap stiffness: higher means a stiffer optical trap (not a property of the cilium).",
+    "cilium_k_pN_per_um": "the cilium's own tip stiffness at the reference length: higher means stiffer.",
+    "cilium_EI_pN_um2": "the cilium's bending modulus at the reference length: higher means stiffer.",
+    "cilium_persistence_length_um": "persistence length L_p = EI/k_BT at the reference length: higher means stiffer.",
+}
+"""What a higher value of k_T and of each stiffness quantity means (a variant's own parameters:
+`AbstractVariant.meaning`)."""
 
 
 def _interval(x: np.ndarray) -> tuple[float, float, float]:
@@ -62,7 +73,7 @@ class CiliumStiffness:
         return pd.DataFrame(rows)
 
 
-def cilium_stiffness(posterior: xr.Dataset, variant: population.Variant, base, reference_length_um: float) -> CiliumStiffness:
+def cilium_stiffness(posterior: xr.Dataset, variant: AbstractVariant, base, reference_length_um: float) -> CiliumStiffness:
     """k_cil, EI and L_p at `reference_length_um` from each posterior draw (module docstring)."""
     params = {n: posterior[n] for n in variant.parameters}
     template = params[variant.parameters[0]]
@@ -157,8 +168,9 @@ class Shares:
 
     Fields:
         trap_min, trap_max: range of k_T/(k_T + k_cil(L)), the trap's share of k_eff (eq 4a).
-        active_max: max over L of the active term of eq 7 (MSD∞ − MSD∞ at θ_bb = 0) over the
-            largest MSD∞; None for a passive variant.
+        active_max: max over L of the active term (`AbstractVariant.active_part`: eq 7's θ_bb
+            term, the slow drive's msd_bb·(k_cil/k_eff)²) over the largest MSD∞; None for a
+            passive variant.
     """
 
     group: str
@@ -174,7 +186,7 @@ def _median(posterior: xr.Dataset, name: str, group=None) -> float:
     return float((da.sel(group=group) if group is not None else da).median())
 
 
-def shares(posterior: xr.Dataset, variant: population.Variant, base, cohort) -> tuple[Shares, ...]:
+def shares(posterior: xr.Dataset, variant: AbstractVariant, base, cohort) -> tuple[Shares, ...]:
     """The `Shares` of every group of `cohort`, in its group order."""
     k_T = _median(posterior, "k_T_pN_per_um")
     out = []
@@ -183,25 +195,23 @@ def shares(posterior: xr.Dataset, variant: population.Variant, base, cohort) -> 
         params = {n: _median(posterior, n, g) for n in variant.parameters}
         k_cil = np.asarray(variant.k_cilium(base, L, params))
         trap_share = k_T / (k_T + k_cil)
-        active = None
-        if variant.active:
-            total = np.asarray(population.msd_inf(variant, base, L, k_T, params))
-            passive = np.asarray(population.msd_inf(variant, base, L, k_T, {**params, "theta_bb_um4_per_pN": 0.0}))
-            active = float((total - passive).max() / total.max())
+        part = variant.active_part(base, L, k_T, params)
+        total = np.asarray(variant.msd_inf(base, L, k_T, params))
+        active = None if part is None else float(np.asarray(part).max() / total.max())
         out.append(Shares(g, float(L.min()), float(L.max()), float(trap_share.min()), float(trap_share.max()), active))
     return tuple(out)
 
 
-def msd_curves(posterior: xr.Dataset, variant: population.Variant, base, group: str, grid_um: np.ndarray,
+def msd_curves(posterior: xr.Dataset, variant: AbstractVariant, base, group: str, grid_um: np.ndarray,
                n: int) -> np.ndarray:
-    """(draws ≤ n, grid) posterior draws of `group`'s mean MSD∞(L) (`population.msd_inf`), µm², on the
+    """(draws ≤ n, grid) posterior draws of `group`'s mean MSD∞(L) (`AbstractVariant.msd_inf`), µm², on the
     lengths `grid_um`; k_T and the group's parameters thinned alike (`thin`)."""
     k_T = thin(posterior["k_T_pN_per_um"].values.reshape(-1), n)
     params = {p: thin(posterior[p].sel(group=group).values.reshape(-1), n)[:, None] for p in variant.parameters}
-    return np.asarray(population.msd_inf(variant, base, grid_um[None, :], k_T[:, None], params))
+    return np.asarray(variant.msd_inf(base, grid_um[None, :], k_T[:, None], params))
 
 
-def stiffness_curves(posterior: xr.Dataset, variant: population.Variant, base, group: str, grid_um: np.ndarray,
+def stiffness_curves(posterior: xr.Dataset, variant: AbstractVariant, base, group: str, grid_um: np.ndarray,
                      n: int) -> np.ndarray:
     """(draws ≤ n, grid) posterior draws of the cilium's k_cil(L), pN/µm, on the lengths `grid_um`."""
     params = {p: thin(posterior[p].sel(group=group).values.reshape(-1), n)[:, None] for p in variant.parameters}
@@ -213,25 +223,18 @@ def thin(x: np.ndarray, n: int) -> np.ndarray:
     return x[np.linspace(0, x.size - 1, min(n, x.size)).astype(int)]
 
 
-def measured_stiffness(idata, variant: population.Variant, base, cohort) -> pd.DataFrame:
-    """Each cilium's own stiffness implied by its measured MSD∞: eq 7 solved for k_cil
-    (`population.k_cilium_from_msd`) at every posterior draw of its true length, its session's
-    k_T and its group's θ_bb; one row per cilium: cilium_id, group, length_um (posterior median
+def measured_stiffness(idata, variant: AbstractVariant, base, cohort) -> pd.DataFrame:
+    """Each cilium's own stiffness implied by its measured MSD∞: the variant's plateau solved for
+    k_cil (`AbstractVariant.k_cilium_from_msd`) at every posterior draw of its true length, its
+    trap stiffness (`model.k_T_per_cilium`) and its group's parameters; one row per cilium: cilium_id, group, length_um (posterior median
     true length), k_q05, k_q50, k_q95 (pN/µm). Near-zero or negative values mean the plateau is
     within noise of the free trap's."""
     post = idata.posterior
     flat = lambda name: post[name].values.reshape(-1, *post[name].shape[2:])
-    n = post.sizes["chain"] * post.sizes["draw"]
-    if "k_T_session_pN_per_um" in post:
-        k_T = flat("k_T_session_pN_per_um")[:, cohort.session_index]
-    elif "z_session" in post:
-        k_T = flat("k_T_pN_per_um")[:, None] * np.exp(flat("session_sd_log_k_T")[:, None]
-                                                        * flat("z_session")[:, cohort.session_index])
-    else:
-        k_T = flat("k_T_pN_per_um")[:, None] * np.ones((n, len(cohort.length_um)))
-    theta = (flat("theta_bb_um4_per_pN")[:, cohort.group_index] if variant.active else np.zeros_like(k_T))
+    k_T = k_T_per_cilium(post, cohort.session_index, len(cohort.length_um))
+    rows = {name: flat(name)[:, cohort.group_index] for name in variant.parameters}
     length = flat("length_true_um")
-    k = np.asarray(population.k_cilium_from_msd(cohort.msd_inf_um2[None, :], length, k_T, theta, float(base.kbt_pN_um)))
+    k = np.asarray(variant.k_cilium_from_msd(cohort.msd_inf_um2[None, :], length, k_T, rows, float(base.kbt_pN_um)))
     q05, q50, q95 = np.nanquantile(k, [(1 - LEVEL) / 2, 0.5, (1 + LEVEL) / 2], axis=0)
     return pd.DataFrame(dict(cilium_id=list(cohort.cilium_ids), group=[cohort.groups[i] for i in cohort.group_index],
                              length_um=np.median(length, axis=0), k_q05=q05, k_q50=q50, k_q95=q95))

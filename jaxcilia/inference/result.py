@@ -2,16 +2,13 @@
 what it answers (`quantities`: the cilium's own stiffness, typed contrasts, the trap and active
 shares of MSD∞), so that a report only formats.
 
-Writing a fit's folder and reading it back are `jaxcilia.report.save` / `load`; the
-`Fit.save`, `Fit.report` and `Fit.load` of earlier releases forward to them with a
-DeprecationWarning.
+Writing a fit's folder and reading it back are `jaxcilia.report.save` / `load`.
 """
 
 import dataclasses
 import datetime
 import functools
 import platform
-import warnings
 from importlib import metadata
 
 import arviz as az
@@ -21,11 +18,13 @@ import xarray as xr
 
 from .. import params as P
 from ..errors import InputError
-from . import diagnostics, population, quantities
+from . import diagnostics, quantities
 from .cohort import Cohort
 from .model import ModelSettings
+from .noise import AbstractNoise
 from .posterior import SamplerSettings, summary_var_names
 from .summary import summarize
+from .variants import AbstractVariant
 
 PACKAGES = ("jaxcilia", "jax", "jaxlib", "numpyro", "arviz", "optimistix", "equinox", "numpy", "pandas", "matplotlib")
 
@@ -47,7 +46,7 @@ def _reference_length(value) -> float:
     except (TypeError, ValueError):
         L = float("nan")
     if not (np.isfinite(L) and 0.2 <= L <= 100.0):
-        raise InputError(f"--reference-length-um {value!r}: a cilium length in µm, 0.2–100")
+        raise InputError(f"{value!r}: a cilium length in µm, 0.2–100", where="reference_length_um")
     return L
 
 
@@ -89,8 +88,12 @@ class Fit:
                                    "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")})
 
     @property
-    def variant(self) -> population.Variant:
-        return population.get_variant(self.settings.variant)
+    def variant(self) -> AbstractVariant:
+        return self.settings.variant
+
+    @property
+    def noise(self) -> AbstractNoise:
+        return self.settings.noise
 
     @property
     def reference(self) -> str:
@@ -108,7 +111,7 @@ class Fit:
     def summary(self, reference_length_um: float | None = None) -> pd.DataFrame:
         """The `summary.csv` table as a DataFrame (`summarize`), stiffness at `reference_length_um`
         (default `self.reference_length_um`)."""
-        return summarize(self.idata, self.variant, self.reference, self.cilium_stiffness(reference_length_um))
+        return summarize(self.idata, self.variant, self.reference, self.cilium_stiffness(reference_length_um), self.noise)
 
     def cilium_stiffness(self, reference_length_um: float | None = None) -> quantities.CiliumStiffness:
         """Posterior draws of each group's k_cil, EI and L_p = EI/k_BT at `reference_length_um`
@@ -145,43 +148,23 @@ class Fit:
         return table.map(lambda x: float(f"{x:.{digits}g}") if np.isfinite(x) else x)
 
     def noise_draws(self, n: int) -> dict:
-        """`n` thinned draws of the MSD∞ noise scales (`msd_extra_sd_um2` or `msd_sigma_log`),
-        thinned like `quantities.thin`; {} for a fixed-fraction likelihood."""
-        post = self.idata.posterior
-        return {k: quantities.thin(post[k].values.reshape(-1), n) for k in ("msd_extra_sd_um2", "msd_sigma_log") if k in post}
-
-    @property
-    def _typical_relative_se(self) -> float:
-        """The median relative standard error se/MSD∞ of the cohort's rows."""
-        return float(np.median(self.cohort.msd_inf_se_um2 / self.cohort.msd_inf_um2))
+        """`n` thinned draws of the learnt MSD∞ noise scale (`AbstractNoise.scale_site`), thinned like
+        `quantities.thin`; {} for a fixed-fraction likelihood."""
+        name = self.noise.scale_site
+        return {} if name is None else {name: quantities.thin(self.idata.posterior[name].values.reshape(-1), n)}
 
     def replicate_msd(self, mean_um2: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """New observations around (draws, …) mean plateaus, µm², with the fit's likelihood at a
-        typical row (the median se of the cohort); one noise draw per posterior draw."""
+        typical row (the median se of the cohort; `AbstractNoise.replicate`); one noise draw per
+        posterior draw."""
         n = mean_um2.shape[0]
         eps = rng.standard_normal((n,) + (1,) * (mean_um2.ndim - 1))
         noise = {k: v.reshape((n,) + (1,) * (mean_um2.ndim - 1)) for k, v in self.noise_draws(n).items()}
-        if self.settings.likelihood == "se+extra":
-            return mean_um2 + np.sqrt((self._typical_relative_se * mean_um2) ** 2 + noise["msd_extra_sd_um2"] ** 2) * eps
-        if self.settings.msd_error == "learn":
-            sigma = noise["msd_sigma_log"]
-        elif self.settings.msd_error == "se":
-            sigma = self._typical_relative_se
-        else:
-            sigma = float(self.settings.msd_error)
-        return mean_um2 * np.exp(sigma * eps)
+        return self.noise.replicate(mean_um2, eps, noise, self.cohort)
 
     def typical_msd_sigma_log(self) -> float:
         """The relative MSD∞ error of a typical row (posterior median noise), for design advice."""
-        post = self.idata.posterior
-        if self.settings.likelihood == "se+extra":
-            extra = float(post["msd_extra_sd_um2"].median())
-            return float(np.median(np.sqrt(self.cohort.msd_inf_se_um2**2 + extra**2) / self.cohort.msd_inf_um2))
-        if self.settings.msd_error == "learn":
-            return float(post["msd_sigma_log"].median())
-        if self.settings.msd_error == "se":
-            return self._typical_relative_se
-        return float(self.settings.msd_error)
+        return self.noise.typical(self.idata.posterior, self.cohort)
 
     def contraction(self) -> pd.DataFrame:
         """Prior-vs-posterior contraction of every physical parameter."""
@@ -199,29 +182,3 @@ class Fit:
     def msd_curves(self, group: str, grid_um, n: int = 400) -> np.ndarray:
         """(draws, len(grid_um)) posterior draws of `group`'s mean MSD∞(L), µm² (`quantities.msd_curves`)."""
         return quantities.msd_curves(self.idata.posterior, self.variant, self.base, group, np.asarray(grid_um), n)
-
-    def report(self, path, force: bool = False):
-        """Deprecated: `jaxcilia.report.write_report(fit, path, force=...)`."""
-        from ..report import write_report
-
-        _deprecated("Fit.report(path)", "jaxcilia.report.write_report(fit, path, force=...)")
-        return write_report(self, path, force=force)
-
-    def save(self, directory, force: bool = False):
-        """Deprecated: `jaxcilia.report.save(fit, directory, force=...)`."""
-        from ..report import save
-
-        _deprecated("Fit.save(directory)", "jaxcilia.report.save(fit, directory, force=...)")
-        return save(self, directory, force=force)
-
-    @classmethod
-    def load(cls, directory) -> "Fit":
-        """Deprecated: `jaxcilia.report.load(directory)`."""
-        from ..report import load
-
-        _deprecated("Fit.load(directory)", "jaxcilia.report.load(directory)")
-        return load(directory)
-
-
-def _deprecated(old: str, new: str):
-    warnings.warn(f"{old} is deprecated: use {new}", DeprecationWarning, stacklevel=3)

@@ -7,7 +7,9 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from . import population, quantities
+from . import quantities
+from .noise import AbstractNoise
+from .variants import AbstractVariant
 
 SUMMARY_COLUMNS = ("group", "parameter", "mean", "sd", "q05", "q50", "q95", "r_hat", "ess_bulk", "p_gt_1",
                    "reference_length_um")
@@ -28,11 +30,13 @@ def _row(group: str, parameter: str, da) -> dict:
                 **_stats(da, az.rhat(ds, method="rank")["x"].values, az.ess(ds, method="bulk")["x"].values))
 
 
-def summarize(idata, variant: population.Variant, reference: str, stiffness: quantities.CiliumStiffness | None = None) -> pd.DataFrame:
+def summarize(idata, variant: AbstractVariant, reference: str, stiffness: quantities.CiliumStiffness | None = None,
+              noise: AbstractNoise | None = None) -> pd.DataFrame:
     """The `summary.csv` table: k_T (group `all`; per session `session:<label>` when calibrated),
     per-group parameters, the cilium's own stiffness at L_ref (`cilium_k_pN_per_um`,
     `cilium_EI_pN_um2`, `cilium_persistence_length_um`), `ratio_vs_<ref>:<name>` contrasts of all
-    of these with `p_gt_1`, and any learnt noise or random-effect scales (group `all`)."""
+    of these with `p_gt_1`, and the learnt noise scale of `noise` (`AbstractNoise.scale_site`) and the
+    session random-effect scale (group `all`)."""
     post = idata.posterior
     rows = [_row("all", "k_T_pN_per_um", post["k_T_pN_per_um"])]
     if "k_T_session_pN_per_um" in post:
@@ -57,7 +61,7 @@ def summarize(idata, variant: population.Variant, reference: str, stiffness: qua
             da = ratios[name].sel(group=g)
             rows.append(dict(_row(str(g), f"ratio_vs_{reference}:{name}", da), p_gt_1=float((da.values > 1).mean()),
                              reference_length_um=L_ref if name in quantities.STIFFNESS else np.nan))
-    for extra in ("msd_extra_sd_um2", "msd_sigma_log", "session_sd_log_k_T"):
+    for extra in (noise and noise.scale_site, "session_sd_log_k_T"):
         if extra in post:
             rows.append(_row("all", extra, post[extra]))
     return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))

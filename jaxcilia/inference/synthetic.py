@@ -10,6 +10,7 @@ import pandas as pd
 from .. import _defaults
 from ..params import Cilium
 from . import population
+from .variants import AbstractVariant
 
 PAPER_K_T_PN_PER_UM = _defaults.K_T_PN_PER_UM
 PAPER_VALUES: dict[str, dict[str, float]] = _defaults.PAPER_GROUP_VALUES
@@ -25,7 +26,7 @@ def simulate_cohort(
     length_range_um: tuple[float, float] = (2.0, 10.0),
     length_sigma_um: float = 0.3,
     msd_sigma_log: float = 0.1,
-    variant: str = population.DEFAULT_VARIANT,
+    variant: str | AbstractVariant = population.DEFAULT_VARIANT,
     base: Cilium | None = None,
 ) -> pd.DataFrame:
     """A cohort table (docs/contract.md §3 columns) drawn from the population model.
@@ -39,7 +40,7 @@ def simulate_cohort(
     frames = []
     for label, params in groups.items():
         length = rng.uniform(*length_range_um, size=n_per_group)
-        msd = np.asarray(population.msd_inf(v, base, length, k_T_pN_per_um, {k: params[k] for k in v.parameters}))
+        msd = np.asarray(v.msd_inf(base, length, k_T_pN_per_um, {k: params[k] for k in v.parameters}))
         observed = msd * np.exp(msd_sigma_log * rng.standard_normal(n_per_group))
         frames.append(
             pd.DataFrame(

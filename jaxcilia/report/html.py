@@ -9,8 +9,7 @@ import jinja2
 import numpy as np
 
 from .._io import atomic_file, refuse_existing
-from ..inference import model as M
-from ..inference import diagnostics, population, quantities
+from ..inference import diagnostics, quantities
 
 _ENV = jinja2.Environment(
     loader=jinja2.PackageLoader("jaxcilia.report", "templates"), autoescape=jinja2.select_autoescape(["html"])
@@ -95,8 +94,7 @@ def stiffness_sentences(fit) -> list[str]:
 def coverage_lines(fit) -> list[str]:
     """A warning per group whose posterior predictive coverage is outside its binomial band."""
     lines = []
-    advice = (" The default --likelihood se+extra uses each row's own standard error."
-              if fit.settings.likelihood == "fraction" else "")
+    advice = fit.noise.coverage_advice
     for r in fit.predictive().itertuples():
         if r.coverage_flag:
             why = ("the assumed MSD∞ errors are larger than the data's scatter" if r.coverage_flag == "too high"
@@ -171,8 +169,8 @@ def _stiffness_rows(fit):
 
 
 def _meaning_rows(fit):
-    names = [*quantities.STIFFNESS, "k_T_pN_per_um", *fit.variant.parameters]
-    return [(name, population.MEANING[name]) for name in names]
+    meaning = {**quantities.MEANING, **fit.variant.meaning()}
+    return [(name, meaning[name]) for name in [*quantities.STIFFNESS, "k_T_pN_per_um", *fit.variant.parameters]]
 
 
 def _comparison_rows(fit):
@@ -183,20 +181,15 @@ def _comparison_rows(fit):
 
 
 def _prior_rows(fit):
-    names = ["k_T_pN_per_um", *fit.variant.parameters]
-    if fit.settings.likelihood == "se+extra":
-        names.append("msd_extra_sd_um2")
-    elif fit.settings.msd_error == "learn":
-        names.append("msd_sigma_log")
+    names = ["k_T_pN_per_um", *fit.variant.parameters, *filter(None, [fit.noise.scale_site])]
     if fit.settings.session_effect:
         names.append("session_sd_log_k_T")
     rows = []
     for name in names:
         prior = fit.settings.prior(name)
         text, why = prior.text(), prior.why
-        if name == "msd_extra_sd_um2" and math.isnan(prior.scale):
-            scale = M.EXTRA_SD_SCALE * float(np.median(fit.cohort.msd_inf_um2))
-            text = f"halfnormal(scale {scale:.3g} µm²)"
+        if name == fit.noise.scale_site:
+            text = fit.noise.prior_text(prior, fit.cohort)
         if name == "k_T_pN_per_um" and fit.settings.calibrated:
             text, why = "lognormal per session, from the calibration", "k_T_se_pN_per_um/k_T_pN_per_um as σ_log (--calibration)"
         rows.append(dict(name=name, text=text, why=why))
@@ -204,7 +197,7 @@ def _prior_rows(fit):
 
 
 def _settings_rows(fit):
-    rows = [(f"model.{k}", v) for k, v in dataclasses.asdict(fit.settings).items() if k != "priors"]
+    rows = [(f"model.{k}", v) for k, v in fit.settings.as_dict().items() if k != "priors"]
     rows.append(("reference_length_um", f"{fit.reference_length_um:.4g}"))
     rows += [(f"sampler.{k}", v) for k, v in dataclasses.asdict(fit.sampler).items()]
     shell = fit.base.shell

@@ -18,22 +18,12 @@ from .. import sharding
 from .._io import atomic_dir
 from ..errors import InputError
 from ..inference import lsq
-from ..inference import model as M
 from ..inference.cohort import read_cohort
 from ..inference.model import ModelSettings
 from ..inference.posterior import SamplerSettings
 from ..inference.result import Fit
 from . import figures
 from .html import write_report
-
-_BASE_PARTS = {
-    "geometry": P.Geometry,
-    "shell": P.ShellMaterial,
-    "basal_body": P.BasalBody,
-    "trap": P.Trap,
-    "fluid": P.Fluid,
-}
-
 
 def save(fit: Fit, directory, force: bool = False) -> pathlib.Path:
     """Write `report.html`, `summary.csv`, `posterior.nc`, `lsq.csv` and `figures/` atomically
@@ -76,11 +66,11 @@ def _with_answers(fit: Fit, idata):
 def _attach_attrs(fit: Fit):
     """`fit.idata`, its posterior's `jaxcilia` attribute set to the fit's metadata (JSON; `load`)."""
     meta = {
-        "settings": _settings_to_dict(fit.settings),
+        "settings": fit.settings.as_dict(),
         "reference_length_um": fit.reference_length_um,
         "calibration_csv": None if fit.calibration is None else fit.calibration.to_csv(index=False),
         "sampler": dataclasses.asdict(fit.sampler),
-        "base": base_to_dict(fit.base),
+        "base": P.to_dict(fit.base),
         "cohort_csv": fit.cohort.table.to_csv(index=False),
         "reference": fit.reference,
         "comparison": None if fit.comparison is None else fit.comparison.to_json(orient="split"),
@@ -107,8 +97,8 @@ def load(directory) -> Fit:
         cohort = read_cohort(pd.read_csv(io.StringIO(meta["cohort_csv"]), dtype=str, keep_default_na=False),
                              reference=meta["reference"], name=str(nc))
         comparison = None if meta["comparison"] is None else pd.read_json(io.StringIO(meta["comparison"]), orient="split")
-        settings, sampler = _settings_from_dict(meta["settings"]), _sampler_settings(meta["sampler"])
-        base, others, info = base_from_dict(meta["base"]), meta["others"], meta["info"]
+        settings, sampler = ModelSettings.from_dict(meta["settings"]), _sampler_settings(meta["sampler"])
+        base, others, info = P.from_dict(P.Cilium, meta["base"]), meta["others"], meta["info"]
         calibration = (None if meta.get("calibration_csv") is None
                        else pd.read_csv(io.StringIO(meta["calibration_csv"]), dtype={"session": str}))
         reference_length_um = meta.get("reference_length_um")
@@ -141,38 +131,6 @@ def _netcdf_bytes(idata) -> bytes:
     return bytes(tree.to_netcdf(engine="h5netcdf", encoding=encoding))
 
 
-def _settings_to_dict(settings: ModelSettings) -> dict:
-    d = dataclasses.asdict(settings)
-    d["priors"] = [[name, type(prior).__name__, dataclasses.asdict(prior)] for name, prior in settings.priors]
-    return d
-
-
-def _settings_from_dict(d: dict) -> ModelSettings:
-    """`ModelSettings` from a saved dict; a file of an older release (no `likelihood`) was "fraction"."""
-    kinds = {"LogNormalPrior": M.LogNormalPrior, "HalfNormalPrior": M.HalfNormalPrior}
-    priors = tuple((name, kinds[kind](**fields)) for name, kind, fields in d.get("priors", []))
-    return ModelSettings(**{**d, "priors": priors})
-
-
 def _sampler_settings(d: dict) -> SamplerSettings:
     """`SamplerSettings` from a saved dict; keys of older releases (`chain_method`) are dropped."""
     return SamplerSettings(**{f.name: d[f.name] for f in dataclasses.fields(SamplerSettings) if f.name in d})
-
-
-def base_to_dict(base: P.Cilium) -> dict:
-    """A JSON-able copy of the parameter tree's scalar settings (inverse: `base_from_dict`)."""
-    out = {
-        part: {f.name: (getattr(getattr(base, part), f.name) if f.name == "n_shells" else float(getattr(getattr(base, part), f.name)))
-               for f in dataclasses.fields(cls)}
-        for part, cls in _BASE_PARTS.items()
-    }
-    g = base.drag_per_length_pN_s_per_um2
-    out["drag_per_length_pN_s_per_um2"] = None if g is None else float(g)
-    return out
-
-
-def base_from_dict(d: dict) -> P.Cilium:
-    """Rebuild the `Cilium` written by `base_to_dict`."""
-    parts = {part: cls(**d[part]) for part, cls in _BASE_PARTS.items()}
-    return P.Cilium(**parts, drag_per_length_pN_s_per_um2=d["drag_per_length_pN_s_per_um2"])
-

@@ -17,7 +17,7 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
                    "is_clamped", "simulate_beam", "tip_variance"],
         "_basal_drive": ["DrivenBeamSDE", "driven_beam_msd", "driven_beam_system", "driven_tip_variance",
                           "solve_driven_beam"],
-        "_drag": ["DRAG_MODELS", "corner_frequency_hz", "oseen_lamb_drag_per_length", "with_explicit_drag"],
+        "_drag": ["DRAG_MODELS", "with_explicit_drag"],
         "_fit": ["MSDFit", "fit_msd_curve", "msd_curves"],
     },
 )

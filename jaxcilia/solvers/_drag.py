@@ -6,8 +6,6 @@ import equinox as eqx
 
 from .. import _x64  # noqa: F401
 from ..models import cilium as cm
-# Re-exported for the old public path `solvers.corner_frequency_hz`, `solvers.oseen_lamb_drag_per_length`.
-from ..models.cilium import corner_frequency_hz, oseen_lamb_drag_per_length  # noqa: F401
 from ..params import Cilium
 
 DRAG_MODELS = ("rft", "oseen-lamb")
