@@ -19,6 +19,7 @@ from jaxcilia.inference import fit, noise, population, quantities, variants
 from jaxcilia.inference.synthetic import simulate_cohort
 from jaxcilia.models import basal_drive, cantilever, shell, stochastic
 from jaxcilia.params import Cilium
+from jaxcilia.report.html import dominance_lines
 
 PACKAGE = pathlib.Path(jaxcilia.__file__).resolve().parent
 BASE = Cilium()
@@ -86,7 +87,11 @@ def test_per_cilium_inversion_and_shares_match_the_closed_forms(name):
     np.testing.assert_allclose(got.k_q95, q95, rtol=1e-8)
     # shares at the posterior medians, over each group's measured lengths
     k_T_med = float(np.median(post["k_T_pN_per_um"].values))
-    for s, rows in zip(quantities.shares(post, variant, BASE, cohort), ([0, 1, 2], [3, 4, 5])):
+    shares = quantities.shares(post, variant, BASE, cohort)
+    lines = dominance_lines(types.SimpleNamespace(shares=lambda: shares, variant=variant))
+    for line, s in zip(lines, shares):  # the report's sentence names the variant's own active term
+        assert (f"{variant.active_words} is at most {s.active_max:.1e} of MSD∞" in line) == (variant.active is not None)
+    for s, rows in zip(shares, ([0, 1, 2], [3, 4, 5])):
         p = {k: float(np.median(post[k].sel(group=s.group).values)) for k in variant.parameters}
         k = np.asarray(_k_closed(name, p, length[rows]))
         share = k_T_med / (k_T_med + k)

@@ -59,7 +59,8 @@ class AbstractVariant(eqx.Module):
         parameters: the per-group free parameters, units in the names.
         paths: {parameter: leaf of the `Cilium` tree} for those the tree holds (`tree`).
         reference_fixed: parameters the paper holds fixed in the reference-group least squares.
-        active: the parameter of the active basal-body term, or None for a passive variant.
+        active: the parameter of the active basal-body term, or None for a passive variant;
+            active_words: that term in the report's words.
         stiffness: the parameter through which a treatment changes the cilium's stiffness.
     """
 
@@ -69,6 +70,7 @@ class AbstractVariant(eqx.Module):
     paths: ClassVar[Mapping[str, str]] = {}
     reference_fixed: ClassVar[Mapping[str, float]] = {}
     active: ClassVar[str | None] = None
+    active_words: ClassVar[str] = ""
     stiffness: ClassVar[str]
 
     def tree(self, base: Cilium, length_um, params: Mapping) -> Cilium:
@@ -171,6 +173,7 @@ class ShellBB(_Shells):
     description: ClassVar[str] = "orthotropic shells plus an active basal body (eqs 5–7)"
     parameters: ClassVar[tuple[str, ...]] = ("G_over_Ez", "theta_bb_um4_per_pN")
     active: ClassVar[str | None] = "theta_bb_um4_per_pN"
+    active_words: ClassVar[str] = "the active basal-body term of eq 7"
 
     def msd_inf(self, base, length_um, k_T_pN_per_um, params):
         """Eq 7: 2k_BT/k_eff + k_cil²·θ_bb/(k_eff·L), µm²."""
@@ -192,6 +195,7 @@ class ShellDrive(_Shells):
                                   "(base excitation of eq 8)")
     parameters: ClassVar[tuple[str, ...]] = ("G_over_Ez", "msd_bb_um2")
     active: ClassVar[str | None] = "msd_bb_um2"
+    active_words: ClassVar[str] = "the basal-body drive term msd_bb·(k_cil/k_eff)²"
 
     def msd_inf(self, base, length_um, k_T_pN_per_um, params):
         """2k_BT/k_eff + msd_bb·(k_cil/k_eff)², µm² (`basal_drive.msd_inf_slow_drive`)."""

@@ -43,7 +43,7 @@ def dominance_lines(fit) -> list[str]:
         text = (f"{s.group}: the trap is {100 * s.trap_min:.0f}–{100 * s.trap_max:.0f} % of k_eff = k_T + k_cil "
                 f"over the measured lengths ({s.length_min_um:.1f}–{s.length_max_um:.1f} µm)")
         if s.active_max is not None:
-            text += f"; the active basal-body term of eq 7 is at most {s.active_max:.1e} of MSD∞"
+            text += f"; {fit.variant.active_words} is at most {s.active_max:.1e} of MSD∞"
         lines.append(text + ".")
     return lines
 
