@@ -61,13 +61,14 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         refuse_existing(output, force)  # before JAX
         from ..inference import design as D
+        from ..inference import population
         from ..inference.synthetic import PAPER_VALUES
 
         names = [g.strip() for g in groups.split(",") if g.strip()]
         if not names:
             raise option_error("design", "--groups", "at least one group")
         unknown = [g for g in names if g not in PAPER_VALUES]
-        if unknown and model in ("shell", "shell-bb"):
+        if unknown and set(population.get_variant(model).parameters) <= {p for v in PAPER_VALUES.values() for p in v}:
             raise option_error("design", "--groups", f"no assumed true values for {unknown[0]!r}; known: {', '.join(PAPER_VALUES)} "
                              "(use jc.design in Python for other groups)")
         truth = _effects({g: PAPER_VALUES[g] for g in names}, names[0], effect)

@@ -15,25 +15,18 @@ import typer
 
 from ..data import path as bundled_data
 from ..errors import EXIT_NOT_CONVERGED
-from ._options import option_error
+from ._options import at_options
 
 DATA_DIR = bundled_data()
 MODELS = ("classical", "generalized", "shell", "shell-bb", "shell-drive")  # = tuple(population.VARIANTS), without importing jax
 """`population.VARIANTS` (not imported here: `--help` must not import JAX; a test checks they agree)."""
 LIKELIHOODS = ("se+extra", "fraction")
-"""`model.LIKELIHOODS` (likewise)."""
-
-
-def _msd_error(text):
-    if text is None or text in ("learn", "se"):
-        return text
-    try:
-        value = float(text)
-    except ValueError:
-        raise option_error("fit", "--msd-error", f"{text!r}: a positive number (σ of log MSD∞), 'learn' or 'se'") from None
-    if not value > 0:
-        raise option_error("fit", "--msd-error", f"{text!r}: must be positive")
-    return value
+"""`noise.LIKELIHOODS` (likewise)."""
+FIT_OPTIONS = {"model": "--model", "noise": "--likelihood", "likelihood": "--likelihood", "msd_error": "--msd-error",
+               "length_sigma_um": "--length-sigma-um", "session_effect": "--session-effect",
+               "reference_length_um": "--reference-length-um", "chains": "--chains", "warmup": "--warmup",
+               "samples": "--samples", "seed": "--seed"}
+"""`fit`'s arguments (`InputError.where`) → the option that sets each (`at_options`)."""
 
 
 @contextlib.contextmanager
@@ -107,14 +100,13 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         # jax-free checks first (a refusal in about a second): the output, then the cohort's rows and --reference
         hold(output, force, inputs=[cohort, *([calibration] if calibration else [])], folder=True)
-        msd_error = _msd_error(msd_error)
         from ..inference.cohort import MIN_PER_GROUP_FIT, read_cohort  # pandas, no JAX
 
         table = read_cohort(cohort, reference, min_per_group=MIN_PER_GROUP_FIT)
         from ..inference.fitting import fit
         from ..report import save
 
-        with warnings_to_stderr():
+        with warnings_to_stderr(), at_options("fit", FIT_OPTIONS):
             result = fit(
                 table, model, reference=reference, chains=chains, warmup=warmup, samples=samples, seed=seed,
                 msd_error=msd_error, length_sigma_um=length_sigma_um, session_effect=session_effect,
