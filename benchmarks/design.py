@@ -12,7 +12,8 @@
 3. `--map`: contraction against k_T × cilia per group at the paper's values, detection limits
    and the recommended design under a budget; out/design_contraction_map.png, out/design_limits.csv.
 
-Usage: python benchmarks/design.py [--cohorts 3] [--chains 2] [--warmup 300] [--samples 300] [--calibrate] [--map]
+Usage: python benchmarks/design.py validate [--cohorts 2] [--chains 4] [--warmup 500] [--samples 1000] [--designs I ...]
+       python benchmarks/design.py calibrate [--axes 200] | map | sequential [--campaigns 10]
 """
 
 import argparse
@@ -34,11 +35,26 @@ from jaxcilia.inference import design as D  # noqa: E402
 from jaxcilia.inference.diagnostics import verdict  # noqa: E402
 
 OUT = pathlib.Path(__file__).resolve().parent / "out"
+
+
+def _one(k_T, n, theta_bb, g_over_ez):
+    return D.Design(groups={"untreated": {"theta_bb_um4_per_pN": theta_bb, "G_over_Ez": g_over_ez}}, n_per_group=n,
+                    k_T_pN_per_um=k_T)
+
+
 DESIGNS = {
-    "paper (k_T 15.5, 25/group)": D.Design(),
-    "soft trap (k_T 2, 25/group)": D.Design(k_T_pN_per_um=2.0),
-    "soft trap, 10/group": D.Design(k_T_pN_per_um=2.0, n_per_group=10),
+    "issue 27 (k_T 1, 100, θ_bb 1e-3)": _one(1.0, 100, 1e-3, 4.28e-6),
+    "paper untreated (k_T 15.5, 25)": _one(15.5, 25, 5.89e-6, 4.28e-6),
+    "soft trap (k_T 1, 25)": _one(1.0, 25, 5.89e-6, 4.28e-6),
+    "soft, large (k_T 0.5, 200, θ_bb 1e-4)": _one(0.5, 200, 1e-4, 4.28e-6),
+    "soft, large (k_T 1, 400, θ_bb 1e-3)": _one(1.0, 400, 1e-3, 4.28e-6),
+    "stiff trap (k_T 50, 100)": _one(50.0, 100, 5.89e-6, 4.28e-6),
+    "small cohort (k_T 2, 10)": _one(2.0, 10, 5.89e-6, 4.28e-6),
+    "taxol-like G/E_z (k_T 15.5, 25, G 4e-7)": _one(15.5, 25, 5.89e-6, 4.0e-7),
+    "taxol-like, soft (k_T 1, 100, G 4e-7)": _one(1.0, 100, 5.89e-6, 4.0e-7),
 }
+"""The boundary validation set (issue 27): θ_bb and G/E_z each identified, weak and not
+identified, small and large cohorts, soft and stiff traps; one group each (the fits stay short)."""
 
 
 def ou_axes(n_axes, n_samples, tau_samples, seed):
@@ -60,6 +76,7 @@ def relative_scatter(ratio, n_axes=200, tau_samples=4.0, seed=0):
 
 
 def calibrate(n_axes: int):
+    """Fit a in σ_rec = a·√(τ/T) to the scatter of fit_axis on OU axes; writes out/design_error_model.png."""
     ratios = np.array([1e3, 3e3, 1e4, 3e4])
     rows = []
     for tau in (4.0, 16.0):
@@ -82,47 +99,81 @@ def calibrate(n_axes: int):
     return a
 
 
-def validate(cohorts: int, warmup: int, samples: int, chains: int) -> pd.DataFrame:
+def predictions(names) -> dict:
+    """The grid design tables of the named designs (one vmapped call)."""
+    tables = D.evaluate_many([DESIGNS[n] for n in names])
+    return {n: t.set_index(["group", "parameter"]) for n, t in zip(names, tables)}
+
+
+def validate(names, cohorts: int, warmup: int, samples: int, chains: int, log=None) -> pd.DataFrame:
+    t0 = time.perf_counter()
+    preds = predictions(names)
+    print(f"predictions of {len(names)} designs: {time.perf_counter() - t0:.0f} s", flush=True)
     rows = []
-    for name, d in DESIGNS.items():
-        pred = D.design(d).set_index(["group", "parameter"])
+    for name in names:
+        d, pred = DESIGNS[name], preds[name]
         for seed in range(cohorts):
             df = D.simulate(d, np.random.default_rng(seed + 100))
-            f = jc.fit(df, chains=chains, warmup=warmup, samples=samples, compare=False, progress_bar=False, seed=seed, msd_error="se")
+            t1 = time.perf_counter()
+            f = jc.fit(df, chains=chains, warmup=warmup, samples=samples, compare=False, progress_bar=False, seed=seed,
+                       msd_error="se")
             s = f.summary().set_index(["group", "parameter"])
             for r in f.contraction().itertuples():
                 p = pred.loc[(r.group, r.parameter)]
                 q = s.loc[(r.group, r.parameter)]
-                rows.append(dict(design=name, seed=seed, group=r.group, parameter=r.parameter, predicted_sd_log=p.posterior_sd_log,
-                                 laplace_sd_log=p.laplace_sd_log, realised_sd_log=r.posterior_sd_log, predicted_contraction=p.contraction,
-                                 realised_contraction=r.contraction, predicted_verdict=p.verdict, realised_verdict=r.verdict,
-                                 predicted_coverage=p.coverage_90, covered=bool(q.q05 <= p.truth <= q.q95), converged=f.converged))
-            print(f"  {name} cohort {seed}: {time.strftime('%H:%M:%S')}", flush=True)
+                rows.append(dict(design=name, seed=seed, group=r.group, parameter=r.parameter,
+                                 predicted_sd_log=p.posterior_sd_log, laplace_sd_log=p.laplace_sd_log,
+                                 realised_sd_log=r.posterior_sd_log, predicted_contraction=p.contraction,
+                                 realised_contraction=r.contraction, predicted_verdict=p.verdict,
+                                 realised_verdict=verdict(r.contraction), predicted_coverage=p.coverage_90,
+                                 covered=bool(q.q05 <= p.truth <= q.q95), converged=f.converged,
+                                 fit_s=time.perf_counter() - t1))
+            print(f"  {name} cohort {seed}: {time.perf_counter() - t1:.0f} s, converged {f.converged} "
+                  f"({time.strftime('%H:%M:%S')})", flush=True)
+            if log is not None:
+                pd.DataFrame(rows).to_csv(log, index=False)
     return pd.DataFrame(rows)
 
 
+def _word(v: str) -> str:
+    return v.split(":")[0]
+
+
 def report_validation(t: pd.DataFrame):
+    """Per design × parameter predicted against realised, and the agreement rates of issue 27 (converged fits only)."""
+    print(f"converged fits: {t.groupby(['design', 'seed']).converged.first().sum()} of {t.groupby(['design', 'seed']).ngroups}")
+    t = t[t.converged]
     g = t.groupby(["design", "group", "parameter"], sort=False)
-    agg = g.agg(predicted_sd_log=("predicted_sd_log", "first"), laplace_sd_log=("laplace_sd_log", "first"),
-                realised_sd_log=("realised_sd_log", "mean"), predicted_verdict=("predicted_verdict", "first"),
+    agg = g.agg(fits=("seed", "size"), predicted_sd_log=("predicted_sd_log", "first"), laplace_sd_log=("laplace_sd_log", "first"),
+                realised_sd_log=("realised_sd_log", "mean"), predicted_contraction=("predicted_contraction", "first"),
                 realised_contraction=("realised_contraction", "mean"), predicted_coverage=("predicted_coverage", "first"),
-                realised_coverage=("covered", "mean"))
+                realised_coverage=("covered", "mean"), predicted_verdict=("predicted_verdict", lambda v: _word(v.iloc[0])),
+                realised_verdict=("realised_verdict", lambda v: "/".join(sorted(set(map(_word, v))))))
     agg["sd_ratio"] = agg.predicted_sd_log / agg.realised_sd_log
-    print(agg.to_string(float_format=lambda x: f"{x:.3g}"))
-    ident = agg[agg.predicted_verdict == "identified"]
-    within = float(np.mean(np.abs(ident.sd_ratio - 1) <= 0.25)) if len(ident) else float("nan")
-    agree = float(np.mean(t.predicted_verdict.str.split(":").str[0] == t.realised_contraction.map(verdict).str.split(":").str[0]))
-    print(f"\nidentified parameters with predicted sd within 25 % of realised: {within:.2f} of {len(ident)}"
-          f"\nverdicts agreeing with the realised contraction: {agree:.2f} of {len(t)} fits×parameters"
-          f"\nrealised 90 % coverage {t.covered.mean():.2f}, predicted {t.predicted_coverage.mean():.2f}"
-          f"\nconverged fits: {t.groupby(['design', 'seed']).converged.first().mean():.2f}")
+    with pd.option_context("display.width", 250, "display.max_columns", 20):
+        print(agg.to_string(float_format=lambda x: f"{x:.3g}"))
+    agree = t.predicted_verdict.map(_word) == t.realised_verdict.map(_word)
+    data = t[t.realised_contraction > 0.2]
+    within = np.abs(data.predicted_sd_log / data.realised_sd_log - 1) <= 0.25
+    p = t.predicted_coverage.to_numpy()
+    expected, sd = p.sum(), math.sqrt(np.sum(p * (1 - p)))
+    print(f"\nverdict agrees with NUTS's (realised contraction's) verdict: {agree.mean():.2f} of {len(t)} fit × parameter pairs"
+          f" (target ≥ 0.90); weak or not identified by NUTS: {agree[t.realised_contraction < 0.9].mean():.2f} of "
+          f"{int((t.realised_contraction < 0.9).sum())}"
+          f"\npredicted sd within 25 % of realised where realised contraction > 0.2: {within.mean():.2f} of {len(data)}"
+          f"\ncoverage: {int(t.covered.sum())} of {len(t)} realised intervals cover the truth; predicted {expected:.1f} ± "
+          f"{sd:.1f} (95 % band {expected - 1.96 * sd:.1f}–{expected + 1.96 * sd:.1f})")
+    for r in t[~agree].itertuples():
+        print(f"  disagree: {r.design} seed {r.seed} {r.parameter}: predicted {_word(r.predicted_verdict)} "
+              f"(c {r.predicted_contraction:.2f}), NUTS c {r.realised_contraction:.2f}")
     fig, ax = plt.subplots(figsize=(4.2, 4))
     for verdict_, sub in agg.groupby("predicted_verdict"):
-        ax.loglog(sub.realised_sd_log, sub.predicted_sd_log, "o", label=verdict_.split(":")[0])
+        ax.loglog(sub.realised_sd_log, sub.predicted_sd_log, "o", label=verdict_)
     lim = [0.01, 4]
     ax.plot(lim, lim, "k-", lw=0.8), ax.fill_between(lim, [0.75 * v for v in lim], [1.25 * v for v in lim], color="0.85")
     ax.set_xlabel("realised posterior sd (log), NUTS"), ax.set_ylabel("predicted (jc.design)"), ax.legend(fontsize=7)
     fig.tight_layout(), fig.savefig(OUT / "design_validation.png", dpi=110), plt.close(fig)
+    return agg
 
 
 def contraction_figure(table: pd.DataFrame, path):
@@ -140,18 +191,22 @@ def contraction_figure(table: pd.DataFrame, path):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cohorts", type=int, default=3)
-    ap.add_argument("--chains", type=int, default=2)
-    ap.add_argument("--warmup", type=int, default=300)
-    ap.add_argument("--samples", type=int, default=300)
-    ap.add_argument("--calibrate", action="store_true")
-    ap.add_argument("--calibrate-axes", type=int, default=200)
-    ap.add_argument("--map", action="store_true")
+    sub = ap.add_subparsers(dest="command", required=True)
+    v = sub.add_parser("validate", help="the boundary set against converged NUTS fits")
+    v.add_argument("--cohorts", type=int, default=2)
+    v.add_argument("--chains", type=int, default=4)
+    v.add_argument("--warmup", type=int, default=500)
+    v.add_argument("--samples", type=int, default=1000)
+    v.add_argument("--designs", type=int, nargs="*", help="indices into DESIGNS (default: all)")
+    v.add_argument("--table", type=pathlib.Path, help="report a saved validation CSV instead of fitting")
+    c = sub.add_parser("calibrate", help="the MSD∞ error model on exact OU traces")
+    c.add_argument("--axes", type=int, default=200)
+    sub.add_parser("map", help="contraction map, detection limits, recommended design")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
-    if args.calibrate:
-        calibrate(args.calibrate_axes)
-    if args.map:
+    if args.command == "calibrate":
+        calibrate(args.axes)
+    elif args.command == "map":
         t0 = time.perf_counter()
         table = D.contraction_map(D.Design())
         print(f"contraction map: {table.k_T_pN_per_um.nunique()} × {table.n_per_group.nunique()} designs in {time.perf_counter() - t0:.1f} s")
@@ -163,9 +218,13 @@ def main():
         print(tried.to_string(float_format=lambda x: f"{x:.3g}"))
         print(f"recommended: {best.n_per_group}/group, k_T {best.k_T_pN_per_um:.3g} pN/µm, lengths {best.length_um[0]:.3g}–"
               f"{best.length_um[1]:.3g} µm, {best.duration_s:.3g} s each")
-    if args.cohorts:
-        t = validate(args.cohorts, args.warmup, args.samples, args.chains)
-        t.to_csv(OUT / "design_validation.csv", index=False)
+    elif args.command == "validate":
+        if args.table is not None:
+            report_validation(pd.read_csv(args.table))
+            return
+        names = [list(DESIGNS)[i] for i in args.designs] if args.designs else list(DESIGNS)
+        log = OUT / "design_validation.csv"
+        t = validate(names, args.cohorts, args.warmup, args.samples, args.chains, log=log)
         report_validation(t)
 
 

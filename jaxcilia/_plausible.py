@@ -93,3 +93,64 @@ def distinct_labels(where: str, field: str, labels) -> None:
                 f"{where}: {field} {label!r} and {first!r} differ only in case or spacing; "
                 "spell them the same (or make them different groups on purpose)"
             )
+
+
+# Study design (`inference.design.checks`, `jaxcilia design`): the fields of a planned study.
+K_TRAP_PN_PER_UM = (1e-3, 1e4)
+"""An optical trap's stiffness, pN/µm (traps are ~0.01–1000 pN/µm; 1.55e7 is pN/m, 1.55e-5 N/m)."""
+LENGTH_ERROR_UM = (0.0, 10.0)
+"""A length measurement error σ_L, µm (a tenth of a pixel to a few µm; 300 is nm)."""
+RELATIVE_ERROR = (0.0, 3.0)
+"""A relative (log-scale) error such as σ_MSD∞ or the sd of log k_T (10 would be percent, or no measurement)."""
+COHORT_SIZE_MAX = 1e12
+"""The most cilia per group a design is evaluated for (its information is a continuous weight)."""
+
+
+def trap_stiffness(where: str, field: str, x: float, cause: str = "") -> float:
+    """Refuse a k_T (pN/µm) outside `K_TRAP_PN_PER_UM`; `cause` names the input most likely responsible."""
+    lo, hi = K_TRAP_PN_PER_UM
+    if not (x > 0 and math.isfinite(x)):
+        raise InputError(f"{_where(where, field)} = {x:g}: a trap stiffness must be positive, pN/µm")
+    if not lo <= x <= hi:
+        hint = cause or (" (looks like pN/m: divide by 1e6)" if x > hi else " (looks like N/m or pN/nm: give pN/µm)")
+        raise InputError(f"{_where(where, field)} = {x:g} is implausible for an optical trap in pN/µm "
+                         f"(expected {lo:g}–{hi:g}){hint}")
+    return x
+
+
+def length_range_um(where: str, field: str, low: float, high: float) -> tuple[float, float]:
+    """Refuse a length range (µm) with an implausible end or low ≥ high."""
+    length_um(where, field, low), length_um(where, field, high)
+    if not low < high:
+        raise InputError(f"{_where(where, field)} = {low:g},{high:g}: LOW must be below HIGH, µm")
+    return low, high
+
+
+def length_error_um(where: str, field: str, x: float) -> float:
+    """Refuse a length measurement error (µm) outside (0, `LENGTH_ERROR_UM`[1]]."""
+    if not (x > 0 and math.isfinite(x)):
+        raise InputError(f"{_where(where, field)} = {x:g}: a length error must be positive, µm")
+    if x > LENGTH_ERROR_UM[1]:
+        raise InputError(f"{_where(where, field)} = {x:g} is implausible for a length error in µm "
+                         f"(expected under {LENGTH_ERROR_UM[1]:g}; looks like nm: divide by 1000)")
+    return x
+
+
+def relative_error(where: str, field: str, x: float, zero_ok: bool = False) -> float:
+    """Refuse a relative (log-scale) error outside `RELATIVE_ERROR` (0 only with `zero_ok`)."""
+    lo, hi = RELATIVE_ERROR
+    if not (math.isfinite(x) and (x > lo or (zero_ok and x == lo))):
+        need = "≥ 0" if zero_ok else "positive"
+        raise InputError(f"{_where(where, field)} = {x:g}: a relative error must be {need}")
+    if x > hi:
+        raise InputError(f"{_where(where, field)} = {x:g} is implausible for a relative error (expected ≤ {hi:g}; "
+                         "looks like percent: give a fraction, 0.1 for 10 %)")
+    return x
+
+
+def cohort_size(where: str, field: str, x: float, minimum: int) -> float:
+    """Refuse a planned number of cilia below `minimum` (a fit's) or above `COHORT_SIZE_MAX`."""
+    if not (math.isfinite(x) and minimum <= x <= COHORT_SIZE_MAX):
+        raise InputError(f"{_where(where, field)} = {x:g}: a group needs {minimum}–{COHORT_SIZE_MAX:g} cilia "
+                         f"(a fit refuses a group of fewer than {minimum})")
+    return x
