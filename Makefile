@@ -35,7 +35,10 @@ BENCH_SHORT := \
 	"langevin.py --paths 256 --steps 20000" \
 	"inference.py --warmup 200 --samples 200 --cores-only" \
 	"calibration.py --quick --sbc-draws 20 --cohorts 1 --n-per-group 10 --tag short" \
-	"design.py --cohorts 1 --warmup 200 --samples 200" \
+	"design.py validate --cohorts 1 --chains 2 --warmup 200 --samples 200 --designs 6" \
+	"design.py calibrate --axes 20" \
+	"design.py map" \
+	"design.py sequential --campaigns 2" \
 	"multiprocess.py --cohorts 2 --processes 1 2 --n-per-group 5" \
 	"dpd.py validate --box 5 --steps 2000" \
 	"dpd.py speed --sizes 3000 --steps 50 --skins 0.3" \

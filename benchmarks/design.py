@@ -1,15 +1,17 @@
 """Study design (issue 20): the MSD∞ error model, and the design approximation against real NUTS fits.
 
-1. `--calibrate`: exact OU traces (τ = 4 dt) of several durations T are analysed with
+1. `calibrate`: exact OU traces (τ = 4 dt) of several durations T are analysed with
    `analysis.fit_axis`; the relative scatter of the MSD∞ estimates is fitted by a·√(τ/T)
    (and by a free power law, to show the exponent is ½). Prints a, writes
    out/design_error_model.png. `design.MSD_REL_SE_PREFACTOR` holds the result.
-2. Validation (default): at a few designs, cohorts are simulated (`design.simulate`) and
+2. `validate`: at the boundary set `DESIGNS`, cohorts are simulated (`design.simulate`) and
    fitted with `jaxcilia.fit` (msd_error="se"); per parameter the predicted posterior sd
    (`jc.design`) is compared with the realised one (the mean over cohorts), the verdicts
    with the realised contractions, and the predicted 90 % coverage with the realised one.
    Writes out/design_validation.csv and out/design_validation.png.
-3. `--map`: contraction against k_T × cilia per group at the paper's values, detection limits
+3. `sequential`: simulated campaigns from a pilot cohort, following `next_measurement`'s rule
+   against `Design()`'s uniform plan; the ratio of cilia needed for a target precision.
+4. `map`: contraction against k_T × cilia per group at the paper's values, detection limits
    and the recommended design under a budget; out/design_contraction_map.png, out/design_limits.csv.
 
 Usage: python benchmarks/design.py validate [--cohorts 2] [--chains 4] [--warmup 500] [--samples 1000] [--designs I ...]
@@ -47,7 +49,7 @@ DESIGNS = {
     "paper untreated (k_T 15.5, 25)": _one(15.5, 25, 5.89e-6, 4.28e-6),
     "soft trap (k_T 1, 25)": _one(1.0, 25, 5.89e-6, 4.28e-6),
     "soft, large (k_T 0.5, 200, θ_bb 1e-4)": _one(0.5, 200, 1e-4, 4.28e-6),
-    "soft, large (k_T 1, 400, θ_bb 1e-3)": _one(1.0, 400, 1e-3, 4.28e-6),
+    "soft, large (k_T 1, 200, θ_bb 1e-3)": _one(1.0, 200, 1e-3, 4.28e-6),
     "stiff trap (k_T 50, 100)": _one(50.0, 100, 5.89e-6, 4.28e-6),
     "small cohort (k_T 2, 10)": _one(2.0, 10, 5.89e-6, 4.28e-6),
     "taxol-like G/E_z (k_T 15.5, 25, G 4e-7)": _one(15.5, 25, 5.89e-6, 4.0e-7),
@@ -142,7 +144,15 @@ def _word(v: str) -> str:
 def report_validation(t: pd.DataFrame):
     """Per design × parameter predicted against realised, and the agreement rates of issue 27 (converged fits only)."""
     print(f"converged fits: {t.groupby(['design', 'seed']).converged.first().sum()} of {t.groupby(['design', 'seed']).ngroups}")
-    t = t[t.converged]
+    if not t.converged.all():
+        print("-- every fit:")
+        _agreement(t)
+        print("-- converged fits only:")
+        t = t[t.converged]
+    return _agreement(t)
+
+
+def _agreement(t: pd.DataFrame) -> pd.DataFrame:
     g = t.groupby(["design", "group", "parameter"], sort=False)
     agg = g.agg(fits=("seed", "size"), predicted_sd_log=("predicted_sd_log", "first"), laplace_sd_log=("laplace_sd_log", "first"),
                 realised_sd_log=("realised_sd_log", "mean"), predicted_contraction=("predicted_contraction", "first"),
@@ -189,6 +199,32 @@ def contraction_figure(table: pd.DataFrame, path):
     fig.savefig(path, dpi=110), plt.close(fig)
 
 
+SEQUENTIAL = D.Design(groups={"untreated": {"theta_bb_um4_per_pN": 5.89e-6, "G_over_Ez": 4.28e-6},
+                               "taxol": {"theta_bb_um4_per_pN": 1.88e-5, "G_over_Ez": 4.04e-7}}, n_per_group=5, k_T_pN_per_um=2.0)
+"""The campaign of `sequential`: the paper's untreated and Taxol groups on a soft trap, a pilot of 5 cilia per group."""
+
+
+def sequential(campaigns: int, goal_sd_log: float, pilot: int):
+    """Cilia after the pilot to reach `goal_sd_log` on Taxol's G/E_z: `next_measurement`'s rule against `Design()`'s
+    uniform plan, over simulated campaigns (Laplace posterior updates, `design.sequential.campaign`)."""
+    from jaxcilia.inference.design.sequential import campaign
+
+    rows = []
+    for seed in range(campaigns):
+        t0 = time.perf_counter()
+        r = campaign(SEQUENTIAL, [("taxol", "G_over_Ez")], goal_sd_log, pilot, np.random.default_rng(seed))
+        rows.append(dict(seed=seed, **r, ratio=r["uniform"] / r["sequential"]))
+        print(f"  campaign {seed}: sequential {r['sequential']}, uniform {r['uniform']} cilia "
+              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    t = pd.DataFrame(rows)
+    t.to_csv(OUT / "design_sequential.csv", index=False)
+    print(f"target sd(log G/E_z, taxol) ≤ {goal_sd_log:g} after a pilot of {pilot}/group: sequential needs "
+          f"{t.sequential.mean():.0f} ± {t.sequential.std():.0f} cilia, uniform {t.uniform.mean():.0f} ± {t.uniform.std():.0f}; "
+          f"ratio uniform/sequential {t.uniform.sum() / t.sequential.sum():.2f} (per campaign {t.ratio.min():.2f}–{t.ratio.max():.2f}, "
+          f"{campaigns} campaigns)")
+    return t
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -202,6 +238,10 @@ def main():
     c = sub.add_parser("calibrate", help="the MSD∞ error model on exact OU traces")
     c.add_argument("--axes", type=int, default=200)
     sub.add_parser("map", help="contraction map, detection limits, recommended design")
+    q = sub.add_parser("sequential", help="next_measurement's campaigns against the uniform design")
+    q.add_argument("--campaigns", type=int, default=10)
+    q.add_argument("--goal-sd-log", type=float, default=0.3)
+    q.add_argument("--pilot", type=int, default=5)
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
     if args.command == "calibrate":
@@ -218,6 +258,8 @@ def main():
         print(tried.to_string(float_format=lambda x: f"{x:.3g}"))
         print(f"recommended: {best.n_per_group}/group, k_T {best.k_T_pN_per_um:.3g} pN/µm, lengths {best.length_um[0]:.3g}–"
               f"{best.length_um[1]:.3g} µm, {best.duration_s:.3g} s each")
+    elif args.command == "sequential":
+        sequential(args.campaigns, args.goal_sd_log, args.pilot)
     elif args.command == "validate":
         if args.table is not None:
             report_validation(pd.read_csv(args.table))

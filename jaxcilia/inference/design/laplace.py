@@ -118,7 +118,8 @@ def expansion(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: floa
     """The Laplace expansion of one design's posterior at the truth (arrays in `x`, module docstring).
 
     x: k_T (), log_truth (G, P), n (G,), lengths (G, M) µm, weights (G, M) summing to 1 per
-    group, sigma (G, M) relative MSD∞ errors, calib_precision () on log k_T.
+    group, sigma (G, M) relative MSD∞ errors, calib_precision () on log k_T; optionally
+    length_mu, length_sd (G,): the length population's log mean and sd (default: the nodes').
     Returns S (posterior covariance), I (data information, calibration included), g (prior
     log-density gradient), in the flattened order of `_truth_sites` (`study.labels` first), and
     what `grid.moments` needs: the truth `flat`, the latent log lengths, the log-density and
@@ -128,8 +129,8 @@ def expansion(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: floa
     variant = population.get_variant(variant_name)
     G, M = x["lengths"].shape
     log_L = jnp.log(x["lengths"])
-    mu = jnp.sum(x["weights"] * log_L, axis=1)
-    sd = jnp.sqrt(jnp.sum(x["weights"] * (log_L - mu[:, None]) ** 2, axis=1))
+    mu = x["length_mu"] if "length_mu" in x else jnp.sum(x["weights"] * log_L, axis=1)
+    sd = x["length_sd"] if "length_sd" in x else jnp.sqrt(jnp.sum(x["weights"] * (log_L - mu[:, None]) ** 2, axis=1))
     flat, unravel = _ravel(_truth_sites(variant, x["k_T"], x["log_truth"], G, mu, sd))
     latent = log_L.reshape(-1)
     data = dict(length_obs_um=x["lengths"].reshape(-1), group_index=jnp.repeat(jnp.arange(G), M),
@@ -155,7 +156,7 @@ def expansion(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: floa
     A = h_pop_gg + jnp.einsum("kn,knp,knq->pq", prec, J_g, J_g)
     B = h_pop_gl + jnp.einsum("kn,knp,kn->np", prec, J_g, j_l)
     d = h_pop_ll + jnp.sum(prec * j_l**2, axis=0)
-    info = A - jnp.einsum("np,nq,n->pq", B, B, 1.0 / d)
+    info = A - jnp.einsum("np,nq,n->pq", B, B, 1.0 / jnp.where(d > 0, d, 1.0))  # a node of no cilia adds nothing
     calib = jnp.zeros_like(flat).at[0].set(x["calib_precision"] * PRIORS["k_T_pN_per_um"].sigma_log ** 2)
     info = info + jnp.diag(calib)
     S = jnp.linalg.inv(prior_prec + info)

@@ -28,10 +28,10 @@ METHODS = ("grid", "laplace")
 
 @functools.partial(jax.jit, static_argnames=("variant_name", "length_sigma_um", "grid"))
 def _expected(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: float, grid: bool = True) -> dict:
-    """Expected posterior moments of one design: the Laplace covariance S (and with `grid`
+    """Expected posterior moments of one design: the Laplace covariance S, the data information I (and with `grid`
     the grid posteriors' moments per simulated cohort, `grid.moments`)."""
     e = laplace.expansion(x, base, variant_name=variant_name, length_sigma_um=length_sigma_um)
-    out = dict(S=e["S"])
+    out = dict(S=e["S"], I=e["I"])
     return {**out, **_grid.moments(e)} if grid else out
 
 
