@@ -101,3 +101,221 @@ def test_cli_writes_csv_and_refuses_to_overwrite(tmp_path, capsys):
     assert main(args) == 2
     assert main([*args, "--force"]) == 0
     assert main(["design", "-o", str(tmp_path / "x.csv"), "--effect", "taxol:G:2"]) == 2
+
+
+LINEAR = D.Design(groups={"a": {"EI_pN_um2": 30.0}}, n_per_group=3, k_T_pN_per_um=1e4, length_um=(10.0, 20.0),
+                  msd_sigma_log=1.0, variant="classical")
+"""A linear-Gaussian design: on a 1e4 pN/µm trap k_cil ≤ 9e-6 k_T, so log MSD∞ = log k_BT − log k_T
++ N(0, σ²) per cilium and the k_T posterior is conjugate normal; EI is not identified (its
+information is (k_cil/k_eff)² ≈ 1e-10 of k_T's)."""
+
+
+def _conjugate(n, sigma, prior_sd, offset, level=0.9):
+    """Closed form of the normal–normal model: contraction, posterior sd, bias of the posterior
+    mean and the probability that its central `level` interval covers the truth `offset` prior-
+    medians away (all on the log scale)."""
+    prec = 1 / prior_sd**2 + n / sigma**2
+    bias = -offset / (prior_sd**2 * prec)
+    sd_mean, sd_post, z = math.sqrt(n) / sigma / prec, prec**-0.5, stats.norm.ppf(0.5 + level / 2)
+    coverage = stats.norm.cdf((z * sd_post - bias) / sd_mean) - stats.norm.cdf((-z * sd_post - bias) / sd_mean)
+    return 1 - 1 / (prec * prior_sd**2), sd_post, bias, coverage
+
+
+def test_verdict_on_a_linear_gaussian_design_matches_the_closed_form():
+    """k_T 4.6 prior sds above the prior median with 3 noisy cilia: contraction 0.87 (weak) and a
+    posterior pulled towards the prior that covers the truth in only half of the studies — the
+    verdict says weak and the note says its interval would miss the truth; EI is the prior."""
+    prior = PRIORS["k_T_pN_per_um"]
+    c, sd, bias, coverage = _conjugate(3, 1.0, prior.sigma_log, math.log(1e4) - prior.loc)
+    t = D.design(LINEAR).set_index("parameter")
+    k = t.loc["k_T_pN_per_um"]
+    np.testing.assert_allclose([k.contraction, k.posterior_sd_log], [c, sd], rtol=2e-3)
+    assert abs(k.bias_log - bias) < 3 * 0.5 / math.sqrt(D.COHORTS)  # the mean over 16 simulated cohorts
+    assert abs(k.coverage_90 - coverage) < 3 * math.sqrt(coverage * (1 - coverage) / D.COHORTS)
+    assert k.verdict == "weakly identified" and "would miss the truth" in k.verdict_note
+    ei = t.loc["EI_pN_um2"]
+    assert ei.contraction < 1e-3 and ei.verdict.startswith("not identified") and ei.coverage_90 == 1.0
+
+
+def test_a_calibrated_trap_is_known_from_the_prior_not_identified_by_more_cilia():
+    """A calibration of sd 0.05 in log k_T: the prior alone contracts by 1 − 1/(1 + σ₀²/0.05²);
+    the data of 3 cilia add ~1 % — "known from the prior"; with 10⁴ cilia the data dominate."""
+    known = D.design(dataclasses.replace(LINEAR, k_T_calibration_sd_log=0.05), method="laplace").set_index("parameter")
+    assert known.loc["k_T_pN_per_um", "verdict"] == D.verdict.KNOWN
+    data = D.design(dataclasses.replace(LINEAR, k_T_calibration_sd_log=0.05, n_per_group=1e4, msd_sigma_log=0.1),
+                    method="laplace").set_index("parameter")
+    assert data.loc["k_T_pN_per_um", "verdict"] == "identified"
+
+
+def test_verdict_rule_edges():
+    band = D.verdict.coverage_band(D.COHORTS, D.LEVEL)
+    assert band[0] < D.LEVEL <= band[1]
+    assert D.verdict.verdict(0.95, coverage=D.LEVEL, sd_ratio=1.0, band=band) == ("identified", "")
+    text, note = D.verdict.verdict(0.5, coverage=0.2, sd_ratio=5.0, band=band)
+    assert text == D.verdict.MISLEADING and "most studies" in note and "flattens" in note
+    text, note = D.verdict.verdict(0.95, coverage=0.2, sd_ratio=5.0, band=band)  # identified stays, but warned
+    assert text == "identified" and "miss the truth" in note
+    assert D.verdict.verdict(0.05, coverage=D.LEVEL, sd_ratio=1.0, band=band)[0].startswith("not identified")
+    assert D.verdict.verdict(0.95, prior_contraction=0.99, data_contraction=0.2)[0] == D.verdict.KNOWN
+    assert D.verdict.verdict(0.999, prior_contraction=0.95, data_contraction=0.95)[0] == "identified"
+
+
+THETA_BB_CASE = D.Design(groups={"untreated": {"theta_bb_um4_per_pN": 1e-3, "G_over_Ez": 4.28e-6}}, n_per_group=100,
+                         k_T_pN_per_um=1.0)
+"""Issue 27's case: NUTS fits of its cohorts report θ_bb not identified (sd of the log 3.4–3.7,
+contraction < 0), k_T and G/E_z identified (benchmarks/design.py validate)."""
+
+
+def test_large_studies_agree_with_the_laplace_limit():
+    """From 10³ to 10⁹ cilia per group the grid posterior is the Laplace one (sd within 5 %,
+    same verdict), and from 10 to 10⁶ the verdicts agree wherever the grid agrees with Laplace."""
+    ns = (1e3, 1e4, 1e6, 1e9)
+    grid = D.evaluate_many([dataclasses.replace(THETA_BB_CASE, n_per_group=n) for n in ns])
+    for n, t in zip(ns, grid):
+        params = t[~t.parameter.str.startswith("ratio")]
+        np.testing.assert_allclose(params.posterior_sd_log, params.laplace_sd_log, rtol=0.05 if n > 1e3 else 0.5,
+                                   err_msg=f"n = {n:g}")
+        assert (params.verdict == "identified").all(), (n, params.verdict.tolist())
+    ns = (10, 100, 1e4, 1e6)
+    designs = [dataclasses.replace(CLASSICAL, n_per_group=n) for n in ns]
+    for n, g, lap in zip(ns, D.evaluate_many(designs), D.evaluate_many(designs, method="laplace")):
+        assert g.verdict.tolist() == lap.verdict.tolist(), n
+
+
+def test_issue_27_theta_bb_case_is_not_identified_like_nuts():
+    t = D.design(THETA_BB_CASE).set_index("parameter")
+    assert t.loc["theta_bb_um4_per_pN", "verdict"] == D.verdict.MISLEADING
+    assert (t.loc[["k_T_pN_per_um", "G_over_Ez"], "verdict"] == "identified").all()
+
+
+def test_detection_limits_sit_where_their_definitions_cross():
+    """The θ_bb limit is where the contraction crosses 0.9, the G/E_z fold where P(detect) reaches
+    `DETECT_POWER` (re-evaluated independently at the returned values); more cilia lower both."""
+    d = D.Design(groups={g: D.Design().groups[g] for g in ("untreated", "taxol")})
+    limits = D.detection_limits(d, k_T_grid=(2.0,), n_grid=(25, 100)).set_index("n_per_group")
+    assert (np.diff(limits.theta_bb_identified_um4_per_pN) < 0).all()
+    assert (limits.theta_bb_weak_um4_per_pN <= limits.theta_bb_identified_um4_per_pN).all()
+    assert (np.diff(limits.G_over_Ez_fold_detected_taxol) < 0).all()
+    row = limits.loc[100]
+    ref = d.groups["untreated"]
+    at = dataclasses.replace(d, k_T_pN_per_um=2.0, n_per_group=100.0,
+                             groups={"untreated": {**ref, "theta_bb_um4_per_pN": row.theta_bb_identified_um4_per_pN},
+                                     "taxol": {**d.groups["taxol"],
+                                               "G_over_Ez": ref["G_over_Ez"] / row.G_over_Ez_fold_detected_taxol}})
+    t = D.design(at, method="laplace").set_index(["group", "parameter"])
+    assert t.loc[("untreated", "theta_bb_um4_per_pN"), "contraction"] == pytest.approx(0.9, abs=0.03)
+    assert t.loc[("taxol", "ratio_vs_untreated:G_over_Ez"), "p_detect"] == pytest.approx(D.DETECT_POWER, abs=0.05)
+
+
+def test_recommend_keeps_the_budget_and_beats_the_default_design():
+    """The recommended design spends at most the budget, stays in its bounds and gives the targets
+    a smaller Laplace variance than the default design at the same count and recording time."""
+    d = D.Design(groups={"untreated": D.Design().groups["untreated"]})
+    budget, overhead = 20 * 400.0, 300.0
+    best, tried = D.recommend(d, budget, overhead_s=overhead, n_grid=(10, 20), steps=60)
+    assert best.n_per_group * (overhead + best.duration_s) <= budget * (1 + 1e-9)
+    assert 0.5 <= best.k_T_pN_per_um <= 50 and 1.0 <= best.length_um[0] < best.length_um[1] <= 15.0
+    assert best.duration_s >= D.minimum_duration_s(best)
+    plain = dataclasses.replace(best, k_T_pN_per_um=d.k_T_pN_per_um, length_um=d.length_um)
+    score = lambda x: float(np.sum(np.log(D.design(x, method="laplace").query("group != 'all'").laplace_sd_log ** 2)))
+    assert score(best) < score(plain)
+    assert set(tried.n_per_group) <= {10, 20}
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--n-per-group", "2"], "--n-per-group"),
+    (["--groups", "a,b,a"], "--groups"),
+    (["--groups", "taxol,Taxol"], "--groups"),
+    (["--length-range-um", "10,2"], "--length-range-um"),
+    (["--length-range-um", "2000,10000"], "--length-range-um"),
+    (["--k-trap-pn-per-um", "0"], "--k-trap-pn-per-um"),
+    (["--k-trap-pn-per-um", "1e300"], "--k-trap-pn-per-um"),
+    (["--sample-rate-hz", "0"], "--sample-rate-hz"),
+    (["--msd-sigma-log", "0"], "--msd-sigma-log"),
+    (["--length-sigma-um", "300"], "--length-sigma-um"),
+    (["--effect", "taxol:G_over_Ez:-1"], "--effect"),
+    (["--effect", "taxol:G:2"], "--effect"),
+    (["--truth", "untreated:theta_bb_um4_per_pN=0"], "--truth"),
+    (["--truth", "nope:G_over_Ez=1e-6"], "--truth"),
+    (["--truth", "untreated=1"], "--truth"),
+    (["--reference", "nope"], "--reference"),
+])
+def test_cli_refusals_name_the_option(tmp_path, capsys, args, option):
+    out = tmp_path / "d.csv"
+    assert main(["design", "-o", str(out), "--method", "laplace", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and option in err[0], err
+    assert not out.exists()
+
+
+def test_cli_any_groups_reference_and_truths(tmp_path):
+    """Groups the paper did not study, another reference, and the reference's own true values."""
+    out = tmp_path / "d.csv"
+    assert main(["design", "-o", str(out), "--groups", "ctrl,drug", "--reference", "drug", "--n-per-group", "3",
+                 "--truth", "drug:theta_bb_um4_per_pN=1e-3", "--truth", "ctrl:G_over_Ez=2e-6", "--method", "laplace"]) == 0
+    t = pd.read_csv(out).set_index(["group", "parameter"])
+    assert t.loc[("drug", "theta_bb_um4_per_pN"), "truth"] == pytest.approx(1e-3)
+    assert t.loc[("ctrl", "ratio_vs_drug:G_over_Ez"), "truth"] == pytest.approx(2e-6 / 4.28e-6)
+
+
+def test_candidate_information_adds_up_to_the_design_information():
+    """n cilia at the quadrature nodes, weighted, carry exactly the design's information (the
+    one-cilium expansions of `sequential` against the whole-design one of `laplace`)."""
+    from jaxcilia.inference.design import laplace, sequential, table
+
+    d = dataclasses.replace(CLASSICAL, length_sigma_um=0.3)
+    nodes, weights = D.length_nodes(d)
+    cands = [sequential.Candidate("a", float(L), d.k_T_pN_per_um, None) for L in nodes]
+    info = sequential.candidate_information(d, cands)
+    base = Cilium()
+    whole = table._expected(laplace.inputs(d, base), base, variant_name="classical", length_sigma_um=0.3, grid=False)["I"]
+    np.testing.assert_allclose(np.einsum("c,cpq->pq", d.counts()[0] * weights, info), np.asarray(whole), rtol=1e-8, atol=1e-10)
+
+
+@pytest.fixture(scope="module")
+def pilot_fit(tmp_path_factory):
+    from jaxcilia.inference import fit
+    from jaxcilia.report import save
+
+    groups = {g: D.Design().groups[g] for g in ("untreated", "taxol")}
+    df = D.simulate(D.Design(groups=groups, n_per_group=6, k_T_pN_per_um=2.0), np.random.default_rng(1))
+    f = fit(df, chains=2, warmup=150, samples=150, compare=False, progress_bar=False, msd_error="se")
+    folder = tmp_path_factory.mktemp("pilot") / "fit"
+    save(f, folder)
+    return f, folder
+
+
+def test_next_measurement_ranks_candidates_and_stops(pilot_fit):
+    f, _ = pilot_fit
+    table, stop = D.next_measurement(f, [("taxol", "G_over_Ez")])
+    assert (np.diff(table.gain_per_hour) <= 0).all() and (table.gain_nats >= -1e-12).all()
+    assert table.iloc[0].group == "taxol"  # the untreated cilia inform taxol's G/E_z only through the shared k_T
+    now = f.contraction().set_index(["group", "parameter"]).loc[("taxol", "G_over_Ez"), "posterior_sd_log"]
+    assert stop["sd_log_now"]["taxol:G_over_Ez"] == pytest.approx(now, rel=0.02)
+    assert stop["stop"] is False and stop["message"].startswith("next: a taxol cilium")
+    assert D.next_measurement(f, [("taxol", "G_over_Ez")], stop_below=1.0)[1]["stop"] is True
+    with pytest.raises(InputError, match="target"):
+        D.next_measurement(f, [("taxol", "EI_pN_um2")])
+
+
+def test_cli_from_fit(pilot_fit, tmp_path, capsys):
+    _, folder = pilot_fit
+    out = tmp_path / "next.csv"
+    assert main(["design", "--from", str(folder), "--target", "taxol:G_over_Ez", "-o", str(out)]) == 0
+    assert "next: a taxol cilium" in capsys.readouterr().out
+    assert list(pd.read_csv(out).columns[:6]) == ["group", "length_um", "k_T_pN_per_um", "duration_s", "gain_nats",
+                                                  "gain_per_hour"]
+    assert main(["design", "--from", str(folder), "--target", "taxol", "-o", str(tmp_path / "x.csv")]) == 2
+    assert "--target" in capsys.readouterr().err
+
+
+def test_sequential_campaign_needs_fewer_cilia_than_the_uniform_design():
+    """Two simulated campaigns (Laplace updates) to sd 0.4 of log G/E_z (taxol) from a pilot of 5
+    per group: the sequential rule needs fewer cilia than the uniform plan (benchmarks/design.py
+    sequential runs ten)."""
+    from jaxcilia.inference.design.sequential import campaign
+
+    d = D.Design(groups={g: D.Design().groups[g] for g in ("untreated", "taxol")}, n_per_group=5, k_T_pN_per_um=2.0)
+    for seed in range(2):
+        r = campaign(d, [("taxol", "G_over_Ez")], 0.4, 5, np.random.default_rng(seed))
+        assert r["sequential"] < r["uniform"], r

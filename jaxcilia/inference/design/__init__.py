@@ -15,6 +15,7 @@ contrast the probability that its 90 % interval excludes a ratio of 1. One conce
 - `verdict`: the verdict rule (contraction, coverage, bias, prior, grid–Laplace agreement);
 - `limits`: `detection_limits`; `recommend`: the best design under a time budget;
 - `sequential`: `next_measurement`, the next cilium to trap given a fit so far;
+- `advice`: which design would identify what a fit left weak (the report words it);
 - `simulate`: cohort tables drawn from a design (SYNTHETIC).
 """
 
@@ -25,11 +26,12 @@ from .grid import COHORTS, GRID_HALF_WIDTH, GRID_POINTS
 from .laplace import OBSERVED
 from .limits import DETECT_POWER, detection_limits
 from .recommend import recommend
+from .sequential import fitted_design, next_measurement
 from .simulate import simulate
 from .study import QUAD_NODES, Design, length_nodes
 from .table import K_T_GRID_PN_PER_UM, LEVEL, METHODS, N_GRID, contraction_map, design, evaluate_many
 
 __all__ = ["COHORTS", "DETECT_POWER", "FIT_WINDOW_TAU", "GRID_HALF_WIDTH", "GRID_POINTS", "K_T_GRID_PN_PER_UM", "LEVEL",
            "METHODS", "MSD_REL_SE_PREFACTOR", "N_GRID", "OBSERVED", "QUAD_NODES", "Design", "contraction_map", "design",
-           "detection_limits", "evaluate_many", "length_nodes", "minimum_duration_s", "msd_rel_sigma", "recommend",
+           "detection_limits", "evaluate_many", "fitted_design", "length_nodes", "minimum_duration_s", "msd_rel_sigma", "next_measurement", "recommend",
            "relaxation_time_s", "simulate", "validate"]
