@@ -66,28 +66,27 @@ def sample_rate_hz(where: str, field: str, x: float) -> float:
     return x
 
 
+def _positive_in(where: str, field: str, x: float, bounds, quantity: str, unit: str, low: str, high: str,
+                 cause: str) -> float:
+    lo, hi = bounds
+    if not (x > 0 and math.isfinite(x)):
+        raise InputError(f"{_where(where, field)} = {x:g}: {quantity} must be positive, {unit}")
+    if not lo <= x <= hi:
+        raise InputError(f"{_where(where, field)} = {x:g} is implausible for {quantity} in {unit} "
+                         f"(expected {lo:g}–{hi:g}){cause or (high if x > hi else low)}")
+    return x
+
+
 def trap_stiffness(where: str, field: str, x: float, cause: str = "") -> float:
     """Refuse a k_T (pN/µm) outside `K_TRAP_PN_PER_UM`; `cause` names the input most likely responsible."""
-    lo, hi = K_TRAP_PN_PER_UM
-    if not (x > 0 and math.isfinite(x)):
-        raise InputError(f"{_where(where, field)} = {x:g}: a trap stiffness must be positive, pN/µm")
-    if not lo <= x <= hi:
-        hint = cause or (" (looks like pN/m: divide by 1e6)" if x > hi else " (looks like N/m or pN/nm: give pN/µm)")
-        raise InputError(f"{_where(where, field)} = {x:g} is implausible for an optical trap in pN/µm "
-                         f"(expected {lo:g}–{hi:g}){hint}")
-    return x
+    return _positive_in(where, field, x, K_TRAP_PN_PER_UM, "a trap stiffness", "pN/µm",
+                        " (looks like N/m or pN/nm: give pN/µm)", " (looks like pN/m: divide by 1e6)", cause)
 
 
 def sensitivity_um(where: str, field: str, x: float, cause: str = "") -> float:
     """Refuse a β (µm per unit signal) outside `BETA_UM`; `cause` names the input most likely responsible."""
-    lo, hi = BETA_UM
-    if not (x > 0 and math.isfinite(x)):
-        raise InputError(f"{_where(where, field)} = {x:g}: a detector sensitivity must be positive, µm per unit signal")
-    if not lo <= x <= hi:
-        hint = cause or (" (looks like nm per unit: give µm)" if x > hi else " (looks like mm or m per unit: give µm)")
-        raise InputError(f"{_where(where, field)} = {x:g} is implausible for a detector sensitivity in µm per unit "
-                         f"signal (expected {lo:g}–{hi:g}){hint}")
-    return x
+    return _positive_in(where, field, x, BETA_UM, "a detector sensitivity", "µm per unit signal",
+                        " (looks like mm or m per unit: give µm)", " (looks like nm per unit: give µm)", cause)
 
 
 def positions_um(where: str, field: str, xy_um, from_volts: bool):

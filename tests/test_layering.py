@@ -72,8 +72,8 @@ def test_report_imports_no_cli_module():
 
 
 LAYERS = (
-    ("_x64", "_typing", "_defaults", "errors", "units", "sharding", "_io", "_plausible", "_progress", "_lsq", "params",
-     "data"),
+    ("_x64", "_typing", "_defaults", "errors", "units", "sharding", "_io", "_plausible", "_validate", "_progress", "_lsq",
+     "params", "data"),
     ("models",),
     ("traces", "dpd"),
     ("analysis",),

@@ -240,23 +240,31 @@ def test_bluelake_series_that_are_not_sampled_together_are_refused(tmp_path):
 
 # --- the CLI: one line, exit 2, nothing written (or the lab file read) ----------------------------
 
-ANALYZE_REFUSED = [
-    (["complex_samples.h5"], "complex_samples.h5: field qpd: complex"),
-    (["transposed_positions.h5"], "looks transposed"),
-    (["lab_manifest_duplicated_column.csv"], "column 'length_um' appears twice"),
-    (["trace_duplicated_column_manifest.csv"], "column 'x_um' appears twice"),
-    (["bluelake_time_tags_manifest.csv"], "holds time tags"),
-    (["session_trace.h5", "--calibration", "calibration_beta_negative.csv"], "beta_x_um_per_V = -0.5"),
-    (["session_trace.h5", "--calibration", "calibration_beta_in_nm.csv"], "calibration_beta_in_nm.csv line 2"),
-    (["session_trace.h5", "--calibration", "calibration_duplicated_column.csv"], "appears twice"),
+REFUSED = [
+    ("analyze", ["complex_samples.h5"], "complex_samples.h5: field qpd: complex"),
+    ("analyze", ["transposed_positions.h5"], "looks transposed"),
+    ("analyze", ["lab_manifest_duplicated_column.csv"], "column 'length_um' appears twice"),
+    ("analyze", ["trace_duplicated_column_manifest.csv"], "column 'x_um' appears twice"),
+    ("analyze", ["bluelake_time_tags_manifest.csv"], "holds time tags"),
+    ("analyze", ["session_trace.h5", "--calibration", "calibration_beta_negative.csv"], "beta_x_um_per_V = -0.5"),
+    ("analyze", ["session_trace.h5", "--calibration", "calibration_beta_in_nm.csv"], "calibration_beta_in_nm.csv line 2"),
+    ("analyze", ["session_trace.h5", "--calibration", "calibration_duplicated_column.csv"], "appears twice"),
+    ("fit", ["cohort_duplicated_column.csv"], "column 'length_um' appears twice"),
+    ("fit", ["cohort_temperature_in_kelvin.csv"], "looks like kelvin"),
+    ("fit", ["cohort_temperature_text.csv"], "line 6: temperature_c"),
+    ("fit", ["session_cohort.csv", "--calibration", "calibration_k_T_in_pN_per_m.csv"], "looks like pN/m"),
+    ("fit", ["session_cohort.csv", "--calibration", "calibration_duplicated_column.csv"], "appears twice"),
+    ("calibrate", ["bead_a.h5", "--bead-diameter-um", "1", "--viscosity-pa-s", "0.89"],
+     "--viscosity-pa-s 0.89 looks like mPa·s"),
 ]
+SAMPLER = ["--chains", "2", "--warmup", "10", "--samples", "10"]
 
 
-@pytest.mark.parametrize("args, message", ANALYZE_REFUSED, ids=[a[0][-1] for a in ANALYZE_REFUSED])
-def test_analyze_refuses(args, message, tmp_path, capsys, corpus_unchanged):
-    out = tmp_path / "cohort.csv"
-    args = [a if a.startswith("-") else str(BAD / a) for a in args]
-    assert main(["analyze", *args, "-o", str(out)]) == 2
+@pytest.mark.parametrize("command, args, message", REFUSED, ids=[f"{c} {a[0]} {a[-1]}" for c, a, _ in REFUSED])
+def test_the_cli_refuses(command, args, message, tmp_path, capsys, corpus_unchanged):
+    out = tmp_path / ("fit" if command == "fit" else "out.csv")
+    args = [str(BAD / a) if a.endswith((".h5", ".csv")) else a for a in args]
+    assert main([command, *args, "-o", str(out), *(SAMPLER if command == "fit" else [])]) == 2
     _one_line_error(capsys, message)
     assert list(tmp_path.iterdir()) == []
 
@@ -269,35 +277,9 @@ def test_analyze_reads_lab_files(name, treatment, tmp_path, capsys, corpus_uncha
     if name.startswith("bluelake"):
         pytest.importorskip("lumicks.pylake")
     out = tmp_path / "cohort.csv"
-    assert main(["analyze", str(BAD / name), "-o", str(out)]) in (0, 3), capsys.readouterr().err
+    assert main(["analyze", str(BAD / name), "-o", str(out)]) == 0, capsys.readouterr().err
     table = pd.read_csv(out)
-    assert set(table["treatment"]) == {treatment} and table["status"].notna().all()
+    assert set(table["treatment"]) == {treatment} and set(table["status"]) == {"ok"}
     if name.startswith("bluelake"):  # the same positions as continuous channels and as a time series
         assert len(table) == 2
         np.testing.assert_allclose(table["msd_inf_um2"].iloc[0], table["msd_inf_um2"].iloc[1], rtol=1e-9)
-
-
-FIT_REFUSED = [
-    (["cohort_duplicated_column.csv"], "column 'length_um' appears twice"),
-    (["cohort_temperature_in_kelvin.csv"], "looks like kelvin"),
-    (["cohort_temperature_text.csv"], "line 6: temperature_c"),
-    (["session_cohort.csv", "--calibration", "calibration_k_T_in_pN_per_m.csv"], "looks like pN/m"),
-    (["session_cohort.csv", "--calibration", "calibration_duplicated_column.csv"], "appears twice"),
-]
-
-
-@pytest.mark.parametrize("args, message", FIT_REFUSED, ids=[a[0][-1] for a in FIT_REFUSED])
-def test_fit_refuses(args, message, tmp_path, capsys, corpus_unchanged):
-    out = tmp_path / "fit"
-    args = [a if a.startswith("-") else str(BAD / a) for a in args]
-    assert main(["fit", *args, "-o", str(out), "--chains", "2", "--warmup", "10", "--samples", "10"]) == 2
-    _one_line_error(capsys, message)
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_calibrate_refuses_viscosity_in_mpa_s(tmp_path, capsys, corpus_unchanged):
-    out = tmp_path / "calibration.csv"
-    args = ["calibrate", str(BAD / "bead_a.h5"), "-o", str(out), "--bead-diameter-um", "1"]
-    assert main([*args, "--viscosity-pa-s", "0.89"]) == 2
-    _one_line_error(capsys, "--viscosity-pa-s 0.89 looks like mPa·s")
-    assert list(tmp_path.iterdir()) == []
