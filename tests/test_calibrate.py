@@ -124,16 +124,14 @@ def test_calibrate_cli_writes_csv_that_analyze_uses(beads, tmp_path, capsys):
 
 def test_calibrate_refuses_bad_options_in_one_line(beads, tmp_path, capsys):
     for extra, name in ((["--bead-diameter-um", "1000"], "--bead-diameter-um"),
-                        (["--viscosity-pa-s", "0.89"], None), (["--height-um", "0.2"], "--height-um")):
+                        (["--viscosity-pa-s", "0.89"], "--viscosity-pa-s 0.89 looks like mPa·s"),  # k_T 1000× (issue 30)
+                        (["--height-um", "0.2"], "--height-um")):
         args = ["calibrate", str(beads / "bead_a.h5"), "--bead-diameter-um", "1", "--viscosity-pa-s", "8.9e-4",
                 "-o", str(tmp_path / "x.csv"), *extra]
         code = main(args)
         err = capsys.readouterr().err.strip().splitlines()
-        if name is None:  # 0.89 Pa·s is glycerol-like: allowed, only implausible for water
-            assert code == 0
-            (tmp_path / "x.csv").unlink()
-            continue
         assert code == 2 and len(err) == 1 and name in err[0], err
+        assert not (tmp_path / "x.csv").exists()
 
 
 def test_positions_file_is_not_a_bead(tmp_path):
