@@ -1,4 +1,4 @@
-"""The one check of a numeric input, for every entry point (docs/contract.md §6.1).
+"""The one check of a numeric input, for every entry point (docs/contract.md §6.2).
 
 Arrays must be real numbers (not bool, complex, text or objects), finite, of the documented
 shape and orientation and long enough; scalars real, finite (and positive where asked). The
