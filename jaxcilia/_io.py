@@ -241,10 +241,7 @@ def _take_exclusive(path: pathlib.Path, lock: pathlib.Path) -> int:
 def _take(path: pathlib.Path, lock: pathlib.Path) -> int:
     """An open descriptor of `lock`, held with `flock` (released by the system however the run ends)."""
     while True:
-        try:
-            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
-        except OSError as err:  # read-only, no permission: name the output, not our lock
-            raise type(err)(err.errno, err.strerror, str(path)) from None
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -289,7 +286,10 @@ def _locked(path: pathlib.Path):
     made = _make_parents(path.parent)
     lock = path.parent / f".{path.name}{_LOCK}"
     try:
-        fd = _take(path, lock)
+        try:
+            fd = _take(path, lock)
+        except OSError as err:  # read-only, no permission, a full disk: name the output, not our lock
+            raise type(err)(err.errno, err.strerror, str(path)) from None
         _held[key] = [fd, 1]
         try:
             _clean_stale(path)

@@ -109,10 +109,15 @@ def test_paths_the_system_cannot_hold_are_one_line(case, tmp_path, capsys):
 
 
 def test_full_disk_on_the_plots_folder_names_that_folder(small_fs, tmp_path, capsys):  # noqa: F811
+    with open(small_fs / "filler", "wb", buffering=0) as fh, pytest.raises(OSError, match="No space left"):
+        while True:  # a user's file fills the disk
+            fh.write(b"x" * 4096)
+    before = _digest(small_fs)
     line = _run(["analyze", TRACE, "-o", tmp_path / "cohort.csv", "--plots", small_fs / "plots"], capsys, 1,
                 "No space left on device")
     assert str(small_fs / "plots") in line and "cohort.csv" not in line
-    assert not (tmp_path / "cohort.csv").exists() and list(small_fs.iterdir()) == []
+    assert not (tmp_path / "cohort.csv").exists() and _digest(small_fs) == before
+    assert [p.name for p in small_fs.iterdir()] == ["filler"]
 
 
 # --- a killed run's lock blocks nothing ----------------------------------------------------
