@@ -151,6 +151,9 @@ def test_every_trace_is_checked_before_any_is_analysed(tmp_path, traces, monkeyp
     paths = [_npz(tmp_path, "a.npz", xy_um=traces[0]), _npz(tmp_path, "b.npz", xy_um=traces[1], meta={"length_um": None})]
     with pytest.raises(Exception, match="b.npz: field length_um: missing"):
         analyze_traces(paths)
+    again = _npz(tmp_path, "c.npz", xy_um=traces[2], meta={"cilium_id": "a"})  # a's cilium_id once more
+    with pytest.raises(Exception, match="c.npz: field cilium_id: 'a' already used by .*a.npz"):
+        analyze_traces([paths[0], again])
     assert calls == []
 
 
@@ -187,3 +190,15 @@ def test_window_rule_and_recording_time(traces):
         tau = gamma / (float(cil.k_cilium(tip)) + float(tip.trap.k_T_pN_per_um))
         assert recording_time_s(tip) == pytest.approx(400 * float(tau), rel=1e-12)
     assert recording_time_s(soft) > recording_time_s(c)
+
+
+def test_a_short_recording_flags_its_cilium_and_not_the_others(tmp_path, traces):
+    meta = lambda rec: {"meta": {"cilium_id": "c1", "recording": rec}}
+    paths = [_npz(tmp_path, "long.npz", xy_um=traces[0], **meta("r1")),
+             _npz(tmp_path, "brief.npz", xy_um=traces[1][:400], **meta("r2")),
+             _npz(tmp_path, "other.npz", xy_um=traces[2])]
+    table = analyze_traces(paths)
+    assert list(table["cilium_id"]) == ["c1", "other"] and table.loc[1, "status"] == "ok"
+    assert table.loc[0, "status"].startswith("recording 'r2': too_short: axis")
+    assert np.isnan(table.loc[0, "msd_inf_um2"]) and table.loc[0, "n_recordings"] == 2
+    assert table.loc[0, "n_samples"] == N_SAMPLES + 400

@@ -287,7 +287,8 @@ def analyze_traces(
         calibration = read_calibration(calibration)
 
     def screen(i):
-        return screen_trace(read_trace(*items[i], calibration=calibration), options, detrend_degree)
+        trace = read_trace(*items[i], calibration=calibration)
+        return screen_trace(trace, options, detrend_degree), (trace.cilium_id, trace.recording, trace.treatment, trace.path)
 
     def one(i):
         if flagged[i] is not None:
@@ -298,23 +299,30 @@ def analyze_traces(
 
     # the traces are split over the processes of a multi-process run and the rows gathered;
     # every trace is screened first, so bad input is refused before the long analysis starts
-    flagged = _raise_first(sharding.map_objects(
+    screened = _raise_first(sharding.map_objects(
         screen, len(items), lambda own: _progress.iterate(own, "check", unit="trace", enabled=progress)))
+    flagged = [row for row, _ in screened]
+    _refuse_repeated_ids([labels for _, labels in screened])
     wrap = lambda own: _progress.iterate(own, "analyze", unit="trace", enabled=progress)
-    rows, seen = [], {}
+    rows = []
     for outcome in _raise_first(sharding.map_objects(one, len(items), wrap)):
         result = outcome if isinstance(outcome, TraceAnalysis) else None
-        row = outcome.row if result is not None else outcome
-        key = row["cilium_id"], row.get("recording")
-        if key in seen:
-            hint = "" if key[1] is not None else " (a repeated recording of one cilium needs a distinct recording field)"
-            raise InputError(f"{row['trace_file']}: field cilium_id: {row['cilium_id']!r} already used by {seen[key]}{hint}")
-        seen[key] = row["trace_file"]
-        rows.append(row)
+        rows.append(outcome.row if result is not None else outcome)
         if keep is not None and result is not None:
             keep.append(result)
-        plausible.distinct_labels(row["trace_file"], "field treatment", [r["treatment"] for r in rows])
     return pd.DataFrame(combine_recordings(rows), columns=list(COHORT_COLUMNS))
+
+
+def _refuse_repeated_ids(labels: list[tuple]):
+    """Each (cilium_id, recording) at most once; no two treatment labels that differ only in case or spacing."""
+    seen, treatments = {}, []
+    for cid, recording, treatment, path in labels:
+        if (cid, recording) in seen:
+            hint = "" if recording is not None else " (a repeated recording of one cilium needs a distinct recording field)"
+            raise InputError(f"{path}: field cilium_id: {cid!r} already used by {seen[cid, recording]}{hint}")
+        seen[cid, recording] = path
+        treatments.append(treatment)
+        plausible.distinct_labels(path, "field treatment", treatments)
 
 
 def _raise_first(outcomes: list) -> list:
