@@ -77,10 +77,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         _check_options(window_tau, detrend, f_diode_hz, alpha_diode, seed)
         inputs = [*(traces or []), manifest, calibration, *(p for p, _ in _sources(traces or None, manifest))]
         hold(output, force, inputs=inputs)
-        if plots is not None:
-            if _io.same_or_inside(output, plots):
-                raise InputError(f"{plots}: --plots must not be, or hold, the -o output {output}")
-            hold(plots, force, inputs=inputs, folder=True, what="--plots")
+        _hold_plots(plots, output, force, inputs)
         options = FitOptions(model=model, se_method=se_method, window_tau=window_tau, seed=seed)
         psd = PSDOptions(f_diode_hz=f_diode_hz, alpha_diode=alpha_diode, fit_diode=fit_diode)
         kept = [] if plots is not None else None
@@ -109,6 +106,14 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         if len(flagged):
             # SystemExit, not typer.Exit: click returns (not raises) Exit codes when not standalone.
             raise SystemExit(EXIT_NOT_CONVERGED)
+
+
+def _hold_plots(plots, output, force: bool, inputs) -> None:
+    """Claim the --plots folder (if given): never the -o output or a folder holding it."""
+    if plots is not None:
+        if _io.same_or_inside(output, plots):
+            raise InputError(f"{plots}: --plots must not be, or hold, the -o output {output}")
+        hold(plots, force, inputs=inputs, folder=True, what="--plots")
 
 
 def _check_options(window_tau, detrend, f_diode_hz, alpha_diode, seed, command="analyze"):

@@ -6,7 +6,7 @@ from typing import Annotated, Literal, Optional
 
 import typer
 
-from .. import _io, _progress
+from .. import _progress
 from .._io import atomic_dir, atomic_file, hold
 
 
@@ -68,11 +68,10 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         spectrum) gives f_c and D_V: β = √(k_BT/(γ D_V)), k_T = 2πγ f_c.
         `analyze --calibration` uses β, `fit --calibration` uses k_T.
         """
-        from ..errors import InputError
         from ..traces import BEAD_MANIFEST_REQUIRED
         from ..traces import expand_sources as _sources
         from ._options import option_error
-        from .analyze import _check_options
+        from .analyze import _check_options, _hold_plots
 
         _check_options(10.0, None, f_diode_hz, alpha_diode, 0, command="calibrate")
         for option, value in (("--sample-rate-hz", sample_rate_hz), ("--bead-density-kg-m3", bead_density_kg_m3),
@@ -82,10 +81,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         items = _sources(beads, None, channels, required=BEAD_MANIFEST_REQUIRED)
         inputs = [*beads, *(p for p, _ in items)]
         hold(output, force, inputs=inputs)
-        if plots is not None:
-            if _io.same_or_inside(output, plots):
-                raise InputError(f"{plots}: --plots must not be, or hold, the -o output {output}")
-            hold(plots, force, inputs=inputs, folder=True, what="--plots")
+        _hold_plots(plots, output, force, inputs)
         from ..analysis.calibration import calibrate as run
 
         kept = [] if plots is not None else None
