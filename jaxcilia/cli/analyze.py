@@ -75,10 +75,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         _check_options(window_tau, detrend, f_diode_hz, alpha_diode, seed)
         inputs = [*(traces or []), manifest, calibration, *(p for p, _ in _sources(traces or None, manifest))]
         hold(output, force, inputs=inputs)
-        if plots is not None:
-            if _io.same_or_inside(output, plots):
-                raise InputError(f"{plots}: --plots must not be, or hold, the -o output {output}")
-            hold(plots, force, inputs=inputs, folder=True, what="--plots")
+        _hold_plots(plots, output, force, inputs)
         from ..analysis.cohort import PSDOptions, analyze_traces
         from ..analysis.fit import FitOptions
 
@@ -110,6 +107,14 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         if len(flagged):
             # SystemExit, not typer.Exit: click returns (not raises) Exit codes when not standalone.
             raise SystemExit(EXIT_NOT_CONVERGED)
+
+
+def _hold_plots(plots, output, force: bool, inputs) -> None:
+    """Claim the --plots folder (if given): never the -o output or a folder holding it."""
+    if plots is not None:
+        if _io.same_or_inside(output, plots):
+            raise InputError(f"{plots}: --plots must not be, or hold, the -o output {output}")
+        hold(plots, force, inputs=inputs, folder=True, what="--plots")
 
 
 def _check_options(window_tau, detrend, f_diode_hz, alpha_diode, seed, command="analyze"):
