@@ -177,6 +177,27 @@ def test_report_rerenders_in_place_and_refuses_a_foreign_report(saved, tmp_path,
     assert _digest(out) == before
 
 
+def test_report_reuses_the_figures_drawn_for_the_fit_and_redraws_when_they_are_not(saved, tmp_path, monkeypatch):
+    """`report` (issue 31 item 5) embeds DIR/figures as saved when posterior.nc's record vouches for
+    them: the re-rendered report is the saved one, byte for byte, with nothing drawn again."""
+    from jaxcilia.report import figures, outputs
+
+    out = tmp_path / "out"
+    shutil.copytree(saved[0], out)
+    drawn, draw = [], figures.render_png
+    monkeypatch.setattr(figures, "render_png", lambda fit, **kw: drawn.append(fit.reference_length_um) or draw(fit, **kw))
+    fit = outputs.rerender(out, tmp_path / "again.html")
+    assert drawn == [] and (tmp_path / "again.html").read_bytes() == (out / "report.html").read_bytes()
+    outputs.rerender(out, tmp_path / "redrawn.html", redraw=True)
+    assert drawn == [fit.reference_length_um]
+    assert (tmp_path / "redrawn.html").read_bytes() == (out / "report.html").read_bytes()  # the same figures
+    outputs.rerender(out, tmp_path / "other_L.html", reference_length_um=4.0)  # the stiffness figure marks L_ref
+    (out / "figures" / "untreated_pairs.png").write_bytes(b"edited")
+    outputs.rerender(out, tmp_path / "edited.html")
+    assert drawn == [fit.reference_length_um, 4.0, fit.reference_length_um]
+    assert outputs.saved_figures(out, fit, None) is None  # a posterior.nc saved before the record: drawn
+
+
 @pytest.mark.parametrize("side, damage", [
     ("posterior.nc", "truncate"), ("posterior.nc", "text"), ("lsq.csv", "empty"), ("lsq.csv", "columns"),
 ])

@@ -15,11 +15,11 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         output: pathlib.Path = typer.Option(None, "-o", "--output", help="HTML file to write (default DIR/report.html)"),
         reference_length_um: float = typer.Option(
             None, "--reference-length-um", help="length at which the cilium's k_cil, EI and L_p are reported, µm (default: the fit's)"),
+        redraw: bool = typer.Option(False, "--redraw", help="draw the figures again even when DIR/figures holds those drawn for this fit"),
         force: bool = typer.Option(False, "--force", help="overwrite an existing report"),
     ):
-        """Re-render report.html from DIR/posterior.nc and DIR/lsq.csv (exit 3 if that fit had not converged)."""
-        import dataclasses
-
+        """Re-render report.html from DIR/posterior.nc and DIR/lsq.csv, with DIR/figures as saved when they are
+        those drawn for this fit at this reference length (exit 3 if that fit had not converged)."""
         from .._io import hold
         from ..report._files import fit_files, is_own_report
 
@@ -27,16 +27,13 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         target = output or directory / "report.html"
         in_place = output is None and is_own_report(target)  # re-rendering its own report needs no --force
         hold(target, force or in_place, inputs=inputs)
-        from ..report.html import stiffness_sentences, write_report
-        from ..report.outputs import load
+        from ..report.html import stiffness_sentences
+        from ..report.outputs import rerender
 
-        fit = load(directory)
-        if reference_length_um is not None:
-            fit = dataclasses.replace(fit, reference_length_um=reference_length_um)
-        path = write_report(fit, target, force=True)
+        fit = rerender(directory, target, reference_length_um=reference_length_um, redraw=redraw)
         for line in stiffness_sentences(fit):
             print(line)
-        print(f"wrote {path}")
+        print(f"wrote {target}")
         if not fit.converged:
             print("NOT CONVERGED: see the report's Diagnostics", file=sys.stderr)
             raise SystemExit(EXIT_NOT_CONVERGED)  # click returns, not raises, typer.Exit when not standalone

@@ -6,5 +6,5 @@ import lazy_loader
 
 __getattr__, __dir__, __all__ = lazy_loader.attach(  # on first use
     __name__,
-    submod_attrs={"html": ["render", "write_report"], "outputs": ["load", "save", "write_outputs"]},
+    submod_attrs={"html": ["render", "write_report"], "outputs": ["load", "rerender", "save", "write_outputs"]},
 )

@@ -1,10 +1,12 @@
 """A fit's folder (docs/contract.md §5.1): `save` writes `report.html`, `summary.csv`,
 `posterior.nc`, `lsq.csv` and `figures/`; `load` reads a `Fit` back from `posterior.nc` (the
 posterior with the fit's settings, cohort, calibration, base tree and comparison in its
-`jaxcilia` attribute, as JSON) and `lsq.csv`.
+`jaxcilia` attribute, as JSON) and `lsq.csv`; `rerender` writes the report again from them,
+reusing the saved figures when the attribute's record vouches for them.
 """
 
 import dataclasses
+import hashlib
 import io
 import json
 import pathlib
@@ -22,7 +24,7 @@ from ..inference import model as M
 from ..inference.cohort import read_cohort
 from ..inference.model import ModelSettings
 from ..inference.posterior import SamplerSettings
-from ..inference.result import Fit
+from ..inference.result import Fit, versions
 from . import figures
 from ._files import fit_files
 from .html import write_report
@@ -53,8 +55,8 @@ def write_outputs(fit: Fit, directory: pathlib.Path):
 
     fit.summary().to_csv(directory / "summary.csv", index=False)
     fit.lsq.to_csv(directory / "lsq.csv", index=False)
-    (directory / "posterior.nc").write_bytes(_netcdf_bytes(_with_answers(fit, _attach_attrs(fit))))
     pngs = figures.render_png(fit)
+    (directory / "posterior.nc").write_bytes(_netcdf_bytes(_with_answers(fit, _attach_attrs(fit, pngs))))
     (directory / "figures").mkdir()
     for name, png in pngs.items():
         (directory / "figures" / f"{name}.png").write_bytes(png)
@@ -74,8 +76,31 @@ def _with_answers(fit: Fit, idata):
     return out
 
 
-def _attach_attrs(fit: Fit):
-    """`fit.idata`, its posterior's `jaxcilia` attribute set to the fit's metadata (JSON; `load`)."""
+def _figures_record(fit: Fit, pngs: dict[str, bytes]) -> dict:
+    """What the saved figures were drawn from: L_ref, the package versions, each PNG's sha256."""
+    return {"reference_length_um": fit.reference_length_um, "versions": versions(),
+            "sha256": {name: hashlib.sha256(png).hexdigest() for name, png in pngs.items()}}
+
+
+def saved_figures(directory, fit: Fit, record: dict | None) -> dict[str, bytes] | None:
+    """The PNGs of `directory/figures/` when they are exactly what `save` drew for `fit` (the
+    `record` of posterior.nc: same L_ref, same package versions, every file's sha256), else None
+    (redraw them: another L_ref, an upgrade, a fit saved before the record existed, a changed file)."""
+    if not record or record["reference_length_um"] != fit.reference_length_um or record["versions"] != versions():
+        return None
+    pngs = {}
+    for name, digest in record["sha256"].items():
+        path = pathlib.Path(directory) / "figures" / f"{name}.png"
+        png = path.read_bytes() if path.is_file() else b""
+        if hashlib.sha256(png).hexdigest() != digest:
+            return None
+        pngs[name] = png
+    return pngs
+
+
+def _attach_attrs(fit: Fit, pngs: dict[str, bytes] | None = None):
+    """`fit.idata`, its posterior's `jaxcilia` attribute set to the fit's metadata (JSON; `load`),
+    with the record of the figures `pngs` (`saved_figures`)."""
     meta = {
         "settings": _settings_to_dict(fit.settings),
         "reference_length_um": fit.reference_length_um,
@@ -87,6 +112,7 @@ def _attach_attrs(fit: Fit):
         "comparison": None if fit.comparison is None else fit.comparison.to_json(orient="split"),
         "others": fit.others,
         "info": fit.info,
+        "figures": None if pngs is None else _figures_record(fit, pngs),
     }
     fit.idata.posterior.attrs["jaxcilia"] = json.dumps(meta)
     return fit.idata
@@ -97,6 +123,23 @@ def load(directory) -> Fit:
 
     Raises `InputError` naming the file for a missing, truncated or foreign side file.
     """
+    return _load(directory)[0]
+
+
+def rerender(directory, path, *, reference_length_um: float | None = None, redraw: bool = False) -> Fit:
+    """Write the report of the fit saved in `directory` to `path` (`jaxcilia report`); the saved
+    figures are embedded as they are when `saved_figures` vouches for them (unless `redraw`), so
+    nothing is sampled, drawn or compiled again but the design advice. Returns the loaded `Fit`."""
+    fit, meta = _load(directory)
+    if reference_length_um is not None:
+        fit = dataclasses.replace(fit, reference_length_um=reference_length_um)
+    pngs = None if redraw else saved_figures(directory, fit, meta.get("figures"))
+    write_report(fit, path, force=True, pngs=pngs)
+    return fit
+
+
+def _load(directory) -> tuple[Fit, dict]:
+    """`load`, and the metadata of posterior.nc's `jaxcilia` attribute."""
     nc, lsq_csv = fit_files(directory)
     try:
         idata = az.from_netcdf(str(nc), engine="h5netcdf")
@@ -124,7 +167,7 @@ def load(directory) -> Fit:
     if absent:
         raise InputError(f"{lsq_csv}: missing column(s) {', '.join(absent)}; is it a `jaxcilia fit` lsq.csv?")
     return Fit(idata, cohort, settings, sampler, base, lsq_table, comparison, others, info, calibration,
-               reference_length_um)
+               reference_length_um), meta
 
 
 def _netcdf_bytes(idata) -> bytes:
