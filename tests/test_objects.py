@@ -24,7 +24,7 @@ from jaxcilia.report.html import dominance_lines
 PACKAGE = pathlib.Path(jaxcilia.__file__).resolve().parent
 BASE = Cilium()
 KBT = float(BASE.kbt_pN_um)
-TRUTH = {"EI_pN_um2": 2.0, "J_pN_um_per_rad": 3.0, "G_over_Ez": 2e-6, "theta_bb_um4_per_pN": 3e-5, "msd_bb_um2": 1e-3}
+TRUTH = {"EI_pN_um2": 2.0, "J_pN_um_per_rad": 3.0, "G_over_Ez": 2e-6, "theta_bb_um4_per_pN": 3e-4, "msd_bb_um2": 1e-3}
 """Soft cilia (k_cil ~ k_T at the short lengths) and strong activity, so every term shows."""
 
 
@@ -56,6 +56,16 @@ def _posterior(rng, variant, n_cilia: int, chains=2, draws=8):
     return xr.Dataset(data, coords={"group": groups})
 
 
+def _softest_root(f, k_T):
+    """The smallest k_cil > −k_T where the closed-form plateau meets the measured one: the root
+    continuous with the passive 2k_BT/MSD∞ − k_T (an active term makes MSD∞ rise again for stiff
+    cilia, giving a second root), by a scan for the first sign change and brentq."""
+    grid = np.concatenate([np.linspace(-0.999 * k_T, 0.0, 50), np.geomspace(1e-6, 1e4, 500)])
+    values = np.asarray(f(grid))
+    i = int(np.flatnonzero((values[:-1] > 0) & (values[1:] <= 0))[0])
+    return optimize.brentq(lambda k: float(f(k)), grid[i], grid[i + 1], xtol=1e-14, rtol=1e-13)
+
+
 @pytest.mark.parametrize("name", list(population.VARIANTS))
 def test_per_cilium_inversion_and_shares_match_the_closed_forms(name):
     """At every posterior draw, the cilium's k_cil from its plateau is the root of the closed-form
@@ -79,8 +89,7 @@ def test_per_cilium_inversion_and_shares_match_the_closed_forms(name):
     for d in range(L.shape[0]):
         for i in range(n):
             p = {k: flat(k)[d, group_index[i]] for k in variant.parameters}
-            f = lambda k: float(_msd_closed(name, p, k, k_T[d], L[d, i])) - msd[i]
-            roots[d, i] = optimize.brentq(f, -0.999 * k_T[d], 1e4, xtol=1e-14, rtol=1e-13)
+            roots[d, i] = _softest_root(lambda k: _msd_closed(name, p, k, k_T[d], L[d, i]) - msd[i], k_T[d])
     q05, q50, q95 = np.nanquantile(roots, [0.05, 0.5, 0.95], axis=0)
     np.testing.assert_allclose(got.k_q50, q50, rtol=1e-8)
     np.testing.assert_allclose(got.k_q05, q05, rtol=1e-8)
@@ -90,7 +99,8 @@ def test_per_cilium_inversion_and_shares_match_the_closed_forms(name):
     shares = quantities.shares(post, variant, BASE, cohort)
     lines = dominance_lines(types.SimpleNamespace(shares=lambda: shares, variant=variant))
     for line, s in zip(lines, shares):  # the report's sentence names the variant's own active term
-        assert (f"{variant.active_words} is at most {s.active_max:.1e} of MSD∞" in line) == (variant.active is not None)
+        assert ("of MSD∞" in line) == (variant.active is not None)
+        assert variant.active is None or f"; {variant.active_words} is at most {s.active_max:.1e} of MSD∞." in line
     for s, rows in zip(shares, ([0, 1, 2], [3, 4, 5])):
         p = {k: float(np.median(post[k].sel(group=s.group).values)) for k in variant.parameters}
         k = np.asarray(_k_closed(name, p, length[rows]))
@@ -109,10 +119,11 @@ def test_per_cilium_inversion_and_shares_match_the_closed_forms(name):
 
 
 def test_shell_drive_inversion_undoes_its_plateau_and_tends_to_the_passive_one():
-    """k_cilium_from_msd ∘ msd_inf = identity, and msd_bb → 0 gives 2k_BT/MSD∞ − k_T."""
+    """k_cilium_from_msd ∘ msd_inf = identity (for msd_bb < k_BT/k_T the plateau falls with k_cil at
+    every stiffness, so the inversion is unique), and msd_bb → 0 gives 2k_BT/MSD∞ − k_T."""
     v, L, k_T = variants.ShellDrive(), np.array([2.0, 5.0, 8.0]), 1.5
     k = np.array([0.3, 1.0, 4.0])
-    for msd_bb in (1e-2, 1e-4):
+    for msd_bb in (0.9 * KBT / k_T, 1e-4):
         msd = np.asarray(basal_drive.msd_inf_slow_drive(k, k_T, msd_bb, KBT))
         np.testing.assert_allclose(v.k_cilium_from_msd(msd, L, k_T, {"msd_bb_um2": msd_bb}, KBT), k, rtol=1e-9)
     msd = np.asarray(stochastic.msd_inf_passive(k + k_T, KBT))

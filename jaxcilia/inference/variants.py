@@ -205,7 +205,8 @@ class ShellDrive(_Shells):
     def k_cilium_from_msd(self, msd_inf_um2, length_um, k_T_pN_per_um, params, kbt_pN_um):
         """`msd_inf` solved for k_cil: with x = k_cil/k_eff and a = 2k_BT/k_T, MSD∞ = a(1 − x) + msd_bb·x²,
         whose root tending to the passive x = 1 − MSD∞/a as msd_bb → 0 is 2(a − MSD∞)/(a + √(a² −
-        4·msd_bb·(a − MSD∞))); k_cil = k_T·x/(1 − x)."""
+        4·msd_bb·(a − MSD∞))); k_cil = k_T·x/(1 − x). For msd_bb > a/2 the plateau rises again
+        for x > a/(2·msd_bb) (stiff cilia): this is the softer of the two stiffnesses that give it."""
         a = 2.0 * kbt_pN_um / k_T_pN_per_um
         d = a - msd_inf_um2
         x = 2.0 * d / (a + jnp.sqrt(a**2 - 4.0 * params["msd_bb_um2"] * d))
