@@ -269,7 +269,10 @@ def test_candidate_information_adds_up_to_the_design_information():
     info = sequential.candidate_information(d, cands)
     base = Cilium()
     whole = table._expected(laplace.inputs(d, base), base, variant_name="classical", length_sigma_um=0.3, grid=False)["I"]
-    np.testing.assert_allclose(np.einsum("c,cpq->pq", d.counts()[0] * weights, info), np.asarray(whole), rtol=1e-8, atol=1e-10)
+    P = len(D.study.labels(d))  # the length population's rows: zero for a cilium chosen by its length
+    np.testing.assert_allclose(np.einsum("c,cpq->pq", d.counts()[0] * weights, info)[:P, :P], np.asarray(whole)[:P, :P],
+                               rtol=1e-8, atol=1e-10)
+    assert not info[:, P:].any()
 
 
 @pytest.fixture(scope="module")

@@ -17,6 +17,7 @@ when the best candidate would shrink no target's posterior sd by more than `stop
 """
 
 import dataclasses
+import functools
 import itertools
 import math
 
@@ -91,9 +92,19 @@ def candidates(design: Design, k_T_pN_per_um=None, durations_s=(None,), bins: in
             itertools.product(design.group_names, 0.5 * (edges[1:] + edges[:-1]), ks, durations_s)]
 
 
+@functools.partial(jax.jit, static_argnames=("variant_name", "length_sigma_um"))
+def _information_many(x: dict, base: Cilium, *, variant_name: str, length_sigma_um: float):
+    """The data information of each stacked design of `x` (one compiled, vmapped call)."""
+    return jax.vmap(lambda xi: _expected(xi, base, variant_name=variant_name, length_sigma_um=length_sigma_um,
+                                         grid=False)["I"])(x)
+
+
 def candidate_information(design: Design, cands: list[Candidate], base: Cilium | None = None) -> np.ndarray:
     """(C, P, P) expected information of one cilium of each candidate about the shared
-    parameters at the design's true values (module docstring; P as `laplace.expansion`)."""
+    parameters at the design's true values (module docstring; P as `laplace.expansion`). A
+    cilium chosen by its length is no random draw of the length population: it adds nothing
+    about µ_L, τ_L (their rows are zero; a single node's Hessian there is indefinite, only its
+    average over the population is not)."""
     base = Cilium() if base is None else base
     variant = population.get_variant(design.variant)
     names = design.group_names
@@ -101,20 +112,24 @@ def candidate_information(design: Design, cands: list[Candidate], base: Cilium |
     nodes, w = (np.asarray(a) for a in (x0["lengths"][0], x0["weights"][0]))
     mu = float(np.sum(w * np.log(nodes)))
     sd = float(np.sqrt(np.sum(w * (np.log(nodes) - mu) ** 2)))
-    xs = []
-    for c in cands:
-        g = names.index(c.group)
-        params = {p: design.groups[c.group][p] for p in variant.parameters}
-        tau = relaxation_time_s(variant, base, c.length_um, c.k_T_pN_per_um, params)
-        sigma = float(msd_rel_sigma(tau, c.duration_s, design.msd_sigma_log))
-        xs.append(dict(x0, k_T=jnp.asarray(c.k_T_pN_per_um, dtype=float), n=jnp.asarray(np.eye(len(names))[g]),
-                       lengths=jnp.full((len(names), 1), c.length_um), weights=jnp.ones((len(names), 1)),
-                       sigma=jnp.full((len(names), 1), sigma), calib_precision=jnp.asarray(0.0),
-                       length_mu=jnp.full(len(names), mu), length_sd=jnp.full(len(names), sd)))
-    x = jax.tree.map(lambda *a: jnp.stack(a), *xs)
-    run = jax.vmap(lambda xi: _expected(xi, base, variant_name=design.variant,
-                                        length_sigma_um=float(design.length_sigma_um), grid=False)["I"])
-    info = np.array(run(x))
+    sigma = np.zeros(len(cands))
+    for name in names:  # each group's candidates at once
+        at = [i for i, c in enumerate(cands) if c.group == name]
+        params = {p: design.groups[name][p] for p in variant.parameters}
+        L = np.array([cands[i].length_um for i in at])
+        tau = np.asarray(relaxation_time_s(variant, base, L, np.array([cands[i].k_T_pN_per_um for i in at]), params))
+        for j, i in enumerate(at):
+            sigma[i] = float(msd_rel_sigma(tau[j], cands[i].duration_s, design.msd_sigma_log))
+    G, C = len(names), len(cands)
+    x = dict(x0, k_T=jnp.array([c.k_T_pN_per_um for c in cands], dtype=float),
+             log_truth=jnp.broadcast_to(x0["log_truth"], (C, *x0["log_truth"].shape)),
+             n=jnp.asarray(np.eye(G)[[names.index(c.group) for c in cands]]),
+             lengths=jnp.asarray(np.broadcast_to(np.array([c.length_um for c in cands])[:, None, None], (C, G, 1))),
+             weights=jnp.ones((C, G, 1)), sigma=jnp.asarray(np.broadcast_to(sigma[:, None, None], (C, G, 1))),
+             calib_precision=jnp.zeros(C), length_mu=jnp.full((C, G), mu), length_sd=jnp.full((C, G), sd))
+    info = np.array(_information_many(x, base, variant_name=design.variant, length_sigma_um=float(design.length_sigma_um)))
+    P = len(labels(design))
+    info[:, P:, :] = info[:, :, P:] = 0.0  # a cilium chosen by its length is no random draw of the length population
     other = np.array([not math.isclose(c.k_T_pN_per_um, design.k_T_pN_per_um, rel_tol=1e-9) for c in cands])
     if other.any():  # another trap: its k_T is a new, calibrated parameter, eliminated
         sd_cal = design.k_T_calibration_sd_log
@@ -209,7 +224,8 @@ def campaign(design: Design, targets, goal_sd_log: float, pilot_per_group: int, 
     picks, every cilium, the candidate of largest gain evaluated at an estimate drawn from the
     current Laplace posterior around the truth (redrawn every `refresh` cilia: it learns as the
     lab does), while its precision grows by the information at the truth; the uniform arm adds
-    cilia to the groups in turn at uniform random lengths (`Design()`'s plan).
+    cilia to the groups in turn at uniform random lengths (`Design()`'s plan). Neither arm's cilia
+    inform the length population (`candidate_information`).
     Returns {"sequential": n, "uniform": n} (cilia after the pilot; `max_cilia` if never reached).
     """
     base = Cilium() if base is None else base
@@ -247,8 +263,7 @@ def campaign(design: Design, targets, goal_sd_log: float, pilot_per_group: int, 
     flat_truth = _flat_truth(design)
     while not reached(H) and n < max_cilia:
         if n % refresh == 0:
-            C = np.linalg.inv(H)
-            draw = rng.multivariate_normal(np.zeros(len(H)), 0.5 * (C + C.T))
+            draw = rng.multivariate_normal(np.zeros(len(H)), np.linalg.inv(H))
             est = _design_at(design, flat_truth + draw[:len(flat_truth)])
             est_info = info_at(est, [dataclasses.replace(c, k_T_pN_per_um=est.k_T_pN_per_um) for c in cands])
         j = int(np.argmax(gains(H, est_info, idx)[0]))
