@@ -322,3 +322,16 @@ def test_sequential_campaign_needs_fewer_cilia_than_the_uniform_design():
     for seed in range(2):
         r = campaign(d, [("taxol", "G_over_Ez")], 0.4, 5, np.random.default_rng(seed))
         assert r["sequential"] < r["uniform"], r
+
+
+def test_cli_sweeps_cohort_sizes_in_one_call_with_a_figure(tmp_path):
+    out, png = tmp_path / "sweep.csv", tmp_path / "sweep.png"
+    args = ["design", "-o", str(out), "--groups", "untreated,taxol", "--sweep-n-per-group", "10,3,100", "--figure", str(png),
+            "--method", "laplace"]
+    assert main(args) == 0
+    t = pd.read_csv(out)
+    assert sorted(t.n_per_group.unique()) == [3, 10, 100] and png.read_bytes()[:4] == b"\x89PNG"
+    sd = t[t.parameter == "G_over_Ez"].groupby("n_per_group").laplace_sd_log.max()
+    assert (np.diff(sd.to_numpy()) < 0).all()  # more cilia, narrower
+    bad = ["design", "-o", str(tmp_path / "y.csv"), "--sweep-n-per-group", "2,10", "--method", "laplace"]
+    assert main(bad) == 2 and not (tmp_path / "y.csv").exists()  # a count below fit's minimum

@@ -1,5 +1,6 @@
 """`jaxcilia design`: what a planned study can identify, or with `--from` which cilium to trap next (`inference.design`)."""
 
+import dataclasses
 import math
 import pathlib
 from typing import Literal, Optional
@@ -84,6 +85,16 @@ def _groups(text: str, reference: Optional[str]) -> tuple[list[str], str]:
     return names, reference or names[0]
 
 
+def _counts(text: str) -> list[int]:
+    try:
+        counts = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise option_error("design", "--sweep-n-per-group", f"{text!r}: whole numbers separated by commas") from None
+    if len(set(counts)) < len(counts):
+        raise option_error("design", "--sweep-n-per-group", f"{text!r}: a count is named twice")
+    return sorted(counts)
+
+
 def _targets(texts: list[str]) -> list[tuple[str, str]]:
     if not texts:
         raise option_error("design", "--target", "name at least one, e.g. --target taxol:G_over_Ez")
@@ -113,12 +124,19 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         candidate_k_T: list[float] = typer.Option([], "--candidate-k-trap-pn-per-um", help="with --from: trap stiffnesses to consider, pN/µm (default: the fit's)"),
         candidate_duration: list[float] = typer.Option([], "--candidate-duration-s", help="with --from: recording times to consider, s"),
         overhead_s: float = typer.Option(300.0, "--overhead-s", help="with --from: lab time to find and trap a cilium, s"),
+        sweep: Optional[str] = typer.Option(None, "--sweep-n-per-group", help="N1,N2,…: the table at each cilia-per-group count (one call)"),
+        figure: Optional[pathlib.Path] = typer.Option(None, "--figure", help="with --sweep-n-per-group: a PNG of contraction and P(detect) against the count"),
         force: bool = typer.Option(False, "--force", help="overwrite an existing output file"),
     ):
         """Expected posterior sd (log), contraction and verdict per parameter, and P(detect) per contrast, of a planned study."""
         from .._io import atomic_file, refuse_existing
 
         refuse_existing(output, force)
+        counts = _counts(sweep) if sweep is not None else None
+        if figure is not None:
+            if counts is None:
+                raise option_error("design", "--figure", "needs --sweep-n-per-group")
+            refuse_existing(figure, force)
         if from_fit is not None:
             return _next(output, from_fit, _targets(target), candidate_k_T, candidate_duration, overhead_s,
                          k_T_calibration_sd_log)
@@ -139,15 +157,23 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         d = DS.Design(groups=truths, n_per_group=n_per_group, k_T_pN_per_um=k_T, length_um=lengths,
                       length_sigma_um=length_sigma_um, msd_sigma_log=msd_sigma_log, duration_s=duration_s,
                       sample_rate_hz=sample_rate_hz, variant=model, reference=ref, k_T_calibration_sd_log=k_T_calibration_sd_log)
-        DS.validate(d, name=_option_name)
+        for n in counts or (n_per_group,):
+            DS.validate(dataclasses.replace(d, n_per_group=n), name=lambda f: _option_name(f) if counts is None or
+                        f != "n_per_group" else "option --sweep-n-per-group")
         with _progress.bar(None, f"design ({method})", unit="step") as b:
-            b.set_postfix_str(f"{len(names)} groups × {n_per_group} cilia, {model}")
-            table = DS.design(d, method=method)
+            b.set_postfix_str(f"{len(names)} groups × {','.join(map(str, counts or (n_per_group,)))} cilia, {model}")
+            table = DS.design(d, method=method) if counts is None else DS.sweep(d, counts, method=method)
         with atomic_file(output, "w") as fh:
             table.to_csv(fh, index=False)
+        if figure is not None:
+            from ..report.figures import design_sweep_figure
+
+            with atomic_file(figure, "wb") as fh:
+                design_sweep_figure(table).savefig(fh, format="png", dpi=110)
+            _progress.wrote(str(figure))
         params = table[~table.parameter.str.startswith("ratio_vs_")]
-        counts = params.verdict.str.split(":").str[0].value_counts()
-        _progress.wrote(f"{output}: {len(params)} parameters, " + ", ".join(f"{n} {v}" for v, n in counts.items()))
+        verdicts = params.verdict.str.split(":").str[0].value_counts()
+        _progress.wrote(f"{output}: {len(params)} parameter rows, " + ", ".join(f"{n} {v}" for v, n in verdicts.items()))
 
 
 def _next(output, folder, targets, ks, durations, overhead_s, sd_cal) -> None:

@@ -227,3 +227,22 @@ def render_png(fit, dpi: int = 110) -> dict[str, bytes]:
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
         out[name] = buf.getvalue()
     return out
+
+
+def design_sweep_figure(table):
+    """Expected contraction of each parameter and P(detect) of each contrast against cilia per
+    group (`inference.design.sweep`'s table); the identified and weak marks dashed."""
+    fig, (a, b) = _subplots(1, 2, figsize=(8.0, 3.2), layout="constrained")
+    contrast = table.parameter.str.startswith("ratio_vs_")
+    for (label, sub), color in zip(table[~contrast].groupby(["group", "parameter"], sort=False), COLORS * 4):
+        a.semilogx(sub.n_per_group, sub.contraction, "o-", color=color, label=f"{label[1]} ({label[0]})")
+    for y in (0.9, 0.1):
+        a.axhline(y, color="0.5", ls="--", lw=0.8)
+    a.set(xlabel="cilia per group", ylabel="expected contraction", ylim=(min(-0.05, table[~contrast].contraction.min()), 1.05))
+    a.legend(fontsize=6)
+    for (label, sub), color in zip(table[contrast].groupby(["group", "parameter"], sort=False), COLORS * 4):
+        b.semilogx(sub.n_per_group, sub.p_detect, "o-", color=color, label=f"{label[1]} ({label[0]})")
+    b.set(xlabel="cilia per group", ylabel="P(90 % interval excludes 1)", ylim=(0, 1.02))
+    if contrast.any():
+        b.legend(fontsize=6)
+    return fig

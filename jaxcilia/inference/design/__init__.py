@@ -11,7 +11,7 @@ contrast the probability that its 90 % interval excludes a ratio of 1. One conce
 - `error_model`: the MSD∞ error of one cilium against its recording time;
 - `laplace`: the expected Fisher information and the Laplace posterior at the truth;
 - `grid`: grid posteriors over simulated cohorts (the default method);
-- `table`: the design table (`design`, `evaluate_many`, `contraction_map`);
+- `table`: the design table (`design`, `evaluate_many`, `sweep` over cohort sizes, `contraction_map`);
 - `verdict`: the verdict rule (contraction, coverage, bias, prior, grid–Laplace agreement);
 - `limits`: `detection_limits`; `recommend`: the best design under a time budget;
 - `sequential`: `next_measurement`, the next cilium to trap given a fit so far;
@@ -29,9 +29,9 @@ from .recommend import recommend
 from .sequential import fitted_design, next_measurement
 from .simulate import simulate
 from .study import QUAD_NODES, Design, length_nodes
-from .table import K_T_GRID_PN_PER_UM, LEVEL, METHODS, N_GRID, contraction_map, design, evaluate_many
+from .table import K_T_GRID_PN_PER_UM, LEVEL, METHODS, N_GRID, contraction_map, design, evaluate_many, sweep
 
 __all__ = ["COHORTS", "DETECT_POWER", "FIT_WINDOW_TAU", "GRID_HALF_WIDTH", "GRID_POINTS", "K_T_GRID_PN_PER_UM", "LEVEL",
            "METHODS", "MSD_REL_SE_PREFACTOR", "N_GRID", "OBSERVED", "QUAD_NODES", "Design", "contraction_map", "design",
            "detection_limits", "evaluate_many", "fitted_design", "length_nodes", "minimum_duration_s", "msd_rel_sigma", "next_measurement", "recommend",
-           "relaxation_time_s", "simulate", "validate"]
+           "relaxation_time_s", "simulate", "sweep", "validate"]

@@ -178,3 +178,12 @@ def contraction_map(design: Design, k_T_grid=K_T_GRID_PN_PER_UM, n_grid=N_GRID, 
         ["k_T_pN_per_um", "n_per_group", "group", "parameter", "contraction", "verdict"]].reset_index(drop=True)
 
 
+
+
+def sweep(design: Design, n_per_group, base: Cilium | None = None, method: str = "grid") -> pd.DataFrame:
+    """The design table at each cilia-per-group count of `n_per_group` (one vmapped call), with
+    an `n_per_group` column first."""
+    designs = [dataclasses.replace(design, n_per_group=float(n)) for n in n_per_group]
+    tables = evaluate_many(designs, base, method)
+    return pd.concat([t.assign(n_per_group=float(n)) for n, t in zip(n_per_group, tables)], ignore_index=True)[
+        ["n_per_group", *tables[0].columns]]
