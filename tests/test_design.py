@@ -269,7 +269,10 @@ def test_candidate_information_adds_up_to_the_design_information():
     info = sequential.candidate_information(d, cands)
     base = Cilium()
     whole = table._expected(laplace.inputs(d, base), base, variant_name="classical", length_sigma_um=0.3, grid=False)["I"]
-    np.testing.assert_allclose(np.einsum("c,cpq->pq", d.counts()[0] * weights, info), np.asarray(whole), rtol=1e-8, atol=1e-10)
+    P = len(D.study.labels(d))  # the length population's rows: zero for a cilium chosen by its length
+    np.testing.assert_allclose(np.einsum("c,cpq->pq", d.counts()[0] * weights, info)[:P, :P], np.asarray(whole)[:P, :P],
+                               rtol=1e-8, atol=1e-10)
+    assert not info[:, P:].any()
 
 
 @pytest.fixture(scope="module")
@@ -319,3 +322,16 @@ def test_sequential_campaign_needs_fewer_cilia_than_the_uniform_design():
     for seed in range(2):
         r = campaign(d, [("taxol", "G_over_Ez")], 0.4, 5, np.random.default_rng(seed))
         assert r["sequential"] < r["uniform"], r
+
+
+def test_cli_sweeps_cohort_sizes_in_one_call_with_a_figure(tmp_path):
+    out, png = tmp_path / "sweep.csv", tmp_path / "sweep.png"
+    args = ["design", "-o", str(out), "--groups", "untreated,taxol", "--sweep-n-per-group", "10,3,100", "--figure", str(png),
+            "--method", "laplace"]
+    assert main(args) == 0
+    t = pd.read_csv(out)
+    assert sorted(t.n_per_group.unique()) == [3, 10, 100] and png.read_bytes()[:4] == b"\x89PNG"
+    sd = t[t.parameter == "G_over_Ez"].groupby("n_per_group").laplace_sd_log.max()
+    assert (np.diff(sd.to_numpy()) < 0).all()  # more cilia, narrower
+    bad = ["design", "-o", str(tmp_path / "y.csv"), "--sweep-n-per-group", "2,10", "--method", "laplace"]
+    assert main(bad) == 2 and not (tmp_path / "y.csv").exists()  # a count below fit's minimum
