@@ -81,7 +81,8 @@ def test_per_cilium_inversion_and_shares_match_the_closed_forms(name):
     k_T0, p0 = 1.5, {k: TRUTH[k] for k in variant.parameters}
     msd = np.asarray(_msd_closed(name, p0, true_k, k_T0, length))
     cohort = types.SimpleNamespace(msd_inf_um2=msd, group_index=group_index, session_index=None, groups=("untreated", "taxol"),
-                                   cilium_ids=[f"c{i}" for i in range(n)], length_um=length)
+                                   cilium_ids=[f"c{i}" for i in range(n)], length_um=length,
+                                   physics=lambda base: base)  # one temperature: the tree's
     got = quantities.measured_stiffness(types.SimpleNamespace(posterior=post), variant, BASE, cohort)
     flat = lambda v: post[v].values.reshape(-1, *post[v].shape[2:])
     k_T, L = flat("k_T_pN_per_um"), flat("length_true_um")
