@@ -347,3 +347,31 @@ def test_report_of_an_unedited_fit_still_renders(fit_folder, tmp_path, capsys):
     folder = _edited(fit_folder, tmp_path, lambda lines: lines)
     assert main(["report", str(folder), "-o", str(tmp_path / "r.html")]) in (0, 3)
     assert (tmp_path / "r.html").exists()
+
+
+# --- scale: the convergence gates skip what a monotone transform repeats ---------------------
+
+
+def test_convergence_gates_equal_those_of_every_variable():
+    """`X` = exp(`log_X`) and `log10_X` have the rank R̂ and ESS of `log_X`: the gates over the
+    kept variables equal arviz's over all of them (per-cilium lengths included), at half the cost."""
+    import arviz as az
+    import numpy as np
+
+    from jaxcilia.inference import diagnostics
+
+    rng = np.random.default_rng(3)
+    log_k = rng.standard_normal((2, 200)) + 0.3 * np.arange(2)[:, None]
+    log_L = rng.standard_normal((2, 200, 50)) * np.linspace(0.1, 2, 50) + np.linspace(0, 1, 50)
+    log_L[1, :, 7] += 0.4  # the worst cilium
+    post = {"log_k": log_k, "k": np.exp(log_k), "log10_k": log_k / np.log(10), "log_length_true_um": log_L,
+            "length_true_um": np.exp(log_L)}
+    idata = az.from_dict(posterior=post, sample_stats={"diverging": np.zeros((2, 200), bool),
+                                                       "energy": rng.standard_normal((2, 200))},
+                         dims={"log_length_true_um": ["cilium"], "length_true_um": ["cilium"]})
+    assert diagnostics._sampled(idata) == ["log_k", "log_length_true_um"]
+    checks = {c.name: c.value for c in diagnostics.convergence_checks(idata)}
+    every = list(post)
+    assert checks["r_hat"] == pytest.approx(max(float(v.max()) for v in az.rhat(idata, var_names=every, method="rank").values()))
+    assert checks["ess_bulk"] == pytest.approx(min(float(v.min()) for v in az.ess(idata, var_names=every, method="bulk").values()))
+    assert checks["ess_tail"] == pytest.approx(min(float(v.min()) for v in az.ess(idata, var_names=every, method="tail").values()))

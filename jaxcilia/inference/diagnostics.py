@@ -50,7 +50,12 @@ class Check:
 
 
 def _sampled(idata) -> list[str]:
-    return [v for v in idata.posterior.data_vars if idata.posterior[v].dtype.kind == "f"]
+    """The float posterior variables, less those that are an increasing function of another kept
+    one (`X` = exp(`log_X`), `log10_X` = log10 `X`): rank R̂ and bulk and tail ESS are the same
+    for both, and with per-cilium sites (`length_true_um`) they are most of the cost."""
+    names = {str(v) for v in idata.posterior.data_vars if idata.posterior[v].dtype.kind == "f"}
+    return [v for v in map(str, idata.posterior.data_vars) if v in names and f"log_{v}" not in names
+            and not (v.startswith("log10_") and v.removeprefix("log10_") in names)]
 
 
 def convergence_checks(idata) -> list[Check]:
