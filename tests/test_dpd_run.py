@@ -120,3 +120,29 @@ def test_record_keeps_frames_in_memory_like_run():
     assert np.array_equal(frames["position"][-1], ref.state.position)
     assert np.array_equal(frames["velocity"][-1], ref.state.velocity)
     assert [r["step"] for r in rec.log] == [10, 20, 30]
+
+
+def test_record_keeps_every_step_observables_inside_the_compiled_loop():
+    """keep=: the per-step series equals a Python loop over run(1) read from the state, and its
+    block means are the log's; a user's callable comes back too; unknown names are refused."""
+    rec, ref = start(), start()
+    names = ("pxy", "pxz", "pyz")
+    frames = rec.record(3, every=5, keep=names)
+    assert all(frames[k].shape == (15,) for k in names)
+    obs = jax.jit(lambda s: jnp.stack([D.thermo(ref.system, s)[k] for k in names]))
+    loop = []
+    for _ in range(15):
+        ref.run(1, thermo_every=1)
+        loop.append(np.asarray(obs(ref.state)))
+    np.testing.assert_allclose(np.stack([frames[k] for k in names], axis=1), np.array(loop), rtol=1e-10, atol=1e-12)
+    assert np.array_equal(frames["position"][-1], ref.state.position)
+    for f, row in enumerate(rec.log):
+        assert row["pxy"] == pytest.approx(frames["pxy"][5 * f:5 * f + 5].mean(), rel=1e-12)
+    custom = start().record(2, every=4, keep={"vx0": lambda system, state: state.velocity[0, 0],
+                                               "com": lambda system, state: jnp.mean(state.position, axis=0)})
+    assert custom["vx0"].shape == (8,) and custom["com"].shape == (8, 3)
+    assert custom["vx0"][-1] == custom["velocity"][-1, 0, 0]
+    with pytest.raises(InputError, match="thermo columns"):
+        start().record(1, every=2, keep=("no_such_column",))
+    with pytest.raises(InputError, match="frame key"):
+        start().record(1, every=2, keep={"position": lambda system, state: state.position})

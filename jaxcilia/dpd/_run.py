@@ -33,6 +33,7 @@ from ._traj import TrajectoryWriter
 _POLICIES = ("cells", "jax-md")
 _PAIRLIST_FIELDS = ("perm", "inv", "i", "j", "n_pairs", "reference", "need_window", "need_pairs",
                     "overflow")
+_FRAME_KEYS = ("step", "time", "position", "velocity")
 _build_list = jax.jit(_pairlist.build, static_argnums=(0, 1))
 
 
@@ -90,6 +91,7 @@ class Simulation:
         self._neighbors = _neighbors
         self._thermo_keys = None
         self._compiled = {}
+        self._observers = {}
         self._predict = jax.jit(lambda s: predict_positions(system, s))
         self._momentum = jax.jit(lambda s: jnp.linalg.norm(_observables.momentum(system, s)))
 
@@ -138,9 +140,13 @@ class Simulation:
             self._thermo_keys = list(_observables.thermo(self.system, self.state))
         return {k: jnp.zeros((), jnp.float64) for k in self._thermo_keys}
 
-    def _segment(self):
-        """The compiled loop: up to n steps, rebuilding when needed; stops early on overflow."""
-        key = (self.policy, self._cap)
+    def _segment(self, observe=None, length=0):
+        """The compiled loop: up to n steps, rebuilding when needed; stops early on overflow.
+
+        With `observe` (state → dict of arrays), its value after step k of the segment is
+        written to row k of a buffer of `length` rows (the every-step series of `record`).
+        """
+        key = (self.policy, self._cap, observe, length)
         if key not in self._compiled:
             system, grid, cap, skin = self.system, self._grid, self._cap, self.skin
             update = self._update if self.policy == "jax-md" else None
@@ -154,41 +160,62 @@ class Simulation:
                 new = jax.lax.cond(stale, lambda: _pairlist.build(grid, cap, R), lambda: nl)
                 return new, new.overflow, stale.astype(jnp.int64)
 
-            def segment(state, nl, n, sums):
+            def segment(state, nl, n, sums, buf):
                 def go(c):
                     return (c[2] < n) & ~c[5]
 
                 def body(c):
-                    s, nb, k, acc, rebuilt, _ = c
+                    s, nb, k, acc, rebuilt, _, buf = c
                     nb, overflow, fresh = refresh(s, nb)
                     s = self._apply_fn(s, nb if update is None else nb.idx)
-                    return s, nb, k + 1, self._accumulate(acc, s), rebuilt + fresh, overflow
+                    if observe is not None:
+                        buf = jax.tree.map(lambda b, v: b.at[k].set(v), buf, observe(s))
+                    return s, nb, k + 1, self._accumulate(acc, s), rebuilt + fresh, overflow, buf
 
                 zero = jnp.zeros((), jnp.int64)
-                s, nb, k, acc, rebuilt, overflow = jax.lax.while_loop(
-                    go, body, (state, nl, zero, sums, zero, jnp.zeros((), bool)))
-                return s, nb, acc, rebuilt, overflow
+                s, nb, k, acc, rebuilt, overflow, buf = jax.lax.while_loop(
+                    go, body, (state, nl, zero, sums, zero, jnp.zeros((), bool), buf))
+                return s, nb, acc, rebuilt, overflow, buf
 
             self._compiled[key] = jax.jit(segment)
         return self._compiled[key]
 
-    def _advance(self, n):
-        """Advance exactly n steps; return the per-step thermo sums."""
+    def _advance(self, n, observe=None):
+        """Advance exactly n steps; return the per-step thermo sums (and `observe`'s every-step
+        series, (n, ...) per key, when given)."""
         start, start_nl = self.state, self._neighbors
+        buf = ()
+        if observe is not None:
+            shapes = jax.eval_shape(observe, self.state)
+            buf = {k: jnp.zeros((n, *v.shape), v.dtype) for k, v in shapes.items()}
         while True:
-            state, nl, sums, rebuilt, overflow = self._segment()(
-                start, start_nl, jnp.asarray(n, jnp.int64), self._thermo_zero())
+            state, nl, sums, rebuilt, overflow, series = self._segment(observe, n if buf else 0)(
+                start, start_nl, jnp.asarray(n, jnp.int64), self._thermo_zero(), buf)
             if not bool(overflow):
                 self.state, self._neighbors = state, nl
                 self.rebuilds += int(rebuilt)
                 self._refit()
-                return sums
+                return (sums, series) if observe is not None else sums
             if self.policy == "jax-md":
                 start_nl = self._allocate(start_nl.reference_position,
                                           extra_capacity=max(1, start_nl.max_occupancy // 4))
             else:
                 self._grow(nl)
                 start_nl = self._build(start_nl.reference)
+
+    def _block(self, n, observe=None, series=None):
+        """Advance n steps; return their log row (block means); `observe`'s series go to `series`."""
+        rebuilds = self.rebuilds
+        sums = self._advance(n, observe)
+        if observe is not None:
+            sums, values = sums
+            series.append({k: np.asarray(v) for k, v in values.items()})
+        step = int(self.state.step)
+        row = {"step": step, "time": step * self.system.dt}
+        row.update({k: float(sums[k]) / n for k in self._thermo_keys})
+        row["momentum"] = float(self._momentum(self.state))
+        row["rebuilds"] = self.rebuilds - rebuilds
+        return row
 
     def run(self, n_steps, thermo_every=100, trajectory=None, trajectory_every=None,
             type_names=None, force=False, progress=False):
@@ -217,13 +244,8 @@ class Simulation:
         rows = []
         with (writer or _Null()) as w, tqdm(total=n_steps, disable=not progress, unit="step") as bar:
             for _ in range(n_steps // thermo_every):
-                rebuilds = self.rebuilds
-                sums = self._advance(thermo_every)
-                step = int(self.state.step)
-                row = {"step": step, "time": step * self.system.dt}
-                row.update({k: float(sums[k]) / thermo_every for k in self._thermo_keys})
-                row["momentum"] = float(self._momentum(self.state))
-                row["rebuilds"] = self.rebuilds - rebuilds
+                row = self._block(thermo_every)
+                step = row["step"]
                 rows.append(row)
                 if w is not None and step % trajectory_every == 0:
                     w.write(self.state.position, self.state.velocity, step, row["time"])
@@ -231,22 +253,59 @@ class Simulation:
         self.log.extend(rows)
         return rows
 
-    def record(self, n_frames, every, progress=False):
+    def _observer(self, keep):
+        """state → {name: value} for `keep`: names of `thermo` columns and/or a dict of
+        `f(system, state)` callables (one jitted function per `keep`, so compiled once)."""
+        if isinstance(keep, dict):
+            items = tuple(keep.items())
+        else:
+            columns = self._thermo_zero()
+            unknown = [k for k in keep if k not in columns]
+            if unknown:
+                raise InputError(f"keep: {', '.join(map(repr, unknown))} not among the thermo columns "
+                                 f"({', '.join(columns)}); pass a dict of f(system, state) for others")
+            items = tuple((k, None) for k in keep)
+        clash = [k for k, _ in items if k in _FRAME_KEYS]
+        if clash:
+            raise InputError(f"keep: {clash[0]!r} is a frame key of record; name it otherwise")
+        if items not in self._observers:
+            system = self.system
+
+            def observe(state):
+                obs = _observables.thermo(system, state) if any(f is None for _, f in items) else {}
+                return {k: obs[k] if f is None else jnp.asarray(f(system, state)) for k, f in items}
+
+            self._observers[items] = observe
+        return self._observers[items]
+
+    def record(self, n_frames, every, keep=(), progress=False):
         """Advance `n_frames × every` steps, keeping positions and velocities in memory.
 
         Returns a dict of NumPy arrays: step (F,), time (F,), position (F, N, 3) and velocity
         (F, N, 3), one frame after every `every` steps (no file round trip). The log gets one
         row per frame, as `run(every, thermo_every=every)` would.
+
+        `keep` names every-step observables, recorded inside the compiled loop after each of the
+        F·every steps (the series Green–Kubo needs): names of `thermo` columns ("pxy", ...), or a
+        dict {name: f(system, state) → array}. Each comes back as `out[name]`, (F·every, ...),
+        row k after step `out["step"][0] − every + 1 + k`.
         """
         n = self.system.n
         frames = {"step": np.zeros(n_frames, np.int64), "time": np.zeros(n_frames),
                   "position": np.zeros((n_frames, n, 3)), "velocity": np.zeros((n_frames, n, 3))}
+        observe = self._observer(keep) if len(keep) else None
+        series = []
         for f in tqdm(range(n_frames), disable=not progress, unit="frame"):
-            self.run(every, thermo_every=every)
+            if observe is None:
+                self.run(every, thermo_every=every)
+            else:
+                self.log.append(self._block(every, observe, series))
             frames["step"][f] = int(self.state.step)
             frames["time"][f] = frames["step"][f] * self.system.dt
             frames["position"][f] = np.asarray(self.state.position)
             frames["velocity"][f] = np.asarray(self.state.velocity)
+        for name in (observe(self.state) if observe is not None else ()):
+            frames[name] = np.concatenate([s[name] for s in series]) if series else np.zeros(0)
         return frames
 
     def write_log(self, path, force=False):
