@@ -1,10 +1,13 @@
 """Run observables with block errors, against exact identities and processes with known answers;
 the external-force hook against exact momentum balance."""
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.signal
 
 import jaxcilia.dpd as D
 
@@ -83,8 +86,11 @@ def test_self_diffusion_of_a_random_walk():
     got, se = D.self_diffusion_se(x, box, dt, (5, 40), n_blocks=4)
     assert 0 < se < 0.1 * d
     assert abs(got - d) < 4 * se
+    # particle groups, not time blocks: a run just longer than the window is enough
+    short, short_se = D.self_diffusion_se(x[:100], box, dt, (5, 40), n_blocks=4)
+    assert abs(short - d) < 4 * short_se
     with pytest.raises(ValueError, match="blocks"):
-        D.self_diffusion_se(x[:100], box, dt, (5, 40), n_blocks=4)
+        D.self_diffusion_se(x[:40], box, dt, (5, 40), n_blocks=4)
 
 
 def test_constant_external_force_adds_momentum_exactly():
@@ -106,3 +112,73 @@ def test_cosine_force_field():
     R = jnp.array([[0.0, 1.0, 0.0], [0.3, 0.2, 1.25], [2.0, 0.0, 2.5]])
     F = D.CosineForce(0.7, 5.0)(R, 0.0)
     np.testing.assert_allclose(F, [[0.7, 0, 0], [0, 0, 0], [-0.7, 0, 0]], atol=1e-15)
+
+
+def _ar1(rng, phi, s, shape):
+    """x_{n+1} = φ x_n + √(1−φ²) s ξ, stationary from the start: c(k) = s² φ^k."""
+    noise = rng.normal(size=shape) * math.sqrt(1 - phi**2) * s
+    noise[0] = s * rng.normal(size=shape[1:])
+    return scipy.signal.lfilter([1.0], [1.0, -phi], noise, axis=0)
+
+
+def test_traceless_components_of_an_isotropic_tensor_have_one_variance():
+    """P = (A + Aᵀ)/2 + p·I, A iid normal (an isotropic ensemble): the five components all have
+    variance ½ (the shear component's), ignore p, and (T, 3, 3) and (T, 6) inputs agree."""
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=(200_000, 3, 3))
+    p = 0.5 * (a + np.swapaxes(a, 1, 2)) + 23.0 * np.eye(3)
+    comps = D.traceless_shear(p)
+    np.testing.assert_allclose(comps.var(axis=0), 0.5, rtol=0.02)
+    six = np.stack([p[:, 0, 0], p[:, 1, 1], p[:, 2, 2], p[:, 0, 1], p[:, 0, 2], p[:, 1, 2]], axis=1)
+    np.testing.assert_allclose(D.traceless_shear(six), comps, rtol=1e-13, atol=1e-13)
+    with pytest.raises(ValueError, match="T, 6"):
+        D.traceless_shear(six[:, :3])
+
+
+def test_green_kubo_plateau_finds_a_slow_tail_a_fixed_early_cut_misses():
+    """Each traceless component is a fast AR(1) (φ = 0.5) plus a weak slow one (φ = 0.97, 1/25 the
+    variance, 40 % of the integral), like DPD's stress. The plateau rule's η is the exact trapezoid
+    integral within 4 se; stopping where c(t) < 1 % of c(0) is > 4 se low."""
+    rng = np.random.default_rng(8)
+    n, dt, volume, kT = 200_000, 0.04, 125.0, 1.0
+    fast, slow = (0.5, 1.0), (0.97, 0.2)
+    comps = sum(_ar1(rng, phi, s, (n, 5)) for phi, s in (fast, slow))
+    xx, yy, zz = comps[:, 3] + comps[:, 4] / math.sqrt(3), -comps[:, 3] + comps[:, 4] / math.sqrt(3), \
+        -2 * comps[:, 4] / math.sqrt(3)
+    p = np.stack([xx + 23.0, yy + 23.0, zz + 23.0, comps[:, 0], comps[:, 1], comps[:, 2]], axis=1)
+    np.testing.assert_allclose(D.traceless_shear(p), comps, atol=1e-12)
+    exact = volume / kT * dt * sum(s**2 * (0.5 + phi / (1 - phi)) for phi, s in (fast, slow))
+    got = D.green_kubo_plateau(p, dt, volume, kT, n_blocks=10, t_max=200 * dt)
+    assert 0 < got.se < 0.05 * exact
+    assert abs(got.value - exact) < 4 * got.se
+    assert 20 * dt < got.t_cut <= 100 * dt  # past the slow decay time (33 dt), within t_max/2
+    c = D.autocorrelation(comps, 10)
+    early = int(np.argmax(c < 0.01 * c[0]))
+    assert got.value - got.running[early] > 4 * got.se
+    np.testing.assert_allclose(got.running[:5], volume / kT * dt * (
+        np.cumsum(D.autocorrelation(comps, 4, centred=False)) - 0.5 * D.autocorrelation(comps, 0, centred=False)[0]
+        - 0.5 * D.autocorrelation(comps, 4, centred=False)), rtol=1e-12)
+
+
+def test_vacf_diffusion_of_ou_velocities():
+    """Velocities an AR(1) per component: D = ∫c = dt s²(½ + φ/(1 − φ)) (trapezoid), within 4 se."""
+    rng = np.random.default_rng(9)
+    phi, s, dt = 0.8, 1.0, 0.05
+    v = _ar1(rng, phi, s, (20_000, 50, 3))
+    got = D.vacf_diffusion(v, dt, n_blocks=10, t_max=60 * dt)
+    exact = dt * s**2 * (0.5 + phi / (1 - phi))
+    assert abs(got.value - exact) < 4 * got.se and got.se < 0.02 * exact
+
+
+def test_viscosity_k_to_zero_and_yeh_hummer():
+    k = 2 * np.pi / np.array([5.0, 7.5, 10.0])
+    eta0, se, c = D.viscosity_k_to_zero(k, 0.9 - 0.3 * k**2, [0.01, 0.01, 0.02])
+    assert eta0 == pytest.approx(0.9, rel=1e-12) and c == pytest.approx(-0.3, rel=1e-12) and 0 < se < 0.1
+    two, se2, _ = D.viscosity_k_to_zero(k[:2], 0.9 - 0.3 * k[:2] ** 2, [0.01, 0.01])
+    assert two == pytest.approx(0.9, rel=1e-12) and se2 > se
+    with pytest.raises(ValueError, match="two or more"):
+        D.viscosity_k_to_zero(k[:1], [0.8], [0.01])
+    d_inf, d_se = D.yeh_hummer(0.3, 1.0, 0.85, 5.0, d_se=0.003, eta_se=0.02)
+    corr = 2.837297 / (6 * np.pi * 0.85 * 5.0)
+    assert d_inf == pytest.approx(0.3 + corr, rel=1e-12)
+    assert d_se == pytest.approx(math.hypot(0.003, corr * 0.02 / 0.85), rel=1e-12)

@@ -38,14 +38,17 @@ and shrink back when the system needs markedly less:
     sim = Simulation.start(system, key, R, skin=0.3)
     rows = sim.run(10_000, thermo_every=100, trajectory="traj.xyz", progress=True)
     frames = sim.record(100, every=10)         # positions and velocities in memory
+    series = sim.record(10, every=1000, keep=("pxy", "pxz"))   # + every-step observables
     sim.save("ckpt.npz"); sim = Simulation.load("ckpt.npz", system)   # bit-identical resume
     sim.write_log("thermo.csv")
 
 Observables: `kinetic_temperature`, `pressure` and `pressure_tensor` (every virial: pair,
 bonded, tether, wall, rigid body), `momentum`, `thermo` (with the tensor's six components);
-from a run's series, each with a block standard error: `block_average`, `green_kubo_viscosity`,
-`cosine_shear_viscosity` (with a `CosineForce` drive), `radial_distribution_se` (any bins),
-`self_diffusion_se` (stated fit window). `DPDSystem.external` takes a body force f(R, t)
+from a run's series, each with a block standard error: `block_average`, `green_kubo_viscosity`
+and `green_kubo_plateau` (five traceless components, cut-off from the data; the series from
+`record(keep=...)`), `cosine_shear_viscosity` (η(k = 2π/L), with a `CosineForce` drive) and
+`viscosity_k_to_zero`, `radial_distribution_se` (any bins), `self_diffusion_se` (stated fit
+window), `vacf_diffusion`, `yeh_hummer` (the finite-box correction). `DPDSystem.external` takes a body force f(R, t)
 (`ConstantForce`, `CosineForce`, or any Module). `groot_warren_fluid` builds the reference fluid;
 trajectories are extended XYZ (`TrajectoryWriter`, `read_extxyz`).
 `system.dtype = jnp.float32` runs positions/velocities/forces in float32 with float64
@@ -72,7 +75,9 @@ from ._integrator import DPDState, DPDSystem, dpd, force_fn, predict_positions
 from ._observables import (
     autocorrelation,
     block_average,
+    Plateau,
     cosine_shear_viscosity,
+    green_kubo_plateau,
     green_kubo_viscosity,
     kinetic_temperature,
     kinetic_tensor,
@@ -85,7 +90,11 @@ from ._observables import (
     self_diffusion,
     self_diffusion_se,
     thermo,
+    traceless_shear,
     unwrap,
+    vacf_diffusion,
+    viscosity_k_to_zero,
+    yeh_hummer,
 )
 from ._pair import PairResult, PairTable, dpd_pair_forces
 from ._pairlist import PairList
@@ -97,10 +106,11 @@ __all__ = [
     "BodyState", "ConstantForce", "CosineAngles", "CosineForce", "DPDState", "DPDSystem",
     "Dihedrals", "HarmonicBonds", "HarmonicWall", "PairList", "PairResult", "PairTable", "RigidSphere",
     "Simulation", "Tethers", "TrajectoryWriter", "TriangleAreas", "autocorrelation",
-    "bending_stiffness", "block_average", "cosine_shear_viscosity", "dihedral_angle", "dpd",
-    "dpd_pair_forces", "extxyz_frame", "force_fn", "green_kubo_viscosity", "groot_warren_fluid",
+    "Plateau", "bending_stiffness", "block_average", "cosine_shear_viscosity", "dihedral_angle", "dpd",
+    "dpd_pair_forces", "extxyz_frame", "force_fn", "green_kubo_plateau", "green_kubo_viscosity", "groot_warren_fluid",
     "host_neighbor_idx", "kinetic_temperature", "kinetic_tensor", "mean_cos_bending",
     "mean_square_displacement", "momentum", "predict_positions", "pressure", "pressure_tensor",
     "radial_distribution", "radial_distribution_se", "read_extxyz", "self_diffusion",
-    "self_diffusion_se", "sphere_of_beads", "term_virial", "thermo", "triangle_area", "unwrap",
+    "self_diffusion_se", "sphere_of_beads", "term_virial", "thermo", "traceless_shear", "triangle_area", "unwrap",
+    "vacf_diffusion", "viscosity_k_to_zero", "yeh_hummer",
 ]

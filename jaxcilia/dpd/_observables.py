@@ -2,13 +2,16 @@
 
 Per state: temperature, the pressure tensor P = (K + W)/V (K = Σ m v ⊗ v, W the full virial
 tensor `DPDState.stress`), momentum, `thermo` (the log's columns). Per run (NumPy, from the log or
-from frames): `block_average`, `green_kubo_viscosity`, `cosine_shear_viscosity`,
-`radial_distribution(_se)`, `self_diffusion(_se)`. Every error is the standard error of the mean
+from frames): `block_average`, `green_kubo_viscosity` (a given cut-off) and `green_kubo_plateau`
+(the five traceless components, cut-off from the data), `cosine_shear_viscosity` (η at the
+box's k) and `viscosity_k_to_zero`, `radial_distribution(_se)`, `self_diffusion(_se)`,
+`vacf_diffusion` and `yeh_hummer` (docs/science.md §5.1). Every error is the standard error of the mean
 from contiguous block means (Flyvbjerg & Petersen 1989): blocks must be longer than the
 series' correlation time, which the user's choice of n_blocks is a claim about.
 """
 
 import math
+from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -114,21 +117,23 @@ def _blocks(x, n_blocks, min_len, what):
     return [x[k * size:(k + 1) * size] for k in range(n_blocks)]
 
 
-def autocorrelation(x, max_lag):
+def autocorrelation(x, max_lag, centred=True):
     """c(k) = ⟨δx(t) δx(t + k)⟩ for k = 0..max_lag of a series (T, C), averaged over t and C.
 
-    δx is x minus its mean; the sum over the T − k origins is done by FFT.
+    δx is x minus its mean (`centred`), or x itself for a series known to have zero mean (which
+    avoids the −var(mean) bias of every c(k) that subtracting a short series' mean brings);
+    the sum over the T − k origins is done by FFT.
     """
     x = np.asarray(x, dtype=np.float64)
-    x = (x - x.mean(axis=0)).reshape(x.shape[0], -1)
+    x = (x - x.mean(axis=0) if centred else x).reshape(x.shape[0], -1)
     n = x.shape[0]
     f = np.fft.rfft(x, n=2 * n, axis=0)
     c = np.fft.irfft(f * np.conj(f), axis=0)[: max_lag + 1].mean(axis=1)
     return c / (n - np.arange(max_lag + 1))
 
 
-def _green_kubo(p, dt, volume, kT, n_cut):
-    c = autocorrelation(p, n_cut)
+def _green_kubo(p, dt, volume, kT, n_cut, centred=True):
+    c = autocorrelation(p, n_cut, centred)
     running = dt * (np.cumsum(c) - 0.5 * c[0] - 0.5 * c)
     return volume / kT * running
 
@@ -143,8 +148,9 @@ def green_kubo_viscosity(p_offdiag, dt, volume, kT, t_cut, n_blocks=10):
         volume, kT: V and k_BT of the run.
         t_cut: upper limit of the integral (the trapezoid rule on the sample grid, c(0) with
             weight ½: in DPD the random force makes c(t) a spike at 0 plus a smooth decay,
-            and the spike's half-weight is its one-sided integral). Take it where the running
-            integral has reached its plateau, a few decay times of c(t).
+            and the spike's half-weight is its one-sided integral). Where the running integral
+            has reached its plateau — which in DPD is ≈ 1 τ, long after c(t) has fallen below
+            1 % of c(0); `green_kubo_plateau` chooses it from the data.
         n_blocks: the error is std/√n_blocks of η from each contiguous block's own
             autocorrelation (each block much longer than t_cut).
 
@@ -162,8 +168,85 @@ def green_kubo_viscosity(p_offdiag, dt, volume, kT, t_cut, n_blocks=10):
     return running[-1], se, dt * np.arange(n_cut + 1), running
 
 
+def traceless_shear(p):
+    """The five independent components of the symmetric traceless pressure tensor, (T, 5).
+
+    From (T, 6) series in `thermo`'s order (pxx, pyy, pzz, pxy, pxz, pyz) or (T, 3, 3) tensors:
+    P̃xy, P̃xz, P̃yz, (P̃xx − P̃yy)/2, (P̃xx + P̃yy − 2P̃zz)/(2√3). In an isotropic fluid each has
+    the autocorrelation of one shear component (Daivis & Evans 1994, J Chem Phys 100:541), so
+    their five Green–Kubo integrals estimate the same η.
+    """
+    p = np.asarray(p, dtype=np.float64)
+    if p.ndim == 3 and p.shape[1:] == (3, 3):
+        p = 0.5 * (p + np.swapaxes(p, 1, 2))
+        p = np.stack([p[:, a, b] for a, b in _TENSOR_COMPONENTS], axis=1)
+    if p.ndim != 2 or p.shape[1] != 6:
+        raise ValueError(f"traceless_shear: expected (T, 6) or (T, 3, 3) series, got {p.shape}")
+    xx, yy, zz = p[:, 0], p[:, 1], p[:, 2]
+    return np.stack([p[:, 3], p[:, 4], p[:, 5], 0.5 * (xx - yy), (xx + yy - 2.0 * zz) / (2.0 * math.sqrt(3.0))],
+                    axis=1)
+
+
+class Plateau(NamedTuple):
+    """A running integral, its plateau and where it was taken.
+
+    Attributes:
+        value, se: the integral at `t_cut` and its block standard error.
+        t_cut: the cut-off chosen by the plateau rule (`running_integral_plateau`).
+        t, running, running_se: the whole running integral on lags 0..t_max and its block se.
+    """
+
+    value: float
+    se: float
+    t_cut: float
+    t: np.ndarray
+    running: np.ndarray
+    running_se: np.ndarray
+
+
+def running_integral_plateau(x, dt, scale, n_blocks, t_max=None, what="plateau"):
+    """Plateau of scale·∫₀^t ⟨δx(0)δx(t')⟩dt' (trapezoid, as `green_kubo_viscosity`) of a series (T, C).
+
+    Rule: t_cut is the first lag t at which integrating on to 2t changes the integral by less
+    than that change's own block standard error (n_blocks contiguous blocks, each ≥ 10 t_max;
+    t_max defaults to a tenth of a block). The value and its error are those at t_cut. x must
+    have zero mean by symmetry (it is not subtracted: `autocorrelation(centred=False)`).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    x = x.reshape(x.shape[0], -1)
+    n_max = x.shape[0] // n_blocks // 10 if t_max is None else int(round(t_max / dt))
+    blocks = _blocks(x, n_blocks, max(10 * n_max, 20), what)
+    per = np.array([_green_kubo(b, dt, 1.0, 1.0, n_max, centred=False) for b in blocks]) * scale
+    running = _green_kubo(x, dt, 1.0, 1.0, n_max, centred=False) * scale
+    se = per.std(axis=0, ddof=1) / math.sqrt(n_blocks)
+    k_cut = n_max // 2
+    for k in range(1, n_max // 2 + 1):
+        step = per[:, 2 * k] - per[:, k]
+        if abs(step.mean()) <= step.std(ddof=1) / math.sqrt(n_blocks):
+            k_cut = k
+            break
+    return Plateau(float(running[k_cut]), float(se[k_cut]), k_cut * dt, dt * np.arange(n_max + 1), running, se)
+
+
+def green_kubo_plateau(p, dt, volume, kT, n_blocks=10, t_max=None) -> Plateau:
+    """Shear viscosity η = V/(k_BT) ∫ ⟨P̃(0)P̃(t)⟩dt averaged over the five `traceless_shear`
+    components, cut off where the running integral has reached its plateau (rule of
+    `running_integral_plateau`), with its block standard error.
+
+    Arguments:
+        p: (T, 6) per-step pressure-tensor series in `thermo`'s order or (T, 3, 3), e.g.
+            `Simulation.record(..., keep=("pxx", "pyy", "pzz", "pxy", "pxz", "pyz"))`.
+        dt: time between samples; volume, kT: V and k_BT of the run.
+        n_blocks: contiguous blocks for the errors; t_max: the longest lag looked at.
+    """
+    return running_integral_plateau(traceless_shear(p), dt, volume / kT, n_blocks, t_max, "green_kubo_plateau")
+
+
 def cosine_shear_viscosity(positions, velocities, box, amplitude, n_blocks=10):
-    """η of a periodic-shear run driven by `CosineForce(A, L)` (Hess 2002, J Chem Phys 116:209).
+    """η(k = 2π/L) of a periodic-shear run driven by `CosineForce(A, L)` (Hess 2002, J Chem Phys 116:209).
+
+    This is the viscosity at the drive's wavenumber, not η(k → 0): in DPD it is a few % low at
+    L = 10 r_c; `viscosity_k_to_zero` extrapolates runs at two or more box sizes.
 
     The steady profile v_x(z) = v₀ cos(2πz/L) balances the drive, η (2π/L)² v₀ = n A, so
     η = n A L²/(4π² v₀), n = N/L³. v₀ = 2⟨v_x cos(2πz/L)⟩ over the particles of each frame.
@@ -175,7 +258,7 @@ def cosine_shear_viscosity(positions, velocities, box, amplitude, n_blocks=10):
         n_blocks: blocks for the standard error of v₀ (η's follows to first order).
 
     Returns:
-        (η, se, v₀, se of v₀).
+        (η(k), se, v₀, se of v₀).
     """
     x = np.asarray(positions, dtype=np.float64)
     v = np.asarray(velocities, dtype=np.float64)
@@ -183,6 +266,18 @@ def cosine_shear_viscosity(positions, velocities, box, amplitude, n_blocks=10):
     v0, v0_se = block_average(v0_frames, n_blocks)
     eta = (x.shape[1] / box**3) * amplitude * box**2 / (4.0 * np.pi**2 * v0)
     return eta, eta * v0_se / abs(v0), v0, v0_se
+
+
+def viscosity_k_to_zero(k, eta_k, se):
+    """η(k → 0) and its se from η(k) at two or more wavenumbers (boxes 2π/k), by weighted least
+    squares of η(k) = η₀ + c·k² (the first even term of η(k)). Returns (η₀, se, c)."""
+    k2, y, w = (np.asarray(v, dtype=np.float64) for v in (np.square(k), eta_k, 1.0 / np.square(se)))
+    if k2.size < 2 or np.ptp(k2) == 0:
+        raise ValueError("viscosity_k_to_zero: need η at two or more different wavenumbers")
+    a = np.stack([np.ones_like(k2), k2], axis=1)
+    cov = np.linalg.inv(a.T @ (w[:, None] * a))
+    eta0, c = cov @ a.T @ (w * y)
+    return float(eta0), float(math.sqrt(cov[0, 0])), float(c)
 
 
 def _edges(box, r_max, n_bins, edges):
@@ -255,10 +350,35 @@ def self_diffusion(frames, box, frame_dt, lag_range):
 
 def self_diffusion_se(frames, box, frame_dt, lag_range, n_blocks=4):
     """(D, se): D of all frames by `self_diffusion` over the fit window `lag_range = (k0, k1)`
-    (frame lags: k0 past the ballistic regime, k1 well below the run), and the standard error
-    from D of each of n_blocks contiguous blocks of frames (each longer than 2·k1 frames)."""
+    (frame lags: k0 past the ballistic regime, k1 below the run's length), and the standard error
+    from D of n_blocks interleaved groups of particles over the whole run (the groups' estimates
+    are independent up to the O(1/N) correlation of a momentum-conserving fluid), so the run
+    need only be longer than k1 frames. Window rule (benchmarks/dpd.py `transport`): k0, k1 at
+    5 and 25 velocity relaxation times m·D/k_BT."""
     frames = np.asarray(frames, dtype=np.float64)
-    d = [self_diffusion(b, box, frame_dt, lag_range)
-         for b in _blocks(frames, n_blocks, 2 * lag_range[1], "self_diffusion_se")]
+    if frames.shape[0] <= lag_range[1] or n_blocks < 2 or frames.shape[1] < n_blocks:
+        raise ValueError(f"self_diffusion_se: {frames.shape[0]} frames of {frames.shape[1]} particles; need more "
+                         f"than k1 = {lag_range[1]} frames and ≥ {n_blocks} particles for {n_blocks} blocks")
+    d = [self_diffusion(frames[:, g::n_blocks], box, frame_dt, lag_range) for g in range(n_blocks)]
     return (self_diffusion(frames, box, frame_dt, lag_range),
             np.std(d, ddof=1) / math.sqrt(n_blocks))
+
+
+def vacf_diffusion(velocities, frame_dt, n_blocks=10, t_max=None) -> Plateau:
+    """D = ⅓∫⟨v(0)·v(t)⟩dt (Green–Kubo) from velocity frames (F, N, 3), cut off at the running
+    integral's plateau (`running_integral_plateau`, time blocks of frames) with its block error.
+    The frames must resolve the velocity decay (frame_dt ≲ a tenth of m·D/k_BT)."""
+    v = np.asarray(velocities, dtype=np.float64)
+    # ⟨v(0)·v(t)⟩ = 3 × the autocorrelation averaged over the 3N components, so ⅓·3 = 1
+    return running_integral_plateau(v.reshape(v.shape[0], -1), frame_dt, 1.0, n_blocks, t_max, "vacf_diffusion")
+
+
+YEH_HUMMER_XI = 2.837297
+"""ξ of the cubic-lattice Ewald sum in the Yeh–Hummer correction (Yeh & Hummer 2004)."""
+
+
+def yeh_hummer(d_pbc, kT, eta, box, d_se=0.0, eta_se=0.0):
+    """D∞ = D_PBC + ξ k_BT/(6πηL), the infinite-system self-diffusion from a periodic box of side L
+    (Yeh & Hummer 2004, J Phys Chem B 108:15873), with its se from D's and η's. Returns (D∞, se)."""
+    corr = YEH_HUMMER_XI * kT / (6.0 * math.pi * eta * box)
+    return d_pbc + corr, math.hypot(d_se, corr * eta_se / eta)
