@@ -4,6 +4,7 @@ a refused field of the tree is named at its option (one error format, `InputErro
 import inspect
 import math
 import pickle
+import re
 
 import pytest
 import typer
@@ -93,3 +94,21 @@ def test_a_refused_field_is_named_at_its_option(option, value, field, tmp_path, 
     canonical = option.lower()
     assert line.startswith(f"jaxcilia: error: simulate langevin: option {canonical}: {field}: must be"), line
     assert not out.exists()
+
+
+def _commands(command, path=()):
+    yield path
+    for name, sub in getattr(command, "commands", {}).items():
+        yield from _commands(sub, (*path, name))
+
+
+@pytest.mark.parametrize("path", list(_commands(typer.main.get_command(app))), ids=" ".join)
+def test_help_shows_no_type_for_a_plain_flag(path, capsys, monkeypatch):
+    """`--force`, `--help` and the other flags take no value: their --help row has no `<bool>`, while
+    an option with a value keeps its type."""
+    monkeypatch.setenv("COLUMNS", "200")
+    assert main([*path, "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "--help" in out and "<bool>" not in out
+    if path and path != ("simulate",):  # a command's typed options still say <int>, <float>, <path>…
+        assert re.search(r"<(int|float|text|path|file)[^>]*>", out), out

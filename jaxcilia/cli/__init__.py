@@ -90,6 +90,26 @@ def _system_error(err: OSError) -> str | None:
     return None
 
 
+def _untyped(option):
+    if option is not None and getattr(option, "is_flag", False) and option.metavar is None:
+        option.metavar = ""
+    return option
+
+
+def _command():
+    """`app` as its click command, with plain flags (`--force`, `--help`) shown in --help without
+    typer's `<bool>` type."""
+    command = typer.main.get_command(app)
+    todo = [command]
+    while todo:
+        cmd = todo.pop()
+        todo += getattr(cmd, "commands", {}).values()
+        for param in cmd.params:
+            _untyped(param)
+        cmd.get_help_option = lambda ctx, make=cmd.get_help_option: _untyped(make(ctx))
+    return command
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; every failure is one line on stderr (`jaxcilia: error: ...`).
 
@@ -100,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     _setup_jax()
     try:
         with _io.signals_raise(), _io.command_scope():
-            code = app(args=argv, standalone_mode=False)
+            code = _command()(args=argv, standalone_mode=False)
             _io.check_interrupt()  # a Ctrl-C whose exception a callback swallowed
     except InputError as err:
         print(f"jaxcilia: error: {_one_line(err)}", file=sys.stderr)
