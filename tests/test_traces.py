@@ -203,3 +203,17 @@ def test_labview_tdms_sample_rate_from_waveform_increment(tmp_path):
     trace = read_trace(tmp_path / "lv.tdms", {"channels": "X Y"})
     np.testing.assert_array_equal(trace.xy_um, xy)
     assert trace.sample_rate_hz == pytest.approx(5000.0)
+
+
+def test_read_trace_takes_channels_as_an_argument(tmp_path):
+    """`channels=` reads the named columns like a manifest's `channels`, in either form, and wins
+    over the manifest row's."""
+    xy = np.random.default_rng(5).standard_normal((40, 2))
+    np.savetxt(tmp_path / "raw.csv", np.c_[xy[:, 1], xy[:, 0], xy[:, 0] + 1], delimiter=",", header="b,a,c",
+               comments="")
+    row = {"cilium_id": "r1", "treatment": "untreated", "length_um": 3, "sample_rate_hz": 5e3, "channels": "c;b"}
+    for names in ("a;b", "a b", ["a", "b"], ("a", "b")):
+        np.testing.assert_array_equal(read_trace(tmp_path / "raw.csv", row, channels=names).xy_um, xy)
+    np.testing.assert_array_equal(read_trace(tmp_path / "raw.csv", row).xy_um, np.c_[xy[:, 0] + 1, xy[:, 1]])
+    with pytest.raises(InputError, match="raw.csv"):
+        read_trace(tmp_path / "raw.csv", row, channels=["a", "nope"])

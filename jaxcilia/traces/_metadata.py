@@ -87,7 +87,10 @@ def clean_metadata(where: str, raw: Mapping) -> dict:
 
 
 def channels(value) -> tuple[str, ...] | None:
-    """`"a;b c;d"` → ("a", "b c", "d") (names may hold spaces when `;` separates); else split on spaces."""
+    """`"a;b c;d"` → ("a", "b c", "d") (names may hold spaces when `;` separates); else split on
+    spaces; a list or tuple of names is kept as given."""
+    if isinstance(value, (list, tuple)):
+        return tuple(str(n) for n in value)
     if missing(value):
         return None
     text = str(value)

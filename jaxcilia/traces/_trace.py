@@ -38,7 +38,7 @@ overrides the file's own attribute. `recording` (optional) tells repeated record
 import dataclasses
 import os
 import pathlib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -48,7 +48,8 @@ from ..errors import InputError
 from ..units import EXPERIMENT_TEMPERATURE_C
 from . import SUFFIXES
 from ._formats import COLUMNS, READERS, WRITERS
-from ._metadata import METADATA_KEYS, channels, clean_metadata, missing
+from ._metadata import METADATA_KEYS, clean_metadata, missing
+from ._metadata import channels as parse_channels
 from ._qpd import DEFAULT_QUADRANT_ORDER, volts_to_xy_um
 
 
@@ -117,6 +118,7 @@ def _validate_data(where: str, data: dict) -> tuple[str, np.ndarray]:
 
 
 def read_trace(path: str | os.PathLike, manifest_row: Mapping | None = None, *,
+               channels: str | Sequence[str] | None = None,
                calibration: Mapping[str, tuple[float, float]] | None = None) -> Trace:
     """Read and validate one trace file; convert QPD (or X/Y/SUM) volts to µm.
 
@@ -124,6 +126,9 @@ def read_trace(path: str | os.PathLike, manifest_row: Mapping | None = None, *,
         path: a `.h5`/`.hdf5`, `.npz`, `.csv` or `.tdms` file.
         manifest_row: a mapping from `read_manifest` (or any dict of metadata keys plus
             optional `channels`); its non-empty values override the file's attributes.
+        channels: the data columns or datasets to read (docs/contract.md §1): names, or one
+            string as a manifest's `channels` ("a;b;c;d" or "a b c d"); in place of the
+            manifest row's.
         calibration: {session: (β_x, β_y)} (`calibration.read_calibration`): β of the trace's
             session, in place of its `qpd_sensitivity_um`; a session absent from it is refused.
 
@@ -143,7 +148,8 @@ def read_trace(path: str | os.PathLike, manifest_row: Mapping | None = None, *,
     if not path.is_file():
         raise InputError(f"{where}: no such file")
     try:
-        data, file_meta = READERS[suffix](path, channels(row.get("channels")))
+        names = parse_channels(row.get("channels") if channels is None else channels)
+        data, file_meta = READERS[suffix](path, names)
     except InputError:
         raise
     except Exception as err:
