@@ -27,3 +27,13 @@ jax.config.update(
     "jax_compilation_cache_dir", str(pathlib.Path(__file__).resolve().parent.parent / ".jax_cache")
 )
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
+
+def pytest_unconfigure(config):
+    """Drop hypothesis's garbage-collection timer from `gc.callbacks` when the session ends. Left
+    there, it runs while the interpreter shuts down, after its module's globals have been cleared,
+    and each collection then prints `TypeError: 'NoneType' object is not callable` from
+    `gc_callback`: the traceback that ended the `make test` log."""
+    import gc
+
+    gc.callbacks[:] = [cb for cb in gc.callbacks if not getattr(cb, "__module__", "").startswith("hypothesis.")]

@@ -1,6 +1,10 @@
-"""Property-based tests (hypothesis): the exact MSD and the parameter-tree validation (issue 8)."""
+"""Property-based tests (hypothesis): the exact MSD and the parameter-tree validation (issue 8),
+and no hypothesis traceback at the end of the run."""
 
 import math
+import pathlib
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -80,3 +84,20 @@ def test_validation_accepts_exactly_the_physical_values(cls, field, value):
     else:
         with pytest.raises(ValueError, match=f"{cls.__name__}.{field}"):
             cls(**{field: value})
+
+
+@pytest.mark.parametrize("unconfigured", [False, True])
+def test_no_hypothesis_traceback_at_interpreter_exit(unconfigured):
+    """Shutdown clears module globals before the last collections; hypothesis's gc callback then
+    fails on its cleared timer (the control, `unconfigured=False`) unless conftest's
+    `pytest_unconfigure` removed it."""
+    code = ("import gc, sys; sys.path.insert(0, sys.argv[1]); import conftest\n"
+            "from hypothesis.internal.conjecture import junkdrawer\n"
+            "junkdrawer.gc_cumulative_time()\n"
+            f"{'conftest.pytest_unconfigure(None)' if unconfigured else 'pass'}\n"
+            "junkdrawer.__dict__['_perf_counter'] = None\n"
+            "gc.collect()\n")
+    run = subprocess.run([sys.executable, "-c", code, str(pathlib.Path(__file__).parent)], capture_output=True,
+                         text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert ("gc_callback" in run.stderr) == (not unconfigured), run.stderr
