@@ -4,13 +4,17 @@ imports them all.
 
 The fit uses `fit`'s defaults: the "se+extra" likelihood on the analysis' per-trace standard
 errors, the cilium's stiffness at the cohort's median length. The report (and the CLI's
-stdout) opens with one sentence per treatment on its cilia's stiffness against untreated.
+stdout) opens with one sentence per treatment on its cilia's stiffness against untreated; on the
+bundled data, with a sentence saying that they are synthetic (`SYNTHETIC`).
 """
 
+import dataclasses
+import filecmp
 import pathlib
 import sys
 
 from ._io import atomic_dir, hold
+from .data import path as bundled_data
 from .errors import InputError
 from .inference.fitting import fit
 from .report.outputs import write_outputs
@@ -18,6 +22,15 @@ from .traces import SUFFIXES
 
 TRACE_SUFFIXES = tuple(s for s in SUFFIXES if s != ".csv")
 """The demo's trace files: every format but CSV, whose traces carry no metadata without a manifest."""
+SYNTHETIC = "the bundled traces of jaxcilia/data, simulated by scripts/make_bundled_data.py"
+"""`Fit.info["synthetic"]` of a demo on bundled traces (`bundled`): the report then says its data are synthetic."""
+
+
+def bundled(traces) -> bool:
+    """Whether every trace file is one of the bundled synthetic traces (same name, same bytes)."""
+    home = bundled_data("traces")
+    return bool(traces) and all((home / p.name).is_file() and filecmp.cmp(p, home / p.name, shallow=False)
+                                for p in map(pathlib.Path, traces))
 
 
 def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare=True, force=False, progress=True):
@@ -39,5 +52,7 @@ def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare
         cohort.to_csv(tmp / "cohort.csv", index=False)
         result = fit(cohort, warmup=warmup, samples=samples, chains=chains, seed=seed, compare=compare,
                      progress_bar=progress)
+        if bundled(traces):
+            result = dataclasses.replace(result, info={**result.info, "synthetic": SYNTHETIC})
         write_outputs(result, tmp)
     return result

@@ -368,7 +368,7 @@ def test_report_states_the_answer_per_treatment(small, tmp_path, capsys):
     html = render(small)
     (line,) = stiffness_sentences(small)
     c = small.contrasts().table().set_index(["group", "parameter"]).loc[("taxol", "cilium_k_pN_per_um")]
-    assert re.match(r"(Taxol-treated cilia are (probably )?(softer|stiffer) than untreated|The data do not tell whether "
+    assert re.match(r"(taxol-treated cilia are (probably )?(softer|stiffer) than untreated|The data do not tell whether "
                     r"taxol-treated cilia are stiffer or softer than untreated): median ratio", line)
     assert f"median ratio {c.q50:.2g}, 90 % interval {c.q05:.2g}–{c.q95:.2g}" in line
     assert "L = 6 µm" in line

@@ -49,6 +49,29 @@ def test_contraction_values_and_verdicts():
     assert t.loc["a", "contraction"] == pytest.approx(1 - 0.01, abs=0.003)
     assert abs(t.loc["b", "contraction"]) < 0.05
     assert t.loc["c", "contraction"] == pytest.approx(1 - 0.25, abs=0.02)
-    assert t.loc["a", "verdict"] == "identified"
+    assert t.loc["a", "verdict"] == diagnostics.IDENTIFIED_WORDS == "identified by the data"
     assert t.loc["b", "verdict"].startswith("not identified")
     assert t.loc["c", "verdict"] == "weakly identified"
+    assert t.prior_contraction.isna().all()  # "p" has no default prior to measure the prior's own sharpness by
+
+
+@pytest.mark.parametrize("prior_sd, calibrated, words", [
+    (0.01, True, "known from the prior (calibration)"),  # a bead calibration, 1 %: the data add nothing
+    (0.01, False, "known from the prior"),
+    (0.4, False, "known from the prior"),  # 1 − 0.4²/1.5² = 0.93 ≥ 0.9
+    (0.6, False, "not identified: the posterior is the prior"),  # 0.84: the prior is informative, not sharp
+    (1.5, False, "not identified: the posterior is the prior"),  # the default prior: nothing is known
+])
+def test_a_sharp_prior_is_known_not_unidentified(prior_sd, calibrated, words):
+    """The posterior equals the prior (contraction ≈ 0); the verdict then depends on how sharp the
+    prior is against the default prior of k_T (σ_log 1.5, `model.PRIORS`)."""
+    rng = np.random.default_rng(4)
+    draws = lambda shape: np.exp(np.log(3.41) + prior_sd * rng.standard_normal(shape))
+    constant = {"k_T_cal_pN_per_um": np.array([3.41])} if calibrated else {}
+    idata = az.from_dict(posterior={"k_T_pN_per_um": draws((4, 1000))}, prior={"k_T_pN_per_um": draws((1, 20000))},
+                         constant_data=constant or None)
+    (row,) = diagnostics.contraction_table(idata, ["k_T_pN_per_um"]).itertuples()
+    assert abs(row.contraction) < 0.05
+    assert row.prior_contraction == pytest.approx(1 - prior_sd**2 / 1.5**2, abs=0.01)
+    assert row.verdict == words
+    assert diagnostics.needs_design(row.verdict) == words.startswith("not")

@@ -52,7 +52,7 @@ def test_banner_when_a_gate_fails(result):
 def test_design_advice_for_unidentified_parameters(result, html):
     """Every weakly or not identified parameter gets a sentence in the design section."""
     weak = result.contraction()
-    weak = weak[weak.contraction < diagnostics.IDENTIFIED]
+    weak = weak[weak.verdict.map(diagnostics.needs_design)]
     assert len(weak)
     section = html.split("What design would identify it", 1)[1].split("<h2>", 1)[0]
     for r in weak.itertuples():

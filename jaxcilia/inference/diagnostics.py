@@ -6,8 +6,13 @@ makes the fit NOT CONVERGED (CLI exit 3).
 
 Identification: the contraction c = 1 − var_post/var_prior of each log parameter (prior
 variance from prior draws), the share of the posterior precision that comes from the data.
-≥ 0.9 "identified", 0.1–0.9 "weakly identified", < 0.1 "not identified: the posterior is the
-prior". Why 0.9: in the Gaussian limit the prior pulls the posterior median by √(1 − c) posterior
+≥ 0.9 "identified by the data", 0.1–0.9 "weakly identified", < 0.1 "not identified: the
+posterior is the prior" — unless the prior itself already pins the parameter down: a prior
+whose own contraction against the default prior of `model.PRIORS`, 1 − var_prior/var_default,
+is ≥ 0.9 (a calibrated k_T, 3.41 ± 0.04 pN/µm, against the default σ_log 1.5) makes a
+c < 0.9 "known from the prior" ("known from the prior (calibration)" for the calibrated k_T):
+the data add little because little is left to learn, and no design is needed for it
+(`needs_design`). The words live here only (`VERDICTS`). Why 0.9: in the Gaussian limit the prior pulls the posterior median by √(1 − c) posterior
 sds per prior sd between the truth and the prior median — at most 0.32 sd (under 2 points of
 90 % coverage lost) for a truth within one prior sd when c ≥ 0.9, but 0.71 sd (8 points) at
 c = 0.5.
@@ -28,6 +33,8 @@ import arviz as az
 import numpy as np
 import pandas as pd
 from scipy import stats
+
+from .model import PRIORS
 
 R_HAT_MAX = 1.01
 ESS_PER_CHAIN_MIN = 100
@@ -81,30 +88,55 @@ def convergence_checks(idata) -> list[Check]:
     ]
 
 
-def verdict(contraction: float) -> str:
-    """Plain words for a contraction value (see the module docstring)."""
+IDENTIFIED_WORDS = "identified by the data"
+PRIOR_WORDS = "known from the prior"
+CALIBRATION_WORDS = "known from the prior (calibration)"
+WEAK_WORDS = "weakly identified"
+NOT_IDENTIFIED_WORDS = "not identified: the posterior is the prior"
+VERDICTS = (IDENTIFIED_WORDS, PRIOR_WORDS, CALIBRATION_WORDS, WEAK_WORDS, NOT_IDENTIFIED_WORDS)
+"""Every verdict of `verdict`, best first (the report, `design` and its advice use these words)."""
+
+
+def verdict(contraction: float, prior_contraction: float = float("nan"), calibrated: bool = False) -> str:
+    """Plain words for a contraction value, given the prior's own contraction against the
+    default prior (NaN: not known; `calibrated`: the prior is the bead calibration's); module docstring."""
     if contraction >= IDENTIFIED:
-        return "identified"
+        return IDENTIFIED_WORDS
+    if prior_contraction >= IDENTIFIED:
+        return CALIBRATION_WORDS if calibrated else PRIOR_WORDS
     if contraction >= WEAK:
-        return "weakly identified"
-    return "not identified: the posterior is the prior"
+        return WEAK_WORDS
+    return NOT_IDENTIFIED_WORDS
+
+
+def needs_design(words: str) -> bool:
+    """Whether a parameter with this verdict is one a better design could identify (weakly or
+    not identified; never one the data or the prior already know)."""
+    return words in (WEAK_WORDS, NOT_IDENTIFIED_WORDS)
 
 
 def contraction_table(idata, names: list[str]) -> pd.DataFrame:
-    """Prior-vs-posterior contraction of log(name) for each `name`, per group where it has one."""
+    """Prior-vs-posterior contraction of log(name) for each `name`, per group where it has one;
+    `prior_contraction` = 1 − var_prior/var_default against the default prior (`model.PRIORS`;
+    NaN for a name without one) and the `verdict`. A calibrated fit (the calibration in
+    `constant_data`) marks k_T's prior as the calibration's."""
+    calibrated = "constant_data" in idata.groups() and "k_T_cal_pN_per_um" in idata.constant_data
     rows = []
     for name in names:
         post = np.log(idata.posterior[name])
         prior = np.log(idata.prior[name])
+        sd_default = PRIORS[name].sigma_log if name in PRIORS else float("nan")
         groups = post.coords["group"].values if "group" in post.dims else [None]
         for g in groups:
             p = post.sel(group=g) if g is not None else post
             q = prior.sel(group=g) if g is not None else prior
             sd_post, sd_prior = float(p.std()), float(q.std())
             c = 1.0 - sd_post**2 / sd_prior**2
+            c_prior = 1.0 - sd_prior**2 / sd_default**2
             rows.append(
                 dict(group=g if g is not None else "all", parameter=name, prior_sd_log=sd_prior,
-                     posterior_sd_log=sd_post, contraction=c, verdict=verdict(c))
+                     posterior_sd_log=sd_post, contraction=c, prior_contraction=c_prior,
+                     verdict=verdict(c, c_prior, calibrated and name == "k_T_pN_per_um"))
             )
     return pd.DataFrame(rows)
 
@@ -115,14 +147,19 @@ def _coverage(draws: np.ndarray, observed: np.ndarray) -> np.ndarray:
 
 
 def predictive_checks(idata, obs_name: str = "msd_inf_um2") -> pd.DataFrame:
-    """Per group, the fraction of observations inside the 90 % prior / posterior predictive intervals."""
+    """Per group (then per session `session:<label>` where the fit has a k_T per session, then `all`), the
+    fraction of observations inside the 90 % prior / posterior predictive intervals."""
     observed = idata.observed_data[obs_name].values
     group_index = idata.constant_data["group_index"].values
     groups = idata.posterior.coords["group"].values
     flat = lambda da: da.values.reshape(-1, observed.size)
     prior = _coverage(flat(idata.prior_predictive[obs_name]), observed)
     post = _coverage(flat(idata.posterior_predictive[obs_name]), observed)
-    rows = [(g, group_index == i) for i, g in enumerate(groups)] + [("all", np.ones(observed.size, bool))]
+    rows = [(g, group_index == i) for i, g in enumerate(groups)]
+    if "session_index" in idata.constant_data and "session" in idata.posterior.coords:
+        session_index = idata.constant_data["session_index"].values
+        rows += [(f"session:{s}", session_index == j) for j, s in enumerate(idata.posterior.coords["session"].values)]
+    rows.append(("all", np.ones(observed.size, bool)))
     return pd.DataFrame([_coverage_row(g, prior[m], post[m]) for g, m in rows])
 
 

@@ -8,12 +8,14 @@ function of a posterior is summarised after it is computed, never from summaries
   (`Variant.bending_modulus`) and the persistence length L_p = EI/k_BT — the cilium's part of
   the trapped tip, without the trap (the total MSD∞ of eq 4a mostly measures k_T).
 - `contrasts`: each group's quantity over the reference group's, per draw; summarised by the
-  median ratio, its central 90 % interval and P(ratio > 1) (the share of draws above 1).
-  `direction` words it: "higher"/"lower" when P(ratio > 1) ≥ `CLEAR` or ≤ 1 − `CLEAR` (the
+  median ratio, its central 90 % interval, P(ratio > 1) and P(ratio < 1) (the shares of draws
+  above and below 1; they add to less than 1 only where draws equal 1 exactly).
+  `direction` words it: "higher"/"lower" when P(ratio > 1) or P(ratio < 1) ≥ `CLEAR` (the
   90 % interval then excludes 1), "probably higher/lower" beyond `PROBABLE`, else "unclear".
   `Contrasts.rows` gives them as typed `ContrastRow`s (group, reference, parameter, …).
 - `shares`: at the posterior medians, the trap's share of k_eff and the active basal-body
-  term's share of MSD∞ per group (`Shares`); `msd_curves`: draws of the mean MSD∞(L).
+  term's share of MSD∞ per group (`Shares`); `msd_curves`: draws of the mean MSD∞(L), at the
+  shared k_T or at one session's (`session_k_T`).
 """
 
 import dataclasses
@@ -52,12 +54,13 @@ class CiliumStiffness:
     draws: xr.Dataset
 
     def table(self) -> pd.DataFrame:
-        """group, quantity, q05, q50, q95 (90 % interval), reference_length_um."""
+        """group, parameter, q05, q50, q95 (90 % interval), reference_length_um (the columns of
+        `Contrasts.table`)."""
         rows = []
         for name in STIFFNESS:
             for g in self.draws.coords["group"].values:
                 q05, q50, q95 = _interval(self.draws[name].sel(group=g).values.reshape(-1))
-                rows.append(dict(group=str(g), quantity=name, q05=q05, q50=q50, q95=q95,
+                rows.append(dict(group=str(g), parameter=name, q05=q05, q50=q50, q95=q95,
                                  reference_length_um=self.reference_length_um))
         return pd.DataFrame(rows)
 
@@ -81,15 +84,16 @@ def cilium_stiffness(posterior: xr.Dataset, variant: population.Variant, base, r
     return CiliumStiffness(L, ds)
 
 
-def direction(p_gt_1: float) -> str:
-    """Words for P(ratio > 1) (module docstring)."""
+def direction(p_gt_1: float, p_lt_1: float | None = None) -> str:
+    """Words for P(ratio > 1) and P(ratio < 1) (default 1 − P(ratio > 1)); module docstring."""
+    p_lt_1 = 1.0 - p_gt_1 if p_lt_1 is None else p_lt_1
     if p_gt_1 >= CLEAR:
         return "higher"
-    if p_gt_1 <= 1 - CLEAR:
+    if p_lt_1 >= CLEAR:
         return "lower"
     if p_gt_1 >= PROBABLE:
         return "probably higher"
-    if p_gt_1 <= 1 - PROBABLE:
+    if p_lt_1 >= PROBABLE:
         return "probably lower"
     return "unclear"
 
@@ -114,8 +118,8 @@ class Contrasts:
             for g in self.draws.coords["group"].values:
                 x = self.draws[name].sel(group=g).values.reshape(-1)
                 q05, q50, q95 = _interval(x)
-                p = float(np.mean(x > 1.0))
-                rows.append(ContrastRow(str(g), self.reference, str(name), q05, q50, q95, p, direction(p)))
+                p, p_lt = float(np.mean(x > 1.0)), float(np.mean(x < 1.0))
+                rows.append(ContrastRow(str(g), self.reference, str(name), q05, q50, q95, p, direction(p, p_lt), p_lt))
         return tuple(rows)
 
     def table(self) -> pd.DataFrame:
@@ -127,7 +131,8 @@ class Contrasts:
 @dataclasses.dataclass(frozen=True)
 class ContrastRow:
     """One contrast: `group`'s `parameter` over the `reference` group's, summarised over the draws
-    (median ratio `q50`, 90 % interval `q05`–`q95`, `p_gt_1` = P(ratio > 1), its `direction`)."""
+    (median ratio `q50`, 90 % interval `q05`–`q95`, `p_gt_1` = P(ratio > 1), its `direction`,
+    `p_lt_1` = P(ratio < 1))."""
 
     group: str
     reference: str
@@ -137,6 +142,7 @@ class ContrastRow:
     q95: float
     p_gt_1: float
     direction: str
+    p_lt_1: float
 
 
 def contrasts(dataset: xr.Dataset, names, reference: str) -> Contrasts:
@@ -192,11 +198,24 @@ def shares(posterior: xr.Dataset, variant: population.Variant, base, cohort) -> 
     return tuple(out)
 
 
+def session_k_T(posterior: xr.Dataset) -> xr.DataArray | None:
+    """Posterior draws of each session's trap stiffness, pN/µm, dims (chain, draw, session): the
+    calibrated `k_T_session_pN_per_um`, or k_T·exp(τ·η_s) of the session effect (docs/science.md
+    §8.2); None for a fit with one k_T."""
+    if "k_T_session_pN_per_um" in posterior:
+        return posterior["k_T_session_pN_per_um"]
+    if "z_session" in posterior:
+        return posterior["k_T_pN_per_um"] * np.exp(posterior["session_sd_log_k_T"] * posterior["z_session"])
+    return None
+
+
 def msd_curves(posterior: xr.Dataset, variant: population.Variant, base, group: str, grid_um: np.ndarray,
-               n: int) -> np.ndarray:
+               n: int, session: str | None = None) -> np.ndarray:
     """(draws ≤ n, grid) posterior draws of `group`'s mean MSD∞(L) (`population.msd_inf`), µm², on the
-    lengths `grid_um`; k_T and the group's parameters thinned alike (`thin`)."""
-    k_T = thin(posterior["k_T_pN_per_um"].values.reshape(-1), n)
+    lengths `grid_um`, at the shared k_T or at `session`'s (`session_k_T`); k_T and the group's
+    parameters thinned alike (`thin`)."""
+    k_T = posterior["k_T_pN_per_um"] if session is None else session_k_T(posterior).sel(session=session)
+    k_T = thin(k_T.values.reshape(-1), n)
     params = {p: thin(posterior[p].sel(group=group).values.reshape(-1), n)[:, None] for p in variant.parameters}
     return np.asarray(population.msd_inf(variant, base, grid_um[None, :], k_T[:, None], params))
 
@@ -222,11 +241,9 @@ def measured_stiffness(idata, variant: population.Variant, base, cohort) -> pd.D
     post = idata.posterior
     flat = lambda name: post[name].values.reshape(-1, *post[name].shape[2:])
     n = post.sizes["chain"] * post.sizes["draw"]
-    if "k_T_session_pN_per_um" in post:
-        k_T = flat("k_T_session_pN_per_um")[:, cohort.session_index]
-    elif "z_session" in post:
-        k_T = flat("k_T_pN_per_um")[:, None] * np.exp(flat("session_sd_log_k_T")[:, None]
-                                                        * flat("z_session")[:, cohort.session_index])
+    k_s = session_k_T(post)
+    if k_s is not None:
+        k_T = k_s.transpose("chain", "draw", "session").values.reshape(n, -1)[:, cohort.session_index]
     else:
         k_T = flat("k_T_pN_per_um")[:, None] * np.ones((n, len(cohort.length_um)))
     theta = (flat("theta_bb_um4_per_pN")[:, cohort.group_index] if variant.active else np.zeros_like(k_T))

@@ -196,9 +196,11 @@ class Fit:
         medians (`quantities.shares`)."""
         return quantities.shares(self.idata.posterior, self.variant, self.base, self.cohort)
 
-    def msd_curves(self, group: str, grid_um, n: int = 400) -> np.ndarray:
-        """(draws, len(grid_um)) posterior draws of `group`'s mean MSD∞(L), µm² (`quantities.msd_curves`)."""
-        return quantities.msd_curves(self.idata.posterior, self.variant, self.base, group, np.asarray(grid_um), n)
+    def msd_curves(self, group: str, grid_um, n: int = 400, session: str | None = None) -> np.ndarray:
+        """(draws, len(grid_um)) posterior draws of `group`'s mean MSD∞(L), µm², at the shared k_T or
+        at `session`'s (`quantities.msd_curves`)."""
+        return quantities.msd_curves(self.idata.posterior, self.variant, self.base, group, np.asarray(grid_um), n,
+                                     session)
 
     def report(self, path, force: bool = False):
         """Deprecated: `jaxcilia.report.write_report(fit, path, force=...)`."""

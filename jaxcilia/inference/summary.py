@@ -1,6 +1,7 @@
 """The `summary.csv` table of a fit: per-group posterior summaries (mean, sd, 90 % interval,
-rank R̂, bulk ESS) of the physical parameters, of the cilium's own stiffness at L_ref and of
-the contrasts against the reference group (`quantities`)."""
+rank R̂, bulk and tail ESS, Monte Carlo standard error of the median) of the physical
+parameters, of the cilium's own stiffness at L_ref and of the contrasts against the reference
+group (`quantities`)."""
 
 import arviz as az
 import numpy as np
@@ -9,23 +10,24 @@ import xarray as xr
 
 from . import population, quantities
 
-SUMMARY_COLUMNS = ("group", "parameter", "mean", "sd", "q05", "q50", "q95", "r_hat", "ess_bulk", "p_gt_1",
-                   "reference_length_um")
+SUMMARY_COLUMNS = ("group", "parameter", "mean", "sd", "q05", "q50", "q95", "r_hat", "ess_bulk", "ess_tail",
+                   "mcse_median", "p_gt_1", "reference_length_um")
 """`summary.csv` columns. `p_gt_1` = P(ratio > 1) on the `ratio_vs_<ref>:<name>` rows (empty
 elsewhere); `reference_length_um` = the L_ref of the `cilium_*` rows and their ratios (empty
-elsewhere)."""
+elsewhere). `mean` and `sd` are empty on the ratio rows: a ratio of two posteriors spread over
+decades (θ_bb's) has a mean set by its far tail, so a ratio is summarised by its median
+(`q50`, with `mcse_median`) and its 90 % interval."""
 
 
-def _stats(da, rhat, ess) -> dict:
+def _row(group: str, parameter: str, da, ratio: bool = False) -> dict:
+    ds = da.to_dataset(name="x")
     x = da.values.reshape(-1)
     q05, q50, q95 = np.quantile(x, [0.05, 0.5, 0.95])
-    return dict(mean=float(x.mean()), sd=float(x.std(ddof=1)), q05=q05, q50=q50, q95=q95, r_hat=float(rhat), ess_bulk=float(ess))
-
-
-def _row(group: str, parameter: str, da) -> dict:
-    ds = da.to_dataset(name="x")
-    return dict(group=group, parameter=parameter,
-                **_stats(da, az.rhat(ds, method="rank")["x"].values, az.ess(ds, method="bulk")["x"].values))
+    mean, sd = (np.nan, np.nan) if ratio else (float(x.mean()), float(x.std(ddof=1)))
+    stat = lambda fn, method: float(fn(ds, method=method)["x"].values)
+    return dict(group=group, parameter=parameter, mean=mean, sd=sd, q05=q05, q50=q50, q95=q95,
+                r_hat=stat(az.rhat, "rank"), ess_bulk=stat(az.ess, "bulk"), ess_tail=stat(az.ess, "tail"),
+                mcse_median=stat(az.mcse, "median"))
 
 
 def summarize(idata, variant: population.Variant, reference: str, stiffness: quantities.CiliumStiffness | None = None) -> pd.DataFrame:
@@ -55,7 +57,7 @@ def summarize(idata, variant: population.Variant, reference: str, stiffness: qua
     for name in names:
         for g in ratios.coords["group"].values:
             da = ratios[name].sel(group=g)
-            rows.append(dict(_row(str(g), f"ratio_vs_{reference}:{name}", da), p_gt_1=float((da.values > 1).mean()),
+            rows.append(dict(_row(str(g), f"ratio_vs_{reference}:{name}", da, ratio=True), p_gt_1=float((da.values > 1).mean()),
                              reference_length_um=L_ref if name in quantities.STIFFNESS else np.nan))
     for extra in ("msd_extra_sd_um2", "msd_sigma_log", "session_sd_log_k_T"):
         if extra in post:

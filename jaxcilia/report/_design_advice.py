@@ -39,9 +39,10 @@ def fitted_design(fit) -> D.Design:
 
 
 def advice(fit) -> tuple[list[str], list[dict]]:
-    """(sentences, table rows) for every weakly or not identified parameter of `fit`."""
+    """(sentences, table rows) for every weakly or not identified parameter of `fit` (`diagnostics.needs_design`:
+    never one its prior already pins down)."""
     weak = fit.contraction()
-    weak = weak[weak.contraction < diagnostics.IDENTIFIED]
+    weak = weak[weak.verdict.map(diagnostics.needs_design)]
     if not len(weak):
         return [], []
     d0 = fitted_design(fit)

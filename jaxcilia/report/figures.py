@@ -25,14 +25,23 @@ def _subplots(nrows=1, ncols=1, **kwargs):
     return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
-def curve_draws(fit, group: str, grid_um: np.ndarray, seed: int = 0):
-    """Posterior draws of the mean MSD∞(L) and of a new observation at each length on `grid_um`.
+def curve_draws(fit, group: str, grid_um: np.ndarray, seed: int = 0, session: str | None = None):
+    """Posterior draws of the mean MSD∞(L) and of a new observation at each length on `grid_um`,
+    at the shared k_T or at `session`'s.
 
     One noise draw per posterior draw is shared along the grid (`Fit.replicate_msd`), which
     leaves each length's predictive distribution unchanged and draws smooth bands.
     """
-    mean = fit.msd_curves(group, grid_um, MAX_DRAWS)
+    mean = fit.msd_curves(group, grid_um, MAX_DRAWS, session)
     return mean, fit.replicate_msd(mean, np.random.default_rng(seed))
+
+
+def _sessions(fit, group: str) -> list[str]:
+    """The sessions of `group`'s cilia when the fit gives each session its own k_T, else []."""
+    if quantities.session_k_T(fit.idata.posterior) is None:
+        return []
+    rows = fit.cohort.group_index == fit.cohort.groups.index(group)
+    return [s for j, s in enumerate(fit.cohort.sessions) if np.any(fit.cohort.session_index[rows] == j)]
 
 
 def _band(ax, x, draws, color, label, levels=LEVELS):
@@ -63,20 +72,39 @@ def _points(ax, points, transform, color, label):
                 color=color, mec="k", mew=0.4, elinewidth=0.6, alpha=0.8, label=label)
 
 
+def _session_bands(fit, ax, group, grid, sessions):
+    """One predictive 90 % band, median curve and the data per session, each at its session's k_T."""
+    L, msd, se = _data(fit, group)
+    rows = fit.cohort.session_index[fit.cohort.group_index == fit.cohort.groups.index(group)]
+    for s, color in zip(sessions, COLORS):
+        mean, noisy = curve_draws(fit, group, grid, session=s)
+        _band(ax, grid, noisy * 1e6, color, f"{s}: predictive", levels=(0.9,))
+        ax.plot(grid, np.median(mean * 1e6, axis=0), color=color, lw=1.5)
+        here = rows == fit.cohort.sessions.index(s)
+        ax.errorbar(L[here], msd[here] * 1e6, xerr=fit.settings.length_sigma_um,
+                    yerr=None if se is None else se[here] * 1e6, fmt="o", ms=3.5, color=color, mec="k", mew=0.4,
+                    elinewidth=0.6, label=f"{s}: data (±σ_L, ±se)")
+
+
 def length_figures(fit, group: str):
-    """MSD∞ vs L (data, predictive band, mean-curve band) and the cilium's EI_eff = k_cil·L³/3 vs L
-    (its part of eq 4a, without the trap: posterior band and each cilium's implied value)."""
+    """MSD∞ vs L (data, predictive band, mean-curve band; with a k_T per session, one predictive
+    band and median curve per session at its own k_T, the data coloured by session) and the
+    cilium's EI_eff = k_cil·L³/3 vs L (its part of eq 4a, without the trap: posterior band and each
+    cilium's implied value)."""
     L, msd, se = _data(fit, group)
     grid = _grid(fit)
-    mean, noisy = curve_draws(fit, group, grid)
     sigma_L = fit.settings.length_sigma_um
     out = {}
     fig, ax = _subplots(figsize=(5.6, 3.8))
-    _band(ax, grid, noisy * 1e6, "tab:blue", "predictive")
-    _band(ax, grid, mean * 1e6, "tab:orange", "mean curve")
-    ax.plot(grid, np.median(mean * 1e6, axis=0), color="tab:orange", lw=1.5, label="posterior median")
-    ax.errorbar(L, msd * 1e6, xerr=sigma_L, yerr=None if se is None else se * 1e6, fmt="o", ms=3.5, color="k",
-                elinewidth=0.6, label="data (±σ_L, ±se)")
+    if sessions := _sessions(fit, group):
+        _session_bands(fit, ax, group, grid, sessions)
+    else:
+        mean, noisy = curve_draws(fit, group, grid)
+        _band(ax, grid, noisy * 1e6, "tab:blue", "predictive")
+        _band(ax, grid, mean * 1e6, "tab:orange", "mean curve")
+        ax.plot(grid, np.median(mean * 1e6, axis=0), color="tab:orange", lw=1.5, label="posterior median")
+        ax.errorbar(L, msd * 1e6, xerr=sigma_L, yerr=None if se is None else se * 1e6, fmt="o", ms=3.5, color="k",
+                    elinewidth=0.6, label="data (±σ_L, ±se)")
     ax.set_xlabel("cilium length L (µm)")
     ax.set_ylabel("MSD∞ per axis (nm²)")
     ax.set_title(f"{group}: {fit.variant.name}")

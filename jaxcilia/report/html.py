@@ -49,17 +49,25 @@ def dominance_lines(fit) -> list[str]:
     return lines
 
 
-def _probability(p: float, n: int) -> str:
-    """A posterior probability from n draws: two decimals, or a bound when every draw agrees."""
+def probability(p: float, n: int) -> str:
+    """A posterior probability estimated as a share `p` of `n` draws, as text: "> 0.999" / "< 0.001"
+    beyond three decimals; when every draw agrees (p = 1 or 0), the bound 1 − 1/n (or 1/n) rounded
+    outwards to three decimals ("> 0.997" from 400 draws); else two decimals, three where two would
+    print 0.00 or 1.00."""
     if p >= 1.0:
-        return f"> {1 - 1 / n:.3g}"
+        return "> " + _decimals(math.floor(1000 * (1 - 1 / n) + 1e-9) / 1000)
     if p <= 0.0:
-        return f"< {1 / n:.3g}"
-    for digits in (2, 3, 4):  # as many as it takes not to print 1.00 or 0.00
-        text = f"{p:.{digits}f}"
-        if 0 < float(text) < 1:
-            return text
-    return text
+        return "< " + _decimals(math.ceil(1000 / n - 1e-9) / 1000)
+    if p > 0.999:
+        return "> 0.999"
+    if p < 0.001:
+        return "< 0.001"
+    text = f"{p:.2f}"
+    return text if 0 < float(text) < 1 else f"{p:.3f}"
+
+
+def _decimals(x: float) -> str:
+    return f"{x:.3f}".rstrip("0").rstrip(".")
 
 
 def _range(lo, hi) -> str:
@@ -70,25 +78,46 @@ def _sig2(x) -> str:
     return f"{float(x):.2g}"
 
 
+def _n_draws(fit) -> int:
+    return fit.idata.posterior.sizes["chain"] * fit.idata.posterior.sizes["draw"]
+
+
+def synthetic_note(fit) -> str | None:
+    """The sentence that says the data are synthetic (`Fit.info["synthetic"]`, set by the demo), or None."""
+    source = fit.info.get("synthetic")
+    return None if not source else (f"These data are SYNTHETIC ({source}): the numbers below show what the "
+                                     "pipeline does, not a measurement of cilia.")
+
+
 def stiffness_sentences(fit) -> list[str]:
-    """One sentence per treatment: whether and how its cilia's own stiffness (k_cil at L_ref)
-    differs from the reference group's, with the posterior probability (`Fit.contrasts`)."""
-    n = fit.idata.posterior.sizes["chain"] * fit.idata.posterior.sizes["draw"]
-    L = fit.reference_length_um
-    lines = []
+    """The answer, one sentence per treatment: whether its cilia's own stiffness (k_cil at L_ref)
+    differs from the reference group's, with the posterior probability of what the sentence says
+    (`Fit.contrasts`); the one group's k_cil when there is no other; led by `synthetic_note`.
+    Group labels appear as the user wrote them."""
+    n, L = _n_draws(fit), fit.reference_length_um
+    where = f"(the cilium's own tip stiffness k_cil at L = {L:.3g} µm, trap removed)"
+    lines = [note] if (note := synthetic_note(fit)) else []
+    if len(fit.cohort.groups) == 1:
+        (r,) = fit.cilium_stiffness().table().query("parameter == 'cilium_k_pN_per_um'").itertuples()
+        return lines + [f"Only one treatment ({r.group}): its cilia's own tip stiffness k_cil at L = {L:.3g} µm is "
+                        f"{_sig2(r.q50)} pN/µm (90 % interval {_range(r.q05, r.q95)}, trap removed); there is no "
+                        "other treatment to compare it with."]
     for r in (r for r in fit.contrasts().rows() if r.parameter == "cilium_k_pN_per_um"):
-        ref = r.reference
-        numbers = f"median ratio {_sig2(r.q50)}, 90 % interval {_range(r.q05, r.q95)}"
-        where = f"(the cilium's own tip stiffness k_cil at L = {L:.3g} µm, trap removed)"
-        if r.direction == "unclear":
-            lines.append(f"The data do not tell whether {r.group}-treated cilia are stiffer or softer than {ref}: "
-                         f"{numbers}, probability stiffer {_probability(r.p_gt_1, n)} {where}.")
-            continue
-        softer = r.direction.endswith("lower")
-        word = ("probably " if r.direction.startswith("probably") else "") + ("softer" if softer else "stiffer")
-        prob = 1.0 - r.p_gt_1 if softer else r.p_gt_1
-        lines.append(f"{r.group.capitalize()}-treated cilia are {word} than {ref}: {numbers}, "
-                     f"probability {_probability(prob, n)} {where}.")
+        who, ref = f"{r.group}-treated cilia", r.reference
+        numbers = f"median ratio {_sig2(r.q50)}, 90 % interval {_range(r.q05, r.q95)} {where}"
+        if r.p_gt_1 == 0 and r.p_lt_1 == 0:
+            lines.append(f"{who} and {ref} cilia have the same stiffness in every posterior draw: the ratio is exactly "
+                         f"1 {where}, so the model gives them no difference.")
+        elif r.direction == "unclear":
+            lines.append(f"The data do not tell whether {who} are stiffer or softer than {ref}: {numbers}; "
+                         f"probability that they are stiffer: {probability(r.p_gt_1, n)}, softer: "
+                         f"{probability(r.p_lt_1, n)}.")
+        else:
+            word = "softer" if r.direction.endswith("lower") else "stiffer"
+            p = r.p_lt_1 if word == "softer" else r.p_gt_1
+            probably = "probably " if r.direction.startswith("probably") else ""
+            lines.append(f"{who} are {probably}{word} than {ref}: {numbers}; probability that {who} are {word}: "
+                         f"{probability(p, n)}.")
     return lines
 
 
@@ -117,28 +146,84 @@ def plain_lines(fit) -> list[str]:
         failed = ", ".join(c.name for c in fit.checks if not c.passed)
         lines.append(f"The sampler did NOT converge ({failed}): rerun with more warmup/samples before using any number.")
     table = fit.contraction()
-    for verdict in ("not identified: the posterior is the prior", "weakly identified"):
-        hit = table[table["verdict"] == verdict]
+    said = {
+        diagnostics.NOT_IDENTIFIED_WORDS: "Their intervals mostly restate the prior; do not read treatment effects "
+                                          "into them.",
+        diagnostics.WEAK_WORDS: "The prior still holds part of their posterior (contraction < 0.9): their medians are "
+                                "pulled towards the prior's, so read the intervals as prior-dependent bounds.",
+        diagnostics.PRIOR_WORDS: "Their prior alone already pins them down (it is that sharp against the default prior), "
+                                 "so the data have little left to add: their intervals are mostly the prior's, and no design "
+                                 "is needed to identify them.",
+        diagnostics.CALIBRATION_WORDS: "The bead calibration (--calibration) already pins k_T down, so the cilia have "
+                                       "little left to add: its interval is mostly the calibration's, and no design is needed "
+                                       "to identify it.",
+    }
+    for words, meaning in said.items():
+        hit = table[table["verdict"] == words]
         if len(hit):
             items = ", ".join(f"{r.parameter} ({r.group})" for r in hit.itertuples())
-            lines.append(f"{verdict.split(':')[0].capitalize()} by these data: {items}. "
-                         + ("Their intervals mostly restate the prior; do not read treatment effects into them."
-                            if verdict.startswith("not") else "The prior still holds part of their posterior (contraction < 0.9): "
-                               "their medians are pulled towards the prior's, so read the intervals as "
-                               "prior-dependent bounds."))
+            lines.append(f"{words.split(':')[0].capitalize()}: {items}. {meaning}")
     lines += coverage_lines(fit)
     lines += dominance_lines(fit)
     lines.append("When k_T dominates k_eff, MSD∞ ≈ 2k_BT/k_T mostly measures the trap, and the cilium's own parameters "
                  "are constrained only through the small length dependence of MSD∞ (docs/science.md §6).")
     if fit.comparison is not None:
-        best = fit.comparison.index[0]
-        second = fit.comparison.iloc[1] if len(fit.comparison) > 1 else None
-        if second is not None and second["elpd_diff"] < 2 * max(second["dse"], 1e-12):
-            lines.append(f"Model comparison (PSIS-LOO) ranks {best} first, but the next model ({fit.comparison.index[1]}) "
-                         "is within two standard errors: the data do not distinguish them.")
-        else:
-            lines.append(f"Model comparison (PSIS-LOO) prefers {best}.")
+        lines.append(comparison_line(fit))
     return lines
+
+
+def _converged_models(fit) -> dict[str, bool]:
+    return {fit.variant.name: fit.converged, **{k: bool(v["converged"]) for k, v in fit.others.items()}}
+
+
+def comparison_line(fit) -> str:
+    """The model comparison in words, over the converged variants only (an unconverged variant's
+    ELPD is not an estimate): which one PSIS-LOO prefers, or that the data do not distinguish the
+    first two."""
+    table, converged = fit.comparison, _converged_models(fit)
+    ranked = [m for m in table.index if converged.get(m)]
+    left_out = [m for m in table.index if not converged.get(m)]
+    excluded = (f" ({', '.join(left_out)} did NOT converge and {'is' if len(left_out) == 1 else 'are'} left out of "
+                "the ranking)" if left_out else "")
+    if not ranked:
+        return f"Model comparison (PSIS-LOO): no variant converged, so there is no ranking to read{excluded}."
+    best = ranked[0]
+    if len(ranked) == 1:
+        return f"Model comparison (PSIS-LOO): {best} is the only converged variant{excluded}."
+    second = ranked[1]
+    gap = float(table.loc[best, "elpd_loo"] - table.loc[second, "elpd_loo"])
+    se = float(table.loc[second, "dse"]) if best == table.index[0] else math.nan
+    if not math.isfinite(se):
+        return (f"Model comparison (PSIS-LOO) puts {best} first among the converged variants, {gap:.3g} ELPD above "
+                f"{second} (the standard error of that difference was computed against an unconverged variant and "
+                f"is not shown){excluded}.")
+    if gap < 2 * max(se, 1e-12):
+        return (f"Model comparison (PSIS-LOO) ranks {best} first, but the next model ({second}) is within two "
+                f"standard errors: the data do not distinguish them{excluded}.")
+    return f"Model comparison (PSIS-LOO) prefers {best}{excluded}."
+
+
+def trap_sentence(fit) -> str:
+    """How the fit models the trap stiffness k_T (one, one per calibrated session, or a session effect)."""
+    sessions = ", ".join(fit.cohort.sessions)
+    if fit.settings.calibrated:
+        return (f"Trap stiffness: one k_T per session ({sessions}), each with its bead calibration as prior "
+                "(--calibration), shared by the groups of that session.")
+    if fit.settings.session_effect:
+        return f"Trap stiffness: one k_T for all groups, scaled per session ({sessions}) by a random effect (--session-effect)."
+    return "Trap stiffness k_T is shared by all groups (one optical trap)."
+
+
+def lsq_assumptions(fit) -> str:
+    """What the paper-protocol least squares assume, and what that means for this cohort."""
+    text = ("It assumes one trap stiffness k_T for every cilium and exact lengths, with no priors"
+            + (" and no calibration" if fit.settings.calibrated else ""))
+    sessions = fit.cohort.sessions
+    if len(sessions) > 1 and (fit.settings.calibrated or fit.settings.session_effect):
+        return (f"{text}: it ignores this cohort's {len(sessions)} sessions ({', '.join(sessions)}), which the fit above "
+                "gives each its own k_T, so its estimates, standard errors and NO/not-identifiable flags describe that "
+                "simpler model, not the fit above.")
+    return text + "."
 
 
 def _group_sections(fit, pngs):
@@ -158,16 +243,16 @@ def _group_sections(fit, pngs):
 
 
 def _contrast_rows(fit):
-    n = fit.idata.posterior.sizes["chain"] * fit.idata.posterior.sizes["draw"]
+    n = _n_draws(fit)
     order = {name: i for i, name in enumerate([*quantities.STIFFNESS, *fit.variant.parameters])}
     groups = {g: i for i, g in enumerate(fit.cohort.groups)}
     rows = sorted(fit.contrasts().rows(), key=lambda r: (groups[r.group], order[r.parameter]))
-    return [dict(dataclasses.asdict(r), p=_probability(r.p_gt_1, n)) for r in rows]
+    return [dict(dataclasses.asdict(r), p=probability(r.p_gt_1, n)) for r in rows]
 
 
 def _stiffness_rows(fit):
     table = fit.cilium_stiffness().table()
-    return [dict(group=g, **{r.quantity: r for r in rows.itertuples()}) for g, rows in table.groupby("group", sort=False)]
+    return [dict(group=g, **{r.parameter: r for r in rows.itertuples()}) for g, rows in table.groupby("group", sort=False)]
 
 
 def _meaning_rows(fit):
@@ -176,10 +261,17 @@ def _meaning_rows(fit):
 
 
 def _comparison_rows(fit):
+    """The PSIS-LOO table, converged variants first; an unconverged one is flagged and gets no rank
+    and no stacking weight (weights are shown only when every variant converged)."""
     if fit.comparison is None:
         return None
-    conv = {fit.variant.name: fit.converged, **{k: v["converged"] for k, v in fit.others.items()}}
-    return [dict(model=name, **row, converged="yes" if conv.get(name) else "NO") for name, row in fit.comparison.to_dict("index").items()]
+    converged = _converged_models(fit)
+    table = fit.comparison.to_dict("index")
+    order = sorted(table, key=lambda m: not converged.get(m))  # stable: ArviZ's order within each
+    rank = {m: i for i, m in enumerate(m for m in order if converged.get(m))}
+    weights = all(converged.get(m) for m in table)
+    return [dict(table[m], model=m, rank=rank.get(m, "—"), weight=table[m]["weight"] if weights else math.nan,
+                 converged="yes" if converged.get(m) else "NO — left out of the ranking") for m in order]
 
 
 def _prior_rows(fit):
@@ -235,7 +327,9 @@ def render(fit, pngs: dict[str, bytes] | None = None) -> str:
         reference=fit.reference,
         n_cilia=len(fit.cohort.length_um),
         plain=plain_lines(fit),
-        answers=stiffness_sentences(fit),
+        synthetic=synthetic_note(fit),
+        answers=[line for line in stiffness_sentences(fit) if line != synthetic_note(fit)],
+        trap_sentence=trap_sentence(fit),
         reference_length_um=fit.reference_length_um,
         stiffness=_stiffness_rows(fit),
         stiffness_figure=png_base64(pngs["cilium_stiffness_vs_length"]) if "cilium_stiffness_vs_length" in pngs else None,
@@ -246,6 +340,7 @@ def render(fit, pngs: dict[str, bytes] | None = None) -> str:
         contrasts=_contrast_rows(fit),
         contrast_figure=png_base64(pngs["contrasts"]) if "contrasts" in pngs else None,
         lsq=fit.lsq.to_dict("records"),
+        lsq_assumptions=lsq_assumptions(fit),
         comparison=_comparison_rows(fit),
         comparison_figure=png_base64(pngs["model_comparison"]) if "model_comparison" in pngs else None,
         checks=fit.checks,
