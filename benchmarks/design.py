@@ -31,7 +31,7 @@ import jaxcilia as jc  # noqa: E402
 from jaxcilia import units  # noqa: E402
 from jaxcilia.analysis import FitOptions, fit_axis  # noqa: E402
 from jaxcilia.inference import design as D  # noqa: E402
-from jaxcilia.inference.diagnostics import verdict  # noqa: E402
+from jaxcilia.inference.diagnostics import IDENTIFIED_WORDS, verdict  # noqa: E402
 
 OUT = pathlib.Path(__file__).resolve().parent / "out"
 DESIGNS = {
@@ -109,7 +109,7 @@ def report_validation(t: pd.DataFrame):
                 realised_coverage=("covered", "mean"))
     agg["sd_ratio"] = agg.predicted_sd_log / agg.realised_sd_log
     print(agg.to_string(float_format=lambda x: f"{x:.3g}"))
-    ident = agg[agg.predicted_verdict == "identified"]
+    ident = agg[agg.predicted_verdict == IDENTIFIED_WORDS]
     within = float(np.mean(np.abs(ident.sd_ratio - 1) <= 0.25)) if len(ident) else float("nan")
     agree = float(np.mean(t.predicted_verdict.str.split(":").str[0] == t.realised_contraction.map(verdict).str.split(":").str[0]))
     print(f"\nidentified parameters with predicted sd within 25 % of realised: {within:.2f} of {len(ident)}"

@@ -53,7 +53,7 @@ def test_laplace_sd_halves_with_four_times_the_cilia():
 
 def test_identified_where_data_dominate_and_grid_agrees_with_laplace():
     t = D.design(dataclasses.replace(CLASSICAL, n_per_group=400.0)).set_index("parameter")
-    assert (t.verdict == "identified").all()
+    assert (t.verdict == "identified by the data").all()
     np.testing.assert_allclose(t.posterior_sd_log, t.laplace_sd_log, rtol=0.1)
 
 
