@@ -5,7 +5,9 @@
 Runs each notebook in a fresh kernel as tests/test_notebooks.py does (nbclient; cwd =
 notebooks/, JAX_PLATFORMS=cpu, JAXCILIA_CACHE_DIR=<repo>/.jax_cache, PYTHONPATH=<repo> so the
 kernel imports this checkout's jaxcilia), one at a time, except that matplotlib uses the inline
-backend (the tests use Agg, under which `plt.show()` records no figure). A notebook is
+backend (the tests use Agg, under which `plt.show()` records no figure) and tqdm's warning that
+ipywidgets is missing is silenced (tests/test_notebooks.py refuses saved warnings and paths of
+the machine). A notebook is
 written back only when every cell ran without error; volatile metadata (per-cell execution
 timings) is dropped so reruns give small diffs. Prints each notebook's wall time and size.
 Exit status 1 when any notebook failed.
@@ -30,6 +32,8 @@ def _environment():
     os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"  # figures kept as PNG
     os.environ.setdefault("JAXCILIA_CACHE_DIR", str(ROOT / ".jax_cache"))
     os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+    # tqdm.auto (imported by numpyro) warns in a kernel without ipywidgets, naming its own path
+    os.environ["PYTHONWARNINGS"] = "ignore:IProgress not found"
 
 
 def _strip_volatile(nb):

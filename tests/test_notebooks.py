@@ -2,6 +2,7 @@
 is committed with its outputs (`scripts/execute_notebooks.py` writes them)."""
 
 import pathlib
+import re
 
 import nbformat
 import pytest
@@ -9,6 +10,9 @@ from nbclient import NotebookClient
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+MACHINE_PATH = re.compile(r"(?<![\w.~])/(?:tmp|work|home|root|Users|private|var/folders|opt)/")
+"""An absolute path of the machine a notebook ran on (a temporary folder, a checkout, a venv)."""
+WARNING = re.compile(r"\b\w*Warning: ")
 
 
 def _code_cells(nb):
@@ -28,6 +32,12 @@ def test_notebook_committed_with_outputs(path):
     assert any(cell.get("outputs") for cell in cells), f"{path.name}: committed without outputs"
     errors = [out for cell in cells for out in cell.get("outputs", []) if out.get("output_type") == "error"]
     assert not errors, f"{path.name}: committed with an error output ({errors[0]['ename']})"
+    for i, cell in enumerate(cells, 1):
+        for out in cell.get("outputs", []):
+            text = "".join(out.get("text", "")) + "".join(out.get("data", {}).get("text/plain", ""))
+            text += "".join(out.get("data", {}).get("text/html", ""))
+            assert not MACHINE_PATH.search(text), f"{path.name}: cell [{i}] shows a path of this machine: {text[:200]!r}"
+            assert not WARNING.search(text), f"{path.name}: cell [{i}] was saved with a warning: {text[:200]!r}"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
