@@ -4,8 +4,8 @@ At the fit's own values (`sequential.fitted_design`: posterior medians, measured
 σ_L and MSD∞ error), trap stiffness × cilia per group (`K_T_PN_PER_UM` × `N_PER_GROUP`) are
 scanned and, per weak or unidentified parameter, the smallest cohort (then the k_T nearest the
 fitted one) whose expected contraction reaches the identified mark is named. A parameter the
-fit's prior already pins down (its prior draws' contraction against the default prior ≥
-`diagnostics.IDENTIFIED`, e.g. a calibrated k_T) is "known from the prior": more cilia would
+fit's prior already pins down (`diagnostics.verdict`: its prior draws' contraction against the
+default prior ≥ `diagnostics.IDENTIFIED`, e.g. a calibrated k_T) is "known from the prior": more cilia would
 not help, and no design is offered. The scan uses the Laplace approximation (fast enough for a
 report); it is optimistic where a likelihood flattens, so the advice is a lower bound on the
 cohort needed — check the named design with `jaxcilia design` (grid method).
@@ -17,7 +17,6 @@ import numpy as np
 import pandas as pd
 
 from .. import diagnostics
-from ..model import PRIORS
 from .sequential import fitted_design
 from .table import evaluate_many
 from .verdict import KNOWN
@@ -43,7 +42,7 @@ def advice(fit) -> pd.DataFrame:
     for r in weak.itertuples():
         row = dict(group=r.group, parameter=r.parameter, contraction=r.contraction, status="no design",
                    k_T_pN_per_um=np.nan, n_per_group=np.nan, expected_contraction=np.nan)
-        if 1.0 - r.prior_sd_log**2 / PRIORS[r.parameter].sigma_log ** 2 >= diagnostics.IDENTIFIED:  # the fit's prior draws
+        if not diagnostics.needs_design(r.verdict):  # known from the fit's prior (`diagnostics.verdict`)
             row["status"] = KNOWN
         else:
             hit = next(((k, n, t[(r.group, r.parameter)]) for (k, n), t in zip(grid, tables)

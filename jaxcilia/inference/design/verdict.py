@@ -31,8 +31,8 @@ FLAT_RATIO = 2.0
 BAND_TAIL = 0.025
 """Each tail of the binomial band of the predicted coverage (a 95 % band)."""
 
-KNOWN = "known from the prior"
-NOT_IDENTIFIED = "not identified: the posterior is the prior"
+KNOWN = diagnostics.PRIOR_WORDS
+NOT_IDENTIFIED = diagnostics.NOT_IDENTIFIED_WORDS
 MISLEADING = "not identified: the fit would report this parameter, but its interval would miss the truth in most studies"
 
 
