@@ -224,7 +224,7 @@ def test_a_bad_multiprocess_environment_is_refused_before_joining(case, tmp_path
 
 # --- simulate dpd: ranks and launcher; checkpoint side files; no bar off a terminal ----------
 
-lammps = pytest.importorskip("jaxcilia.lammps")
+from jaxcilia import lammps  # noqa: E402 (importable without LAMMPS; runs need it)
 DPD = ["simulate", "dpd", "--samples", "20", "--every", "5", "--segments", "2", "--length-um", "3"]
 
 
