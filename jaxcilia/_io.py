@@ -233,9 +233,21 @@ def _take_exclusive(path: pathlib.Path, lock: pathlib.Path) -> int:
                 raise _in_use(path, lock) from None
             lock.unlink(missing_ok=True)  # stale: its run was killed
             continue
-        os.write(fd, _record().encode())
-        return fd
+        return _with_record(fd, lock)
     raise _in_use(path, lock)
+
+
+def _with_record(fd: int, lock: pathlib.Path) -> int:
+    """`fd` of the held, empty `lock` with this run's record written; on a failed write (a full
+    disk) the lock is released and its file removed."""
+    try:
+        os.write(fd, _record().encode())
+    except OSError:
+        with contextlib.suppress(OSError):
+            lock.unlink()
+        os.close(fd)
+        raise
+    return fd
 
 
 def _take(path: pathlib.Path, lock: pathlib.Path) -> int:
@@ -255,12 +267,12 @@ def _take(path: pathlib.Path, lock: pathlib.Path) -> int:
                 lock.unlink(missing_ok=True)
             return _take_exclusive(path, lock)
         try:
-            if os.stat(lock).st_ino == os.fstat(fd).st_ino:
-                os.ftruncate(fd, 0)
-                os.write(fd, _record().encode())
-                return fd
+            same = os.stat(lock).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:
-            pass
+            same = False
+        if same:
+            os.ftruncate(fd, 0)
+            return _with_record(fd, lock)
         os.close(fd)  # the holder removed the lock file as we opened it: take a fresh one
 
 
