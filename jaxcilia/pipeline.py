@@ -22,7 +22,7 @@ from .traces import SUFFIXES
 
 TRACE_SUFFIXES = tuple(s for s in SUFFIXES if s != ".csv")
 """The demo's trace files: every format but CSV, whose traces carry no metadata without a manifest."""
-SYNTHETIC = "the bundled traces of jaxcilia/data, simulated by scripts/make_bundled_data.py"
+SYNTHETIC = "the bundled traces of data/, simulated by scripts/make_bundled_data.py"
 """`Fit.info["synthetic"]` of a demo on bundled traces (`bundled`): the report then says its data are synthetic."""
 
 
