@@ -1,13 +1,12 @@
 """Builder: exact discrete-chain statics vs eq 1a, the uncoupled bundle vs n·p·k_BT, rest state."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxcilia import params
-from jaxcilia.cgmodel import CGConfig, build, chain_tip_stiffness, discretisation_factor
-from jaxcilia.cgmodel._langevin import bonded_energy, bonded_forces
+from jaxcilia.cgmodel import CGConfig, build, chain_tip_stiffness, discretisation_factor, modes
+from jaxcilia.cgmodel._langevin import bonded_forces
 from jaxcilia.errors import InputError
 from jaxcilia.models import cantilever, shell
 
@@ -18,22 +17,10 @@ def _cilium(L, n_shells, k_T=0.0):
 
 
 def _static_tip_stiffness(model):
-    """Tip-centroid stiffness from the Hessian of the bonded energy (linear response), pN/µm."""
-    mobile = np.flatnonzero(np.asarray(model.system.inv_mass) > 0)
-    R0 = model.positions
-
-    def energy(x):
-        R = R0.at[mobile].set(x.reshape(-1, 3))
-        return bonded_energy(model, R)
-
-    with jax.numpy_dtype_promotion("standard"):
-        H = jax.hessian(energy)(R0[mobile].ravel())
-    f = np.zeros((len(mobile), 3))
-    tip_rows = np.searchsorted(mobile, np.asarray(model.tip))
-    f[tip_rows, 0] = 1.0 / len(tip_rows)
-    u = np.linalg.solve(np.asarray(H), f.ravel()).reshape(-1, 3)
-    k = 1.0 / np.mean(u[tip_rows, 0])
-    return float(model.units.stiffness_pN_per_um_of(k))
+    """Tip-centroid stiffness k_BT/⟨δx²⟩ (linear response: ⟨δx²⟩ = k_BT·cᵀH⁻¹c, the overdamped
+    modes' tip autocorrelation at t = 0), pN/µm."""
+    m = modes(model)
+    return float(m.kbt_pN_um / m.tip_autocorrelation_um2(0.0))
 
 
 def test_discretisation_factor_gives_eq1a_and_tends_to_one():
@@ -84,3 +71,31 @@ def test_bad_configuration_is_refused():
         CGConfig(solvent="vacuum")
     with pytest.raises(InputError, match="J_pN_um_per_rad"):
         build(params.Cilium(basal_body=params.BasalBody(J_pN_um_per_rad=10.0)))
+
+
+def test_cell_bead_drag_is_the_cells_own_and_length_independent():
+    """Cortex/bilayer vertices 3πηa, cytoplasmic-MT beads ζ⊥(η, ℓ, R)·ℓ_seg (docs/science.md §5.5):
+    the same at L = 2 and 10 µm, while the doublet beads' drag follows γ₀(L)·b/n."""
+    from jaxcilia.cgmodel import TYPE_NAMES, cell_bead_drag
+    from jaxcilia.models import hydro
+
+    config = CGConfig(n_segments=3)
+    built = [build(_cilium(L, 9, 15.5), config) for L in (2.0, 10.0)]
+    species = np.asarray(built[0].system.species)
+    mobile = np.asarray(built[0].system.inv_mass) > 0
+    c = _cilium(2.0, 9, 15.5)
+    eta = float(c.fluid.viscosity_pN_s_per_um2)
+    for name in ("cortex", "membrane", "mt"):
+        sel = mobile & (species == TYPE_NAMES.index(name))
+        drags = [np.asarray(m.friction)[sel] for m in built]  # k_BT·τ/r_c²: the units follow the fluid only
+        assert sel.any() and np.ptp(drags[0]) == 0.0
+        np.testing.assert_allclose(drags[0], drags[1], rtol=1e-12)
+    sheet = np.asarray(built[0].friction)[species == TYPE_NAMES.index("cortex")]
+    assert sheet[0] == pytest.approx(float(built[0].units.friction(3.0 * np.pi * eta * config.sheet_spacing_um)),
+                                     rel=1e-12)
+    mt_segment = 0.3  # any segment: the MT drag is linear in it
+    assert float(cell_bead_drag(c, config, mt_segment)[TYPE_NAMES.index("mt")]) == pytest.approx(
+        float(hydro.rft_drag_per_length(eta, config.mt_length_um, c.shell.radius_um)) * mt_segment, rel=1e-12)
+    doublet = mobile & (species == TYPE_NAMES.index("doublet"))
+    ratio = np.asarray(built[1].friction)[doublet][0] / np.asarray(built[0].friction)[doublet][0]
+    assert ratio > 3.0  # γ₀(L)·b/n: b grows 5×, γ₀ falls with ln L

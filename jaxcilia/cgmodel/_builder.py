@@ -32,15 +32,18 @@ What is built (positions in µm, then mapped by `DPDUnits`; docs/science.md §5.
   anchored at their rest positions (the offset d of eq 2 drops out).
 - **Solvent**: `"dpd"` fills the box with Groot–Warren water (ρ = 3, a = 25, γ = 4.5) that
   acts on every bead; `"implicit"` has no water: every bead has its own Langevin friction
-  (the doublets' from the drag per length γ₀, `models.cilium.drag_per_length`) and is
-  integrated by `jaxcilia.cgmodel.langevin_step` (BAOAB). A doublet bead carries the drag
+  (the doublets' from the drag per length γ₀, `models.cilium.drag_per_length`; the cortex,
+  bilayer and cytoplasmic-MT beads' from their own size, `cell_bead_drag`, independent of the
+  cilium's length) and is integrated by `jaxcilia.cgmodel.langevin_step` (BAOAB, or Brownian
+  dynamics with `dynamics="overdamped"`). A doublet bead carries the drag
   f_N·γ₀b/n of its segment, its tip bead half that (the tip bead ends the chain, so it stands
   for half a segment), with f_N = `chain_drag_factor`: the factor that makes the clamped
   chain's slowest relaxation time the continuum's ζL⁴/(EI·C₁⁴) exactly (1.32× with the full
   drag on every bead at 8 bonds); with a tip trap it stays within 1 % (measured in the tests).
   Bead masses are numerical
   (statics do not depend on them): implicit solvent picks them so the trapped tip mode is
-  critically damped, and the step from the fastest bonded frequency.
+  critically damped, and the step from the fastest bonded frequency; the overdamped dynamics
+  has none (its step is 1/λ_max of the linearised model, `fastest_rate`).
 
 `base="fixed"` replaces the whole cell by two fixed beads per doublet (an ideally clamped
 cantilever, for the physics checks).
@@ -94,8 +97,11 @@ class CGConfig(eqx.Module):
         link_k_factor: doublet bonds and ring links as a multiple of the chain's fastest
             bending stiffness 16K/b² (so they limit the step no more than bending does).
         water_density, dt_dpd: DPD water number density (r_c⁻³) and step (τ).
-        step_safety: ω_max·dt of the implicit step (BAOAB is stable below 2, exact for
-            harmonic configurations).
+        dynamics: "inertial" (BAOAB with the numerical bead masses) or "overdamped" (Brownian
+            dynamics, no masses: the physical dynamics, docs/science.md §5.5); implicit solvent only.
+        step_safety: ω_max·dt of the inertial implicit step, λ_max·dt of the overdamped one
+            (λ_max the fastest rate of the linearised model; both are stable below 2 and exact
+            for harmonic configurations).
         dpd_step_safety: ω_max·dt of the structure in DPD water (velocity Verlet samples
             stiff modes with an O((ω dt)²) bias, so smaller), met by raising the bead mass.
         body_friction_factor: the basal body's thermostat friction as a multiple of its Stokes
@@ -107,6 +113,7 @@ class CGConfig(eqx.Module):
 
     n_segments: int = eqx.field(static=True, default=8)
     solvent: str = eqx.field(static=True, default="implicit")
+    dynamics: str = eqx.field(static=True, default="inertial")
     base: str = eqx.field(static=True, default="cell")
     persistence_um: float | None = eqx.field(static=True, default=None)
     length_unit_um: float = eqx.field(static=True, default=0.5)
@@ -139,6 +146,10 @@ class CGConfig(eqx.Module):
     def __check_init__(self):
         if self.solvent not in ("implicit", "dpd"):
             raise InputError(f"solvent: expected 'implicit' or 'dpd', got {self.solvent!r}")
+        if self.dynamics not in ("inertial", "overdamped"):
+            raise InputError(f"dynamics: expected 'inertial' or 'overdamped', got {self.dynamics!r}")
+        if self.dynamics == "overdamped" and self.solvent != "implicit":
+            raise InputError("dynamics: 'overdamped' needs solvent='implicit' (DPD water is inertial)")
         if self.base not in ("cell", "fixed"):
             raise InputError(f"base: expected 'cell' or 'fixed', got {self.base!r}")
         if self.n_segments < 2:
@@ -162,6 +173,7 @@ class CGCilium(eqx.Module):
         k_trap: trap stiffness k_T, k_BT/r_c².
         kT_body: basal-body temperature T_bb/T_bath.
         solvent: "implicit" or "dpd".
+        dynamics: "inertial" or "overdamped" (`CGConfig.dynamics`).
         bending_term, trap_term: positions in `system.bonded` of the doublets' `CosineAngles`
             and of the trap's `Tethers`.
     """
@@ -177,6 +189,7 @@ class CGCilium(eqx.Module):
     k_trap: jax.Array
     kT_body: jax.Array
     solvent: str = eqx.field(static=True)
+    dynamics: str = eqx.field(static=True, default="inertial")
     bending_term: int = eqx.field(static=True, default=1)
     trap_term: int = eqx.field(static=True, default=-1)
 
@@ -230,6 +243,21 @@ def chain_drag_factor(n_joints):
     return float(lam / float(hydro.cantilever_roots(1)[0]) ** 4)
 
 
+def cell_bead_drag(cilium: Cilium, config: CGConfig, mt_segment_um):
+    """Langevin drag of each cell bead type from its own size and the fluid, pN·s/µm (docs/science.md §5.5).
+
+    Cortex and bilayer vertices: Stokes spheres of diameter the lattice spacing a, 3πηa.
+    Cytoplasmic-MT beads: a segment of a rod of the MT's full length ℓ (`mt_length_um`) and
+    radius R (`shell.radius_um`), ζ⊥(η, ℓ, R)·`mt_segment_um` (resistive-force theory,
+    `hydro.rft_drag_per_length`; the segment is the modelled chain's, body to cortex). None
+    depends on the cilium's length. Returns {type: drag}.
+    """
+    eta = cilium.fluid.viscosity_pN_s_per_um2
+    sheet = 3.0 * jnp.pi * eta * config.sheet_spacing_um
+    mt = hydro.rft_drag_per_length(eta, config.mt_length_um, cilium.shell.radius_um) * mt_segment_um
+    return {CORTEX: sheet, MEMBRANE: sheet, MT: mt}
+
+
 def doublet_persistence_um(cilium: Cilium, config: CGConfig):
     """Persistence length of one doublet: the constant, or the shell model's p(L) (eqs 5, 30), µm."""
     if config.persistence_um is not None:
@@ -274,7 +302,8 @@ def _sheet_terms(sheet, idx, spacing, config, kappa):
 
 
 def _cell(parts, c, config, units, chains):
-    """Basal body beads, cytoplasmic MTs, cortex and bilayer; returns (body members, terms, rim)."""
+    """Basal body beads, cytoplasmic MTs, cortex and bilayer; returns (body members, terms, rim,
+    MT segment length µm)."""
     R_bb = config.body_radius_um
     centre = np.array([0.0, 0.0, _body_centre_z_um(config)])
     a = config.sheet_spacing_um
@@ -312,7 +341,7 @@ def _cell(parts, c, config, units, chains):
               CosineAngles(jnp.asarray(np.concatenate([geo.chain_triples(m) for m in mt_chains])), K_mt)]
     members = np.concatenate([sphere, chains[:, :2].ravel(), np.concatenate(clamps)])
     rim = np.concatenate([cortex[sheet["outer"]], membrane[sheet["outer"]]])
-    return members, terms, rim
+    return members, terms, rim, mt_len_um / config.mt_segments
 
 
 def _pair_table():
@@ -359,13 +388,15 @@ def _stokes(units, fluid, radius_um):
             units.rot_friction(8.0 * jnp.pi * eta * radius_um**3))
 
 
-def build(cilium: Cilium, config: CGConfig = CGConfig()) -> CGCilium:
+def build(cilium: Cilium, config: CGConfig = CGConfig(), external=None) -> CGCilium:
     """Build the coarse-grained cilium of `cilium` (see the module docstring).
 
     Arguments:
         cilium: the shared parameter tree (length, shell material, basal-body temperature,
             trap stiffness, fluid, drag per length).
         config: a `CGConfig`.
+        external: an optional body force `f(R, t) → (N, 3)` in DPD units (`DPDSystem.external`:
+            e.g. `jaxcilia.dpd.ConstantForce`), added to every step's force in either solvent.
 
     Returns:
         A `CGCilium`.
@@ -403,9 +434,9 @@ def build(cilium: Cilium, config: CGConfig = CGConfig()) -> CGCilium:
         links = np.unique(np.sort(links, axis=1), axis=0)
         chord = units.length(2.0 * ring_um * math.sin(math.pi * hop / n_d))
         terms.append(HarmonicBonds(jnp.asarray(links), k_bond, chord))
-    members, rim = None, np.zeros(0, dtype=np.int64)
+    members, rim, mt_segment_um = None, np.zeros(0, dtype=np.int64), None
     if config.base == "cell":
-        members, cell_terms, rim = _cell(parts, c, config, units, chains)
+        members, cell_terms, rim, mt_segment_um = _cell(parts, c, config, units, chains)
         terms += cell_terms
     fixed = members if members is not None else chains[:, :2].ravel()
 
@@ -439,6 +470,9 @@ def build(cilium: Cilium, config: CGConfig = CGConfig()) -> CGCilium:
         masses = np.where(is_doublet, m_d, max(m_d, lam_c * (dt_d / config.step_safety) ** 2))
         friction = np.full(n_struct, float(gamma_bead))
         friction[is_doublet] *= chain_drag_factor(n_seg)
+        if config.base == "cell":
+            for kind, zeta in cell_bead_drag(c, config, mt_segment_um).items():
+                friction[types == kind] = float(units.friction(zeta))
         # the tip bead is half a segment: half the drag, and half the mass (m/ζ stays uniform
         # along the chain, so the chain's modes stay those of the overdamped problem)
         friction[tip], masses[tip] = 0.5 * friction[tip], 0.5 * masses[tip]
@@ -465,9 +499,15 @@ def build(cilium: Cilium, config: CGConfig = CGConfig()) -> CGCilium:
                            kT=units.temperature(c.basal_body.temperature_K, c.fluid.temperature_K),
                            friction=gt, rot_friction=gr)
     system = DPDSystem(_pair_table(), box=box, species=jnp.asarray(types), inv_mass=jnp.asarray(inv_mass),
-                       dt=dt if config.solvent == "dpd" else 1.0, bonded=tuple(terms), body=body)
-    return CGCilium(system=system, positions=R, tip=jnp.asarray(tip), friction=jnp.asarray(friction),
-                    dt=jnp.asarray(dt), units=units, length_um=jnp.asarray(L_um), k_cilium=jnp.asarray(k_cil),
-                    k_trap=jnp.asarray(k_T),
-                    kT_body=units.temperature(c.basal_body.temperature_K, c.fluid.temperature_K),
-                    solvent=config.solvent, bending_term=1, trap_term=trap_term)
+                       dt=dt if config.solvent == "dpd" else 1.0, bonded=tuple(terms), body=body,
+                       external=external)
+    model = CGCilium(system=system, positions=R, tip=jnp.asarray(tip), friction=jnp.asarray(friction),
+                     dt=jnp.asarray(dt), units=units, length_um=jnp.asarray(L_um), k_cilium=jnp.asarray(k_cil),
+                     k_trap=jnp.asarray(k_T),
+                     kT_body=units.temperature(c.basal_body.temperature_K, c.fluid.temperature_K),
+                     solvent=config.solvent, dynamics=config.dynamics, bending_term=1, trap_term=trap_term)
+    if config.dynamics == "overdamped":
+        from ._linear import fastest_rate  # the linearised model needs the built one
+
+        model = eqx.tree_at(lambda m: m.dt, model, jnp.asarray(config.step_safety / fastest_rate(model)))
+    return model

@@ -33,8 +33,13 @@ def tip_displacement(model: CGCilium, position):
 
 
 def _observe(model, state):
-    temp = (body_kinetic_temperature(model.system.body, state.body) if model.system.body is not None
-            else jnp.zeros((), jnp.float64))
+    """Tip displacement and the body's kinetic k_BT (0 without a body, NaN when overdamped: no inertia)."""
+    if model.system.body is None:
+        temp = jnp.zeros((), jnp.float64)
+    elif model.dynamics == "overdamped":
+        temp = jnp.full((), jnp.nan)
+    else:
+        temp = body_kinetic_temperature(model.system.body, state.body)
     return tip_displacement(model, state.position), temp
 
 
