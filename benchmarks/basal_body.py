@@ -14,7 +14,8 @@ lengths 2, 4, 7, 10 µm at the default and at the "hot regime" (friction × 1000
 × 0.01). `sim` runs the hot regime at the four lengths (vmapped, `cgmodel.run_batch`) and
 prints tip MSD∞ ± block se and body kinetic T ± block se against the exact values.
 
-Measured 2026-12-16 on the shared 2-core CPU (load average ≈ 10), T_bb = 30 × bath:
+Measured 2026-12-16 on the shared 2-core CPU (load average ≈ 10), T_bb = 30 × bath, with the
+earlier builder (cell beads carrying a doublet segment's drag γ₀(L)·b/n, superseded):
 
 - exact (1265 s wall, defaults), L = 2 µm, T_kin/T_bb | T_conf (translation, rotation) / T_bath |
   tip MSD∞ hot/bath: friction ×1 0.209 | 5.7, 5.5 | 1.305; ×10 0.666 | 20.9, 20.0 | 2.21;
@@ -27,6 +28,14 @@ Measured 2026-12-16 on the shared 2-core CPU (load average ≈ 10), T_bb = 30 ×
 - sim --samples 1000 --every 100 (4 runs × 110 000 steps, 841 s wall, 523 run-steps/s): hot
   regime MSD∞ 18.4 ± 1.8, 14.4 ± 0.7, 10.7 ± 0.3, 8.63 ± 0.27 ×1e-4 µm² (exact within 1.4σ);
   body T_kin/T_bath 30.1 ± 0.4, 29.6 ± 0.5, 30.6 ± 0.3, 29.9 ± 0.5; slope −0.90 ± 0.09 ×1e-4 µm²/µm.
+
+Measured 2026-12-18 (issue 28: the cell beads' drag from their own size, docs/science.md §5.5;
+shared 2-core CPU, load average ≈ 20), `exact --frictions 1 10 1000`, L = 2 µm, T_bb = 30 × bath:
+mobile cell beads Σζ = 580 (axoneme 10.8), two-bath estimate 1.32 × bath. Inertial: friction × 1
+T_kin/T_bb 0.090 | T_conf 1.87, 1.60 | ratio 1.050; × 10 0.397 | 7.27, 5.65 | 1.356 (the run was
+cut at 30 min there). `--dynamics overdamped`: × 1 T_conf 2.68, 2.38 | 1.029; × 10 8.13, 6.30 |
+1.233; × 1000 28.15, 27.72 | 2.490. Bath MSD∞ 5.239e-4 µm². Each cell-model build and Hessian
+compile took ~5 min at that load; the full default sweep does not fit the shared machine.
 """
 
 import argparse
@@ -46,10 +55,14 @@ BATH_K = 312.15
 REGIME = dict(friction=1000.0, coupling=0.01)
 
 
+DYNAMICS = "inertial"
+
+
 def config(friction=1.0, mass=1.0, coupling=1.0):
-    """CGConfig with the body's friction, mass and attachment stiffnesses scaled."""
+    """CGConfig with the body's friction, mass and attachment stiffnesses scaled (`--dynamics`)."""
     d = cgmodel.CGConfig()
-    return cgmodel.CGConfig(body_friction_factor=friction, body_mass_factor=mass, mt_stiffness_factor=coupling,
+    return cgmodel.CGConfig(dynamics=DYNAMICS, body_friction_factor=friction, body_mass_factor=mass,
+                            mt_stiffness_factor=coupling,
                             sheet_bond_k=d.sheet_bond_k * coupling, area_k=d.area_k * coupling,
                             coupling_k=d.coupling_k * coupling, rim_k=d.rim_k * coupling)
 
@@ -79,20 +92,26 @@ def _exact(a):
     base = cgmodel.build(cilium(a.length, hot), config())
     print(f"# L = {a.length} µm, T_bb = {hot} × bath; build {time.time() - t0:.0f} s")
     gamma_bb = float(base.system.body.friction)
-    print(f"# body Stokes friction Γ_t = {gamma_bb:.3g}, mobile bead friction Σζ = "
-          f"{float(np.sum(np.asarray(base.friction)[np.asarray(base.system.inv_mass) > 0])):.3g} (k_BT·τ/r_c²)")
+    mobile = np.asarray(base.system.inv_mass) > 0
+    cell = mobile & (np.asarray(base.system.species) != cgmodel.TYPE_NAMES.index("doublet"))
+    zeta = np.asarray(base.friction)
+    sum_cell, sum_axo = float(np.sum(zeta[cell])), float(np.sum(zeta[mobile & ~cell]))
+    print(f"# {DYNAMICS} dynamics; body Stokes friction Γ_t = {gamma_bb:.3g}; mobile cell beads (cortex, bilayer, "
+          f"cytoplasmic MTs) Σζ = {sum_cell:.3g}, axoneme beads {sum_axo:.3g} (k_BT·τ/r_c²); two-bath estimate "
+          f"(Γ_t T_bb + Σζ_cell T)/(Γ_t + Σζ_cell) = {(gamma_bb * hot + sum_cell) / (gamma_bb + sum_cell):.3g} × bath")
     implied = []
     for f in a.frictions:
         s = cgmodel.linear_statistics(rescale_body(base, friction=f))
         _row(f"friction × {f:g}", base, s, hot)
-        implied.append((f, f * gamma_bb * (hot - s.body_kT) / (s.body_kT - 1.0)))
-    for m in a.masses:
+        T = s.body_kT if DYNAMICS == "inertial" else s.body_position_var / s.body_position_var_bath
+        implied.append((f, f * gamma_bb * (hot - T) / (T - 1.0)))
+    for m in a.masses if DYNAMICS == "inertial" else ():  # an overdamped body has no mass
         _row(f"mass × {m:g}", base, cgmodel.linear_statistics(rescale_body(base, mass=m)), hot)
     for k in a.couplings:
         model = cgmodel.build(cilium(a.length, hot), config(coupling=k))
         _row(f"attachments × {k:g}", model, cgmodel.linear_statistics(model), hot)
     print("# two-bath oscillator: γ_s = γ_bb (T_bb − T)/(T − T_bath) implied by each friction point "
-          "(constant if the model holds): " + ", ".join(f"×{f:g}: {g:.3g}" for f, g in implied))
+          "(T kinetic; configurational, translation, when overdamped; constant if the model holds): " + ", ".join(f"×{f:g}: {g:.3g}" for f, g in implied))
     for name, kw in (("default", {}), ("hot regime", REGIME)):
         for L in a.lengths:
             model = cgmodel.build(cilium(L, hot), config(**kw))
@@ -122,7 +141,10 @@ def _sim(a):
 
 
 def main(argv=None):
+    global DYNAMICS
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dynamics", choices=["inertial", "overdamped"], default="inertial",
+                   help="the implicit-solvent dynamics (overdamped: Brownian, no masses)")
     sub = p.add_subparsers(dest="cmd", required=True)
     e = sub.add_parser("exact")
     e.add_argument("--length", type=float, default=2.0)
@@ -142,6 +164,7 @@ def main(argv=None):
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--check", action="store_true", help="also print the exact (Lyapunov) values")
     a = p.parse_args(argv)
+    DYNAMICS = a.dynamics
     {"exact": _exact, "sim": _sim}[a.cmd](a)
     return 0
 

@@ -109,13 +109,15 @@ def paper_theta():
               f"msd_bb = {slow:.2e} µm² (rms {1e3 * np.sqrt(slow / 2):.2f} nm per axis)")
 
 
-def cg(n_steps, var_um2=0.05):
-    print(f"\n3. CG cilium, body driven (⟨u²⟩ = {var_um2} µm², τ_bb = γ₀L/k_eff), {n_steps} steps, per-axis MSD∞ µm²:")
+def cg(n_steps, var_um2=0.05, dynamics="inertial"):
+    print(f"\n3. CG cilium ({dynamics} dynamics), body driven (⟨u²⟩ = {var_um2} µm², τ_bb = γ₀L/k_eff), {n_steps} steps,"
+          " per-axis MSD∞ µm²:")
     for L in (2.0, 4.0):
         c = tree(L)
         tau = float(cm.relaxation_time_s(c))
         t0 = time.perf_counter()
-        model = drive_body(build(c, CGConfig(n_cytoplasmic_mt=1, sheet_half_width_um=0.8)), var_um2, tau)
+        model = drive_body(build(c, CGConfig(n_cytoplasmic_mt=1, sheet_half_width_um=0.8, dynamics=dynamics)),
+                           var_um2, tau)
         t_build = time.perf_counter() - t0
         run = TipRun(model, jax.random.key(int(L)))
         every = 20
@@ -132,7 +134,9 @@ def cg(n_steps, var_um2=0.05):
         quasi = 2 * float(c.kbt_pN_um / cm.k_eff(c)) + 2 * var_um2 * float(cm.k_cilium(c) / cm.k_eff(c)) ** 2
         print(f"  L = {L:g} µm: simulated {msd:.4g} ± {se:.2g} | linear response inertial {inertial:.4g}, "
               f"overdamped {over:.4g} | beam {beam:.4g} | quasi-static {quasi:.4g}")
-        print(f"      (sim − inertial)/se = {(msd - inertial) / se:+.1f}; build {t_build:.1f} s, run {t_run:.1f} s "
+        own = over if dynamics == "overdamped" else inertial
+        print(f"      (sim − {dynamics} linear response)/se = {(msd - own) / se:+.1f}; sim/beam = {msd / beam:.3f}; "
+              f"dt = {float(model.units.time_s_of(model.dt)):.3g} s; build {t_build:.1f} s, run {t_run:.1f} s "
               f"({t_run / n_steps * 1e3:.2f} ms/step), linear response {t_lin:.1f} s")
 
 
@@ -140,16 +144,20 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cg-steps", type=int, default=40000)
     parser.add_argument("--no-cg", action="store_true")
+    parser.add_argument("--cg-only", action="store_true", help="item 3 only")
+    parser.add_argument("--dynamics", choices=["inertial", "overdamped"], default="inertial",
+                        help="the CG model's implicit-solvent dynamics (overdamped: Brownian, no masses)")
     args = parser.parse_args()
     t0 = time.perf_counter()
-    table()
-    cutoff_table()
-    timing()
-    paper_theta()
-    print(f"\nitems 1–2 wall time {time.perf_counter() - t0:.1f} s")
+    if not args.cg_only:
+        table()
+        cutoff_table()
+        timing()
+        paper_theta()
+        print(f"\nitems 1–2 wall time {time.perf_counter() - t0:.1f} s")
     if not args.no_cg:
         t0 = time.perf_counter()
-        cg(args.cg_steps)
+        cg(args.cg_steps, dynamics=args.dynamics)
         print(f"item 3 wall time {time.perf_counter() - t0:.1f} s")
 
 

@@ -4,6 +4,7 @@
     python benchmarks/dpd.py speed [--sizes 3000 32000] [--steps 200] [--skins 0.2 0.3 0.4]
                                    [--policy cells|jax-md] [--device auto|cpu|gpu]
     python benchmarks/dpd.py viscosity [--box 5] [--steps 10000] [--nemd-steps 10000] [--amplitude 0.2]
+    python benchmarks/dpd.py transport [--box 5] [--steps 40000] [--nemd-boxes 5 7] [--peer-steps 100000]
 
 `validate` prints ⟨T⟩, P (full virial), g(r) first peak and D against Groot & Warren (1997)
 for dt = 0.01 and 0.04 (ρ = 3, a = 25, γ = 4.5, k_BT = 1, λ = 0.5), with block standard errors.
@@ -55,6 +56,15 @@ pairs (LAMMPS's bins test ~50, unpadded, in C), an XLA-CPU argsort of the cell k
 32k) and the compaction (~12 ns per pair); then the force pass's fused gathers (~24 ns per list
 entry) and scatter (~5 ns per element).
 
+`transport` runs every transport estimator at its default against a LAMMPS peer on the same fluid
+(same ρ, a, γ, dt, velocity-Verlet): ours — η from `green_kubo_plateau` (the five traceless
+components recorded every step inside the compiled loop by `Simulation.record(keep=...)`, the
+plateau rule's cut-off), η(k) by cosine shear at each `--nemd-boxes` and `viscosity_k_to_zero`,
+D from `vacf_diffusion` and from `self_diffusion_se` (window 5–25 m·D/k_BT), each also with
+`yeh_hummer`; the peer's — LAMMPS's own `fix ave/correlate` (the same five components, trapezoid
+to 2 t_cut), `compute msd` and `compute vacf`, in independent blocks for its error. It prints each
+pair with the difference in combined standard errors.
+
 `viscosity` measures the shear viscosity of the same fluid two ways in one run: Green–Kubo from
 the per-step off-diagonal pressure tensor (pxy, pxz, pyz of `thermo`, every virial included;
 `green_kubo_viscosity`, trapezoid to t_cut, block errors), and periodic-shear NEMD with a
@@ -86,6 +96,7 @@ import sys
 import time
 
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # LAMMPS on one core (an idle OpenMP team spins on a busy machine)
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -312,6 +323,133 @@ def viscosity(box, dt, steps, nemd_steps, amplitude, t_cut, n_blocks):
           flush=True)
 
 
+PRESSURE_COLUMNS = ("pxx", "pyy", "pzz", "pxy", "pxz", "pyz")
+
+
+def lammps_transport(box, dt, steps, n_blocks, t_gk, every_msd, seed=777):
+    """The peer: LAMMPS on the same fluid, its own correlators. Per block (steps/n_blocks each):
+    η = V/k_BT·trap() of `fix ave/correlate` over the five traceless components to t_gk, D from
+    `compute msd` (slope 6D over the block's second half, one origin per block) and from
+    `compute vacf` (trapezoid to t_gk, one origin per block).
+    Returns {name: (mean, se)} and ⟨T⟩."""
+    lmp = _lammps(box, 0.3, dt, seed)
+    n_lag = int(round(t_gk / dt))
+    block = steps // n_blocks
+    lmp.commands_string(f"""
+        variable pxy equal pxy
+        variable pxz equal pxz
+        variable pyz equal pyz
+        variable d1 equal 0.5*(pxx-pyy)
+        variable d2 equal (pxx+pyy-2*pzz)/(2*sqrt(3))
+        variable T equal temp
+        thermo_style custom step temp
+    """)
+    weights = np.full(n_lag + 1, dt)
+    weights[[0, -1]] *= 0.5
+    eta, d_msd, d_vacf, temps = [], [], [], []
+    for b in range(n_blocks):
+        lmp.commands_string(f"""
+            reset_timestep 0
+            compute msd{b} all msd com yes
+            compute vacf{b} all vacf
+            fix gk all ave/correlate 1 {n_lag + 1} {block} v_pxy v_pxz v_pyz v_d1 v_d2 type auto ave one
+            fix tt all ave/time 1 {block} {block} v_T
+            run 0
+        """)
+        vacf, msd = [], []
+        for _ in range(n_lag + 1):  # one origin per block, every step to t_gk
+            vacf.append(lmp.extract_compute(f"vacf{b}", 0, 1)[3])
+            lmp.command("run 1 pre no post no")
+        lmp.command(f"run {every_msd - (n_lag + 1) % every_msd} pre no post no")
+        while lmp.get_thermo("step") < block:
+            msd.append((lmp.get_thermo("step"), lmp.extract_compute(f"msd{b}", 0, 1)[3]))
+            lmp.command(f"run {every_msd} pre no post no")
+        c = np.array([[lmp.extract_fix("gk", 0, 2, i, 2 + k) for k in range(5)] for i in range(n_lag + 1)])
+        T = float(lmp.extract_fix("tt", 0, 0))
+        temps.append(T)
+        eta.append(float(box**3 / T * np.sum(weights @ c) / 5.0))
+        d_vacf.append(float(np.sum(weights * np.array(vacf)) / 3.0))
+        t, m = (np.array(v, dtype=np.float64) for v in zip(*msd))
+        late = t >= 0.5 * block
+        d_msd.append(float(np.polyfit(dt * t[late], m[late], 1)[0] / 6.0))
+        lmp.commands_string(f"unfix gk\nunfix tt\nuncompute msd{b}\nuncompute vacf{b}")
+    lmp.close()
+
+    def ms(x):
+        return float(np.mean(x)), float(np.std(x, ddof=1) / np.sqrt(len(x)))
+
+    return {"eta": ms(eta), "D_msd": ms(d_msd), "D_vacf": ms(d_vacf)}, float(np.mean(temps))
+
+
+def _nemd_eta(box, dt, steps, amplitude, n_blocks, seed):
+    """η(k = 2π/L) from a cosine-shear run of the fluid (`cosine_shear_viscosity`)."""
+    system, R = D.groot_warren_fluid(box, dt=dt, seed=seed, external=D.CosineForce(amplitude, box))
+    sim = D.Simulation.start(system, jax.random.key(seed), R, skin=0.6)
+    rise = 3.0 * 3.0 * box**2 / (4 * np.pi**2 * 0.85)  # 3 decay times ρL²/(4π²η) of the profile
+    sim.run(int((10 + rise) / dt) // 10 * 10, thermo_every=10)
+    frames = sim.record(steps // 10, every=10)
+    eta, se, _, _ = D.cosine_shear_viscosity(frames["position"], frames["velocity"], box, amplitude, n_blocks)
+    return eta, se
+
+
+def transport(box, dt, steps, n_blocks, nemd_boxes, nemd_steps, amplitude, peer_steps):
+    """η (Green–Kubo plateau; cosine shear at two boxes → k → 0) and D (MSD, VACF, Yeh–Hummer)
+    at their defaults, against LAMMPS on the same fluid (module docstring)."""
+    system, R = D.groot_warren_fluid(box, dt=dt)
+    sim = D.Simulation.start(system, jax.random.key(5), R, skin=0.6)
+    sim.run(int(10 / dt), thermo_every=int(10 / dt))
+    t0 = time.perf_counter()
+    rec = sim.record(steps // 2, every=2, keep=PRESSURE_COLUMNS)
+    wall = time.perf_counter() - t0
+    p = np.stack([rec[k] for k in PRESSURE_COLUMNS], axis=1)
+    kT = float(np.mean([r["temperature"] for r in sim.log[-steps // 2:]]))
+    gk = D.green_kubo_plateau(p, dt, system.volume, kT, n_blocks)
+    vac = D.vacf_diffusion(rec["velocity"], 2 * dt, n_blocks)
+    tau_v = vac.value / kT  # velocity relaxation time m·D/k_BT (m = 1)
+    window = (max(1, int(round(5 * tau_v / (2 * dt)))), int(round(25 * tau_v / (2 * dt))))
+    d_msd, d_msd_se = D.self_diffusion_se(rec["position"], box, 2 * dt, window, n_blocks)
+    print(f"N={system.n} L={box} dt={dt}: {steps} steps recorded in the compiled loop ({wall:.0f} s wall), "
+          f"<T> = {kT:.4f}, {n_blocks} blocks")
+    print(f"  eta_GK (five traceless components, plateau rule) = {gk.value:.4f} ± {gk.se:.4f} at t_cut = {gk.t_cut:.2f}")
+    for tc in (0.2, 0.5, 1.0, 2.0):
+        k = int(round(tc / dt))
+        if k < gk.running.size:
+            print(f"    running eta(t={tc:g}) = {gk.running[k]:.4f} ± {gk.running_se[k]:.4f}")
+    print(f"  D_VACF = {vac.value:.4f} ± {vac.se:.4f} (t_cut {vac.t_cut:.2f}); D_MSD = {d_msd:.4f} ± {d_msd_se:.4f} "
+          f"(window {window[0] * 2 * dt:.2f}–{window[1] * 2 * dt:.2f} = 5–25 m·D/k_BT)")
+    ours = {"D_msd": (d_msd, d_msd_se), "D_vacf": (vac.value, vac.se)}
+    ks, etas, ses = [], [], []
+    for b in nemd_boxes:
+        eta_k, se_k = _nemd_eta(b, dt, nemd_steps, amplitude, n_blocks, seed=11)
+        ks.append(2 * np.pi / b)
+        etas.append(eta_k)
+        ses.append(se_k)
+        print(f"  eta(k = 2π/{b:g}) cosine shear A={amplitude} over {nemd_steps} steps = {eta_k:.4f} ± {se_k:.4f}",
+              flush=True)
+    eta0, eta0_se, c = D.viscosity_k_to_zero(ks, etas, ses)
+    print(f"  eta(k→0) = {eta0:.4f} ± {eta0_se:.4f} (η(k) = η₀ + c·k², c = {c:.3f})")
+    for name, (d, se) in list(ours.items()):
+        ours[name + "_inf"] = D.yeh_hummer(d, kT, gk.value, box, se, gk.se)
+    print("  Yeh–Hummer D∞: MSD {:.4f} ± {:.4f}, VACF {:.4f} ± {:.4f}".format(*ours["D_msd_inf"], *ours["D_vacf_inf"]))
+    if importlib.util.find_spec("lammps") is None:
+        print("LAMMPS not importable: pip install 'jaxcilia[bench]'")
+        return
+    t_gk = max(2.0, 2 * gk.t_cut)
+    peer, T_l = lammps_transport(box, dt, peer_steps, n_blocks, t_gk, every_msd=10)
+    print(f"LAMMPS, same fluid, {peer_steps} steps in {n_blocks} blocks, <T> = {T_l:.4f}; η by fix ave/correlate "
+          f"to t = {t_gk:g}, D by compute msd and compute vacf:")
+    eta_l, eta_l_se = peer["eta"]
+    for name, (d, se) in list(peer.items()):
+        if name != "eta":
+            peer[name + "_inf"] = D.yeh_hummer(d, T_l, eta_l, box, se, eta_l_se)
+    rows = [("eta_GK", (gk.value, gk.se), peer["eta"]), ("eta(k→0) NEMD", (eta0, eta0_se), peer["eta"])]
+    rows += [(k, ours[k], peer[k]) for k in ("D_msd", "D_vacf", "D_msd_inf", "D_vacf_inf")]
+    for name, (a, sa), (b, sb) in rows:
+        z = (a - b) / np.hypot(sa, sb)
+        print(f"  {name:15s} jaxcilia {a:.4f} ± {sa:.4f}   LAMMPS {b:.4f} ± {sb:.4f}   "
+              f"ratio {a / b:.3f}   (difference {z:+.2f} combined se)", flush=True)
+
+
 def main():
     jax.config.update("jax_enable_x64", True)
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -334,8 +472,19 @@ def main():
     e.add_argument("--amplitude", type=float, default=0.2)
     e.add_argument("--t-cut", type=float, default=2.0)
     e.add_argument("--blocks", type=int, default=10)
+    t = sub.add_parser("transport")
+    t.add_argument("--box", type=float, default=5.0)
+    t.add_argument("--dt", type=float, default=0.04)
+    t.add_argument("--steps", type=int, default=40000)
+    t.add_argument("--blocks", type=int, default=10)
+    t.add_argument("--nemd-boxes", type=float, nargs="+", default=[5.0, 7.0])
+    t.add_argument("--nemd-steps", type=int, default=10000)
+    t.add_argument("--amplitude", type=float, default=0.1)
+    t.add_argument("--peer-steps", type=int, default=100000)
     a = p.parse_args()
-    if a.mode == "validate":
+    if a.mode == "transport":
+        transport(a.box, a.dt, a.steps, a.blocks, a.nemd_boxes, a.nemd_steps, a.amplitude, a.peer_steps)
+    elif a.mode == "validate":
         validate(a.box, a.steps)
     elif a.mode == "viscosity":
         viscosity(a.box, a.dt, a.steps, a.nemd_steps, a.amplitude, a.t_cut, a.blocks)
