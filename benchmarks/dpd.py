@@ -342,7 +342,7 @@ def lammps_transport(box, dt, steps, n_blocks, t_gk, every_msd, seed=777):
         variable d1 equal 0.5*(pxx-pyy)
         variable d2 equal (pxx+pyy-2*pzz)/(2*sqrt(3))
         variable T equal temp
-        thermo_style custom step temp
+        thermo_style custom step temp press
     """)
     weights = np.full(n_lag + 1, dt)
     weights[[0, -1]] *= 0.5
