@@ -33,7 +33,7 @@ Measured 2026-12-18 (issue 28: the cell beads' drag from their own size, docs/sc
 shared 2-core CPU, load average ≈ 20), `exact --frictions 1 10 1000`, L = 2 µm, T_bb = 30 × bath:
 mobile cell beads Σζ = 580 (axoneme 10.8), two-bath estimate 1.32 × bath. Inertial: friction × 1
 T_kin/T_bb 0.090 | T_conf 1.87, 1.60 | ratio 1.050; × 10 0.397 | 7.27, 5.65 | 1.356 (the run was
-cut at 30 min there). `--dynamics overdamped`: × 1 T_conf 2.68, 2.38 | 1.029; × 10 8.13, 6.30 |
+cut at 30 min there). `exact --dynamics overdamped`: × 1 T_conf 2.68, 2.38 | 1.029; × 10 8.13, 6.30 |
 1.233; × 1000 28.15, 27.72 | 2.490; attachments × 0.01 5.42, 7.66 | 1.367; implied γ_s 106, 199,
 442; default L = 2, 10 µm: MSD∞ hot 5.393, 5.558, bath 5.239, 5.540 ×1e-4 µm², T_conf 2.68, 3.65. Each cell-model build and Hessian
 compile took ~5 min at that load; the full default sweep does not fit the shared machine.
@@ -144,8 +144,6 @@ def _sim(a):
 def main(argv=None):
     global DYNAMICS
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--dynamics", choices=["inertial", "overdamped"], default="inertial",
-                   help="the implicit-solvent dynamics (overdamped: Brownian, no masses)")
     sub = p.add_subparsers(dest="cmd", required=True)
     e = sub.add_parser("exact")
     e.add_argument("--length", type=float, default=2.0)
@@ -164,6 +162,9 @@ def main(argv=None):
     s.add_argument("--chunk", type=int, default=325)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--check", action="store_true", help="also print the exact (Lyapunov) values")
+    for command in (e, s):
+        command.add_argument("--dynamics", choices=["inertial", "overdamped"], default="inertial",
+                             help="the implicit-solvent dynamics (overdamped: Brownian, no masses)")
     a = p.parse_args(argv)
     DYNAMICS = a.dynamics
     {"exact": _exact, "sim": _sim}[a.cmd](a)
