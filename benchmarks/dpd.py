@@ -64,6 +64,14 @@ D from `vacf_diffusion` and from `self_diffusion_se` (window 5–25 m·D/k_BT), 
 `yeh_hummer`; the peer's — LAMMPS's own `fix ave/correlate` (the same five components, trapezoid
 to 2 t_cut), `compute msd` and `compute vacf`, in independent blocks for its error. It prints each
 pair with the difference in combined standard errors.
+Measured 2026-12-18 only at the short setting (shared CPU, load average ≈ 20; `transport --box 4
+--steps 2000 --blocks 4 --nemd-boxes 4 5 --nemd-steps 1000 --peer-steps 4000`, N = 192, our 2000
+recorded steps 137 s wall): η_GK 0.740 ± 0.027 (t_cut 0.32) vs LAMMPS 1.023 ± 0.068 (−3.9
+combined se: blocks of 500 steps are far too short for either η); η(k→0) 0.86 ± 0.27 from
+η(2π/4) 0.706 ± 0.098, η(2π/5) 0.761 ± 0.076; D_MSD 0.307 ± 0.004 vs 0.321 ± 0.018, D_VACF
+0.274 ± 0.002 vs 0.255 ± 0.025; Yeh–Hummer D∞ 0.360 ± 0.005 vs 0.359 ± 0.018 (MSD) and 0.327 ±
+0.003 vs 0.293 ± 0.026 (VACF) — D within 1.3 se. The default setting (40 000 + 100 000 steps)
+was not run: it does not fit the shared machine at that load.
 
 `viscosity` measures the shear viscosity of the same fluid two ways in one run: Green–Kubo from
 the per-step off-diagonal pressure tensor (pxy, pxz, pyz of `thermo`, every virial included;
