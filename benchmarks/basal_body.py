@@ -35,7 +35,8 @@ mobile cell beads Σζ = 580 (axoneme 10.8), two-bath estimate 1.32 × bath. Ine
 T_kin/T_bb 0.090 | T_conf 1.87, 1.60 | ratio 1.050; × 10 0.397 | 7.27, 5.65 | 1.356 (the run was
 cut at 30 min there). `exact --dynamics overdamped`: × 1 T_conf 2.68, 2.38 | 1.029; × 10 8.13, 6.30 |
 1.233; × 1000 28.15, 27.72 | 2.490; attachments × 0.01 5.42, 7.66 | 1.367; implied γ_s 106, 199,
-442; default L = 2, 10 µm: MSD∞ hot 5.393, 5.558, bath 5.239, 5.540 ×1e-4 µm², T_conf 2.68, 3.65. Each cell-model build and Hessian
+442; default L = 2, 10 µm: MSD∞ hot 5.393, 5.558, bath 5.239, 5.540 ×1e-4 µm², T_conf 2.68, 3.65;
+hot regime L = 2, 10 µm: T_conf 29.72, 29.71, MSD∞ hot 20.463, 8.190, bath 5.472, 5.556 (2152 s wall). Each cell-model build and Hessian
 compile took ~5 min at that load; the full default sweep does not fit the shared machine.
 """
 
