@@ -13,6 +13,7 @@ from jaxcilia.analysis import FitOptions, fit_axis
 from jaxcilia.cli import main
 from jaxcilia.errors import InputError
 from jaxcilia.inference import design as D
+from jaxcilia.inference import diagnostics
 from jaxcilia.inference.model import PRIORS
 from jaxcilia.params import Cilium
 
@@ -144,20 +145,20 @@ def test_a_calibrated_trap_is_known_from_the_prior_not_identified_by_more_cilia(
     assert known.loc["k_T_pN_per_um", "verdict"] == D.verdict.KNOWN
     data = D.design(dataclasses.replace(LINEAR, k_T_calibration_sd_log=0.05, n_per_group=1e4, msd_sigma_log=0.1),
                     method="laplace").set_index("parameter")
-    assert data.loc["k_T_pN_per_um", "verdict"] == "identified"
+    assert data.loc["k_T_pN_per_um", "verdict"] == diagnostics.IDENTIFIED_WORDS
 
 
 def test_verdict_rule_edges():
     band = D.verdict.coverage_band(D.COHORTS, D.LEVEL)
     assert band[0] < D.LEVEL <= band[1]
-    assert D.verdict.verdict(0.95, coverage=D.LEVEL, sd_ratio=1.0, band=band) == ("identified", "")
+    assert D.verdict.verdict(0.95, coverage=D.LEVEL, sd_ratio=1.0, band=band) == (diagnostics.IDENTIFIED_WORDS, "")
     text, note = D.verdict.verdict(0.5, coverage=0.2, sd_ratio=5.0, band=band)
     assert text == D.verdict.MISLEADING and "most studies" in note and "flattens" in note
     text, note = D.verdict.verdict(0.95, coverage=0.2, sd_ratio=5.0, band=band)  # identified stays, but warned
-    assert text == "identified" and "miss the truth" in note
+    assert text == diagnostics.IDENTIFIED_WORDS and "miss the truth" in note
     assert D.verdict.verdict(0.05, coverage=D.LEVEL, sd_ratio=1.0, band=band)[0].startswith("not identified")
     assert D.verdict.verdict(0.95, prior_contraction=0.99, data_contraction=0.2)[0] == D.verdict.KNOWN
-    assert D.verdict.verdict(0.999, prior_contraction=0.95, data_contraction=0.95)[0] == "identified"
+    assert D.verdict.verdict(0.999, prior_contraction=0.95, data_contraction=0.95)[0] == diagnostics.IDENTIFIED_WORDS
 
 
 THETA_BB_CASE = D.Design(groups={"untreated": {"theta_bb_um4_per_pN": 1e-3, "G_over_Ez": 4.28e-6}}, n_per_group=100,
@@ -175,7 +176,7 @@ def test_large_studies_agree_with_the_laplace_limit():
         params = t[~t.parameter.str.startswith("ratio")]
         np.testing.assert_allclose(params.posterior_sd_log, params.laplace_sd_log, rtol=0.05 if n > 1e3 else 0.5,
                                    err_msg=f"n = {n:g}")
-        assert (params.verdict == "identified").all(), (n, params.verdict.tolist())
+        assert (params.verdict == diagnostics.IDENTIFIED_WORDS).all(), (n, params.verdict.tolist())
     ns = (10, 100, 1e4, 1e6)
     designs = [dataclasses.replace(CLASSICAL, n_per_group=n) for n in ns]
     for n, g, lap in zip(ns, D.evaluate_many(designs), D.evaluate_many(designs, method="laplace")):
@@ -185,7 +186,7 @@ def test_large_studies_agree_with_the_laplace_limit():
 def test_issue_27_theta_bb_case_is_not_identified_like_nuts():
     t = D.design(THETA_BB_CASE).set_index("parameter")
     assert t.loc["theta_bb_um4_per_pN", "verdict"] == D.verdict.MISLEADING
-    assert (t.loc[["k_T_pN_per_um", "G_over_Ez"], "verdict"] == "identified").all()
+    assert (t.loc[["k_T_pN_per_um", "G_over_Ez"], "verdict"] == diagnostics.IDENTIFIED_WORDS).all()
 
 
 def test_detection_limits_sit_where_their_definitions_cross():

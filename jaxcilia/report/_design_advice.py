@@ -10,12 +10,10 @@ from ..inference.design import advice as A
 def advice(fit) -> tuple[list[str], list[dict]]:
     """(sentences, table rows) for every weakly or not identified parameter of `fit`."""
     table = A.advice(fit)
+    table = table[table.status != A.KNOWN]  # its verdict already says so; more cilia would not change it
     lines = []
     for r in table.itertuples():
-        if r.status == A.KNOWN:
-            lines.append(f"{r.parameter} ({r.group}) is known from its prior (a calibration): the data add little "
-                         "to it, and more cilia would not change that.")
-        elif r.status == "design":
+        if r.status == "design":
             lines.append(f"To identify {r.parameter} ({r.group}) at the fitted values, trap {r.n_per_group:g} cilia per "
                          f"group at k_T = {r.k_T_pN_per_um:g} pN/µm (expected contraction {r.expected_contraction:.2f}; "
                          "lengths, errors as in these data).")

@@ -63,7 +63,8 @@ def recommend(design: Design, budget_s: float, *, overhead_s: float = 300.0, tar
             return (optax.apply_updates(u, updates), state), value
 
         u0 = jnp.zeros(3)
-        (u, _), _ = jax.lax.scan(step, (u0, opt.init(u0)), None, length=steps)
+        with jax.numpy_dtype_promotion("standard"):  # optax's step count is int32 (a caller may run strict)
+            (u, _), _ = jax.lax.scan(step, (u0, opt.init(u0)), None, length=steps)
         return u, loss(u, n, T)
 
     rows = []
