@@ -25,6 +25,14 @@ def test_reads_and_orders_reference_first(tmp_path):
     assert c.msd_inf_se_um2 is None and c.session_index is None
 
 
+
+def test_a_session_column_empty_in_every_row_is_one_session_and_a_partly_empty_one_is_refused(tmp_path):
+    """`analyze` of traces without a session writes the column empty: that is no session, not a bad row."""
+    c = read_cohort(_csv(tmp_path, GOOD.assign(session="")))
+    assert c.session_index is None and c.sessions == ()
+    with pytest.raises(InputError, match="line 3: session is empty"):
+        read_cohort(_csv(tmp_path, GOOD.assign(session=["day1", "", "day1"])))
+
 @pytest.mark.parametrize(
     "column, row, value, message",
     [

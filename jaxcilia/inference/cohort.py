@@ -91,6 +91,8 @@ def read_cohort(source, reference: str = "untreated", name: str | None = None, m
     if len(raw) == 0:
         raise InputError(f"{name}: no rows")
     raw = _without_flagged(raw, name)
+    if "session" in raw.columns and raw["session"].map(_blank).all():  # `analyze` of traces without a session
+        raw = raw.drop(columns="session")
     has_se = "msd_inf_se_um2" in raw.columns
     rows = [check_cohort_row(f"{name} line {i + 2}", rec, raw.columns) for i, rec in zip(raw.index, raw.to_dict("records"))]
     table = pd.DataFrame(rows, index=raw.index)
@@ -149,3 +151,7 @@ def _without_flagged(raw: pd.DataFrame, name: str) -> pd.DataFrame:
     warnings.warn(f"{name}: skipped {int(flagged.sum())} row(s) flagged by analyze (status ≠ ok; re-analyse them "
                   f"to include them): {listed}", stacklevel=3)
     return raw[~flagged]
+
+
+def _blank(value) -> bool:
+    return value is None or (isinstance(value, float) and np.isnan(value)) or not str(value).strip()
