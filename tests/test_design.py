@@ -169,17 +169,15 @@ contraction < 0), k_T and G/E_z identified (benchmarks/design.py validate)."""
 def test_large_studies_agree_with_the_laplace_limit():
     """From 10³ to 10⁹ cilia per group the grid posterior is the Laplace one (sd within 5 %,
     same verdict), and from 10 to 10⁶ the verdicts agree wherever the grid agrees with Laplace."""
-    ns = (1e3, 1e4, 1e6, 1e9)
-    grid = D.evaluate_many([dataclasses.replace(THETA_BB_CASE, n_per_group=n) for n in ns])
-    for n, t in zip(ns, grid):
+    ns = (1e3, 1e4, 1e6, 1e9)  # one design at a time: every n shares the compiled function of the other tests
+    for n, t in zip(ns, (D.design(THETA_BB_CASE, n_per_group=n) for n in ns)):
         params = t[~t.parameter.str.startswith("ratio")]
         np.testing.assert_allclose(params.posterior_sd_log, params.laplace_sd_log, rtol=0.05 if n > 1e3 else 0.5,
                                    err_msg=f"n = {n:g}")
         assert (params.verdict == "identified").all(), (n, params.verdict.tolist())
-    ns = (10, 100, 1e4, 1e6)
-    designs = [dataclasses.replace(CLASSICAL, n_per_group=n) for n in ns]
-    for n, g, lap in zip(ns, D.evaluate_many(designs), D.evaluate_many(designs, method="laplace")):
-        assert g.verdict.tolist() == lap.verdict.tolist(), n
+    for n in (10, 100, 1e4, 1e6):
+        grid, laplace = (D.design(CLASSICAL, n_per_group=n, method=m) for m in ("grid", "laplace"))
+        assert grid.verdict.tolist() == laplace.verdict.tolist(), n
 
 
 def test_issue_27_theta_bb_case_is_not_identified_like_nuts():
