@@ -71,7 +71,8 @@ def recommend(design: Design, budget_s: float, *, overhead_s: float = 300.0, tar
         T = budget_s / (G * n) - overhead_s
         if T <= 0:
             continue
-        u, score = optimise(float(n), float(T))
+        with jax.numpy_dtype_promotion("standard"):  # optax's Adam mixes Python floats and int32 counts
+            u, score = optimise(float(n), float(T))
         k, lo, hi = (float(v) for v in settings(u))
         trial = dataclasses.replace(design, n_per_group=n, k_T_pN_per_um=k, length_um=(lo, hi), duration_s=T,
                                     length_distribution="uniform")
