@@ -33,7 +33,7 @@ def bundled(traces) -> bool:
                                 for p in map(pathlib.Path, traces))
 
 
-def run_demo(output, data, *, warmup=500, samples=500, chains=4, seed=0, compare=False, force=False, progress=True):
+def run_demo(output, data, *, warmup=1000, samples=1000, chains=4, seed=0, compare=False, force=False, progress=True):
     """Analyse every trace file in `data`, fit the cohort, and write everything to `output`.
 
     Writes `cohort.csv` (the analysis table) beside the `fit` outputs (docs/contract.md §5.1).

@@ -122,8 +122,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
     def demo_command(
         output: pathlib.Path = typer.Option(pathlib.Path("demo_out"), "-o", "--output", help="output directory"),
         data: pathlib.Path = typer.Option(DATA_DIR / "traces", "--data", help="folder of raw trace files (.h5)"),
-        warmup: int = typer.Option(500, "--warmup", help="warmup iterations per chain"),
-        samples: int = typer.Option(500, "--samples", help="posterior draws per chain"),
+        warmup: int = typer.Option(1000, "--warmup", help="warmup iterations per chain"),
+        samples: int = typer.Option(1000, "--samples", help="posterior draws per chain"),
         chains: int = typer.Option(4, "--chains", help="NUTS chains"),
         seed: int = typer.Option(0, "--seed", help="random seed"),
         compare: bool = typer.Option(False, "--compare/--no-compare", help="also fit the other four variants for the PSIS-LOO comparison (default: shell-bb only)"),
