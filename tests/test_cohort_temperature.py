@@ -14,6 +14,7 @@ from jaxcilia.errors import InputError
 from jaxcilia.inference import lsq, population
 from jaxcilia.inference.cohort import read_cohort
 from jaxcilia.inference.model import ModelSettings
+from jaxcilia.inference.noise import SEPlusExtra
 from jaxcilia.inference.posterior import _model_inputs
 from jaxcilia.inference.sampler import ModelKey, bound_model
 
@@ -45,7 +46,7 @@ def test_the_model_mean_is_the_closed_form_at_each_cilium_temperature():
     lengths = np.array([3.0, 6.0, 3.0, 6.0])
     temps = np.array([TEMPERATURES_C[0], TEMPERATURES_C[0], TEMPERATURES_C[1], TEMPERATURES_C[1]])
     cohort = _cohort(temps, lengths, np.full(4, 1e-3))
-    settings = ModelSettings(variant="shell-bb", likelihood="se+extra")
+    settings = ModelSettings(variant=population.get_variant("shell-bb"), noise=SEPlusExtra())
     data = {**_model_inputs(cohort, settings), "base": cohort.physics(base)}
     model = bound_model(ModelKey(settings, 1))
     trace = handlers.trace(handlers.seed(model, jax.random.PRNGKey(3))).get_trace(**data)

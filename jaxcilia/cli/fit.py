@@ -15,7 +15,7 @@ import typer
 
 from ..data import path as bundled_data
 from ..errors import EXIT_NOT_CONVERGED
-from ._options import at_options
+from ._options import at_options, option_error
 
 DATA_DIR = bundled_data()
 MODELS = ("classical", "generalized", "shell", "shell-bb", "shell-drive")  # = tuple(population.VARIANTS), without importing jax
@@ -27,6 +27,19 @@ FIT_OPTIONS = {"model": "--model", "noise": "--likelihood", "likelihood": "--lik
                "reference_length_um": "--reference-length-um", "chains": "--chains", "warmup": "--warmup",
                "samples": "--samples", "seed": "--seed"}
 """`fit`'s arguments (`InputError.where`) → the option that sets each (`at_options`)."""
+
+
+def _msd_error(text):
+    """`--msd-error` checked without JAX (`inference.noise.parse_noise` parses it again, in `fit`)."""
+    if text is None or text in ("learn", "se"):
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise option_error("fit", "--msd-error", f"{text!r}: a positive number (σ of log MSD∞), 'learn' or 'se'") from None
+    if not value > 0:
+        raise option_error("fit", "--msd-error", f"{text!r}: must be positive")
+    return value
 
 
 @contextlib.contextmanager
@@ -100,6 +113,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
 
         # jax-free checks first (a refusal in about a second): the output, then the cohort's rows and --reference
         hold(output, force, inputs=[cohort, *([calibration] if calibration else [])], folder=True)
+        msd_error = _msd_error(msd_error)
         from ..inference.cohort import MIN_PER_GROUP_FIT, read_cohort  # pandas, no JAX
 
         table = read_cohort(cohort, reference, min_per_group=MIN_PER_GROUP_FIT)

@@ -9,20 +9,21 @@ line (header = line 1) and the field. Rows that `analyze` flagged (a `status` co
 
 import dataclasses
 import os
+import typing
 import warnings
 
-import equinox as eqx
 import numpy as np
 import pandas as pd
 
 from .. import _plausible as plausible
-from .. import units
 from .._io import read_csv_table
 from ..errors import InputError
-from ..params import Cilium
 from ..traces import COHORT_OPTIONAL as OPTIONAL  # noqa: F401  (the schema, kept under its old names here)
 from ..traces import COHORT_REQUIRED as REQUIRED
 from ..traces import PLAUSIBLE_MSD_UM2, check_cohort_row  # noqa: F401
+
+if typing.TYPE_CHECKING:
+    from ..params import Cilium
 
 MIN_PER_GROUP_FIT = 3
 """Fewest cilia per group for a fit: a group's two own parameters (θ_bb, G/E_z) need more rows."""
@@ -62,11 +63,15 @@ class Cohort:
     def cilium_ids(self) -> tuple[str, ...]:
         return tuple(self.table["cilium_id"])
 
-    def physics(self, base: Cilium) -> Cilium:
+    def physics(self, base: "Cilium") -> "Cilium":
         """`base` at each cilium's own temperature: `fluid.temperature_K` an (N,) leaf, so that its
         k_BT (eq 7: MSD∞ = 2k_BT/k_eff + …) is per cilium; `base` itself without `temperature_c`."""
         if self.temperature_c is None:
             return base
+        import equinox as eqx  # here, not at module level: reading a cohort loads no JAX (a refusal in a second)
+
+        from .. import units
+
         return eqx.tree_at(lambda c: c.fluid.temperature_K, base, units.celsius_to_kelvin(self.temperature_c))
 
 
