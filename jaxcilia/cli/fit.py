@@ -30,13 +30,12 @@ FIT_OPTIONS = {"model": "--model", "noise": "--likelihood", "likelihood": "--lik
 
 
 def _msd_error(text):
-    """`--msd-error` checked without JAX (`inference.noise.parse_noise` parses it again, in `fit`)."""
-    if text is None or text in ("learn", "se"):
-        return text
+    """A numeric `--msd-error` checked without JAX (a refusal in a second); its names are parsed,
+    like the number again, by `fit` (`inference.noise.parse_noise`)."""
     try:
         value = float(text)
-    except ValueError:
-        raise option_error("fit", "--msd-error", f"{text!r}: a positive number (σ of log MSD∞), 'learn' or 'se'") from None
+    except (TypeError, ValueError):
+        return text
     if not value > 0:
         raise option_error("fit", "--msd-error", f"{text!r}: must be positive")
     return value
