@@ -264,17 +264,25 @@ SITE_DIMS = {
 """ArviZ dims of the model's own sites (a variant's per-group sites: `AbstractVariant.dims`)."""
 
 
+def session_k_T(posterior):
+    """Posterior draws of each session's trap stiffness, pN/µm, dims (chain, draw, session): the
+    calibrated `k_T_session_pN_per_um`, or k_T·exp(τ·η_s) of the session effect (docs/science.md
+    §8.2); None for a fit with one k_T."""
+    if "k_T_session_pN_per_um" in posterior:
+        return posterior["k_T_session_pN_per_um"]
+    if "z_session" in posterior:
+        return posterior["k_T_pN_per_um"] * np.exp(posterior["session_sd_log_k_T"] * posterior["z_session"])
+    return None
+
+
 def k_T_per_cilium(posterior, session_index, n_cilia: int) -> np.ndarray:
     """(draws, N) trap stiffness of each cilium, pN/µm, from the posterior's k_T sites (chains
-    flattened): its session's calibrated k_T,s, k_T·exp(τ_s·η_s) with `session_effect`, else the
-    shared k_T — the model's k_T_row."""
-    flat = lambda name: posterior[name].values.reshape(-1, *posterior[name].shape[2:])
-    if "k_T_session_pN_per_um" in posterior:
-        return flat("k_T_session_pN_per_um")[:, session_index]
-    if "z_session" in posterior:
-        return flat("k_T_pN_per_um")[:, None] * np.exp(flat("session_sd_log_k_T")[:, None]
-                                                       * flat("z_session")[:, session_index])
-    return flat("k_T_pN_per_um")[:, None] * np.ones((flat("k_T_pN_per_um").shape[0], n_cilia))
+    flattened): its session's k_T (`session_k_T`), else the shared k_T — the model's k_T_row."""
+    n = posterior.sizes["chain"] * posterior.sizes["draw"]
+    k_s = session_k_T(posterior)
+    if k_s is not None:
+        return k_s.transpose("chain", "draw", "session").values.reshape(n, -1)[:, session_index]
+    return posterior["k_T_pN_per_um"].values.reshape(n, 1) * np.ones((1, n_cilia))
 
 
 PRIOR_NAMES = (*PRIORS, "msd_sigma_log", *SCALE_PRIORS)

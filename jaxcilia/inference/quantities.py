@@ -26,7 +26,7 @@ import pandas as pd
 import xarray as xr
 
 from ..models import cantilever
-from .model import k_T_per_cilium
+from .model import k_T_per_cilium, session_k_T
 from .variants import AbstractVariant
 
 LEVEL = 0.9
@@ -205,17 +205,6 @@ def shares(posterior: xr.Dataset, variant: AbstractVariant, base, cohort) -> tup
         active = None if part is None else float(np.asarray(part).max() / total.max())
         out.append(Shares(g, float(L.min()), float(L.max()), float(trap_share.min()), float(trap_share.max()), active))
     return tuple(out)
-
-
-def session_k_T(posterior: xr.Dataset) -> xr.DataArray | None:
-    """Posterior draws of each session's trap stiffness, pN/µm, dims (chain, draw, session): the
-    calibrated `k_T_session_pN_per_um`, or k_T·exp(τ·η_s) of the session effect (docs/science.md
-    §8.2); None for a fit with one k_T."""
-    if "k_T_session_pN_per_um" in posterior:
-        return posterior["k_T_session_pN_per_um"]
-    if "z_session" in posterior:
-        return posterior["k_T_pN_per_um"] * np.exp(posterior["session_sd_log_k_T"] * posterior["z_session"])
-    return None
 
 
 def msd_curves(posterior: xr.Dataset, variant: AbstractVariant, base, group: str, grid_um: np.ndarray,
