@@ -20,6 +20,7 @@ import time
 
 import jax
 import numpy as np
+import scipy.linalg
 
 import jaxcilia as jc
 from jaxcilia.cgmodel import CGConfig, TipRun, build, drive_body, linear_tip_msd_inf, msd_inf_blocks
@@ -121,6 +122,9 @@ def cg(n_steps, var_um2=0.05, dynamics="inertial", segments=8):
                                              dynamics=dynamics)),
                            var_um2, tau)
         t_build = time.perf_counter() - t0
+        dt_s = float(model.units.time_s_of(model.dt))
+        print(f"  L = {L:g} µm: built and driven in {t_build:.1f} s; dt = {dt_s:.3g} s = τ_bb/{tau / dt_s:.0f}; "
+              f"{n_steps} steps = {n_steps * dt_s / tau:.0f} τ_bb", flush=True)
         run = TipRun(model, jax.random.key(int(L)))
         every = 20
         run.sample(int(20 * tau / float(model.units.time_s_of(model.dt))) // every + 1, every)
@@ -137,9 +141,61 @@ def cg(n_steps, var_um2=0.05, dynamics="inertial", segments=8):
         print(f"  L = {L:g} µm: simulated {msd:.4g} ± {se:.2g} | linear response inertial {inertial:.4g}, "
               f"overdamped {over:.4g} | beam {beam:.4g} | quasi-static {quasi:.4g}")
         own = over if dynamics == "overdamped" else inertial
-        print(f"      (sim − {dynamics} linear response)/se = {(msd - own) / se:+.1f}; sim/beam = {msd / beam:.3f}; "
-              f"dt = {float(model.units.time_s_of(model.dt)):.3g} s; build {t_build:.1f} s, run {t_run:.1f} s "
-              f"({t_run / n_steps * 1e3:.2f} ms/step), linear response {t_lin:.1f} s")
+        print(f"      (sim − {dynamics} linear response)/se = {(msd - own) / se:+.1f}; sim/beam = {msd / beam:.3f} "
+              f"± {se / beam:.3f}; {dynamics} linear response/beam = {own / beam:.4f}; run {t_run:.1f} s "
+              f"({t_run / n_steps * 1e3:.3f} ms/step), linear response {t_lin:.1f} s", flush=True)
+
+
+def _modal(rates, coupling, tip, var, beta):
+    """Per-mode share of the driven (active) tip variance, Σ_m c_n c_m g_n g_m var (1/(λ_n+β) + 1/(λ_m+β))/(λ_n+λ_m)
+    (the modal Lyapunov form of `solvers._basal_drive`; sums to the active variance)."""
+    cg_ = tip * coupling
+    inv = 1.0 / (rates + beta)
+    zz = var * np.outer(cg_, cg_) * (inv[:, None] + inv[None, :]) / (rates[:, None] + rates[None, :])
+    return zz.sum(axis=1)
+
+
+def modes_table(var_um2=0.05, segments=(4, 8, 16)):
+    """The CG chains' overdamped modes (body held) against the beam's, mode by mode, at τ_bb = γ₀L/k_eff."""
+    from jaxcilia.cgmodel._drive import _doublet_block
+
+    print(f"\n3b. driven tip variance mode by mode (overdamped, ⟨u²⟩ = {var_um2} µm², τ_bb = γ₀L/k_eff): "
+          "rate λ (1/s), static transmission c·g/λ, share of the active variance (µm²)")
+    for L in (2.0, 4.0):
+        c = tree(L)
+        tau = float(cm.relaxation_time_s(c))
+        system, tip = drive.driven_beam_system(c, var_um2, tau, 64)
+        lam, g, t = (np.asarray(x) for x in (system.rates, system.coupling, tip[:-1]))
+        share = _modal(lam, g, t, var_um2, 1.0 / tau)
+        active = 2 * (float(drive.driven_tip_variance(c, var_um2, tau, 64)) - float(c.kbt_pN_um / cm.k_eff(c)))
+        print(f"  L = {L:g} µm, beam (64 nodes): active MSD∞ {active:.4g} (modal sum {2 * share.sum():.4g})")
+        for k in range(4):
+            print(f"      mode {k + 1}: λ = {lam[k]:.4g}, c·g/λ = {t[k] * g[k] / lam[k]:+.4f}, 2·share = {2 * share[k]:.4g}")
+        print(f"      modes 5–{lam.size}: 2·share = {2 * share[4:].sum():.4g}")
+        for n_seg in segments:
+            model = drive_body(build(c, CGConfig(n_segments=n_seg, n_cytoplasmic_mt=1, sheet_half_width_um=0.8,
+                                                 dynamics="overdamped")), var_um2, tau)
+            free, h, couple, gamma = _doublet_block(model)
+            lam_r, v = scipy.linalg.eigh(h, np.diag(gamma))
+            rows = np.searchsorted(free, np.asarray(model.tip))
+            tip_x = v[3 * rows].mean(axis=0)  # tip centroid x per unit modal amplitude
+            g_r = -(v.T @ couple)
+            ts, ls = float(model.units.time_s), float(model.units.length_um)
+            share_r = _modal(lam_r, g_r, tip_x, var_um2 / ls**2, ts / tau) * ls**2
+            trans_r = tip_x * g_r / lam_r
+            # degenerate modes (x and y polarisations) share one rate: sum their shares
+            group = np.concatenate([[0], np.cumsum(np.diff(lam_r) > 1e-7 * lam_r[1:])])
+            lam_r = np.array([lam_r[group == k][0] for k in range(group[-1] + 1)])
+            share_r, trans_r = (np.bincount(group, weights=x) for x in (share_r, trans_r))
+            keep = np.flatnonzero(np.abs(share_r) > 1e-4 * np.abs(share_r).sum())
+            total = 2 * share_r.sum()
+            exact = linear_tip_msd_inf(model, var_um2, tau, overdamped=True) - 2 * float(c.kbt_pN_um / cm.k_eff(c))
+            print(f"    CG, {n_seg} bonds: active MSD∞ {total:.4g} (linear_tip_msd_inf − thermal {exact:.4g}), "
+                  f"CG/beam = {total / active:.4f}")
+            for j, k in enumerate(keep[:4]):
+                print(f"      mode {j + 1}: λ = {lam_r[k] / ts:.4g} (CG/beam {lam_r[k] / ts / lam[j]:.4f}), "
+                      f"c·g/λ = {trans_r[k]:+.4f}, 2·share = {2 * share_r[k]:.4g}")
+            print(f"      other modes: 2·share = {2 * share_r[keep[4:]].sum():.4g} ({keep.size - 4} with weight)")
 
 
 def main():
@@ -150,8 +206,14 @@ def main():
     parser.add_argument("--dynamics", choices=["inertial", "overdamped"], default="inertial",
                         help="the CG model's implicit-solvent dynamics (overdamped: Brownian, no masses)")
     parser.add_argument("--segments", type=int, default=8, help="bonds per doublet of the CG model")
+    parser.add_argument("--modes-only", action="store_true",
+                        help="item 3b only: the driven tip variance mode by mode, CG (4, 8, 16 bonds) against the beam")
     args = parser.parse_args()
     t0 = time.perf_counter()
+    if args.modes_only:
+        modes_table()
+        print(f"item 3b wall time {time.perf_counter() - t0:.1f} s")
+        return
     if not args.cg_only:
         table()
         cutoff_table()
