@@ -11,8 +11,10 @@ The PyMC model is written here independently of jaxcilia's numpyro model — the
 forward model (eqs 5, 6, 7, 30) in PyTensor, the same priors (`PRIORS`), non-centred
 parametrisation, errors-in-variables length and log-normal MSD∞ error — and before timing we
 check that its log density equals numpyro's potential at random points (an independent
-implementation of the whole posterior). Both samplers run NUTS, 4 chains × warmup + samples,
-target_accept 0.99. PyMC's time is `pm.sample` alone after its compilation; jaxcilia's is
+implementation of the whole posterior). jaxcilia's fit is given that likelihood (`likelihood=
+"fraction", msd_error=0.1`: fit's default, se+extra, is another model) and min-ESS/s is, for
+both, the smallest rank-normalised bulk ESS of k_T, G/E_z and θ_bb per second (`min_bulk_ess`).
+Both samplers run NUTS, 4 chains × warmup + samples, target_accept 0.99. PyMC's time is `pm.sample` alone after its compilation; jaxcilia's is
 given twice: its NUTS run alone (like for like, though its trace and compilation-cache load
 are included) and the whole `fit` (least squares, NUTS, predictive draws, the LOO integral). A
 second `fit` in the same process (another seed) compiles nothing; its time is reported too.
@@ -61,22 +63,35 @@ def timed_nuts(*args, **kwargs):  # the NUTS run alone (its trace and cache load
     return out
 run_nuts, posterior.run_nuts = posterior.run_nuts, timed_nuts
 t1 = time.perf_counter()
-f = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), compare=False, progress_bar=False)
+same = dict(likelihood="fraction", msd_error=0.1, compare=False, progress_bar=False)  # PyMC's likelihood
+f = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), **same)
 t2 = time.perf_counter()
-again = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), compare=False, progress_bar=False, seed=1)
+again = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), seed=1, **same)
 t3 = time.perf_counter()
-def min_ess(result):
-    s = result.summary()
-    return float(s[~s.parameter.str.startswith("ratio")].ess_bulk.min())
-print(json.dumps({"import_s": t1 - t0, "fit_s": t2 - t1, "min_ess_bulk": min_ess(f), "converged": f.converged,
-                  "refit_s": t3 - t2, "refit_min_ess_bulk": min_ess(again),
+sys.path.insert(0, sys.argv[5])
+from inference import min_bulk_ess
+print(json.dumps({"import_s": t1 - t0, "fit_s": t2 - t1, "min_ess_bulk": min_bulk_ess(f.idata.posterior),
+                  "converged": f.converged, "refit_s": t3 - t2, "refit_min_ess_bulk": min_bulk_ess(again.idata.posterior),
                   "nuts_s": nuts_s[0], "refit_nuts_s": nuts_s[1]}))
 """
 
 
+ESS_VARIABLES = ("k_T_pN_per_um", "G_over_Ez", "theta_bb_um4_per_pN")
+"""The model's physical parameters; min-ESS/s is the smallest bulk ESS among them (every group), per second."""
+
+
+def min_bulk_ess(posterior) -> float:
+    """The smallest bulk ESS (`arviz.ess`, rank-normalised) of `ESS_VARIABLES`: one definition for both samplers."""
+    import arviz as az
+
+    ess = az.ess(posterior[list(ESS_VARIABLES)], method="bulk")
+    return float(min(ess[v].values.min() for v in ESS_VARIABLES))
+
+
 def run_child(cache: str, warmup: int, samples: int, devices: int) -> dict:
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
-    out = subprocess.run([sys.executable, "-c", CHILD, cache, str(COHORT), str(warmup), str(samples)],
+    out = subprocess.run([sys.executable, "-c", CHILD, cache, str(COHORT), str(warmup), str(samples),
+                          str(pathlib.Path(__file__).parent)],
                          capture_output=True, text=True, check=True, env=env)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -246,7 +261,6 @@ def numpyro_potential(cohort, base):
 
 
 def run_pymc(warmup: int, samples: int, cores_list) -> dict:
-    import arviz as az
     import jax.numpy as jnp
     import numpy as np
     import pymc as pm
@@ -282,8 +296,7 @@ def run_pymc(warmup: int, samples: int, cores_list) -> dict:
             idata = pm.sample(draws=samples, tune=warmup, chains=4, cores=cores, target_accept=0.99, random_seed=0,
                               progress_bar=False, compute_convergence_checks=False)
             seconds = time.perf_counter() - start
-            ess = az.ess(idata.posterior[["k_T_pN_per_um", "G_over_Ez", "theta_bb_um4_per_pN"]], method="bulk")
-            runs[cores] = {"sample_s": seconds, "min_ess_bulk": float(min(ess[v].values.min() for v in ess.data_vars)),
+            runs[cores] = {"sample_s": seconds, "min_ess_bulk": min_bulk_ess(idata.posterior),
                            "divergences": int(idata.sample_stats["diverging"].values.sum())}
     return {"version": pm.__version__, "logp_max_rel_err": rel, "logp_offset": offset, "logp_points": len(errors),
             "compile_s": t1 - t0, "runs": runs}

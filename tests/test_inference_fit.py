@@ -61,16 +61,19 @@ def test_trap_stiffness_recovered_and_basal_body_not_identified(result):
 def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
     """The LOO log-likelihood is log ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL (the length population
     times the measurement, normalised), checked by adaptive quadrature (scipy) on the population
-    forward model, draw by draw."""
+    forward model over the same range, draw by draw, to the trapezoid rule's stated bound (the
+    shortest cilium, whose likelihood is the narrowest in u, included)."""
     from scipy import integrate, stats
 
     from jaxcilia.inference import population
+    from jaxcilia.inference.posterior import LENGTH_GRID_HALF_WIDTH, LENGTH_INTEGRAL_REL_ERROR
     from jaxcilia.params import Cilium
 
     assert result.noise == SEPlusExtra()
     post, ll = result.idata.posterior, result.idata.log_likelihood["msd_inf_um2"]
     cohort, variant = result.cohort, population.get_variant("shell-bb")
-    for chain, draw, i in ((0, 3, 0), (1, 70, 7), (3, 149, 15)):
+    shortest = int(np.argmin(result.cohort.length_um))
+    for chain, draw, i in ((0, 3, 0), (1, 70, 7), (3, 149, 15), (2, 40, shortest)):
         g = int(cohort.group_index[i])
         point = post.isel(chain=chain, draw=draw)
         params = {name: float(point[name].values[g]) for name in variant.parameters}
@@ -85,10 +88,11 @@ def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
             mean = float(population.msd_inf(variant, Cilium(), np.exp(v), float(point["k_T_pN_per_um"]), params))
             return weight(v) * stats.norm.pdf(y, mean, np.hypot(se, extra))  # the default se+extra likelihood
 
-        lo, hi = np.log(L_obs) - 8 * 0.3 / L_obs, np.log(L_obs) + 8 * 0.3 / L_obs
+        lo, hi = np.log(L_obs) - LENGTH_GRID_HALF_WIDTH * 0.3 / L_obs, np.log(L_obs) + LENGTH_GRID_HALF_WIDTH * 0.3 / L_obs
         num, _ = integrate.quad(joint, lo, hi, epsabs=0, epsrel=1e-11, limit=200)
         den, _ = integrate.quad(weight, lo, hi, epsabs=0, epsrel=1e-11, limit=200)
-        np.testing.assert_allclose(float(ll.values[chain, draw, i]), np.log(num / den), rtol=0, atol=1e-8)
+        np.testing.assert_allclose(float(ll.values[chain, draw, i]), np.log(num / den), rtol=0,
+                                   atol=LENGTH_INTEGRAL_REL_ERROR)
 
 
 def test_a_second_fit_of_the_same_shape_compiles_nothing(result):

@@ -6,6 +6,7 @@ comparison of variants.
 
 import dataclasses
 import functools
+import math
 import warnings
 
 import arviz as az
@@ -137,27 +138,32 @@ LENGTH_GRID_HALF_WIDTH = 7.0
 """The latent length is integrated over ±7 measurement sds of the measured length."""
 MAX_LOG_SLOPE = 7.0
 """A bound on |d log MSD∞ / d log L| over the variants (3 for 2k_BT/k_eff, 7 for eq 7's active term)."""
+STEP_PER_WIDTH = 1.25
+"""The u-step h of the length integral as a multiple of the narrowest likelihood width w (`_grid_spacing`)."""
+LENGTH_INTEGRAL_REL_ERROR = 2 * math.exp(-2 * math.pi**2 / STEP_PER_WIDTH**2)
+"""The trapezoid rule's relative error on a Gaussian-like integrand of width w at step h,
+≈ 2·exp(−2π²w²/h²) (its aliasing term): 6.5e-6 at h = 1.25 w, and so the bound on the error of
+each pointwise log-likelihood (the weights' integral, at least 7 times wider, is exact to far less)."""
+NODE_QUANTUM = 16
+"""The grid's node count is a multiple of 16: the integral is streamed 16 nodes per compiled call."""
 
 
 def _grid_spacing(cohort: Cohort, settings: ModelSettings, samples: dict) -> float:
-    """A u-spacing equal to the narrowest likelihood width w = σ/|d log MSD∞/du| in the cohort.
-
-    The trapezoid rule on a smooth, Gaussian-like integrand of width w with step h errs by
-    about 2·exp(−2π²w²/h²): 5e-9 relative at h = w.
-    """
+    """The narrowest likelihood width w = σ/|d log MSD∞/du| in the cohort, in u (a lower bound:
+    `MAX_LOG_SLOPE` at the shortest measured length), clipped to [2e-3, 0.1]."""
     sigma = settings.noise.narrowest(cohort, samples)
     slope = MAX_LOG_SLOPE * settings.length_sigma_um / float(np.min(cohort.length_um))
     return float(np.clip(sigma / slope, 2e-3, 0.1))
 
 
-def _length_nodes(spacing: float) -> np.ndarray:
-    """A uniform u-grid over ±`LENGTH_GRID_HALF_WIDTH` with step ≤ `spacing` and 2^k + 1 nodes, so
-    that cohorts with similar spacings share one compiled integral."""
-    n = 2 ** int(np.ceil(np.log2(2 * LENGTH_GRID_HALF_WIDTH / spacing))) + 1
+def _length_nodes(width: float) -> np.ndarray:
+    """A uniform u-grid over ±`LENGTH_GRID_HALF_WIDTH` with step ≤ `STEP_PER_WIDTH`·`width` and a
+    multiple of `NODE_QUANTUM` nodes (error ≤ `LENGTH_INTEGRAL_REL_ERROR`)."""
+    intervals = 2 * LENGTH_GRID_HALF_WIDTH / (STEP_PER_WIDTH * width)
+    n = NODE_QUANTUM * int(np.ceil((intervals + 1) / NODE_QUANTUM))
     return np.linspace(-LENGTH_GRID_HALF_WIDTH, LENGTH_GRID_HALF_WIDTH, n)
 
 
-@functools.partial(jax.jit, static_argnames=("key",))
 def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes) -> dict:
     """Pointwise log p(MSD∞_i | θ, L_obs,i) with cilium i's true length integrated out, per draw.
 
@@ -167,17 +173,31 @@ def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes)
     ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL is computed on the uniform grid `nodes` in
     u = (log L − log L_obs,i)·L_obs,i/σ_L (`_length_nodes`) by the trapezoid rule: the weights
     are the model's own log-length population and measurement densities, read from its trace,
-    and two log-sum-exps are streamed over the nodes. The draws are split over as many devices as
-    divide their number (`sharding.divisor_mesh`; each draw's integral is its own).
+    and two log-sum-exps are streamed over the nodes, `NODE_QUANTUM` nodes per compiled call
+    (`_integrate_block`: one executable for every grid). The draws are split over as many
+    devices as divide their number (`sharding.divisor_mesh`; each draw's integral is its own).
 
     Arguments:
         latent: posterior draws of the model's latent sample sites, leading axis = draws.
         data: the model's keyword data, `msd_obs_um2` included.
-        key: the model's structure (σ_L from its settings); nodes: the u-grid.
+        key: the model's structure (σ_L from its settings); nodes: the u-grid (a multiple of
+            `NODE_QUANTUM` nodes).
 
     Returns:
         {"msd_inf_um2": (draws, N)} log-likelihoods.
     """
+    shape = latent[LENGTH_SITE].shape
+    state = tuple((jnp.full(shape, -jnp.inf), jnp.zeros(shape)) for _ in range(2))  # (weights, joint)
+    for block in np.reshape(nodes, (-1, NODE_QUANTUM)):
+        state = _integrate_block(state, latent, data, jnp.asarray(block), key=key)
+    weights, joint = state
+    return {"msd_inf_um2": _lse_value(joint) - _lse_value(weights)}
+
+
+@functools.partial(jax.jit, static_argnames=("key",), donate_argnums=0)
+def _integrate_block(state, latent: dict, data: dict, nodes, *, key: ModelKey):
+    """Fold the nodes `nodes` into the streamed log-sum-exps `state` = (weights, joint) of
+    `integrated_log_likelihood`."""
     model = bound_model(key)
     names = (LENGTH_SITE, "length_obs_um", "msd_inf_um2")
 
@@ -185,7 +205,8 @@ def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes)
         trace = handlers.trace(handlers.substitute(model, data=point)).get_trace(**data)
         return tuple(trace[n]["fn"].log_prob(trace[n]["value"]) for n in names)
 
-    def local(latent, data, nodes):
+    def local(batch, data, nodes):
+        latent, state = batch
         log_obs = jnp.log(data["length_obs_um"])
         scale = key.settings.length_sigma_um / data["length_obs_um"]
         shape = latent[LENGTH_SITE].shape
@@ -196,12 +217,10 @@ def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes)
             w = pop + meas
             return (_lse_add(carry[0], w), _lse_add(carry[1], w + ll)), None
 
-        empty = (jnp.full(shape, -jnp.inf), jnp.zeros(shape))
-        (weights, joint), _ = jax.lax.scan(add, (empty, empty), nodes)
-        return _lse_value(joint) - _lse_value(weights)
+        return jax.lax.scan(add, state, nodes)[0]
 
     mesh = sharding.divisor_mesh(latent[LENGTH_SITE].shape[0])
-    return {"msd_inf_um2": sharding.map_batch(local, latent, mesh=mesh, shared=(data, nodes))}
+    return sharding.map_batch(local, (latent, state), mesh=mesh, shared=(data, nodes))
 
 
 def _lse_add(state, term):
