@@ -64,7 +64,7 @@ def test_report_imports_no_cli_module():
 
 
 LAYERS = (
-    ("_x64", "_typing", "_defaults", "errors", "units", "sharding", "_io", "_plausible", "_validate", "_progress", "_lsq",
+    ("_x64", "_cache", "_typing", "_defaults", "errors", "units", "sharding", "_io", "_plausible", "_validate", "_progress", "_lsq",
      "params", "data"),
     ("models",),
     ("traces", "dpd"),

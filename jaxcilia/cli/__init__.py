@@ -13,7 +13,7 @@ from typing import Annotated
 
 import typer
 
-from .. import _io
+from .. import _cache, _io
 from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL_BASE, InputError, ProgramFailed
 from ..errors import one_line as _one_line
 from . import analyze, calibrate, design, dpd, fit, report, simulate
@@ -49,26 +49,22 @@ for _module in (analyze, calibrate, fit, design, report, simulate, dpd):
 
 
 def _setup_jax():
-    """float64 and the persistent compilation cache, for the JAX a command will import.
+    """float64 and the persistent compilation cache (`_cache`), for the JAX a command will import.
 
     Before JAX is imported this only sets its environment (`JAX_*` variables, read when JAX
     starts), so that a command that needs no JAX never loads it.
     """
-    cache = os.environ.get("JAXCILIA_CACHE_DIR")
-    default = os.path.join(os.path.expanduser("~"), ".cache", "jaxcilia", "jax")
     if "jax" not in sys.modules:
         os.environ["JAX_ENABLE_X64"] = "1"
-        if cache is not None or not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-            os.environ["JAX_COMPILATION_CACHE_DIR"] = cache or default
-            os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+        folder = _cache.cache_dir()
+        if folder is not None and ("JAXCILIA_CACHE_DIR" in os.environ or not os.environ.get("JAX_COMPILATION_CACHE_DIR")):
+            os.environ["JAX_COMPILATION_CACHE_DIR"] = folder
+            os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", str(_cache.MIN_COMPILE_S))
         return
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    if cache is None and jax.config.jax_compilation_cache_dir:
-        return  # the embedding program (e.g. the test suite) chose a cache already
-    jax.config.update("jax_compilation_cache_dir", cache or default)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    _cache.use_persistent_cache()
 
 
 _SYSTEM_ERRNOS = {errno.ENOSPC: "disk full", errno.EROFS: "read-only", errno.EACCES: "permission denied",

@@ -24,6 +24,7 @@ import sys
 
 import pandas as pd
 
+from .. import _cache
 from .. import _validate as V
 from .. import params as P
 from .. import sharding
@@ -196,6 +197,7 @@ def fit(
     Raises:
         InputError: bad cohort rows or incompatible settings (`where` names the argument).
     """
+    _cache.use_persistent_cache()  # a second fit in a new process compiles nothing (docs/contract.md §8)
     session_effect, pooling, compare = (V.flag(None, name, value) for name, value in
                                         (("session_effect", session_effect), ("pooling", pooling), ("compare", compare)))
     if base is not None and not isinstance(base, P.Cilium):
