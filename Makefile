@@ -44,6 +44,7 @@ BENCH_SHORT := \
 	"langevin.py --paths 256 --steps 20000" \
 	"inference.py fit --warmup 200 --samples 200 --cores-only" \
 	"inference.py report --repeats 1" \
+	"lab_day.py" \
 	"calibration.py --quick --sbc-draws 20 --cohorts 1 --n-per-group 10 --tag short" \
 	"design.py validate --cohorts 1 --chains 2 --warmup 200 --samples 200 --designs 6" \
 	"design.py calibrate --axes 20" \

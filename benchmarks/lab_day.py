@@ -18,9 +18,10 @@ Each step runs for the earlier checkout, then for this one, before the next step
 that load drifting on a shared machine hits both alike; `uptime` is printed at the start and
 the end. The earlier checkout runs on the same interpreter and packages, with its own folder
 first on `PYTHONPATH` (make it with `git worktree add /work/wt/before 97851d4`). A step that
-exits with an unexpected code stops the run with its stderr.
+exits with an unexpected code stops the run with its stderr. Without BEFORE_CHECKOUT only this
+checkout is timed (`make bench`).
 
-Usage: python benchmarks/lab_day.py BEFORE_CHECKOUT [--keep DIR]
+Usage: python benchmarks/lab_day.py [BEFORE_CHECKOUT] [--keep DIR]
 """
 
 import argparse
@@ -72,11 +73,12 @@ def _steps(tmp: pathlib.Path, cohort: pathlib.Path, name: str) -> list[tuple[str
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("before", type=pathlib.Path, help="the earlier checkout (e.g. a worktree of 97851d4)")
+    ap.add_argument("before", type=pathlib.Path, nargs="?", default=None,
+                    help="the earlier checkout (e.g. a worktree of 97851d4); none: time this checkout only")
     ap.add_argument("--keep", type=pathlib.Path, default=None, help="copy the run's folders here")
     args = ap.parse_args()
-    before = args.before.resolve()
-    if not (before / "jaxcilia" / "__init__.py").is_file():
+    before = None if args.before is None else args.before.resolve()
+    if before is not None and not (before / "jaxcilia" / "__init__.py").is_file():
         raise SystemExit(f"{before}: not a jaxcilia checkout (no jaxcilia/__init__.py)")
     print(f"start: {_uptime()}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
@@ -85,7 +87,7 @@ def main():
         seconds, _ = _run(ROOT, tmp / "cache_analyze", ["-m", "jaxcilia", "analyze", str(ROOT / "data" / "traces"),
                                                         "-o", str(cohort)], (0,))
         print(f"demo cohort analysed by this checkout in {seconds:.1f} s (untimed below)", flush=True)
-        checkouts = {"before": before, "after": ROOT}
+        checkouts = {"after": ROOT} if before is None else {"before": before, "after": ROOT}
         steps = {name: _steps(tmp, cohort, name) for name in checkouts}
         rows = []
         for i, (label, *_) in enumerate(steps["after"]):
@@ -94,11 +96,13 @@ def main():
                 _, step_args, codes = steps[name][i]
                 times[name] = _run(checkout, tmp / f"cache_{name}", step_args, codes)
             rows.append((label, times))
-            print(f"  {label:30s} before {times['before'][0]:7.1f} s (exit {times['before'][1]})   "
-                  f"after {times['after'][0]:7.1f} s (exit {times['after'][1]})", flush=True)
+            print(f"  {label:30s}" + "   ".join(f"{name} {t:7.1f} s (exit {code})" for name, (t, code) in times.items()),
+                  flush=True)
         if args.keep is not None:
             shutil.copytree(tmp, args.keep, dirs_exist_ok=True)
     print(f"end: {_uptime()}")
+    if before is None:
+        return
     print(f"\n| step ({before.name} → this checkout) | before, s | after, s | before / after |\n|---|---|---|---|")
     for label, t in rows:
         print(f"| {label} | {t['before'][0]:.1f} | {t['after'][0]:.1f} | {t['before'][0] / t['after'][0]:.1f} |")
