@@ -10,8 +10,10 @@
 3. Coarse-grained cilium (implicit solvent, 8 bonds per doublet, body driven by `drive_body`):
    simulated tip MSD∞ ± block se against its exact linear response (inertial and overdamped)
    and the continuum beam, at two lengths, with the wall times.
+3b. (`--modes-only`, exact) the driven tip variance mode by mode, the CG chains' overdamped modes
+   (4, 8, 16 bonds, body held) against the beam's: rates, static transmission, shares.
 
-Run: `.venv/bin/python benchmarks/basal_drive.py [--cg-steps 40000] [--no-cg | --cg-only]
+Run: `.venv/bin/python benchmarks/basal_drive.py [--cg-steps 40000] [--no-cg | --cg-only | --modes-only]
 [--dynamics inertial|overdamped] [--segments 8]`.
 """
 
