@@ -24,10 +24,12 @@ LIKELIHOODS = ("se+extra", "fraction")
 """`noise.LIKELIHOODS` (likewise)."""
 DATA = ("msd", "spectra")
 """`inference.observations.DATA` (likewise)."""
+LENGTHS = ("integrate", "sample")
+"""`inference.model.LENGTH_MODES` (likewise)."""
 FIT_OPTIONS = {"data": "--data", "spectra": "--spectra", "model": "--model", "noise": "--likelihood", "likelihood": "--likelihood", "msd_error": "--msd-error",
                "length_sigma_um": "--length-sigma-um", "session_effect": "--session-effect",
                "reference_length_um": "--reference-length-um", "chains": "--chains", "warmup": "--warmup",
-               "samples": "--samples", "seed": "--seed"}
+               "samples": "--samples", "seed": "--seed", "lengths": "--lengths"}
 """`fit`'s arguments (`InputError.where`) → the option that sets each (`at_options`)."""
 
 
@@ -110,6 +112,9 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
                                   "docs/science.md §8.6)"),
         spectra: pathlib.Path = typer.Option(
             None, "--spectra", help="with --data spectra: the sidecar (default COHORT.spectra.h5 beside the cohort)"),
+        lengths: typing.Literal[LENGTHS] = typer.Option(
+            "integrate", "--lengths", help="integrate: each cilium's true length integrated out of the sampler by "
+                                           "quadrature, drawn afterwards | sample: sampled by NUTS (docs/science.md §8.2)"),
     ):
         """Per-group posteriors of the cilium's stiffness (k_cil, EI, L_p at a reference length), of
         k_T (pN/µm), θ_bb (µm⁴/pN), G/E_z; contrasts vs the reference; least squares; report.
@@ -143,7 +148,7 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
                 table, model, reference=reference, chains=chains, warmup=warmup, samples=samples, seed=seed,
                 msd_error=msd_error, length_sigma_um=length_sigma_um, session_effect=session_effect,
                 pooling=pooling, compare=compare, likelihood=likelihood, priors=prior or None, calibration=calibration,
-                reference_length_um=reference_length_um, progress_bar=progress,
+                reference_length_um=reference_length_um, progress_bar=progress, lengths=lengths,
             )
             if progress:
                 print(f"writing {output} (report, figures, posterior.nc)", file=sys.stderr, flush=True)

@@ -154,6 +154,7 @@ def fit(
     progress_bar: bool | None = None,
     data="msd",
     spectra=None,
+    lengths: str = "integrate",
 ):
     """Fit the population model to a cohort, per treatment group.
 
@@ -186,6 +187,9 @@ def fit(
             and `noise`, `likelihood`, `msd_error`, `compare` and `reference_length_um` are not
             taken), or an
             `observations.AbstractData`.
+        lengths: each cilium's latent true length "integrate"d out of NUTS by quadrature and drawn
+            afterwards from its conditional (the default), or "sample"d by NUTS
+            (`model.ModelSettings.lengths`, docs/science.md §8.2).
         spectra: with data "spectra", the sidecar (path, or {cilium_id: `analysis.spectra.Spectrum`});
             default `COHORT.spectra.h5` beside a cohort path.
 
@@ -214,7 +218,7 @@ def fit(
                             _sampler(sampler, dict(chains=chains, warmup=warmup, samples=samples, seed=seed,
                                                    target_accept=target_accept, progress_bar=progress_bar)), base)
     settings = ModelSettings(variant, _noise(cohort, noise, likelihood, msd_error), length_sigma_um, session_effect,
-                             pooling, M.prior_overrides(priors), calibration is not None)
+                             pooling, M.prior_overrides(priors), calibration is not None, lengths)
     sampler = _sampler(sampler, dict(chains=chains, warmup=warmup, samples=samples, seed=seed,
                                      target_accept=target_accept, progress_bar=progress_bar))
     sampler = _validate(cohort, settings, sampler)

@@ -11,7 +11,12 @@ Generative story, per cilium i in group g(i):
   group's true lengths are log-normal, log L_i ~ N(µ_L,g, τ_L,g) with `LENGTH_PRIORS` on
   µ_L and τ_L, and the measured length is L_obs,i ~ N(L_i, σ_L). This is how a length
   measurement arises; it lets each group's length distribution (which a drug may change)
-  shrink a noisy measurement towards the lengths typical of its group.
+  shrink a noisy measurement towards the lengths typical of its group. With
+  `lengths="integrate"` (`fit`'s default) the model has no per-cilium site: each cilium's
+  length is integrated out of its likelihood by adaptive Gauss–Hermite quadrature (`lengths`),
+  a factor `cilium_marginal`; with "sample" (the model's default, which `design` traces) the
+  log length is the site `log_length_true_um`. Without the data (simulation, predictive draws)
+  both sample the lengths.
 - the measured plateau, by the settings' `noise` (`noise`: one class per likelihood):
   - `SEPlusExtra` (what `fit` uses by default): MSD∞_obs,i ~ N(MSD∞(L_i; k_T, x_g(i)), σ_i²) with
     σ_i² = se_i² + σ_extra²: each row's own standard error from trace analysis plus one learnt
@@ -52,6 +57,7 @@ import numpyro.distributions as dist
 
 from ..errors import InputError
 from ..params import Cilium
+from . import lengths as LQ
 from .noise import EXTRA_SD_SCALE, AbstractNoise, FixedFraction, noise_from_dict
 from .variants import DEFAULT_VARIANT, VARIANTS, AbstractVariant
 
@@ -119,6 +125,8 @@ SCALE_PRIORS: dict[str, HalfNormalPrior] = {
         float("nan"), f"extra MSD∞ scatter, µm²: HalfNormal({EXTRA_SD_SCALE:g} × the cohort's median MSD∞) unless set"),
     "session_sd_log_k_T": HalfNormalPrior(0.1, "session spread of log k_T (a 10 % calibration spread)"),
 }
+LENGTH_MODES = ("integrate", "sample")
+"""How the model treats each cilium's latent length (`ModelSettings.lengths`)."""
 POOLING_TAU_SCALE = 1.0
 """Half-normal scale of the between-group spread of a log parameter under partial pooling."""
 
@@ -136,6 +144,8 @@ class ModelSettings:
         pooling: partial pooling of the per-group log parameters.
         priors: ((name, `LogNormalPrior` | `HalfNormalPrior`), ...) replacing the defaults.
         calibrated: per-session k_T with calibrated priors (data `k_T_cal_log`, `k_T_cal_sd_log`).
+        lengths: "sample" (each latent log length a site) or "integrate" (integrated out by
+            quadrature, `lengths`); the model's default "sample", `fit`'s "integrate".
     """
 
     variant: AbstractVariant = VARIANTS[DEFAULT_VARIANT]
@@ -145,6 +155,11 @@ class ModelSettings:
     pooling: bool = False
     priors: tuple = ()
     calibrated: bool = False
+    lengths: str = "sample"
+
+    def __post_init__(self):
+        if self.lengths not in LENGTH_MODES:
+            raise InputError(f"{self.lengths!r}: choose one of {', '.join(LENGTH_MODES)}", where="lengths")
 
     def prior(self, name: str):
         """The prior of `name`: the user's (`priors`) or the default."""
@@ -155,7 +170,7 @@ class ModelSettings:
         return dict(variant=self.variant.name, msd_error=self.noise.msd_error, length_sigma_um=self.length_sigma_um,
                     session_effect=self.session_effect, pooling=self.pooling, likelihood=self.noise.likelihood,
                     priors=[[name, type(p).__name__, dataclasses.asdict(p)] for name, p in self.priors],
-                    calibrated=self.calibrated)
+                    calibrated=self.calibrated, lengths=self.lengths)
 
     @classmethod
     def from_dict(cls, d: dict) -> "ModelSettings":
@@ -163,7 +178,7 @@ class ModelSettings:
         kinds = {k.__name__: k for k in (LogNormalPrior, HalfNormalPrior)}
         return cls(VARIANTS[d["variant"]], noise_from_dict(d), d["length_sigma_um"], d["session_effect"], d["pooling"],
                    tuple((name, kinds[kind](**fields)) for name, kind, fields in d.get("priors", [])),
-                   d.get("calibrated", False))
+                   d.get("calibrated", False), d.get("lengths", "sample"))
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -235,10 +250,15 @@ def cohort_model(
     k_T_row = session_sites(settings, k_T, k_T_row, session_index, n_sessions)
     sigma = settings.noise.sigma(settings.prior, msd_rel_se=msd_rel_se, msd_se_um2=msd_se_um2,
                                  msd_extra_scale_um2=msd_extra_scale_um2)
+    rows = {name: value[group_index] for name, value in per_group.items()}
+    mean = lambda length: _mean_msd_um2(variant, base, length, k_T_row, rows)
+    if settings.lengths == "integrate" and msd_obs_um2 is not None and length_obs_um is not None:
+        log_lik = lambda length: settings.noise.distribution(mean(length), sigma).log_prob(msd_obs_um2)
+        integrated_lengths(settings, group_index, n_groups, length_obs_um, log_lik)
+        return
     length = true_lengths(settings, group_index, n_groups, length_obs_um)
     with numpyro.plate("cilium", group_index.shape[0]):
-        rows = {name: value[group_index] for name, value in per_group.items()}
-        settings.noise.observe(_mean_msd_um2(variant, base, length, k_T_row, rows), sigma, msd_obs_um2)
+        settings.noise.observe(mean(length), sigma, msd_obs_um2)
 
 
 def trap_sites(settings: ModelSettings, session_index, n_sessions: int, k_T_cal_log, k_T_cal_sd_log):
@@ -270,20 +290,45 @@ def group_parameters(variant: AbstractVariant, n_groups: int, settings: ModelSet
     return {name: _group_parameter(name, n_groups, settings.pooling, settings.prior(name)) for name in variant.parameters}
 
 
+def length_population(n_groups: int):
+    """The sites µ_L, τ_L of each group's log-normal population of true lengths (log µm)."""
+    loc, scale = LENGTH_PRIORS["length_mu_log"]
+    with numpyro.plate("group", n_groups):
+        mu_L = numpyro.sample("length_mu_log", dist.Normal(loc, scale))
+        tau_L = numpyro.sample("length_sd_log", dist.HalfNormal(LENGTH_PRIORS["length_sd_log"]))
+    return mu_L, tau_L
+
+
 def true_lengths(settings: ModelSettings, group_index, n_groups: int, length_obs_um, log_shift=0.0):
     """The errors-in-variables lengths: per-group log-normal populations, each cilium's true
     length (`length_true_um`, µm) measured with sd σ_L (`length_obs_um`); returns the true lengths.
     The sampled site is log L + `log_shift` (a per-cilium offset; the same density, a better
     geometry where the data pin a product such as γ₀L, `spectral`)."""
-    loc, scale = LENGTH_PRIORS["length_mu_log"]
-    with numpyro.plate("group", n_groups):
-        mu_L = numpyro.sample("length_mu_log", dist.Normal(loc, scale))
-        tau_L = numpyro.sample("length_sd_log", dist.HalfNormal(LENGTH_PRIORS["length_sd_log"]))
+    mu_L, tau_L = length_population(n_groups)
     with numpyro.plate("cilium", group_index.shape[0]):
         shifted = numpyro.sample("log_length_true_um", dist.Normal(mu_L[group_index] + log_shift, tau_L[group_index]))
         length = numpyro.deterministic("length_true_um", jnp.exp(shifted - log_shift))
         numpyro.sample("length_obs_um", dist.Normal(length, settings.length_sigma_um), obs=length_obs_um)
     return length
+
+
+def length_log_integrand(settings: ModelSettings, mu_log, tau_log, length_obs_um, log_lik):
+    """f(t) of `lengths` for each cilium: the log densities of `true_lengths`' two sites at the
+    log length t (log µm) plus `log_lik`(eᵗ), the plateau's log likelihood at length eᵗ (µm)."""
+    return lambda t: (dist.Normal(mu_log, tau_log).log_prob(t)
+                      + dist.Normal(jnp.exp(t), settings.length_sigma_um).log_prob(length_obs_um) + log_lik(jnp.exp(t)))
+
+
+def integrated_lengths(settings: ModelSettings, group_index, n_groups: int, length_obs_um, log_lik):
+    """`true_lengths` and the plateau's observation with each length integrated out: the factor
+    `cilium_marginal` = log ∫ p(MSD∞_obs,i | L) p(L_obs,i | L) p(log L | µ_L, τ_L) d log L per
+    cilium (`lengths.log_integral`); `log_lik`(L) is the plateau's (N,) log likelihood at lengths L (µm)."""
+    mu_L, tau_L = length_population(n_groups)
+    mu, tau = mu_L[group_index], tau_L[group_index]
+    f = length_log_integrand(settings, mu, tau, length_obs_um, log_lik)
+    centre, scale = LQ.laplace(f, *LQ.start(mu, tau, length_obs_um, settings.length_sigma_um))
+    with numpyro.plate("cilium", group_index.shape[0]):
+        numpyro.factor("cilium_marginal", LQ.log_integral(f, centre, scale))
 
 
 SITE_DIMS = {

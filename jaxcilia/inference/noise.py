@@ -79,9 +79,13 @@ class AbstractNoise(eqx.Module):
         """Inside the numpyro model: sample any noise site (its prior `prior(name)`) and return the
         per-row σ of `observe`."""
 
+    def distribution(self, mean_um2, sigma):
+        """The distribution of MSD∞_obs (µm²): log-normal around the mean, σ_log = `sigma`."""
+        return dist.LogNormal(jnp.log(mean_um2), sigma)
+
     def observe(self, mean_um2, sigma, msd_obs_um2):
-        """The observation site `msd_inf_um2`: log-normal around the mean, σ_log = `sigma`."""
-        numpyro.sample("msd_inf_um2", dist.LogNormal(jnp.log(mean_um2), sigma), obs=msd_obs_um2)
+        """The observation site `msd_inf_um2` (`distribution`)."""
+        numpyro.sample("msd_inf_um2", self.distribution(mean_um2, sigma), obs=msd_obs_um2)
 
     @abc.abstractmethod
     def narrowest(self, cohort, samples: dict) -> float:
@@ -206,9 +210,9 @@ class SEPlusExtra(AbstractNoise):
         extra = numpyro.deterministic("msd_extra_sd_um2", scale * z)
         return jnp.sqrt(msd_se_um2**2 + extra**2)
 
-    def observe(self, mean_um2, sigma, msd_obs_um2):
+    def distribution(self, mean_um2, sigma):
         """Normal around the mean with the per-row σ."""
-        numpyro.sample("msd_inf_um2", dist.Normal(mean_um2, sigma), obs=msd_obs_um2)
+        return dist.Normal(mean_um2, sigma)
 
     def narrowest(self, cohort, samples):
         extra = float(np.min(samples["msd_extra_sd_um2"]))

@@ -17,11 +17,13 @@ from numpyro import handlers
 
 from .. import params as P
 from .. import sharding
+from . import lengths as LQ
 from . import model as M
 from .cohort import Cohort
 from .model import ModelSettings
 from .sampler import (
     LENGTH_SITE, ModelKey, bound_model, constrain, initial_points, posterior_predictive, prior_predictive, run_nuts,
+    sampled_lengths,
 )
 
 
@@ -70,9 +72,11 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     Every step runs a function of `sampler.py` (or `integrated_log_likelihood`) compiled once per
     model structure, with the cohort's arrays as arguments: a second fit of a same-shaped cohort
     in the same process compiles nothing. The chains start uniform in (−2, 2) on the
-    unconstrained scale, their latent lengths at the measured ones, and are split over the
+    unconstrained scale, their latent lengths (if sampled) at the measured ones, and are split over the
     processes of a multi-process run (`sharding.map_processes`) and, within a process, over as
-    many devices as divide their number (`sharding.divisor_mesh`).
+    many devices as divide their number (`sharding.divisor_mesh`). With integrated lengths
+    (`ModelSettings.lengths`) the posterior's `log_length_true_um` and `length_true_um` are
+    drawn afterwards, one per draw, from their exact conditional (`conditional_lengths`).
     """
     key = ModelKey(settings, len(cohort.groups), len(cohort.sessions))
     inputs = {**_model_inputs(cohort, settings, calibration), "base": cohort.physics(base)}
@@ -91,6 +95,10 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
                                label=f"{settings.variant.name} ({chains} chains)"), chains)
     flat_z = {k: v.reshape(chains * n, *v.shape[2:]) for k, v in run["z"].items()}
     flat = constrain(flat_z, data, key=key)
+    if settings.lengths == "integrate":  # each true length drawn from its conditional, per draw
+        log_length = conditional_lengths(jax.random.fold_in(k_post, 1), {k: flat[k] for k in flat_z}, data,
+                                         key=key)
+        flat = {**flat, LENGTH_SITE: log_length, "length_true_um": jnp.exp(log_length)}
     posterior = {k: np.asarray(v).reshape(chains, n, *v.shape[1:]) for k, v in flat.items()}
     prior = prior_predictive(k_prior, inputs, key=key, num_samples=chains * n)
     post = posterior_predictive(k_post, flat, inputs, key=key)
@@ -178,17 +186,12 @@ def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes)
     Returns:
         {"msd_inf_um2": (draws, N)} log-likelihoods.
     """
-    model = bound_model(key)
-    names = (LENGTH_SITE, "length_obs_um", "msd_inf_um2")
-
-    def log_probs(point, data):
-        trace = handlers.trace(handlers.substitute(model, data=point)).get_trace(**data)
-        return tuple(trace[n]["fn"].log_prob(trace[n]["value"]) for n in names)
+    log_probs = functools.partial(_length_terms, key)
 
     def local(latent, data, nodes):
         log_obs = jnp.log(data["length_obs_um"])
         scale = key.settings.length_sigma_um / data["length_obs_um"]
-        shape = latent[LENGTH_SITE].shape
+        shape = (jax.tree.leaves(latent)[0].shape[0], log_obs.shape[0])
 
         def add(carry, u):
             point = {**latent, LENGTH_SITE: jnp.broadcast_to(log_obs + u * scale, shape)}
@@ -200,8 +203,38 @@ def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes)
         (weights, joint), _ = jax.lax.scan(add, (empty, empty), nodes)
         return _lse_value(joint) - _lse_value(weights)
 
-    mesh = sharding.divisor_mesh(latent[LENGTH_SITE].shape[0])
+    mesh = sharding.divisor_mesh(jax.tree.leaves(latent)[0].shape[0])
     return {"msd_inf_um2": sharding.map_batch(local, latent, mesh=mesh, shared=(data, nodes))}
+
+
+def _length_terms(key: ModelKey, point: dict, data: dict) -> tuple:
+    """Per cilium, the log densities of the log-length population, the length measurement and
+    the plateau at the latent values `point` (its log lengths included), read from the trace of
+    the sampled-lengths model (`sampler.sampled_lengths`)."""
+    model = bound_model(sampled_lengths(key))
+    trace = handlers.trace(handlers.substitute(model, data=point)).get_trace(**data)
+    return tuple(trace[n]["fn"].log_prob(trace[n]["value"]) for n in (LENGTH_SITE, "length_obs_um", "msd_inf_um2"))
+
+
+@functools.partial(jax.jit, static_argnames=("key",))
+def conditional_lengths(rng, latent: dict, data: dict, *, key: ModelKey):
+    """(draws, N) log true lengths (log µm), one per posterior draw in `latent` (constrained
+    values of the model's latent sites, leading axis = draws), each from its exact conditional
+    p(log L_i | draw, L_obs,i, MSD∞_obs,i) ∝ the product of `_length_terms` (`lengths.draw`).
+    The draws are split over the devices (`sharding.divisor_mesh`) and run one after another."""
+    n_draws, n = jax.tree.leaves(latent)[0].shape[0], data["length_obs_um"].shape[0]
+    uniform = jax.random.uniform(rng, (n_draws, n), dtype=float)
+    group = data["group_index"]
+
+    def one(args, data):
+        point, v = args
+        f = lambda t: sum(_length_terms(key, {**point, LENGTH_SITE: t}, data))
+        mu, tau = point["length_mu_log"][group], point["length_sd_log"][group]
+        centre, scale = LQ.laplace(f, *LQ.start(mu, tau, data["length_obs_um"], key.settings.length_sigma_um))
+        return LQ.draw(f, centre, scale, v)
+
+    local = lambda latent, uniform, data: jax.lax.map(lambda a: one(a, data), (latent, uniform))
+    return sharding.map_batch(local, latent, uniform, mesh=sharding.divisor_mesh(n_draws), shared=(data,))
 
 
 def _lse_add(state, term):

@@ -60,6 +60,12 @@ def bound_model(key: ModelKey):
     return key.bind()
 
 
+def sampled_lengths(key: ModelKey) -> ModelKey:
+    """The key of the same model with each latent log length a site (`ModelSettings.lengths`
+    "sample"): its trace holds the per-cilium terms that integrated lengths fold into one factor."""
+    return dataclasses.replace(key, settings=dataclasses.replace(key.settings, lengths="sample"))
+
+
 @functools.cache
 def _kernels(key: ModelKey, warmup: int, target_accept: float):
     """numpyro's NUTS (init, sample) kernels on the model's potential; cached because the
@@ -70,8 +76,8 @@ def _kernels(key: ModelKey, warmup: int, target_accept: float):
 
 @functools.partial(jax.jit, static_argnames=("key", "chains"))
 def initial_points(rng, data: dict, *, key: ModelKey, chains: int) -> dict:
-    """(chains, …) unconstrained starting points: uniform in ±`INIT_RADIUS`, the log lengths at
-    the measured lengths (each latent length is pinned by its measurement)."""
+    """(chains, …) unconstrained starting points: uniform in ±`INIT_RADIUS`, the log lengths (if
+    sampled) at the measured lengths (each latent length is pinned by its measurement)."""
     model = bound_model(key)
 
     def one(k):
@@ -80,7 +86,7 @@ def initial_points(rng, data: dict, *, key: ModelKey, chains: int) -> dict:
         keys = jax.random.split(k, len(sites))
         z = {n: jax.random.uniform(kk, jnp.shape(biject_to(s["fn"].support).inv(s["value"])),
                                    minval=-INIT_RADIUS, maxval=INIT_RADIUS) for kk, (n, s) in zip(keys, sites)}
-        return {**z, LENGTH_SITE: jnp.log(data["length_obs_um"])}
+        return {**z, LENGTH_SITE: jnp.log(data["length_obs_um"])} if LENGTH_SITE in z else z
 
     return jax.vmap(one)(jax.random.split(rng, chains))
 

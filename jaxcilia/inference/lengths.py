@@ -1,0 +1,104 @@
+"""Each cilium's latent length integrated out of the cohort model, and drawn back afterwards
+(docs/science.md §8.2, "Integrated lengths").
+
+With t = log L (µm) the length terms of cilium i are the log integrand
+
+    f_i(t) = log N(t; µ_L, τ_L) + log N(L_obs,i; eᵗ, σ_L) + log p(MSD∞_obs,i | eᵗ, θ),
+
+elementwise in t (`f` maps an (N,) vector of log lengths to the (N,) log integrands). The
+model's marginal log density per cilium is log ∫ exp f_i(t) dt, computed by adaptive
+Gauss–Hermite quadrature (`log_integral`): the centre c_i and scale s_i are the Laplace
+approximation of f_i (`laplace`: `NEWTON_STEPS` Newton steps from the precision-weighted
+combination of population and measurement, `start`), and
+
+    ∫ e^f dt ≈ √2·s·Σ_k w_k·e^{x_k²}·e^{f(c + √2·s·x_k)}                              (GH)
+
+with the `GH_NODES` Hermite nodes x_k and weights w_k. The rule is exact for any c, s > 0 as
+K → ∞ and exact for a Gaussian e^f at K ≥ 1; its error comes from the integrand's departure
+from a Gaussian, bounded in tests against a fine trapezoid rule (tests/test_inference_lengths.py).
+The centre and scale are held fixed in the gradient (`laplace`).
+
+The true lengths are then drawn from their exact conditional p(t_i | θ, data_i) ∝ e^{f_i(t)},
+per posterior draw (`draw`): inverse-CDF sampling of the piecewise-linear interpolant of the
+density on `DRAW_NODES` nodes over c ± `DRAW_HALF_WIDTH`·s (an error in the CDF of order
+(h/s)²/8 relative, h = the node spacing; 2e-4 at the defaults).
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+GH_NODES = 20
+"""Gauss–Hermite nodes per cilium (the marginal's error is below 1e-9 on the variants' tests)."""
+NEWTON_STEPS = 3
+"""Newton steps on f from `start` to the Laplace centre."""
+DRAW_NODES = 257
+"""Nodes of the grid on which each conditional length is drawn (`draw`)."""
+DRAW_HALF_WIDTH = 8.0
+"""The draw's grid spans the Laplace centre ± 8 Laplace scales."""
+_X, _W = np.polynomial.hermite.hermgauss(GH_NODES)
+
+
+def start(mu_log, tau_log, length_obs_um, length_sigma_um):
+    """The precision-weighted combination of the population N(µ_L, τ_L) and the measurement
+    (linearised in t: N(log L_obs, σ_L/L_obs)): its centre (log µm) and precision (1/log²)."""
+    meas = (length_obs_um / length_sigma_um) ** 2
+    precision = 1.0 / tau_log**2 + meas
+    return (mu_log / tau_log**2 + jnp.log(length_obs_um) * meas) / precision, precision
+
+
+def _derivatives(f, t):
+    """f(t), f'(t), f''(t) of the elementwise `f` (forward mode: its Jacobian is diagonal)."""
+    one = jnp.ones_like(t)
+    first = lambda t: jax.jvp(f, (t,), (one,))
+    (value, d1), (_, d2) = jax.jvp(first, (t,), (one,))
+    return value, d1, d2
+
+
+def laplace(f, t0, precision0):
+    """Centre c (log µm) and scale s of the Laplace approximation of the elementwise log
+    integrand `f`: `NEWTON_STEPS` Newton steps from `t0`, each at most 3/√`precision0` long,
+    with the curvature held below −`precision0`/4 where f is not concave enough.
+
+    Both are returned under `jax.lax.stop_gradient`: eq (GH) holds for any c, s, so the model's
+    value is the quadrature at this c, s, and its gradient is taken with c, s held (its error
+    is of the order of the quadrature's). Leapfrog steps are shears, volume-preserving and
+    reversible for any position-dependent force, so NUTS stays exact for the density it
+    evaluates; differentiating through the Newton steps would cost 2.7× the gradient."""
+    floor, reach = -0.25 * precision0, 3.0 / jnp.sqrt(precision0)
+    t = t0
+    for _ in range(NEWTON_STEPS):
+        _, d1, d2 = _derivatives(f, t)
+        t = t + jnp.clip(-d1 / jnp.minimum(d2, floor), -reach, reach)
+    _, _, d2 = _derivatives(f, t)
+    return jax.lax.stop_gradient(t), jax.lax.stop_gradient(1.0 / jnp.sqrt(-jnp.minimum(d2, floor)))
+
+
+def log_integral(f, centre, scale):
+    """log ∫ exp f(t) dt per element by eq (GH) at `centre`, `scale` (module docstring)."""
+    values = jax.vmap(f)(centre[None] + math.sqrt(2.0) * scale[None] * jnp.asarray(_X)[:, None])
+    log_w = jnp.asarray(np.log(_W) + _X**2)[:, None]
+    return jnp.log(math.sqrt(2.0) * scale) + jax.nn.logsumexp(values + log_w, axis=0)
+
+
+def draw(f, centre, scale, uniform):
+    """One draw per element of t ∝ exp f(t) (log µm), by inverse CDF on the piecewise-linear
+    interpolant of exp f over centre ± `DRAW_HALF_WIDTH`·scale (`DRAW_NODES` nodes); `uniform`
+    holds the U(0, 1) variates, shaped like `centre`."""
+    u = jnp.linspace(-DRAW_HALF_WIDTH, DRAW_HALF_WIDTH, DRAW_NODES)
+    h = u[1] - u[0]
+    log_p = jax.vmap(lambda x: f(centre + x * scale))(u[:, None] * jnp.ones_like(centre)[None])
+    p = jnp.exp(log_p - jnp.max(log_p, axis=0))
+    cell = 0.5 * h * (p[1:] + p[:-1])
+    cdf = jnp.cumsum(cell, axis=0)
+    target = uniform * cdf[-1]
+    j = jnp.minimum(jnp.sum(cdf < target, axis=0), DRAW_NODES - 2)
+    take = lambda a, i: jnp.take_along_axis(a, i[None], axis=0)[0]
+    rest = target - (take(cdf, j) - take(cell, j))
+    p0, p1 = take(p, j), take(p, j + 1)
+    # the linear density p0 + (p1 − p0)·x/h has CDF p0·x + (p1 − p0)·x²/(2h) = rest in the cell
+    root = p0 + jnp.sqrt(jnp.maximum(p0**2 + 2.0 * (p1 - p0) * rest / h, 0.0))
+    x = 2.0 * rest / jnp.where(root > 0, root, 1.0)
+    return centre + (u[0] + j.astype(float) * h + jnp.clip(x, 0.0, h)) * scale
