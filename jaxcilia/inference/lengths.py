@@ -8,8 +8,8 @@ With t = log L (µm) the length terms of cilium i are the log integrand
 elementwise in t (`f` maps an (N,) vector of log lengths to the (N,) log integrands). The
 model's marginal log density per cilium is log ∫ exp f_i(t) dt, computed by adaptive
 Gauss–Hermite quadrature (`log_integral`): the centre c_i and scale s_i are the Laplace
-approximation of f_i (`laplace`: `NEWTON_STEPS` Newton steps from the precision-weighted
-combination of population and measurement, `start`), and
+approximation of f_i (`laplace`: `NEWTON_STEPS` Newton steps from the best node of a coarse
+search below the precision-weighted combination of population and measurement, `start`), and
 
     ∫ e^f dt ≈ √2·s·Σ_k w_k·e^{x_k²}·e^{f(c + √2·s·x_k)}                              (GH)
 
@@ -33,7 +33,11 @@ import numpy as np
 GH_NODES = 20
 """Gauss–Hermite nodes per cilium (the marginal's error is below 1e-9 on the variants' tests)."""
 NEWTON_STEPS = 3
-"""Newton steps on f from `start` to the Laplace centre."""
+"""Newton steps on f to the Laplace centre from the best of the `SEARCH` nodes."""
+SEARCH = np.linspace(-6.0, 0.5, 27)
+"""Offsets (log µm, spacing 0.25) from `start`'s centre at which f is evaluated to start
+Newton: from 1/400 to 1.6 times the start, since a length far above its measurement is ruled
+out by the measurement itself but the plateau may ask for a much shorter one."""
 DRAW_NODES = 257
 """Nodes of the grid on which each conditional length is drawn (`draw`)."""
 DRAW_HALF_WIDTH = 8.0
@@ -59,16 +63,20 @@ def _derivatives(f, t):
 
 def laplace(f, t0, precision0):
     """Centre c (log µm) and scale s of the Laplace approximation of the elementwise log
-    integrand `f`: `NEWTON_STEPS` Newton steps from `t0`, each at most 3/√`precision0` long,
-    with the curvature held below −`precision0`/4 where f is not concave enough.
+    integrand `f`: `NEWTON_STEPS` Newton steps from the best node of the search grid `t0` +
+    `SEARCH`, each at most one grid spacing long, with the curvature held below −`precision0`/4
+    where f is not concave enough. (From `t0` alone, a point of the parameter space where the
+    plateaus ask for sub-µm cilia would put the centre far from the integrand's mass.)
 
     Both are returned under `jax.lax.stop_gradient`: eq (GH) holds for any c, s, so the model's
     value is the quadrature at this c, s, and its gradient is taken with c, s held (its error
     is of the order of the quadrature's). Leapfrog steps are shears, volume-preserving and
     reversible for any position-dependent force, so NUTS stays exact for the density it
     evaluates; differentiating through the Newton steps would cost 2.7× the gradient."""
-    floor, reach = -0.25 * precision0, 3.0 / jnp.sqrt(precision0)
-    t = t0
+    offsets = jnp.asarray(SEARCH)[:, None]
+    grid = t0[None] + offsets
+    t = jnp.take_along_axis(grid, jnp.argmax(jax.vmap(f)(grid), axis=0)[None], axis=0)[0]
+    floor, reach = -0.25 * precision0, SEARCH[1] - SEARCH[0]
     for _ in range(NEWTON_STEPS):
         _, d1, d2 = _derivatives(f, t)
         t = t + jnp.clip(-d1 / jnp.minimum(d2, floor), -reach, reach)

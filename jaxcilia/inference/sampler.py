@@ -76,8 +76,9 @@ def _kernels(key: ModelKey, warmup: int, target_accept: float):
 
 @functools.partial(jax.jit, static_argnames=("key", "chains"))
 def initial_points(rng, data: dict, *, key: ModelKey, chains: int) -> dict:
-    """(chains, …) unconstrained starting points: uniform in ±`INIT_RADIUS`, the log lengths (if
-    sampled) at the measured lengths (each latent length is pinned by its measurement)."""
+    """(chains, …) unconstrained starting points: uniform in ±`INIT_RADIUS`, the log lengths at
+    the measured lengths (each latent length is pinned by its measurement) or, with the lengths
+    integrated out, each group's µ_L, τ_L at its measured lengths' (`_measured_length_population`)."""
     model = bound_model(key)
 
     def one(k):
@@ -86,9 +87,28 @@ def initial_points(rng, data: dict, *, key: ModelKey, chains: int) -> dict:
         keys = jax.random.split(k, len(sites))
         z = {n: jax.random.uniform(kk, jnp.shape(biject_to(s["fn"].support).inv(s["value"])),
                                    minval=-INIT_RADIUS, maxval=INIT_RADIUS) for kk, (n, s) in zip(keys, sites)}
-        return {**z, LENGTH_SITE: jnp.log(data["length_obs_um"])} if LENGTH_SITE in z else z
+        if LENGTH_SITE in z:
+            return {**z, LENGTH_SITE: jnp.log(data["length_obs_um"])}
+        return {**z, "length_mu_log": mu, "length_sd_log": log_sd}
 
+    mu, log_sd = _measured_length_population(data, key.n_groups)
     return jax.vmap(one)(jax.random.split(rng, chains))
+
+
+LENGTH_SD_FLOOR = 0.05
+"""Smallest starting τ_L (log µm): a group whose measured lengths barely scatter starts at 5 %."""
+
+
+def _measured_length_population(data: dict, n_groups: int):
+    """Each group's mean and log sd (unconstrained τ_L) of the measured log lengths: where the
+    chains of a model with integrated lengths start µ_L, τ_L (the sampled lengths' analogue is
+    each length started at its measurement). Without it, a chain may start with k_T and µ_L
+    far off and settle in the model's distant mode of sub-µm cilia measured several µm long."""
+    log_l, group = jnp.log(data["length_obs_um"]), data["group_index"]
+    count = jnp.maximum(jax.ops.segment_sum(jnp.ones_like(log_l), group, n_groups), 1.0)
+    mean = jax.ops.segment_sum(log_l, group, n_groups) / count
+    var = jax.ops.segment_sum((log_l - mean[group]) ** 2, group, n_groups) / count
+    return mean, jnp.log(jnp.maximum(jnp.sqrt(var), LENGTH_SD_FLOOR))
 
 
 def _each_chain(fn, xs):
