@@ -15,7 +15,12 @@ stage stands out.
 `--cli` also times `jaxcilia fit` end to end (reading the cohort, fitting, writing the folder)
 on the same cohort, in its own process with its own empty compilation cache.
 
+The fit integrates the latent lengths out of NUTS (`--lengths integrate`, `fit`'s default) or
+samples them (`--lengths sample`); the table adds the per-draw conditional length draws, the
+mean leapfrog steps per iteration and whether the R̂/ESS/divergence gates pass.
+
 Usage: python benchmarks/cohort_scale.py [--sizes 100 1000 10000] [--warmup 100] [--samples 100] [--chains 2] [--cli]
+       [--lengths integrate|sample]
 """
 
 import argparse
@@ -47,6 +52,7 @@ from jaxcilia.inference import fitting, posterior, sampler, synthetic
 from jaxcilia.report import save
 
 n, warmup, samples, chains = map(int, sys.argv[2:6])
+lengths = sys.argv[7]
 stages, cpus = {}, {}
 def timed(module, name, label):
     inner = getattr(module, name)
@@ -60,7 +66,8 @@ def timed(module, name, label):
     setattr(module, name, wrapper)
 for module, name, label in ((fitting.lsq, "paper_protocol", "least squares"), (posterior, "run_nuts", "NUTS"),
                             (posterior, "prior_predictive", "predictive"), (posterior, "posterior_predictive", "predictive"),
-                            (posterior, "integrated_log_likelihood", "LOO integral")):
+                            (posterior, "integrated_log_likelihood", "LOO integral"),
+                            (posterior, "conditional_lengths", "length draws")):
     timed(module, name, label)
 groups = len(synthetic.PAPER_VALUES)
 cohort = synthetic.simulate_cohort(np.random.default_rng(0), n_per_group=-(-n // groups))[:n]
@@ -75,7 +82,7 @@ def stage(label, fn):
 counts = {}
 out = tempfile.mkdtemp() + "/out"
 fit = stage("fit", lambda: fitting.fit(cohort, chains=chains, warmup=warmup, samples=samples, compare=False,
-                                        progress_bar=False))
+                                        progress_bar=False, lengths=lengths))
 stage("summary", fit.summary)
 stage("save (report)", lambda: save(fit, out))
 
@@ -93,20 +100,23 @@ with jax.numpy_dtype_promotion("standard"):
         times.append(time.perf_counter() - start)
 stages["gradient"] = float(np.median(times))
 print(json.dumps({"n": len(cohort), "stages": stages, "cpu": cpus, "compiles": counts,
-                  "leapfrog": float(fit.idata.sample_stats["n_steps"].mean()),
+                  "leapfrog": float(fit.idata.sample_stats["n_steps"].mean()), "converged": bool(fit.converged),
+                  "failed": [c.name for c in fitting.diagnostics.convergence_checks(fit.idata) if not c.passed],
                   "nc_mb": os.path.getsize(out + "/posterior.nc") / 1e6,
                   "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
 
-SHOWN = ("least squares", "NUTS", "predictive", "LOO integral", "fit", "summary", "save (report)", "CLI fit")
+SHOWN = ("least squares", "NUTS", "length draws", "predictive", "LOO integral", "fit", "summary", "save (report)",
+         "CLI fit")
 
 
-def measure(n: int, warmup: int, samples: int, chains: int, cli: bool) -> dict:
+def measure(n: int, warmup: int, samples: int, chains: int, cli: bool, lengths: str) -> dict:
     env = os.environ | {"XLA_FLAGS": f"--xla_force_host_platform_device_count={host_cores()}",
                         "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
     with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as work:
         csv = os.path.join(work, "cohort.csv")
-        out = subprocess.run([sys.executable, "-c", CHILD, cache, str(n), str(warmup), str(samples), str(chains), csv],
+        out = subprocess.run([sys.executable, "-c", CHILD, cache, str(n), str(warmup), str(samples), str(chains), csv,
+                              lengths],
                              env=env, capture_output=True, text=True, check=False)
         if out.returncode != 0:
             raise SystemExit(f"n = {n}: the fit failed:\n{out.stderr[-3000:]}")
@@ -114,7 +124,8 @@ def measure(n: int, warmup: int, samples: int, chains: int, cli: bool) -> dict:
         if cli:  # `jaxcilia fit` end to end, with its own empty compilation cache
             used, start = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
             run = subprocess.run([sys.executable, "-m", "jaxcilia", "fit", csv, "-o", os.path.join(work, "out"),
-                                  "--chains", str(chains), "--warmup", str(warmup), "--samples", str(samples), "--quiet"],
+                                  "--chains", str(chains), "--warmup", str(warmup), "--samples", str(samples), "--quiet",
+                                  "--lengths", lengths],
                                  env=env | {"JAXCILIA_CACHE_DIR": os.path.join(work, "cache")},
                                  capture_output=True, text=True, check=False)
             wall, after = time.perf_counter() - start, resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -132,20 +143,25 @@ def main():
     ap.add_argument("--samples", type=int, default=100)
     ap.add_argument("--chains", type=int, default=2)
     ap.add_argument("--cli", action="store_true", help="also time `jaxcilia fit` end to end on the same cohort")
+    ap.add_argument("--lengths", choices=("integrate", "sample"), default="integrate",
+                    help="the latent lengths integrated out (fit's default) or sampled")
     args = ap.parse_args()
-    print(f"{args.chains} chains × ({args.warmup} warmup + {args.samples} samples), {host_cores()} cores, "
-          f"load {os.getloadavg()[0]:.1f}")
-    rows = [measure(n, args.warmup, args.samples, args.chains, args.cli) for n in sorted(args.sizes)]
+    print(f"{args.chains} chains × ({args.warmup} warmup + {args.samples} samples), lengths {args.lengths}, "
+          f"{host_cores()} cores, load {os.getloadavg()[0]:.1f}")
+    rows = []
+    for n in sorted(args.sizes):
+        rows.append(measure(n, args.warmup, args.samples, args.chains, args.cli, args.lengths))
+        print(json.dumps(rows[-1]), f"load {os.getloadavg()[0]:.1f}", flush=True)
     peer = rows[0]
     print("each stage: wall s / CPU s of the child (user + system)")
     print(f"{'cilia':>7} " + " ".join(f"{s:>15}" for s in SHOWN) + f" {'peak MB':>8} {'nc MB':>6} {'leapfrog':>8} "
-          f"{'compiles fit/save':>18} {'grad ms':>8} {'grad/cilium vs peer':>20}")
+          f"{'compiles fit/save':>18} {'grad ms':>8} {'grad/cilium vs peer':>20} {'R̂/ESS gates':>14}")
     for r in rows:
         per = (r["stages"]["gradient"] / r["n"]) / (peer["stages"]["gradient"] / peer["n"])
         (cf, sf), (cs, ss) = r["compiles"]["fit"], r["compiles"]["save (report)"]
         print(f"{r['n']:>7} " + " ".join(f"{r['stages'].get(s, 0.0):>7.1f}/{r['cpu'].get(s, 0.0):>6.1f}s" for s in SHOWN)
               + f" {r['maxrss_mb']:>8.0f} {r['nc_mb']:>6.1f} {r['leapfrog']:>8.0f} {f'{cf} ({sf:.0f} s)/{cs} ({ss:.0f} s)':>18}"
-              f" {1e3 * r['stages']['gradient']:>8.3f} {per:>20.2f}")
+              f" {1e3 * r['stages']['gradient']:>8.3f} {per:>20.2f} {'pass' if r['converged'] else ','.join(r['failed']):>14}")
     print(f"load at the end {os.getloadavg()[0]:.1f}")
 
 

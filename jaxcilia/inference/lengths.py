@@ -1,5 +1,5 @@
-"""Each cilium's latent length integrated out of the cohort model, and drawn back afterwards
-(docs/science.md §8.2, "Integrated lengths").
+"""Each cilium's latent length integrated out of the cohort model (eq 8.2a), and drawn back
+afterwards (docs/science.md §8.2, "Integrated lengths").
 
 With t = log L (µm) the length terms of cilium i are the log integrand
 
@@ -20,8 +20,9 @@ The centre and scale are held fixed in the gradient (`laplace`).
 
 The true lengths are then drawn from their exact conditional p(t_i | θ, data_i) ∝ e^{f_i(t)},
 per posterior draw (`draw`): inverse-CDF sampling of the piecewise-linear interpolant of the
-density on `DRAW_NODES` nodes over c ± `DRAW_HALF_WIDTH`·s (an error in the CDF of order
-(h/s)²/8 relative, h = the node spacing; 2e-4 at the defaults).
+density on `DRAW_NODES` nodes over c ± `DRAW_HALF_WIDTH`·s (the interpolant's relative error
+in the density is about (h/s)²/8 near the centre, h the node spacing: 5e-4 at the defaults;
+tested against the fine-grid CDF).
 """
 
 import math
@@ -31,7 +32,9 @@ import jax.numpy as jnp
 import numpy as np
 
 GH_NODES = 20
-"""Gauss–Hermite nodes per cilium (the marginal's error is below 1e-9 on the variants' tests)."""
+"""Gauss–Hermite nodes per cilium: the marginal's error is below 1e-8 per cilium in the tests
+(16 nodes: up to 4e-8; the trapezoid rule on ± 6 scales with 21 nodes: up to 3e-6, its tails
+cut)."""
 NEWTON_STEPS = 3
 """Newton steps on f to the Laplace centre from the best of the `SEARCH` nodes."""
 SEARCH = np.linspace(-6.0, 0.5, 27)
