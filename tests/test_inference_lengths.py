@@ -95,3 +95,48 @@ def test_marginal_is_the_sampled_model_integrated(variant, noise, options):
         got, trace = log_density(model, (), data, point)
         assert LENGTH_SITE not in trace
         assert float(got) == pytest.approx(float(rest + jnp.sum(integral)), abs=1e-8 * N)
+
+
+@pytest.mark.parametrize("variant,noise,options", [CASES[3], CASES[-2]], ids=["shell-bb", "pooled-sessions"])
+def test_conditional_length_draws_follow_the_fine_grid_cdf(variant, noise, options):
+    """4000 draws of each cilium's log length given θ (`posterior.conditional_lengths`) against
+    the CDF of the sampled model's length terms on the fine grid: Kolmogorov–Smirnov distance
+    below its 1 % critical value 1.63/√4000."""
+    data, point, key = _point(variant, noise, options, 5)
+    n = 4000
+    latent = jax.tree.map(lambda v: jnp.broadcast_to(v, (n, *jnp.shape(v))), point)
+    with jax.numpy_dtype_promotion("standard"):
+        draws = np.asarray(PO.conditional_lengths(jax.random.PRNGKey(0), latent, data, key=key))
+    terms = lambda t: sum(PO._length_terms(key, {**point, LENGTH_SITE: t}, data))
+    t0 = jnp.log(data["length_obs_um"])
+    values = np.asarray(jax.lax.map(lambda g: terms(t0 + g), jnp.asarray(FINE), batch_size=2000))
+    density = np.exp(values - values.max(axis=0))
+    cdf = np.cumsum(density, axis=0) / density.sum(axis=0)
+    for i in range(N):
+        grid = np.asarray(t0[i]) + FINE
+        x = np.sort(draws[:, i])
+        distance = np.max(np.abs(np.arange(1, n + 1) / n - np.interp(x, grid, cdf[:, i])))
+        assert distance < 1.63 / np.sqrt(n), (i, distance)
+
+
+def test_small_cohort_posterior_is_the_same_either_way():
+    """A 16-cilium, two-group cohort fitted with lengths integrated and sampled: the posterior
+    means of log k_T, each group's log G/E_z, µ_L and two cilia's true lengths agree within
+    4 Monte Carlo standard errors (arviz `mcse`)."""
+    import arviz as az
+
+    from jaxcilia.inference import fitting, synthetic
+
+    groups = {k: v for k, v in list(synthetic.PAPER_VALUES.items())[:2]}
+    table = synthetic.simulate_cohort(np.random.default_rng(3), groups, n_per_group=8, variant="shell")
+    fits = {mode: fitting.fit(table, "shell", chains=2, warmup=400, samples=600, seed=1, progress_bar=False,
+                              lengths=mode) for mode in ("integrate", "sample")}
+    checked = {"log_k_T_pN_per_um": None, "log_G_over_Ez": None, "length_mu_log": None, "log_length_true_um": [0, 9]}
+    for name, index in checked.items():
+        a, b = (f.idata.posterior[name] for f in fits.values())
+        if index is not None:
+            a, b = a.isel(cilium=index), b.isel(cilium=index)
+        diff = (a.mean(("chain", "draw")) - b.mean(("chain", "draw"))).values
+        se = np.sqrt(az.mcse(a.to_dataset(), method="mean")[name].values ** 2
+                     + az.mcse(b.to_dataset(), method="mean")[name].values ** 2)
+        assert np.all(np.abs(diff) < 4 * se), (name, diff, se)

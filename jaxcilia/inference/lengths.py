@@ -66,32 +66,61 @@ def _derivatives(f, t):
 
 def laplace(f, t0, precision0):
     """Centre c (log µm) and scale s of the Laplace approximation of the elementwise log
-    integrand `f`: `NEWTON_STEPS` Newton steps from the best node of the search grid `t0` +
-    `SEARCH`, each at most one grid spacing long, with the curvature held below −`precision0`/4
-    where f is not concave enough. (From `t0` alone, a point of the parameter space where the
-    plateaus ask for sub-µm cilia would put the centre far from the integrand's mass.)
+    integrand `f`: `NEWTON_STEPS` Newton steps from `t0`, each at most one `SEARCH` spacing
+    long, with the curvature held below −`precision0`/4 where f is not concave enough; where
+    any cilium's last step is not below a tenth of a spacing, the steps are taken again from
+    the best node of the search grid `t0` + `SEARCH`. (From `t0` alone, a point of the
+    parameter space where the plateaus ask for sub-µm cilia would leave the centre far from
+    the integrand's mass.)
 
     Both are returned under `jax.lax.stop_gradient`: eq (GH) holds for any c, s, so the model's
     value is the quadrature at this c, s, and its gradient is taken with c, s held (its error
     is of the order of the quadrature's). Leapfrog steps are shears, volume-preserving and
     reversible for any position-dependent force, so NUTS stays exact for the density it
     evaluates; differentiating through the Newton steps would cost 2.7× the gradient."""
-    offsets = jnp.asarray(SEARCH)[:, None]
-    grid = t0[None] + offsets
-    t = jnp.take_along_axis(grid, jnp.argmax(jax.vmap(f)(grid), axis=0)[None], axis=0)[0]
     floor, reach = -0.25 * precision0, SEARCH[1] - SEARCH[0]
-    for _ in range(NEWTON_STEPS):
-        _, d1, d2 = _derivatives(f, t)
-        t = t + jnp.clip(-d1 / jnp.minimum(d2, floor), -reach, reach)
+
+    def newton(t):
+        for _ in range(NEWTON_STEPS):
+            _, d1, d2 = _derivatives(f, t)
+            step = -d1 / jnp.minimum(d2, floor)
+            t = t + jnp.clip(step, -reach, reach)
+        return t, jnp.abs(step) < 0.1 * reach
+
+    def searched(t):
+        grid = t0[None] + jnp.asarray(SEARCH)[:, None]
+        return newton(jnp.take_along_axis(grid, jnp.argmax(jax.vmap(f)(grid), axis=0)[None], axis=0)[0])[0]
+
+    t, settled = newton(t0)
+    t = jax.lax.cond(jnp.all(settled), lambda t: t, searched, t)
     _, _, d2 = _derivatives(f, t)
     return jax.lax.stop_gradient(t), jax.lax.stop_gradient(1.0 / jnp.sqrt(-jnp.minimum(d2, floor)))
 
 
 def log_integral(f, centre, scale):
-    """log ∫ exp f(t) dt per element by eq (GH) at `centre`, `scale` (module docstring)."""
-    values = jax.vmap(f)(centre[None] + math.sqrt(2.0) * scale[None] * jnp.asarray(_X)[:, None])
-    log_w = jnp.asarray(np.log(_W) + _X**2)[:, None]
-    return jnp.log(math.sqrt(2.0) * scale) + jax.nn.logsumexp(values + log_w, axis=0)
+    """log ∫ exp f(t) dt per element by eq (GH) at `centre`, `scale` (module docstring), the
+    nodes streamed one after another (`lse_add`): each pass works on (N,) arrays, which stay in
+    cache where a (K, N) block does not (at 10,000 cilia a vmap over the nodes cost 3.5× more)."""
+    def add(state, node):
+        x, log_w = node
+        return lse_add(state, f(centre + math.sqrt(2.0) * scale * x) + log_w), None
+
+    empty = (jnp.full_like(centre, -jnp.inf), jnp.zeros_like(centre))
+    state, _ = jax.lax.scan(add, empty, (jnp.asarray(_X), jnp.asarray(np.log(_W) + _X**2)))
+    return jnp.log(math.sqrt(2.0) * scale) + lse_value(state)
+
+
+def lse_add(state, term):
+    """Streaming log-sum-exp: fold `term` into (running max, sum of exp(x − max))."""
+    peak, total = state
+    new = jnp.maximum(peak, term)
+    return new, total * jnp.exp(peak - new) + jnp.exp(term - new)
+
+
+def lse_value(state):
+    """The log-sum-exp of the terms folded into `state` (`lse_add`)."""
+    peak, total = state
+    return peak + jnp.log(total)
 
 
 def draw(f, centre, scale, uniform):
@@ -101,11 +130,11 @@ def draw(f, centre, scale, uniform):
     u = jnp.linspace(-DRAW_HALF_WIDTH, DRAW_HALF_WIDTH, DRAW_NODES)
     h = u[1] - u[0]
     log_p = jax.vmap(lambda x: f(centre + x * scale))(u[:, None] * jnp.ones_like(centre)[None])
-    p = jnp.exp(log_p - jnp.max(log_p, axis=0))
+    p = jnp.exp(log_p - jnp.max(log_p, axis=0, keepdims=True))
     cell = 0.5 * h * (p[1:] + p[:-1])
     cdf = jnp.cumsum(cell, axis=0)
     target = uniform * cdf[-1]
-    j = jnp.minimum(jnp.sum(cdf < target, axis=0), DRAW_NODES - 2)
+    j = jnp.minimum(jnp.sum(cdf < target[None], axis=0), DRAW_NODES - 2)
     take = lambda a, i: jnp.take_along_axis(a, i[None], axis=0)[0]
     rest = target - (take(cdf, j) - take(cell, j))
     p0, p1 = take(p, j), take(p, j + 1)

@@ -197,11 +197,11 @@ def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes)
             point = {**latent, LENGTH_SITE: jnp.broadcast_to(log_obs + u * scale, shape)}
             pop, meas, ll = jax.vmap(log_probs, in_axes=(0, None))(point, data)
             w = pop + meas
-            return (_lse_add(carry[0], w), _lse_add(carry[1], w + ll)), None
+            return (LQ.lse_add(carry[0], w), LQ.lse_add(carry[1], w + ll)), None
 
         empty = (jnp.full(shape, -jnp.inf), jnp.zeros(shape))
         (weights, joint), _ = jax.lax.scan(add, (empty, empty), nodes)
-        return _lse_value(joint) - _lse_value(weights)
+        return LQ.lse_value(joint) - LQ.lse_value(weights)
 
     mesh = sharding.divisor_mesh(jax.tree.leaves(latent)[0].shape[0])
     return {"msd_inf_um2": sharding.map_batch(local, latent, mesh=mesh, shared=(data, nodes))}
@@ -235,18 +235,6 @@ def conditional_lengths(rng, latent: dict, data: dict, *, key: ModelKey):
 
     local = lambda latent, uniform, data: jax.lax.map(lambda a: one(a, data), (latent, uniform))
     return sharding.map_batch(local, latent, uniform, mesh=sharding.divisor_mesh(n_draws), shared=(data,))
-
-
-def _lse_add(state, term):
-    """Streaming log-sum-exp: fold `term` into (running max, sum of exp(x − max))."""
-    peak, total = state
-    new = jnp.maximum(peak, term)
-    return new, total * jnp.exp(peak - new) + jnp.exp(term - new)
-
-
-def _lse_value(state):
-    peak, total = state
-    return peak + jnp.log(total)
 
 
 def compare_variants(idatas: dict) -> pd.DataFrame:
