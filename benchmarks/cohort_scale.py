@@ -15,8 +15,8 @@ stage stands out.
 `--cli` also times `jaxcilia fit` end to end (reading the cohort, fitting, writing the folder)
 on the same cohort, in its own process with its own empty compilation cache.
 
-The fit integrates the latent lengths out of NUTS (`--lengths integrate`, `fit`'s default) or
-samples them (`--lengths sample`); the table adds the per-draw conditional length draws, the
+The fit integrates the latent lengths out of NUTS (`--lengths integrate`) or samples them
+(`--lengths sample`, `fit`'s default); the table adds the per-draw conditional length draws, the
 mean leapfrog steps per iteration and whether the R̂/ESS/divergence gates pass.
 
 Usage: python benchmarks/cohort_scale.py [--sizes 100 1000 10000] [--warmup 100] [--samples 100] [--chains 2] [--cli]
@@ -144,7 +144,7 @@ def main():
     ap.add_argument("--chains", type=int, default=2)
     ap.add_argument("--cli", action="store_true", help="also time `jaxcilia fit` end to end on the same cohort")
     ap.add_argument("--lengths", choices=("integrate", "sample"), default="integrate",
-                    help="the latent lengths integrated out (fit's default) or sampled")
+                    help="the latent lengths integrated out or sampled (fit's default)")
     args = ap.parse_args()
     print(f"{args.chains} chains × ({args.warmup} warmup + {args.samples} samples), lengths {args.lengths}, "
           f"{host_cores()} cores, load {os.getloadavg()[0]:.1f}")

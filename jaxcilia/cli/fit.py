@@ -113,8 +113,8 @@ def register(app: typer.Typer, simulate_app: typer.Typer) -> None:
         spectra: pathlib.Path = typer.Option(
             None, "--spectra", help="with --data spectra: the sidecar (default COHORT.spectra.h5 beside the cohort)"),
         lengths: typing.Literal[LENGTHS] = typer.Option(
-            "integrate", "--lengths", help="integrate: each cilium's true length integrated out of the sampler by "
-                                           "quadrature, drawn afterwards | sample: sampled by NUTS (docs/science.md §8.2)"),
+            "sample", "--lengths", help="sample: each cilium's true length sampled by NUTS | integrate: integrated out "
+                                        "of the sampler by quadrature, drawn afterwards (docs/science.md §8.2)"),
     ):
         """Per-group posteriors of the cilium's stiffness (k_cil, EI, L_p at a reference length), of
         k_T (pN/µm), θ_bb (µm⁴/pN), G/E_z; contrasts vs the reference; least squares; report.

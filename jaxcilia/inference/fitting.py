@@ -154,7 +154,7 @@ def fit(
     progress_bar: bool | None = None,
     data="msd",
     spectra=None,
-    lengths: str = "integrate",
+    lengths: str = "sample",
 ):
     """Fit the population model to a cohort, per treatment group.
 
@@ -187,8 +187,8 @@ def fit(
             and `noise`, `likelihood`, `msd_error`, `compare` and `reference_length_um` are not
             taken), or an
             `observations.AbstractData`.
-        lengths: each cilium's latent true length "integrate"d out of NUTS by quadrature and drawn
-            afterwards from its conditional (the default), or "sample"d by NUTS
+        lengths: each cilium's latent true length "sample"d by NUTS (the default) or
+            "integrate"d out of NUTS by quadrature and drawn afterwards from its conditional
             (`model.ModelSettings.lengths`, docs/science.md §8.2).
         spectra: with data "spectra", the sidecar (path, or {cilium_id: `analysis.spectra.Spectrum`});
             default `COHORT.spectra.h5` beside a cohort path.

@@ -12,10 +12,10 @@ Generative story, per cilium i in group g(i):
   µ_L and τ_L, and the measured length is L_obs,i ~ N(L_i, σ_L). This is how a length
   measurement arises; it lets each group's length distribution (which a drug may change)
   shrink a noisy measurement towards the lengths typical of its group. With
-  `lengths="integrate"` (`fit`'s default) the model has no per-cilium site: each cilium's
-  length is integrated out of its likelihood by adaptive Gauss–Hermite quadrature (`lengths`),
-  a factor `cilium_marginal`; with "sample" (the model's default, which `design` traces) the
-  log length is the site `log_length_true_um`. Without the data (simulation, predictive draws)
+  `lengths="integrate"` the model has no per-cilium site: each cilium's length is integrated
+  out of its likelihood by adaptive Gauss–Hermite quadrature (`lengths`), a factor
+  `cilium_marginal`; with "sample" (the default of the model and of `fit`; `design` traces it)
+  the log length is the site `log_length_true_um`. Without the data (simulation, predictive draws)
   both sample the lengths.
 - the measured plateau, by the settings' `noise` (`noise`: one class per likelihood):
   - `SEPlusExtra` (what `fit` uses by default): MSD∞_obs,i ~ N(MSD∞(L_i; k_T, x_g(i)), σ_i²) with
@@ -145,7 +145,7 @@ class ModelSettings:
         priors: ((name, `LogNormalPrior` | `HalfNormalPrior`), ...) replacing the defaults.
         calibrated: per-session k_T with calibrated priors (data `k_T_cal_log`, `k_T_cal_sd_log`).
         lengths: "sample" (each latent log length a site) or "integrate" (integrated out by
-            quadrature, `lengths`); the model's default "sample", `fit`'s "integrate".
+            quadrature, `lengths`); default "sample".
     """
 
     variant: AbstractVariant = VARIANTS[DEFAULT_VARIANT]
