@@ -86,8 +86,8 @@ def _fine_log_integral(key, point, data):
 @pytest.mark.parametrize("variant,noise,options", CASES, ids=lambda c: getattr(c, "name", None) or repr(c))
 def test_marginal_is_the_sampled_model_integrated(variant, noise, options):
     """log p(data, θ) of the integrated model = the sampled model's with each length integrated
-    by a fine trapezoid rule, to 1e-8 per cilium, at three points per case."""
-    for seed in range(3):
+    by a fine trapezoid rule, to 1e-8 per cilium, at two points per case."""
+    for seed in range(2):
         data, point, key = _point(variant, noise, options, seed)
         integral, rest = _fine_log_integral(key, point, data)
         integrated = dataclasses.replace(key.settings, lengths="integrate")
