@@ -21,6 +21,7 @@ Usage: python benchmarks/design.py validate [--cohorts 2] [--chains 4] [--warmup
 """
 
 import argparse
+import hashlib
 import json
 import math
 import pathlib
@@ -39,6 +40,7 @@ from jaxcilia import units  # noqa: E402
 from jaxcilia.analysis import FitOptions, fit_axis  # noqa: E402
 from jaxcilia.inference import design as D  # noqa: E402
 from jaxcilia.inference.diagnostics import IDENTIFIED, WEAK, verdict  # noqa: E402
+from jaxcilia.inference.sampler import ModelKey  # noqa: E402
 from jaxcilia.params import Cilium  # noqa: E402
 
 OUT = pathlib.Path(__file__).resolve().parent / "out"
@@ -107,8 +109,12 @@ def calibrate(n_axes: int):
 
 
 CACHE = OUT / "design_validation_cache.json"
-"""Every prediction and fit of `validate`, keyed by design (and cohort and sampler settings):
-a rerun resumes where the last one stopped (delete the file after changing the model)."""
+"""Every prediction and fit of `validate`: a fit keyed by design, cohort and sampler settings
+(realised quantities only, so that it survives a change of the prediction), a prediction by
+design and a hash of the design package's source (a changed predictor predicts again). A rerun
+resumes where the last one stopped (delete the file after changing the NUTS model)."""
+PREDICTOR = hashlib.sha1(b"".join(p.read_bytes() for p in sorted(pathlib.Path(D.__file__).parent.glob("*.py")))).hexdigest()[:10]
+"""Hash of `jaxcilia/inference/design/*.py`: the prediction cache's key."""
 
 
 def _load_cache() -> dict:
@@ -124,7 +130,7 @@ def _save_cache(cache: dict):
 def predictions(names, cache: dict) -> dict:
     """The grid design tables of the named designs (one vmapped call for those not cached), with
     the 5–95 % range of a single cohort's contraction over the grid's simulated cohorts."""
-    todo = [n for n in names if f"pred|{n}" not in cache]
+    todo = [n for n in names if f"pred|{n}|{PREDICTOR}" not in cache]
     if todo:
         designs = [DESIGNS[n] for n in todo]
         tables = D.evaluate_many(designs)
@@ -134,14 +140,15 @@ def predictions(names, cache: dict) -> dict:
             _, var, _ = D.table._marginals(designs[i], moments, np.asarray(moments["S"]))
             lo, hi = np.quantile(1 - var, [0.05, 0.95], axis=0)
             t = t.iloc[:len(lo)].assign(contraction_q05=lo, contraction_q95=hi)
-            cache[f"pred|{n}"] = t.to_dict("records")
-    return {n: pd.DataFrame(cache[f"pred|{n}"]).set_index(["group", "parameter"]) for n in names}
+            cache[f"pred|{n}|{PREDICTOR}"] = t.to_dict("records")
+    return {n: pd.DataFrame(cache[f"pred|{n}|{PREDICTOR}"]).set_index(["group", "parameter"]) for n in names}
 
 
-def _fit_rows(name: str, seed: int, pred: pd.DataFrame, chains: int, warmup: int, samples: int) -> list[dict]:
-    """Fit one simulated cohort of design `name`; one row per free parameter."""
+def _fit_rows(name: str, seed: int, chains: int, warmup: int, samples: int, dense_mass: bool) -> list[dict]:
+    """Fit one simulated cohort of design `name`; one row per free parameter (what NUTS realised)."""
     df = D.simulate(DESIGNS[name], np.random.default_rng(seed + 100))
     t1 = time.perf_counter()
+    assert ModelKey.dense_mass == dense_mass, "one mass-matrix kind per process (`main` sets it)"
     f = jc.fit(df, chains=chains, warmup=warmup, samples=samples, compare=False, progress_bar=False, seed=seed,
                msd_error="se")
     s = f.summary().set_index(["group", "parameter"])
@@ -149,58 +156,69 @@ def _fit_rows(name: str, seed: int, pred: pd.DataFrame, chains: int, warmup: int
     n_prior = f.idata.prior.sizes["chain"] * f.idata.prior.sizes["draw"]
     rows = []
     for r in f.contraction().itertuples():
-        p, q = pred.loc[(r.group, r.parameter)], s.loc[(r.group, r.parameter)]
+        q = s.loc[(r.group, r.parameter)]
         ess = float(az.ess(np.log(f.idata.posterior[r.parameter].sel(group=r.group) if r.group != "all"
                                   else f.idata.posterior[r.parameter]), method="bulk").to_array().min())
         rows.append(dict(design=name, seed=seed, group=r.group, parameter=r.parameter,
-                         predicted_sd_log=p.posterior_sd_log, laplace_sd_log=p.laplace_sd_log,
-                         realised_sd_log=r.posterior_sd_log, predicted_contraction=p.contraction,
-                         contraction_q05=p.contraction_q05, contraction_q95=p.contraction_q95,
-                         realised_contraction=r.contraction,
+                         realised_sd_log=r.posterior_sd_log, realised_contraction=r.contraction,
                          contraction_mcse=(1 - r.contraction) * math.sqrt(2 / ess + 2 / n_prior),
-                         predicted_verdict=p.verdict, realised_verdict=verdict(r.contraction),
-                         predicted_coverage=p.coverage_90, covered=bool(q.q05 <= p.truth <= q.q95),
+                         realised_verdict=verdict(r.contraction), q05=float(q.q05), q95=float(q.q95),
                          converged=f.converged, divergences=int(checks["divergences"]), r_hat=checks["r_hat"],
-                         ess_bulk=checks["ess_bulk"], sampler=f"{chains}x({warmup}+{samples})",
+                         ess_bulk=checks["ess_bulk"], sampler=_sampler_key(chains, warmup, samples, dense_mass),
                          fit_s=time.perf_counter() - t1))
     print(f"  {name} cohort {seed}: {time.perf_counter() - t1:.0f} s, converged {f.converged} "
           f"({checks['divergences']:.0f} divergent, R̂ {checks['r_hat']:.4f}; {time.strftime('%H:%M:%S')})", flush=True)
     return rows
 
 
-def validate(names, cohorts: int, warmup: int, samples: int, chains: int, retry_warmup: int = 0) -> pd.DataFrame:
-    """Predictions and NUTS fits of `cohorts` cohorts per named design, each cached in `CACHE`
-    as soon as it is done (a rerun fits only what is missing); returns every cached fit of the
-    named designs with these sampler settings (`--cohorts 0`: report those only). With
-    `retry_warmup`, a cohort whose fit fails the gates is fitted again with that warmup (the
-    report's advice to a user), and that fit replaces it (`retried`)."""
+def _sampler_key(chains: int, warmup: int, samples: int, dense_mass: bool = False) -> str:
+    return f"{chains}x({warmup}+{samples})" + (" dense" if dense_mass else "")
+
+
+def _with_predictions(rows: list[dict], preds: dict) -> list[dict]:
+    """Each fit row joined with its design's prediction (and whether its 90 % interval covers the truth)."""
+    out = []
+    for r in rows:
+        p = preds[r["design"]].loc[(r["group"], r["parameter"])]
+        out.append(dict(r, predicted_sd_log=p.posterior_sd_log, laplace_sd_log=p.laplace_sd_log,
+                        predicted_contraction=p.contraction, contraction_q05=p.contraction_q05,
+                        contraction_q95=p.contraction_q95, predicted_verdict=p.verdict,
+                        predicted_coverage=p.coverage_90, covered=bool(r["q05"] <= p.truth <= r["q95"])))
+    return out
+
+
+def validate(names, cohorts: int, warmup: int, samples: int, chains: int, retry_warmup: int = 0,
+             dense_mass: bool = False, retry_dense: bool = False, seeds=None) -> pd.DataFrame:
+    """Predictions and NUTS fits of `cohorts` cohorts per named design (or the cohorts `seeds`),
+    each cached in `CACHE` as soon as it is done (a rerun fits only what is missing); returns every
+    cached fit of the named designs with these sampler settings (`--cohorts 0`: report those
+    only). With `retry_warmup` (and `retry_dense`: a dense mass matrix), a cohort whose fit fails
+    the gates is fitted again with that warmup, and that fit replaces it (`retried`)."""
     cache = _load_cache()
     t0 = time.perf_counter()
     preds = predictions(names, cache)
     _save_cache(cache)
     print(f"predictions of {len(names)} designs: {time.perf_counter() - t0:.0f} s", flush=True)
-    sampler = f"{chains}x({warmup}+{samples})"
+    sampler = _sampler_key(chains, warmup, samples, dense_mass)
     for name in names:
-        for seed in range(cohorts):
+        for seed in (range(cohorts) if seeds is None else seeds):
             key = f"fit|{name}|{seed}|{sampler}"
             if key not in cache:
-                cache[key] = _fit_rows(name, seed, preds[name], chains, warmup, samples)
+                cache[key] = _fit_rows(name, seed, chains, warmup, samples, dense_mass)
                 _save_cache(cache)
     rows = [r for k, v in cache.items() for r in v if k.startswith("fit|") and k.split("|")[1] in names
-            and k.endswith(f"|{sampler}")]
+            and k.split("|")[3] == sampler and (seeds is None or int(k.split("|")[2]) in seeds)]
     if retry_warmup:  # what the report advises a user whose fit failed the gates: more warmup, same cohort
+        again_key = _sampler_key(chains, retry_warmup, samples, retry_dense)
         failed = sorted({(r["design"], r["seed"]) for r in rows if not r["converged"]})
         for name, seed in failed:
-            key = f"fit|{name}|{seed}|{chains}x({retry_warmup}+{samples})"
+            key = f"fit|{name}|{seed}|{again_key}"
             if key not in cache:
-                cache[key] = _fit_rows(name, seed, preds[name], chains, retry_warmup, samples)
+                cache[key] = _fit_rows(name, seed, chains, retry_warmup, samples, retry_dense)
                 _save_cache(cache)
-        again = {(r["design"], r["seed"]): [] for r in rows}
-        for name, seed in failed:
-            again[(name, seed)] = [dict(r, retried=True) for r in cache[f"fit|{name}|{seed}|{chains}x({retry_warmup}+{samples})"]]
         rows = [dict(r, retried=False) for r in rows if (r["design"], r["seed"]) not in failed] + [
-            r for v in again.values() for r in v]
-    t = pd.DataFrame(rows)
+            dict(r, retried=True) for name, seed in failed for r in cache[f"fit|{name}|{seed}|{again_key}"]]
+    t = pd.DataFrame(_with_predictions(rows, preds))
     t.to_csv(OUT / "design_validation.csv", index=False)
     return t
 
@@ -336,6 +354,9 @@ def main():
     v.add_argument("--samples", type=int, default=1000)
     v.add_argument("--designs", type=int, nargs="*", help="indices into DESIGNS (default: all)")
     v.add_argument("--retry-warmup", type=int, default=0, help="refit a cohort that fails the gates with this warmup")
+    v.add_argument("--seeds", type=int, nargs="*", help="these cohorts only (default: range(--cohorts))")
+    v.add_argument("--dense-mass", action="store_true",
+                   help="NUTS adapts a dense mass matrix (the fits and any retry of this process)")
     v.add_argument("--table", type=pathlib.Path, help="report a saved validation CSV instead of fitting")
     c = sub.add_parser("calibrate", help="the MSD∞ error model on exact OU traces")
     c.add_argument("--axes", type=int, default=200)
@@ -367,7 +388,9 @@ def main():
             report_validation(pd.read_csv(args.table))
             return
         names = [list(DESIGNS)[i] for i in args.designs] if args.designs else list(DESIGNS)
-        t = validate(names, args.cohorts, args.warmup, args.samples, args.chains, args.retry_warmup)
+        ModelKey.dense_mass = args.dense_mass  # a class attribute the compiled kernels read: set once, before any fit
+        t = validate(names, args.cohorts, args.warmup, args.samples, args.chains, args.retry_warmup,
+                     args.dense_mass, args.dense_mass, args.seeds)
         if not t.empty:
             report_validation(t)
 
