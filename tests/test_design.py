@@ -453,7 +453,8 @@ def test_validation_subset_small_cohort_against_nuts():
     B = _validation_benchmark()
     name = "small cohort (k_T 2, 10)"
     pred = B.predictions([name], {})[name]
-    t = pd.DataFrame(B._fit_rows(name, 0, pred, chains=4, warmup=1000, samples=500))
+    t = pd.DataFrame(B._with_predictions(B._fit_rows(name, 0, chains=4, warmup=1000, samples=500, dense_mass=False),
+                                         {name: pred}))
     assert t.converged.all(), t[["divergences", "r_hat", "ess_bulk"]].iloc[0].to_dict()
     agree, _ = B.agrees(t)
     assert agree.all(), t[["parameter", "predicted_contraction", "realised_contraction"]]

@@ -51,7 +51,14 @@ def moments(e: dict) -> dict:
     flat, latent, terms, locs, scales = e["flat"], e["latent"], e["terms"], e["locs"], e["scales"]
     S, B, d, prec, w, calib, G, variant = (e[k] for k in ("S", "B", "d", "prec", "w", "calib", "G", "variant"))
     loc0 = locs(flat, latent)
-    pop_score = jax.grad(lambda l: jnp.sum(w * terms(flat, l)[1]))(latent)
+    pop_slope = jax.grad(lambda l: jnp.sum(terms(flat, l)[1]))(latent)  # per node: each pop term has one latent
+    pop_score = w * pop_slope
+
+    def per_cilium(fg, l):
+        """(N,) the expected log joint's share of one cilium at each node (its weight's derivative)."""
+        _, pop, obs = terms(fg, l)
+        loc = jnp.stack([obs[n][0] for n in OBSERVED])
+        return pop - pop_slope * (l - latent) - 0.5 * jnp.sum(((loc - loc0) / scales) ** 2, axis=0)
 
     def expected_log_joint(fg, l):
         """The log joint with the data at their expectation; the population density's score in
@@ -68,13 +75,40 @@ def moments(e: dict) -> dict:
 
     eps = jax.random.normal(jax.random.PRNGKey(0), (COHORTS, *loc0.shape))
     noise = eps * jnp.sqrt(w)[None, None, :] / scales[None]  # a node standing for w cilia carries noise of sd s/√w
+    n_g = jnp.sum(w.reshape(G, -1), axis=1, keepdims=True)
+    drawn = n_g[None] * jax.random.dirichlet(jax.random.PRNGKey(1), w.reshape(G, -1), (COHORTS, G))  # (COHORTS, G, M)
+    dw = drawn.reshape(COHORTS, -1) - w[None]
+    """(COHORTS, N) the cohorts' own lengths: a random sample of n_g lengths puts about multinomial(n_g, p)
+    counts on a group's nodes; drawn as n_g·Dirichlet(n_g·p) (the same covariance to O(1/n_g), and
+    never negative), they reweight each node's share `per_cilium` of the log joint."""
+
+    def perturbation(fg, l):
+        """(COHORTS,) each simulated cohort's data noise and length sample, linear in the log joint's terms."""
+        return jnp.sum(noise * (locs(fg, l) - loc0)[None], axis=(1, 2)) + dw @ per_cilium(fg, l)
 
     e0 = jnp.zeros_like(flat).at[0].set(1.0)
 
-    def grid_moments(K, refine_k_T=True):
+    def k_T_conditional(fg, l):
+        """Per simulated cohort, the mean of standardised log k_T given a grid point's group
+        parameters (one guarded Newton step from the re-optimised point, the cohort's noise included), and
+        its variance: the inverse curvature in k_T with the latent lengths integrated out (Schur
+        complement of their diagonal), no wider than the prior's."""
+        h = lambda u, x: expected_log_joint(fg + u * e0, x)
+        g_k, h_kk = jax.grad(h)(0.0, l), jax.grad(jax.grad(h))(0.0, l)
+        h_kl = jax.grad(jax.grad(h), argnums=1)(0.0, l)
+        gl = lambda x: jax.grad(expected_log_joint, argnums=1)(fg, x)
+        h_ll = jnp.minimum(jax.jvp(gl, (l,), (jnp.ones_like(l),))[1], -1e-12)
+        g_noise = (jax.jvp(lambda u: perturbation(fg + u * e0, l), (0.0,), (1.0,))[1]  # (COHORTS,); each term has
+                   - jax.jacfwd(lambda x: perturbation(fg, x))(l) @ (h_kl / h_ll))  # its own latent
+        precision = jnp.maximum(-(h_kk - jnp.sum(h_kl**2 / h_ll)), 1.0)
+        step = jnp.clip((g_k + g_noise) / precision, -MAX_NEWTON_STEP, MAX_NEWTON_STEP)  # guarded as `_newton`
+        return fg[0] - flat[0] + step, 1.0 / precision
+
+    def grid_moments(K):
         """Per simulated cohort, the mean, covariance and the truth's marginal CDF of the
-        posterior on a grid over the coordinates K, the other parameters and the latent lengths
-        following their conditional means (Laplace)."""
+        posterior on a grid over the coordinates K, the other parameters following their
+        conditional means (Laplace), log k_T and the latent lengths re-optimised; and log k_T's
+        marginal over the grid (`k_T_conditional` at each point: law of total variance)."""
         SK = S[jnp.ix_(K, K)]
         V = S[:, K] @ jnp.linalg.inv(SK)  # (P, |K|): response of every parameter to a move of K
         half = jnp.minimum(GRID_HALF_WIDTH, 8.0 * jnp.sqrt(jnp.diag(SK)))
@@ -87,27 +121,32 @@ def moments(e: dict) -> dict:
         def value(tk):
             dg = V @ tk
             fg, l = flat + dg, latent - (B @ dg) / d
-            for _ in range(NEWTON_STEPS if refine_k_T else 0):  # k_T and the latent lengths re-optimised:
+            for _ in range(NEWTON_STEPS):  # k_T and the latent lengths re-optimised:
                 h = lambda u: expected_log_joint(fg + u * e0, l)  # their linear response fails where k_cil → 0
                 g1, g2 = jax.grad(h)(0.0), jax.grad(jax.grad(h))(0.0)
                 fg = fg + e0 * _newton(g1, g2)
                 gl = lambda x: jax.grad(expected_log_joint, argnums=1)(fg, x)
                 l = l + _newton(gl(l), jax.jvp(gl, (l,), (jnp.ones_like(l),))[1])  # diagonal in the lengths
-            return expected_log_joint(fg, l), jnp.sum(noise * (locs(fg, l) - loc0)[None], axis=(1, 2))
+            return (expected_log_joint(fg, l), perturbation(fg, l)), k_T_conditional(fg, l)
 
-        f, r = jax.lax.map(value, t, batch_size=GRID_POINTS)
-        f = f[None, :] + r.T - base_value  # (COHORTS, Q)
+        (f, r), (k_hat, k_var) = jax.lax.map(value, t, batch_size=GRID_POINTS)
+        f = f[None, :] + r.T - base_value - perturbation(flat, latent)[:, None]  # (COHORTS, Q)
         p = jnp.exp(f - jnp.max(f, axis=1, keepdims=True)) * area[None, :]
         p = p / jnp.sum(p, axis=1, keepdims=True)
         m = p @ t
         dev = t[None] - m[:, None]
         cov = jnp.einsum("rq,rqi,rqj->rij", p, dev, dev)
         below = jnp.where(t < 0, 1.0, jnp.where(t == 0, 0.5, 0.0))  # (Q, |K|): the truth sits at t = 0
-        return m, cov, p @ below
+        k_hat = k_hat.T  # (COHORTS, Q)
+        k_mean = jnp.sum(p * k_hat, axis=1)
+        k_T = (k_mean, jnp.sum(p * (k_var[None] + (k_hat - k_mean[:, None]) ** 2), axis=1),
+               jnp.sum(p * jax.scipy.stats.norm.cdf(-k_hat / jnp.sqrt(k_var[None])), axis=1))
+        return (m, cov, p @ below), k_T
 
-    out = [grid_moments(jnp.array([0]), refine_k_T=False)]
-    out += [grid_moments(jnp.array([1 + j * G + g for j in range(P_g)])) for g in range(G)]
+    blocks, k_T = zip(*[grid_moments(jnp.array([1 + j * G + g for j in range(P_g)])) for g in range(G)])
+    k_mean = sum(k[0] for k in k_T)  # each group's shift of k_T, and its excess variance over Laplace, add
+    k_var = S[0, 0] + sum(k[1] - S[0, 0] for k in k_T)
+    k_cdf = k_T[0][2] if G == 1 else jax.scipy.stats.norm.cdf(-k_mean / jnp.sqrt(k_var))
+    out = [(k_mean[:, None], k_var[:, None, None], k_cdf[:, None]), *blocks]
     means, covs, cdfs = (list(x) for x in zip(*out))
     return dict(grid_mean=means, grid_cov=covs, grid_cdf=cdfs)
-
-
