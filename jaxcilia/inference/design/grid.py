@@ -6,8 +6,13 @@ parameters are put on a grid (trapezoid weights; axes over ±8 Laplace sds joine
 prior's ±4.5 sds), the other parameters follow their Laplace conditional means, log k_T and the
 latent log lengths are re-optimised by guarded Newton steps at each point, and the log density
 is the expected one plus the data noise of `COHORTS` simulated cohorts (a quadrature node
-standing for w cilia carries noise of sd s/√w). Posterior sd, contraction, 90 % coverage of the
-truth and the detection probability of a contrast are averaged over those cohorts.
+standing for w cilia carries noise of sd s/√w). log k_T's own posterior is its marginal over each
+group's grid: at every point its conditional (a Newton step from the re-optimised value, variance
+the inverse curvature with the latent lengths integrated out), combined by the law of total
+variance (a 1-D grid in k_T with the other parameters on their Laplace conditional means was a
+path, not a marginal: half NUTS's sd where log k_T trades off against a weakly identified G/E_z,
+docs/science.md §9.1). Posterior sd, contraction, 90 % coverage of the truth and the detection
+probability of a contrast are averaged over those cohorts.
 """
 
 import functools
@@ -51,14 +56,7 @@ def moments(e: dict) -> dict:
     flat, latent, terms, locs, scales = e["flat"], e["latent"], e["terms"], e["locs"], e["scales"]
     S, B, d, prec, w, calib, G, variant = (e[k] for k in ("S", "B", "d", "prec", "w", "calib", "G", "variant"))
     loc0 = locs(flat, latent)
-    pop_slope = jax.grad(lambda l: jnp.sum(terms(flat, l)[1]))(latent)  # per node: each pop term has one latent
-    pop_score = w * pop_slope
-
-    def per_cilium(fg, l):
-        """(N,) the expected log joint's share of one cilium at each node (its weight's derivative)."""
-        _, pop, obs = terms(fg, l)
-        loc = jnp.stack([obs[n][0] for n in OBSERVED])
-        return pop - pop_slope * (l - latent) - 0.5 * jnp.sum(((loc - loc0) / scales) ** 2, axis=0)
+    pop_score = jax.grad(lambda l: jnp.sum(w * terms(flat, l)[1]))(latent)
 
     def expected_log_joint(fg, l):
         """The log joint with the data at their expectation; the population density's score in
@@ -75,16 +73,10 @@ def moments(e: dict) -> dict:
 
     eps = jax.random.normal(jax.random.PRNGKey(0), (COHORTS, *loc0.shape))
     noise = eps * jnp.sqrt(w)[None, None, :] / scales[None]  # a node standing for w cilia carries noise of sd s/√w
-    n_g = jnp.sum(w.reshape(G, -1), axis=1, keepdims=True)
-    drawn = n_g[None] * jax.random.dirichlet(jax.random.PRNGKey(1), w.reshape(G, -1), (COHORTS, G))  # (COHORTS, G, M)
-    dw = drawn.reshape(COHORTS, -1) - w[None]
-    """(COHORTS, N) the cohorts' own lengths: a random sample of n_g lengths puts about multinomial(n_g, p)
-    counts on a group's nodes; drawn as n_g·Dirichlet(n_g·p) (the same covariance to O(1/n_g), and
-    never negative), they reweight each node's share `per_cilium` of the log joint."""
 
     def perturbation(fg, l):
-        """(COHORTS,) each simulated cohort's data noise and length sample, linear in the log joint's terms."""
-        return jnp.sum(noise * (locs(fg, l) - loc0)[None], axis=(1, 2)) + dw @ per_cilium(fg, l)
+        """(COHORTS,) each simulated cohort's data noise: linear in the observations' locations."""
+        return jnp.sum(noise * (locs(fg, l) - loc0)[None], axis=(1, 2))
 
     e0 = jnp.zeros_like(flat).at[0].set(1.0)
 
@@ -98,8 +90,8 @@ def moments(e: dict) -> dict:
         h_kl = jax.grad(jax.grad(h), argnums=1)(0.0, l)
         gl = lambda x: jax.grad(expected_log_joint, argnums=1)(fg, x)
         h_ll = jnp.minimum(jax.jvp(gl, (l,), (jnp.ones_like(l),))[1], -1e-12)
-        g_noise = (jax.jvp(lambda u: perturbation(fg + u * e0, l), (0.0,), (1.0,))[1]  # (COHORTS,); each term has
-                   - jax.jacfwd(lambda x: perturbation(fg, x))(l) @ (h_kl / h_ll))  # its own latent
+        g_noise = (jax.jvp(lambda u: perturbation(fg + u * e0, l), (0.0,), (1.0,))[1]  # (COHORTS,); each location
+                   - jax.jacfwd(lambda x: perturbation(fg, x))(l) @ (h_kl / h_ll))  # has its own latent
         precision = jnp.maximum(-(h_kk - jnp.sum(h_kl**2 / h_ll)), 1.0)
         step = jnp.clip((g_k + g_noise) / precision, -MAX_NEWTON_STEP, MAX_NEWTON_STEP)  # guarded as `_newton`
         return fg[0] - flat[0] + step, 1.0 / precision
@@ -130,7 +122,7 @@ def moments(e: dict) -> dict:
             return (expected_log_joint(fg, l), perturbation(fg, l)), k_T_conditional(fg, l)
 
         (f, r), (k_hat, k_var) = jax.lax.map(value, t, batch_size=GRID_POINTS)
-        f = f[None, :] + r.T - base_value - perturbation(flat, latent)[:, None]  # (COHORTS, Q)
+        f = f[None, :] + r.T - base_value  # (COHORTS, Q)
         p = jnp.exp(f - jnp.max(f, axis=1, keepdims=True)) * area[None, :]
         p = p / jnp.sum(p, axis=1, keepdims=True)
         m = p @ t
