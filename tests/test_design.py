@@ -449,7 +449,8 @@ def test_validation_subset_small_cohort_against_nuts():
     """The fast subset of `benchmarks/design.py validate`: the 10-cilium design (k_T 2 pN/µm) against
     one converged NUTS fit of a cohort drawn from it — every parameter's verdict agrees (`agrees`:
     θ_bb sits at the 0.1 mark), the predicted sd is within 25 % where the realised contraction
-    exceeds 0.2, and the fit's 90 % intervals cover the truths (predicted coverage ≥ 0.9 for each)."""
+    exceeds 0.2, and the fit's 90 % intervals cover the truths (predicted coverage, over 16 simulated
+    cohorts, inside the binomial band of the nominal 0.9 for each)."""
     B = _validation_benchmark()
     name = "small cohort (k_T 2, 10)"
     pred = B.predictions([name], {})[name]
@@ -460,4 +461,4 @@ def test_validation_subset_small_cohort_against_nuts():
     assert agree.all(), t[["parameter", "predicted_contraction", "realised_contraction"]]
     data = t[t.realised_contraction > 0.2]
     assert len(data) == 2 and (np.abs(data.predicted_sd_log / data.realised_sd_log - 1) <= 0.25).all()
-    assert (t.predicted_coverage >= 0.9).all() and t.covered.all()
+    assert (t.predicted_coverage >= D.verdict.coverage_band(D.COHORTS, D.LEVEL)[0]).all() and t.covered.all()
