@@ -1,10 +1,12 @@
-"""Test settings: CPU, float64, strict dtype and rank promotion, checked array shapes, persistent compilation cache.
+"""Test settings: CPU, float64, strict dtype and rank promotion, checked array shapes, persistent compilation cache,
+compiled executables released after each test file.
 
 The jaxtyping annotations of the science core (`CHECKED`) are checked at every call by beartype,
 installed as an import hook before any test imports jaxcilia (under jit/vmap: once, at trace time);
 `JAXCILIA_TYPECHECK=0` leaves them unchecked.
 """
 
+import gc
 import os
 import pathlib
 
@@ -17,6 +19,7 @@ jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
 import jaxtyping  # noqa: E402
+import pytest  # noqa: E402
 
 # Not `jaxcilia.params`: its fields pass through converters (unchecked by jaxtyping) and a bad value must reach
 # `__check_init__`, which gives the user's ValueError naming the field.
@@ -27,6 +30,18 @@ jax.config.update(
     "jax_compilation_cache_dir", str(pathlib.Path(__file__).resolve().parent.parent / ".jax_cache")
 )
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_executables():
+    """Drop JAX's compiled executables after each test file. Every XLA:CPU executable holds about
+    six memory mappings until it is freed, and a pytest-xdist worker that keeps the executables of
+    hundreds of files reaches Linux's `vm.max_map_count` (65,530): LLVM then aborts the worker
+    mid-compile (`Fatal Python error: Aborted` in `executable.serialize()`). Executables a later
+    file needs again come back from the persistent cache."""
+    yield
+    jax.clear_caches()
+    gc.collect()
 
 
 def pytest_unconfigure(config):
