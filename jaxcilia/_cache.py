@@ -44,3 +44,182 @@ def use_persistent_cache() -> None:
     jax.config.update("jax_compilation_cache_dir", folder)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
     compilation_cache.reset_cache()  # JAX decides once whether to use a cache: ask it again
+
+
+EXPORT_FOLDER = "jaxcilia-exported"
+"""Subfolder of the compilation cache that holds the serialized programs of `exported_jit`."""
+TRACED_LIBRARIES = ("jax", "jaxlib", "numpyro", "equinox")
+"""The libraries whose code a jaxcilia program traces: their versions are part of its key."""
+
+
+class exported_jit:
+    """`jax.jit(fn, static_argnames=..., donate_argnums=...)` whose traced and lowered program is
+    kept between processes with `jax.export`, next to the persistent compilation cache
+    (`<jax_compilation_cache_dir>/jaxcilia-exported/`), so that a new process neither traces nor
+    lowers `fn` again: it reads the StableHLO, and the compilation cache gives its executable.
+
+    A stored program is used only for the same `program_key`: the function, its static arguments
+    (their `repr`), the shapes, dtypes and weak types of the array arguments and their pytree,
+    the devices, every configuration value JAX traces under, the versions of jaxcilia and of
+    `TRACED_LIBRARIES` and a hash of jaxcilia's whole source, so a changed model, setting or
+    code exports afresh. An unreadable file is exported again and replaced (atomically). The
+    traced jit stays `traced`; every eager call runs the exported program (bit-identical to
+    it), a call under a trace (tracers) the traced one. Positional arguments are the arrays, keyword
+    arguments the static ones; `donate_argnums` donates those positional arguments.
+    """
+
+    def __init__(self, fn=None, *, static_argnames=(), donate_argnums=()):
+        import functools
+
+        import jax
+
+        self.traced = jax.jit(fn, static_argnames=static_argnames, donate_argnums=donate_argnums)
+        self.donate_argnums = (donate_argnums,) if isinstance(donate_argnums, int) else tuple(donate_argnums)
+        self._programs = {}
+        functools.update_wrapper(self, fn)
+
+    def __call__(self, *args, **static):
+        import jax
+
+        leaves, in_tree = jax.tree.flatten(args)
+        if any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
+            return self.traced(*args, **static)
+        avals = tuple(_aval(leaf) for leaf in leaves)
+        memo = (in_tree, avals, tuple(sorted(static.items())), _trace_config())
+        program = self._programs.get(memo)
+        if program is None:
+            program = self._programs[memo] = self._program(args, in_tree, avals, static)
+        call, out_tree = program
+        return jax.tree.unflatten(out_tree, call(*leaves))
+
+    def _program(self, args, in_tree, avals, static):
+        """(the jitted call of the exported program, its output pytree): read from the cache
+        folder when stored there for this `program_key`, else exported (and stored)."""
+        import pickle
+
+        import jax
+        import numpy as np
+
+        path, stored = _export_path(program_key(f"{self.__module__}.{self.__qualname__}", in_tree, avals, static)), None
+        if path is not None and os.path.exists(path):
+            try:
+                with open(path, "rb") as f:
+                    blob, out_tree = pickle.load(f)
+                stored = jax.export.deserialize(bytearray(blob))
+                if [(tuple(a.shape), str(a.dtype)) for a in stored.in_avals] != [a[:2] for a in avals]:
+                        stored = None  # (the key holds the weak types, which serialization drops)
+            except Exception:  # noqa: BLE001 — unreadable or from another format: export again
+                stored = None
+        if stored is None:
+            trees = []
+
+            def flat(*leaves):
+                out = self.traced(*jax.tree.unflatten(in_tree, leaves), **static)
+                trees.append(jax.tree.structure(out))
+                return jax.tree.leaves(out)
+
+            stored = jax.export.export(jax.jit(flat))(*(jax.ShapeDtypeStruct(*a[:2], weak_type=a[2]) for a in avals))
+            out_tree = trees[0]
+            if path is not None:
+                _write_atomic(path, pickle.dumps((bytes(stored.serialize()), out_tree)))
+        starts = np.cumsum([0, *(len(jax.tree.leaves(a)) for a in args)])
+        donated = tuple(j for i in self.donate_argnums for j in range(starts[i], starts[i + 1]))
+        return _on_devices(jax.jit(stored.call, donate_argnums=donated), stored.nr_devices), out_tree
+
+
+def _on_devices(call, count: int):
+    """`call` with every argument not already on this process's first `count` devices copied
+    there, replicated: an exported program runs in a context of as many devices as it was
+    exported for (a traced jit takes them from its `shard_map` mesh, `sharding.divisor_mesh`)."""
+    import jax
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    if count == 1:
+        return call
+    devices = jax.local_devices()[:count]
+    everywhere, wanted = NamedSharding(Mesh(devices, ("devices",)), PartitionSpec()), set(devices)
+
+    def placed(*leaves):
+        return call(*(leaf if getattr(leaf, "sharding", None) is not None and leaf.sharding.device_set == wanted
+                      else jax.device_put(leaf, everywhere) for leaf in leaves))
+
+    return placed
+
+
+def _aval(leaf) -> tuple:
+    import jax
+
+    aval = jax.typeof(leaf)
+    return tuple(aval.shape), str(aval.dtype), bool(aval.weak_type)
+
+
+def _trace_config() -> str:
+    """Every JAX configuration value that tracing depends on (its trace context), by name."""
+    from jax._src import config
+
+    return repr(sorted((name, repr(value)) for name, value in zip(config.trace_context_names(), config.trace_context())
+                       if name.startswith("jax_")))
+
+
+def program_key(name: str, in_tree, avals: tuple, static: dict) -> str:
+    """The sha256 of everything that changes an exported program (`exported_jit`)."""
+    import hashlib
+
+    import jax
+
+    devices = [(d.platform, d.device_kind) for d in jax.local_devices()]
+    text = repr((name, str(in_tree), avals, sorted((k, repr(v)) for k, v in static.items()), devices,
+                 jax.process_count(), _trace_config(), _source_identity()))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+_SOURCE = []
+
+
+def _source_identity() -> str:
+    """jaxcilia's and `TRACED_LIBRARIES`' versions and a hash of every jaxcilia source file (once
+    per process)."""
+    if not _SOURCE:
+        import hashlib
+        import importlib.metadata
+        import pathlib
+
+        root = pathlib.Path(__file__).resolve().parent
+        digest = hashlib.sha256()
+        for path in sorted(root.rglob("*.py")):
+            digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+        versions = []
+        for lib in ("jaxcilia", *TRACED_LIBRARIES):
+            try:
+                versions.append((lib, importlib.metadata.version(lib)))
+            except importlib.metadata.PackageNotFoundError:
+                versions.append((lib, None))
+        _SOURCE.append(f"{versions}:{digest.hexdigest()}")
+    return _SOURCE[0]
+
+
+def _export_path(key: str) -> str | None:
+    """Where the program of `key` is kept: beside JAX's compilation cache, or None without one."""
+    import jax
+
+    folder = jax.config.jax_compilation_cache_dir
+    return os.path.join(folder, EXPORT_FOLDER, f"{key}.export") if folder else None
+
+
+def _write_atomic(path: str, blob: bytes) -> None:
+    """Write `blob` to `path` through a temporary file in its folder, so that a reader never sees
+    part of it; concurrent writers of one key write the same program and the last rename wins.
+    Unlike `_io.atomic_file` (an output's, locked) a cache that cannot be written is skipped."""
+    import tempfile
+
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
+    except OSError:
+        return
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(blob)
+        os.replace(tmp, path)
+    except OSError:
+        os.unlink(tmp)

@@ -18,6 +18,7 @@ from numpyro import handlers
 
 from .. import params as P
 from .. import sharding
+from .._cache import exported_jit
 from . import lengths as LQ
 from . import model as M
 from .cohort import Cohort
@@ -153,15 +154,17 @@ LENGTH_INTEGRAL_REL_ERROR = 2 * math.exp(-2 * math.pi**2 / STEP_PER_WIDTH**2)
 ≈ 2·exp(−2π²w²/h²) (its aliasing term): 6.5e-6 at h = 1.25 w, and so the bound on the error of
 each pointwise log-likelihood (the weights' integral, at least 7 times wider, is exact to far less)."""
 NODE_QUANTUM = 16
-"""The grid's node count is a multiple of 16: the integral is streamed 16 nodes per compiled call."""
+"""The grid's node count is a multiple of 16: the integral is streamed 16 nodes per loop step."""
+WIDTH_RANGE = (2e-3, 0.1)
+"""The likelihood width w of `_grid_spacing` is clipped to this range (u units)."""
 
 
 def _grid_spacing(cohort: Cohort, settings: ModelSettings, samples: dict) -> float:
     """The narrowest likelihood width w = σ/|d log MSD∞/du| in the cohort, in u (a lower bound:
-    `MAX_LOG_SLOPE` at the shortest measured length), clipped to [2e-3, 0.1]."""
+    `MAX_LOG_SLOPE` at the shortest measured length), clipped to `WIDTH_RANGE`."""
     sigma = settings.noise.narrowest(cohort, samples)
     slope = MAX_LOG_SLOPE * settings.length_sigma_um / float(np.min(cohort.length_um))
-    return float(np.clip(sigma / slope, 2e-3, 0.1))
+    return float(np.clip(sigma / slope, *WIDTH_RANGE))
 
 
 def _length_nodes(width: float) -> np.ndarray:
@@ -170,6 +173,10 @@ def _length_nodes(width: float) -> np.ndarray:
     intervals = 2 * LENGTH_GRID_HALF_WIDTH / (STEP_PER_WIDTH * width)
     n = NODE_QUANTUM * int(np.ceil((intervals + 1) / NODE_QUANTUM))
     return np.linspace(-LENGTH_GRID_HALF_WIDTH, LENGTH_GRID_HALF_WIDTH, n)
+
+
+NODE_CAPACITY = _length_nodes(WIDTH_RANGE[0]).size
+"""The most nodes `_length_nodes` makes (the narrowest width): every grid is padded to it."""
 
 
 def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes) -> dict:
@@ -181,8 +188,9 @@ def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes)
     ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL is computed on the uniform grid `nodes` in
     u = (log L − log L_obs,i)·L_obs,i/σ_L (`_length_nodes`) by the trapezoid rule: the weights
     are the model's own log-length population and measurement densities, read from its trace,
-    and two log-sum-exps are streamed over the nodes, `NODE_QUANTUM` nodes per compiled call
-    (`_integrate_block`: one executable for every grid). The draws are split over as many
+    and two log-sum-exps are streamed over the nodes, `NODE_QUANTUM` nodes per step of one
+    compiled loop (`_integrate`: the grid is padded to `NODE_CAPACITY` nodes, so one
+    executable serves every grid). The draws are split over as many
     devices as divide their number (`sharding.divisor_mesh`; each draw's integral is its own).
 
     Arguments:
@@ -194,22 +202,19 @@ def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes)
     Returns:
         {"msd_inf_um2": (draws, N)} log-likelihoods.
     """
-    shape = (jax.tree.leaves(latent)[0].shape[0], data["length_obs_um"].shape[0])
-    state = tuple((jnp.full(shape, -jnp.inf), jnp.zeros(shape)) for _ in range(2))  # (weights, joint)
-    for block in np.reshape(nodes, (-1, NODE_QUANTUM)):
-        state = _integrate_block(state, latent, data, jnp.asarray(block), key=key)
-    weights, joint = state
-    return {"msd_inf_um2": LQ.lse_value(joint) - LQ.lse_value(weights)}
+    padded = np.zeros(max(NODE_CAPACITY, len(nodes)))
+    padded[:len(nodes)] = nodes
+    blocks = jnp.asarray(len(nodes) // NODE_QUANTUM)
+    return {"msd_inf_um2": _integrate(latent, data, jnp.asarray(padded), blocks, key=key)}
 
 
-@functools.partial(jax.jit, static_argnames=("key",), donate_argnums=0)
-def _integrate_block(state, latent: dict, data: dict, nodes, *, key: ModelKey):
-    """Fold the nodes `nodes` into the streamed log-sum-exps `state` = (weights, joint) of
-    `integrated_log_likelihood`."""
+@functools.partial(exported_jit, static_argnames=("key",))
+def _integrate(latent: dict, data: dict, nodes, blocks, *, key: ModelKey):
+    """`integrated_log_likelihood` on the first `blocks` × `NODE_QUANTUM` of the (padded) `nodes`:
+    one compiled loop over blocks of nodes, whatever the grid's size."""
     log_probs = functools.partial(_length_terms, key)
 
-    def local(batch, data, nodes):
-        latent, state = batch
+    def local(latent, data, nodes, blocks):
         log_obs = jnp.log(data["length_obs_um"])
         scale = key.settings.length_sigma_um / data["length_obs_um"]
         shape = (jax.tree.leaves(latent)[0].shape[0], log_obs.shape[0])
@@ -220,10 +225,15 @@ def _integrate_block(state, latent: dict, data: dict, nodes, *, key: ModelKey):
             w = pop + meas
             return (LQ.lse_add(carry[0], w), LQ.lse_add(carry[1], w + ll)), None
 
-        return jax.lax.scan(add, state, nodes)[0]
+        def block(b, carry):
+            return jax.lax.scan(add, carry, jax.lax.dynamic_slice(nodes, (b * NODE_QUANTUM,), (NODE_QUANTUM,)))[0]
+
+        empty = tuple((jnp.full(shape, -jnp.inf), jnp.zeros(shape)) for _ in range(2))  # (weights, joint)
+        weights, joint = jax.lax.fori_loop(0, blocks, block, empty)
+        return LQ.lse_value(joint) - LQ.lse_value(weights)
 
     mesh = sharding.divisor_mesh(jax.tree.leaves(latent)[0].shape[0])
-    return sharding.map_batch(local, (latent, state), mesh=mesh, shared=(data, nodes))
+    return sharding.map_batch(local, latent, mesh=mesh, shared=(data, nodes, blocks))
 
 
 def _length_terms(key: ModelKey, point: dict, data: dict) -> tuple:
@@ -235,7 +245,7 @@ def _length_terms(key: ModelKey, point: dict, data: dict) -> tuple:
     return tuple(trace[n]["fn"].log_prob(trace[n]["value"]) for n in (LENGTH_SITE, "length_obs_um", "msd_inf_um2"))
 
 
-@functools.partial(jax.jit, static_argnames=("key",))
+@functools.partial(exported_jit, static_argnames=("key",))
 def conditional_lengths(rng, latent: dict, data: dict, *, key: ModelKey):
     """(draws, N) log true lengths (log µm), one per posterior draw in `latent` (constrained
     values of the model's latent sites, leading axis = draws), each from its exact conditional

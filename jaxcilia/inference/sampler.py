@@ -28,6 +28,7 @@ from numpyro.infer.hmc import hmc
 from numpyro.infer.util import constrain_fn, potential_energy
 from tqdm.auto import tqdm
 
+from .._cache import exported_jit
 from ..sharding import divisor_mesh, map_batch
 from .model import ModelSettings, cohort_model
 
@@ -47,6 +48,10 @@ class ModelKey:
     n_sessions: int = 0
     dense_mass = False
     """NUTS adapts a diagonal mass matrix (a dense one where a model's key says so)."""
+
+    def __repr__(self):  # the exported programs' key (`_cache.program_key`) must see `dense_mass`
+        return (f"ModelKey(settings={self.settings!r}, n_groups={self.n_groups}, n_sessions={self.n_sessions}, "
+                f"dense_mass={self.dense_mass})")
 
     def bind(self):
         """`cohort_model` with this structure bound (another model's key binds its own model)."""
@@ -74,7 +79,7 @@ def _kernels(key: ModelKey, warmup: int, target_accept: float):
     return hmc(potential_fn_gen=lambda **data: functools.partial(potential_energy, model, (), data), algo="NUTS")
 
 
-@functools.partial(jax.jit, static_argnames=("key", "chains"))
+@functools.partial(exported_jit, static_argnames=("key", "chains"))
 def initial_points(rng, data: dict, *, key: ModelKey, chains: int) -> dict:
     """(chains, …) unconstrained starting points: uniform in ±`INIT_RADIUS`, the log lengths at
     the measured lengths (each latent length is pinned by its measurement) or, with the lengths
@@ -119,7 +124,7 @@ def _each_chain(fn, xs):
     return jax.vmap(fn)(xs) if jax.default_backend() != "cpu" else jax.lax.map(fn, xs)
 
 
-@functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept"))
+@functools.partial(exported_jit, static_argnames=("key", "warmup", "target_accept"))
 def _init(keys, z0, data, *, key, warmup, target_accept):
     init_kernel, _ = _kernels(key, warmup, target_accept)
 
@@ -134,7 +139,7 @@ def _init(keys, z0, data, *, key, warmup, target_accept):
     return map_batch(local, (z0, keys), mesh=divisor_mesh(len(keys)), shared=(data,))
 
 
-@functools.partial(jax.jit, static_argnames=("key", "warmup", "target_accept"), donate_argnums=0)
+@functools.partial(exported_jit, static_argnames=("key", "warmup", "target_accept"), donate_argnums=0)
 def _advance(state, data, *, key, warmup, target_accept):
     """`BLOCK` NUTS iterations of every chain, recording each (warmup and sampling alike, so
     that one executable serves the whole run); records are (chains, BLOCK, …)."""
@@ -170,20 +175,20 @@ def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples:
     return jax.tree.map(lambda *r: jnp.concatenate(r, axis=1)[:, warmup:total], *records)
 
 
-@functools.partial(jax.jit, static_argnames=("key",))
+@functools.partial(exported_jit, static_argnames=("key",))
 def constrain(z: dict, data: dict, *, key: ModelKey) -> dict:
     """Constrained sample sites and deterministic sites of (draws, …) unconstrained draws."""
     model = bound_model(key)
     return jax.vmap(lambda p: constrain_fn(model, (), data, p, return_deterministic=True))(z)
 
 
-@functools.partial(jax.jit, static_argnames=("key", "num_samples"))
+@functools.partial(exported_jit, static_argnames=("key", "num_samples"))
 def prior_predictive(rng, data: dict, *, key: ModelKey, num_samples: int) -> dict:
     """`num_samples` joint draws of every site from the prior (data sites simulated)."""
     return Predictive(bound_model(key), num_samples=num_samples)(rng, **data)
 
 
-@functools.partial(jax.jit, static_argnames=("key",))
+@functools.partial(exported_jit, static_argnames=("key",))
 def posterior_predictive(rng, draws: dict, data: dict, *, key: ModelKey) -> dict:
     """MSD∞ replicates, one per posterior draw in `draws` (leading axis = draws)."""
     return Predictive(bound_model(key), posterior_samples=draws, return_sites=["msd_inf_um2"])(rng, **data)
