@@ -9,6 +9,7 @@ before deciding whether a command needs JAX.
 
 import os
 import sys
+import weakref
 
 MIN_COMPILE_S = 0.5
 """Executables that took less than this to compile are not cached (loading them costs as much)."""
@@ -74,6 +75,7 @@ class exported_jit:
         import jax
 
         self.traced = jax.jit(fn, static_argnames=static_argnames, donate_argnums=donate_argnums)
+        self.static_argnames = frozenset(static_argnames)
         self.donate_argnums = (donate_argnums,) if isinstance(donate_argnums, int) else tuple(donate_argnums)
         self._programs = {}
         functools.update_wrapper(self, fn)
@@ -81,6 +83,8 @@ class exported_jit:
     def __call__(self, *args, **static):
         import jax
 
+        if not self.static_argnames.issuperset(static):
+            raise TypeError(f"{self.__qualname__}: keyword arguments are its static ones {sorted(self.static_argnames)}")
         leaves, in_tree = jax.tree.flatten(args)
         if any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
             return self.traced(*args, **static)
@@ -124,13 +128,14 @@ class exported_jit:
                 _write_atomic(path, pickle.dumps((bytes(stored.serialize()), out_tree)))
         starts = np.cumsum([0, *(len(jax.tree.leaves(a)) for a in args)])
         donated = tuple(j for i in self.donate_argnums for j in range(starts[i], starts[i + 1]))
-        return _on_devices(jax.jit(stored.call, donate_argnums=donated), stored.nr_devices), out_tree
+        return _on_devices(jax.jit(stored.call, donate_argnums=donated), stored.nr_devices, donated), out_tree
 
 
-def _on_devices(call, count: int):
+def _on_devices(call, count: int, donated: tuple):
     """`call` with every argument not already on this process's first `count` devices copied
     there, replicated: an exported program runs in a context of as many devices as it was
-    exported for (a traced jit takes them from its `shard_map` mesh, `sharding.divisor_mesh`)."""
+    exported for (a traced jit takes them from its `shard_map` mesh, `sharding.divisor_mesh`).
+    The copy of a live array is kept for its next call, unless its position is `donated`."""
     import jax
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -139,11 +144,22 @@ def _on_devices(call, count: int):
     devices = jax.local_devices()[:count]
     everywhere, wanted = NamedSharding(Mesh(devices, ("devices",)), PartitionSpec()), set(devices)
 
-    def placed(*leaves):
-        return call(*(leaf if getattr(leaf, "sharding", None) is not None and leaf.sharding.device_set == wanted
-                      else jax.device_put(leaf, everywhere) for leaf in leaves))
+    def place(leaf, keep: bool):
+        if getattr(leaf, "sharding", None) is not None and leaf.sharding.device_set == wanted:
+            return leaf
+        held = _PLACED.get((id(leaf), count))
+        if held is not None and held[0]() is leaf:
+            return held[1]
+        copy = jax.device_put(leaf, everywhere)
+        if keep and isinstance(leaf, jax.Array):  # the same data (a fit's cohort) is passed at every NUTS block
+            _PLACED[id(leaf), count] = (weakref.ref(leaf, lambda _, k=(id(leaf), count): _PLACED.pop(k, None)), copy)
+        return copy
 
-    return placed
+    return lambda *leaves: call(*(place(leaf, i not in donated) for i, leaf in enumerate(leaves)))
+
+
+_PLACED = {}
+"""(id(array), device count) → (a weak reference to it, its copy on an exported program's devices), while it lives."""
 
 
 def _aval(leaf) -> tuple:

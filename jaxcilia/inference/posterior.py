@@ -88,10 +88,14 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     chains, n = sampler.chains, sampler.samples
     with jax.numpy_dtype_promotion("standard"):  # numpyro's NUTS divides float by int sums
         z0 = initial_points(k_init, data, key=key, chains=chains)
+        # dispatched before NUTS: it runs while the sampler's programs load (JAX's dispatch is asynchronous)
+        prior = prior_predictive(k_prior, inputs, key=key, num_samples=chains * n)
         keys = jax.random.split(k_run, chains)
-        # the chains are split over the processes of a multi-process run and gathered (`sharding`)
+        # the chains are split over the processes of a multi-process run and gathered (`sharding`);
+        # each process's share is picked on the host (an eager gather would compile)
         run = sharding.map_processes(
-            lambda i: run_nuts(keys[i], jax.tree.map(lambda z: z[i], z0), data, key=key, warmup=sampler.warmup,
+            lambda i: run_nuts(np.asarray(keys)[i], jax.tree.map(lambda z: np.asarray(z)[i], z0), data, key=key,
+                               warmup=sampler.warmup,
                                samples=n, target_accept=sampler.target_accept,
                                progress_bar=sampler.progress_bar and sharding.is_writer(),
                                label=f"{settings.variant.name} ({chains} chains)"), chains)
@@ -102,7 +106,6 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
                                          key=key)
         flat = {**flat, LENGTH_SITE: log_length, "length_true_um": jnp.exp(log_length)}
     posterior = {k: np.asarray(v).reshape(chains, n, *v.shape[1:]) for k, v in flat.items()}
-    prior = prior_predictive(k_prior, inputs, key=key, num_samples=chains * n)
     post = posterior_predictive(k_post, flat, inputs, key=key)
     loglik = integrated_log_likelihood({k: flat[k] for k in flat_z}, data, key=key,
                                        nodes=_length_nodes(_grid_spacing(cohort, settings, flat)))

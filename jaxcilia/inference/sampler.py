@@ -21,6 +21,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from numpyro import handlers
 from numpyro.distributions import biject_to
 from numpyro.infer import Predictive
@@ -161,7 +162,7 @@ def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples:
     """NUTS chains from the (chains, …) starting points `z0`, chain i driven by the
     PRNG key `keys[i]`; the `samples` post-warmup iterations of each chain as
     {"z": {site: (chains, samples, …)}, "potential_energy", "energy", "diverging", "num_steps",
-    "accept_prob": (chains, samples)}. The run is whole blocks of `BLOCK` iterations; those past
+    "accept_prob": (chains, samples)} as NumPy arrays. The run is whole blocks of `BLOCK` iterations; those past
     warmup + samples are discarded. The progress bar (stderr) names `label`."""
     static = dict(key=key, warmup=warmup, target_accept=target_accept)
     state = _init(keys, z0, data, **static)
@@ -172,7 +173,7 @@ def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples:
             state, record = _advance(state, data, **static)
             records.append(record)
             bar.update(min(BLOCK, total - start))
-    return jax.tree.map(lambda *r: jnp.concatenate(r, axis=1)[:, warmup:total], *records)
+    return jax.tree.map(lambda *r: np.concatenate(r, axis=1)[:, warmup:total], *jax.device_get(records))
 
 
 @functools.partial(exported_jit, static_argnames=("key",))
