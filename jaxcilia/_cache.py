@@ -236,6 +236,9 @@ def _write_atomic(path: str, blob: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(blob)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; the cache's other files have the user's usual mode
         os.replace(tmp, path)
     except OSError:
         os.unlink(tmp)

@@ -73,7 +73,8 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
 
     Every step runs a function of `sampler.py` (or `integrated_log_likelihood`) compiled once per
     model structure, with the cohort's arrays as arguments: a second fit of a same-shaped cohort
-    in the same process compiles nothing. The chains start uniform in (−2, 2) on the
+    in the same process compiles nothing, and one in a new process traces nothing (each is an
+    `_cache.exported_jit`, kept beside the compilation cache). The chains start uniform in (−2, 2) on the
     unconstrained scale, their latent lengths (if sampled) at the measured ones, and are split over the
     processes of a multi-process run (`sharding.map_processes`) and, within a process, over as
     many devices as divide their number (`sharding.divisor_mesh`). With integrated lengths
