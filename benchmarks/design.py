@@ -223,6 +223,33 @@ def validate(names, cohorts: int, warmup: int, samples: int, chains: int, retry_
     return t
 
 
+def cohorts(names, seeds, sampler: str) -> pd.DataFrame:
+    """The design's grid posterior of exactly the cohorts NUTS fitted (`table.cohort_tables`: their
+    own lengths and noise, `simulate.draw` with `_fit_rows`' seed) beside each cached fit with
+    these sampler settings: the grid's approximation error, apart from the cohort-to-cohort
+    scatter that the design's prediction averages over. Writes out/design_cohorts.csv."""
+    from jaxcilia.inference.design.simulate import draw
+
+    cache, rows = _load_cache(), []
+    for name in names:
+        d, t0 = DESIGNS[name], time.perf_counter()
+        tables = D.table.cohort_tables(d, [draw(d, np.random.default_rng(s + 100)) for s in seeds])
+        print(f"  {name}: grid of {len(seeds)} cohorts in {time.perf_counter() - t0:.0f} s", flush=True)
+        for seed, t in zip(seeds, tables):
+            fit = {r["parameter"]: r for r in cache.get(f"fit|{name}|{seed}|{sampler}", [])}
+            for r in t.itertuples():
+                f = fit.get(r.parameter, {})
+                rows.append(dict(design=name, seed=seed, parameter=r.parameter, cohort_grid_sd_log=r.posterior_sd_log,
+                                 realised_sd_log=f.get("realised_sd_log", np.nan),
+                                 realised_contraction=f.get("realised_contraction", np.nan),
+                                 converged=f.get("converged", False)))
+    t = pd.DataFrame(rows).assign(ratio=lambda x: x.cohort_grid_sd_log / x.realised_sd_log)
+    t.to_csv(OUT / "design_cohorts.csv", index=False)
+    with pd.option_context("display.width", 200):
+        print(t.to_string(float_format=lambda x: f"{x:.4g}"))
+    return t
+
+
 def _word(v: str) -> str:
     return v.split(":")[0]
 
@@ -358,6 +385,8 @@ def main():
     v.add_argument("--dense-mass", action="store_true",
                    help="NUTS adapts a dense mass matrix (the fits and any retry of this process)")
     v.add_argument("--table", type=pathlib.Path, help="report a saved validation CSV instead of fitting")
+    v.add_argument("--cohorts-grid", action="store_true",
+                   help="instead: the grid posterior of the very cohorts fitted (--seeds), beside each fit")
     c = sub.add_parser("calibrate", help="the MSD∞ error model on exact OU traces")
     c.add_argument("--axes", type=int, default=200)
     sub.add_parser("map", help="contraction map, detection limits, recommended design")
@@ -388,6 +417,10 @@ def main():
             report_validation(pd.read_csv(args.table))
             return
         names = [list(DESIGNS)[i] for i in args.designs] if args.designs else list(DESIGNS)
+        if args.cohorts_grid:
+            cohorts(names, args.seeds or list(range(args.cohorts)),
+                    _sampler_key(args.chains, args.warmup, args.samples, args.dense_mass))
+            return
         ModelKey.dense_mass = args.dense_mass  # a class attribute the compiled kernels read: set once, before any fit
         t = validate(names, args.cohorts, args.warmup, args.samples, args.chains, args.retry_warmup,
                      args.dense_mass, args.dense_mass, args.seeds)

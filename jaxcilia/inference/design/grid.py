@@ -49,14 +49,20 @@ def _trapezoid_weights(x):
 
 
 
-def moments(e: dict) -> dict:
+def moments(e: dict, cohort_noise=None) -> dict:
     """Per group block (k_T first, then each group's own parameters), per simulated cohort, the
     grid posterior's mean, covariance and the truth's marginal CDF (standardised units), from
-    the Laplace expansion `e` (`laplace.expansion`)."""
+    the Laplace expansion `e` (`laplace.expansion`).
+
+    cohort_noise: None (the design's `COHORTS` simulated cohorts of its expected data), or
+    (R, 2, N) the standard normal noise of given cohorts' observations (`OBSERVED` order) whose
+    nodes are their own cilia, each of weight 1 (`simulate.draw`): the posterior of exactly those
+    cohorts, their population score kept (it is their own, not the quadrature's)."""
     flat, latent, terms, locs, scales = e["flat"], e["latent"], e["terms"], e["locs"], e["scales"]
     S, B, d, prec, w, calib, G, variant = (e[k] for k in ("S", "B", "d", "prec", "w", "calib", "G", "variant"))
     loc0 = locs(flat, latent)
-    pop_score = jax.grad(lambda l: jnp.sum(w * terms(flat, l)[1]))(latent)
+    pop_score = (jax.grad(lambda l: jnp.sum(w * terms(flat, l)[1]))(latent) if cohort_noise is None
+                 else jnp.zeros_like(latent))
 
     def expected_log_joint(fg, l):
         """The log joint with the data at their expectation; the population density's score in
@@ -71,7 +77,7 @@ def moments(e: dict) -> dict:
     base_value = expected_log_joint(flat, latent)
     P_g = len(variant.parameters)
 
-    eps = jax.random.normal(jax.random.PRNGKey(0), (COHORTS, *loc0.shape))
+    eps = jax.random.normal(jax.random.PRNGKey(0), (COHORTS, *loc0.shape)) if cohort_noise is None else cohort_noise
     noise = eps * jnp.sqrt(w)[None, None, :] / scales[None]  # a node standing for w cilia carries noise of sd s/√w
 
     def perturbation(fg, l):

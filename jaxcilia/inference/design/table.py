@@ -47,6 +47,42 @@ def _expected_many(x: dict, base: Cilium, *, variant_name: str, length_sigma_um:
                                          grid=grid))(x)
 
 
+@functools.partial(jax.jit, static_argnames=("variant_name", "length_sigma_um"))
+def _cohorts_expected(x: dict, noise, base: Cilium, *, variant_name: str, length_sigma_um: float) -> dict:
+    """`_expected` of given cohorts (leading axis of `noise` (R, 2, N) and of x's lengths and sigma):
+    each cohort's nodes are its own cilia, its noise its own draws (`grid.moments`' cohort_noise)."""
+    def one(lengths, sigma, eps):
+        e = laplace.expansion(dict(x, lengths=lengths, sigma=sigma), base, variant_name=variant_name,
+                              length_sigma_um=length_sigma_um)
+        m = _grid.moments(e, eps[None])
+        return dict(S=e["S"], I=e["I"], **m)
+    return jax.vmap(one)(x["lengths"], x["sigma"], noise)
+
+
+def cohort_tables(design: Design, draws: list[dict], base: Cilium | None = None) -> list[pd.DataFrame]:
+    """The design table of given cohorts of the design (`simulate.draw`, one group): the grid
+    posterior of exactly those cohorts — their own true lengths as nodes of weight 1 and their
+    own noise — rather than the average over `grid.COHORTS` cohorts of the expected data; it
+    separates the grid's approximation from the cohort-to-cohort scatter (docs/science.md §9.1)."""
+    base = Cilium() if base is None else base
+    validate(design, base)
+    if len(design.group_names) != 1:
+        raise InputError("cohort_tables: one group per design")
+    g = design.group_names[0]
+    x = laplace.inputs(design, base)
+    log_nodes = jnp.log(x["lengths"])
+    mu = jnp.sum(x["weights"] * log_nodes, axis=1)  # the population's pseudo-true values, as `expansion`'s default
+    sd = jnp.sqrt(jnp.sum(x["weights"] * (log_nodes - mu[:, None]) ** 2, axis=1))
+    n = len(draws[0][g]["length_um"])
+    x = dict(x, weights=jnp.full((1, n), 1.0 / n), length_mu=mu, length_sd=sd,
+             lengths=jnp.stack([jnp.asarray(c[g]["length_um"])[None] for c in draws]),
+             sigma=jnp.stack([jnp.asarray(c[g]["sigma"])[None] for c in draws]))
+    noise = jnp.stack([jnp.stack([jnp.asarray(c[g]["eps_length"]), jnp.asarray(c[g]["eps_msd"])]) for c in draws])
+    many = jax.tree.map(np.asarray, _cohorts_expected(x, noise, base, variant_name=design.variant,
+                                                      length_sigma_um=float(design.length_sigma_um)))
+    return [_frame(design, _pick(many, i), base) for i in range(len(draws))]
+
+
 def _blocks(design: Design, moments: dict, S: np.ndarray):
     """Per block of the labelled parameters (k_T, then each group's parameters): its indices, and
     per simulated cohort the posterior mean shift (R, P), covariance (R, P, P) in standardised
