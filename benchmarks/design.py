@@ -129,7 +129,8 @@ def _save_cache(cache: dict):
 
 def predictions(names, cache: dict) -> dict:
     """The grid design tables of the named designs (one vmapped call for those not cached), with
-    the 5–95 % range of a single cohort's contraction over the grid's simulated cohorts."""
+    the 5–95 % range of a single cohort's contraction and posterior sd (log) over the grid's
+    simulated cohorts."""
     todo = [n for n in names if f"pred|{n}|{PREDICTOR}" not in cache]
     if todo:
         designs = [DESIGNS[n] for n in todo]
@@ -139,7 +140,9 @@ def predictions(names, cache: dict) -> dict:
             moments = D.table._pick(many, i)
             _, var, _ = D.table._marginals(designs[i], moments, np.asarray(moments["S"]))
             lo, hi = np.quantile(1 - var, [0.05, 0.95], axis=0)
-            t = t.iloc[:len(lo)].assign(contraction_q05=lo, contraction_q95=hi)
+            t = t.iloc[:len(lo)]
+            sd_lo, sd_hi = t.prior_sd_log.to_numpy() * np.sqrt(np.quantile(var, [0.05, 0.95], axis=0))
+            t = t.assign(contraction_q05=lo, contraction_q95=hi, sd_q05=sd_lo, sd_q95=sd_hi)
             cache[f"pred|{n}|{PREDICTOR}"] = t.to_dict("records")
     return {n: pd.DataFrame(cache[f"pred|{n}|{PREDICTOR}"]).set_index(["group", "parameter"]) for n in names}
 
@@ -182,7 +185,7 @@ def _with_predictions(rows: list[dict], preds: dict) -> list[dict]:
         p = preds[r["design"]].loc[(r["group"], r["parameter"])]
         out.append(dict(r, predicted_sd_log=p.posterior_sd_log, laplace_sd_log=p.laplace_sd_log,
                         predicted_contraction=p.contraction, contraction_q05=p.contraction_q05,
-                        contraction_q95=p.contraction_q95, predicted_verdict=p.verdict,
+                        contraction_q95=p.contraction_q95, sd_q05=p.sd_q05, sd_q95=p.sd_q95, predicted_verdict=p.verdict,
                         predicted_coverage=p.coverage_90, covered=bool(r["q05"] <= p.truth <= r["q95"])))
     return out
 
@@ -225,15 +228,13 @@ def validate(names, cohorts: int, warmup: int, samples: int, chains: int, retry_
 
 def cohorts(names, seeds, sampler: str) -> pd.DataFrame:
     """The design's grid posterior of exactly the cohorts NUTS fitted (`table.cohort_tables`: their
-    own lengths and noise, `simulate.draw` with `_fit_rows`' seed) beside each cached fit with
+    own lengths and noise, `simulate.draw_cohort` with `_fit_rows`' seed) beside each cached fit with
     these sampler settings: the grid's approximation error, apart from the cohort-to-cohort
     scatter that the design's prediction averages over. Writes out/design_cohorts.csv."""
-    from jaxcilia.inference.design.simulate import draw
-
     cache, rows = _load_cache(), []
     for name in names:
         d, t0 = DESIGNS[name], time.perf_counter()
-        tables = D.table.cohort_tables(d, [draw(d, np.random.default_rng(s + 100)) for s in seeds])
+        tables = D.cohort_tables(d, [D.draw_cohort(d, np.random.default_rng(s + 100)) for s in seeds])
         print(f"  {name}: grid of {len(seeds)} cohorts in {time.perf_counter() - t0:.0f} s", flush=True)
         for seed, t in zip(seeds, tables):
             fit = {r["parameter"]: r for r in cache.get(f"fit|{name}|{seed}|{sampler}", [])}
@@ -293,6 +294,25 @@ def agrees(t: pd.DataFrame) -> tuple[pd.Series, pd.Series]:
     return same | (boundary & inside), boundary
 
 
+def sd_rules(t: pd.DataFrame) -> pd.DataFrame:
+    """Per design × parameter whose mean realised contraction exceeds 0.2 (docs/science.md §9.1,
+    "Predicted against realised sd"), over all its fits: the predicted sd (√ of the mean variance
+    over the grid's simulated cohorts) against the rms of the realised sds (the same mean, over
+    real cohorts), within 25 % (`within_rms`); how many fits fall inside one cohort's predicted
+    5–95 % range `sd_q05`–`sd_q95` (`inside`) and how many are within 25 % of the prediction (`within`)."""
+    g = t.groupby(["design", "parameter"], sort=False)
+    out = g.agg(fits=("seed", "size"), predicted=("predicted_sd_log", "first"), q05=("sd_q05", "first"),
+                q95=("sd_q95", "first"), realised_min=("realised_sd_log", "min"), realised_max=("realised_sd_log", "max"),
+                realised_rms=("realised_sd_log", lambda v: float(np.sqrt(np.mean(v**2)))),
+                contraction=("realised_contraction", "mean"))
+    out["inside"] = g.apply(lambda x: int(((x.sd_q05 <= x.realised_sd_log) & (x.realised_sd_log <= x.sd_q95)).sum()))
+    out["within"] = g.apply(lambda x: int((np.abs(x.predicted_sd_log / x.realised_sd_log - 1) <= 0.25).sum()))
+    out = out[out.contraction > 0.2].copy()
+    out["ratio_rms"] = out.predicted / out.realised_rms
+    out["within_rms"] = np.abs(out.ratio_rms - 1) <= 0.25
+    return out
+
+
 def _agreement(t: pd.DataFrame) -> pd.DataFrame:
     g = t.groupby(["design", "group", "parameter"], sort=False)
     agg = g.agg(fits=("seed", "size"), predicted_sd_log=("predicted_sd_log", "first"), laplace_sd_log=("laplace_sd_log", "first"),
@@ -302,6 +322,9 @@ def _agreement(t: pd.DataFrame) -> pd.DataFrame:
                 realised_verdict=("realised_verdict", lambda v: "/".join(sorted(set(map(_word, v))))),
                 converged=("converged", "sum"))
     agg["sd_ratio"] = agg.predicted_sd_log / agg.realised_sd_log
+    sd = sd_rules(t)
+    with pd.option_context("display.width", 250, "display.max_columns", 20):
+        print(sd.to_string(float_format=lambda x: f"{x:.3g}"))
     with pd.option_context("display.width", 250, "display.max_columns", 20):
         print(agg.to_string(float_format=lambda x: f"{x:.3g}"))
     strict = t.predicted_verdict.map(_word) == t.realised_verdict.map(_word)
@@ -315,7 +338,12 @@ def _agreement(t: pd.DataFrame) -> pd.DataFrame:
           f"pairs; weak or not identified by NUTS: {strict[weak].mean():.2f} of {int(weak.sum())}"
           f"\nagree, at the boundary by the sampling range (`agrees`; {int(boundary.sum())} pairs at a mark): "
           f"{agree.mean():.2f} of {len(t)} (target ≥ 0.90); weak or not identified by NUTS: {agree[weak].mean():.2f}"
-          f"\npredicted sd within 25 % of realised where realised contraction > 0.2: {within.mean():.2f} of {len(data)}"
+          f"\npredicted sd within 25 % of realised where realised contraction > 0.2 (issue 27's rule, each fit): "
+          f"{within.mean():.2f} of {len(data)} ({int(within.sum())})"
+          f"\n  the same for the rms of each design's realised sds (where every fit's contraction > 0.2): "
+          f"{sd.within_rms.mean():.2f} of {len(sd)} ({int(sd.within_rms.sum())})"
+          f"\n  realised sd inside one cohort's predicted 5–95 % range: {int(sd.inside.sum())} of {int(sd.fits.sum())} fits "
+          f"({sd.inside.sum() / sd.fits.sum():.2f}; 0.90 if the range were right)"
           f"\ncoverage: {int(t.covered.sum())} of {len(t)} realised intervals cover the truth; predicted {expected:.1f} ± "
           f"{sd:.1f} (95 % band {expected - 1.96 * sd:.1f}–{expected + 1.96 * sd:.1f})")
     for r, ok in zip(t[~strict].itertuples(), agree[~strict]):

@@ -138,6 +138,27 @@ def test_verdict_on_a_linear_gaussian_design_matches_the_closed_form():
     assert ei.contraction < 1e-3 and ei.verdict.startswith("not identified") and ei.coverage_90 == 1.0
 
 
+def test_the_grid_of_given_cohorts_is_their_conjugate_posterior():
+    """`cohort_tables` on cohorts of the linear-Gaussian design (`draw_cohort`; σ = 0.1, so that a
+    cohort's shift stays inside the guarded Newton step of k_T's conditional): each cohort's own
+    noise ε gives the conjugate posterior of that very cohort, mean shift ((m₀ − x)/s₀² − Σε/σ)/prec
+    and sd prec^-½ in log k_T; `drawn_design` over the same cohorts averages them."""
+    prior = PRIORS["k_T_pN_per_um"]
+    design = dataclasses.replace(LINEAR, msd_sigma_log=0.1)
+    rng = np.random.default_rng(0)
+    draws = [D.draw_cohort(design, rng) for _ in range(D.COHORTS)]  # `drawn_design`'s cohorts (seed 0)
+    n, sigma, offset = 3, 0.1, math.log(1e4) - prior.loc
+    _, sd, _, _ = _conjugate(n, sigma, prior.sigma_log, offset)
+    shifts = [(-offset / prior.sigma_log**2 - np.sum(c["a"]["eps_msd"]) / sigma) * sd**2 for c in draws]
+    for shift, t in zip(shifts, D.cohort_tables(design, draws)):
+        k = t.set_index("parameter").loc["k_T_pN_per_um"]
+        np.testing.assert_allclose([k.posterior_sd_log, k.bias_log], [sd, shift], rtol=2e-3, atol=2e-3 * sd)
+    k = D.drawn_design(design).set_index("parameter").loc["k_T_pN_per_um"]
+    np.testing.assert_allclose([k.posterior_sd_log, k.bias_log], [sd, np.mean(shifts)], rtol=2e-3, atol=2e-3 * sd)
+    covered = np.mean(np.abs(shifts) < stats.norm.ppf(0.95) * sd)
+    assert k.coverage_90 == pytest.approx(covered)
+
+
 def test_a_calibrated_trap_is_known_from_the_prior_not_identified_by_more_cilia():
     """A calibration of sd 0.05 in log k_T: the prior alone contracts by 1 − 1/(1 + σ₀²/0.05²);
     the data of 3 cilia add ~1 % — "known from the prior"; with 10⁴ cilia the data dominate."""

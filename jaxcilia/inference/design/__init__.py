@@ -16,7 +16,7 @@ contrast the probability that its 90 % interval excludes a ratio of 1. One conce
 - `limits`: `detection_limits`; `recommend`: the best design under a time budget;
 - `sequential`: `next_measurement`, the next cilium to trap given a fit so far;
 - `advice`: which design would identify what a fit left weak (the report words it);
-- `simulate`: cohort tables drawn from a design (SYNTHETIC).
+- `simulate`: cohort tables drawn from a design (SYNTHETIC), and their draws (`draw_cohort`).
 """
 
 from ... import _x64  # noqa: F401
@@ -27,11 +27,12 @@ from .laplace import OBSERVED
 from .limits import DETECT_POWER, detection_limits
 from .recommend import recommend
 from .sequential import fitted_design, next_measurement
-from .simulate import simulate
+from .simulate import draw_cohort, simulate
 from .study import QUAD_NODES, Design, length_nodes
-from .table import K_T_GRID_PN_PER_UM, LEVEL, METHODS, N_GRID, contraction_map, design, evaluate_many, sweep
+from .table import (K_T_GRID_PN_PER_UM, LEVEL, METHODS, N_GRID, cohort_tables, contraction_map, design, drawn_design,
+                    evaluate_many, sweep)
 
 __all__ = ["COHORTS", "DETECT_POWER", "FIT_WINDOW_TAU", "GRID_HALF_WIDTH", "GRID_POINTS", "K_T_GRID_PN_PER_UM", "LEVEL",
-           "METHODS", "MSD_REL_SE_PREFACTOR", "N_GRID", "OBSERVED", "QUAD_NODES", "Design", "contraction_map", "design",
-           "detection_limits", "evaluate_many", "fitted_design", "length_nodes", "minimum_duration_s", "msd_rel_sigma", "next_measurement", "recommend",
+           "METHODS", "MSD_REL_SE_PREFACTOR", "N_GRID", "OBSERVED", "QUAD_NODES", "Design", "cohort_tables", "contraction_map", "design",
+           "detection_limits", "draw_cohort", "drawn_design", "evaluate_many", "fitted_design", "length_nodes", "minimum_duration_s", "msd_rel_sigma", "next_measurement", "recommend",
            "relaxation_time_s", "simulate", "sweep", "validate"]

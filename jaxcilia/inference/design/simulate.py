@@ -10,7 +10,7 @@ from .error_model import msd_rel_sigma, relaxation_time_s
 from .study import Design
 
 
-def draw(design: Design, rng: np.random.Generator, base: Cilium | None = None) -> dict:
+def draw_cohort(design: Design, rng: np.random.Generator, base: Cilium | None = None) -> dict:
     """The random draws of one cohort per group, in `simulate`'s order: {group: dict(length_um (n,)
     true lengths µm, sigma (n,) relative MSD∞ errors, eps_msd (n,) and eps_length (n,) standard normal
     noise of log MSD∞ and of the measured length)}."""
@@ -35,12 +35,12 @@ def simulate(design: Design, rng: np.random.Generator, base: Cilium | None = Non
     True lengths from the design's distribution; measured length L + N(0, σ_L) (at least
     0.5 µm); MSD∞ from eq 7 times exp(N(0, σᵢ)) with σᵢ of the error model;
     `msd_inf_se_um2` = σᵢ·MSD∞, what `analyze` would write (fit with `msd_error="se"`).
-    The draws themselves are `draw`'s.
+    The draws themselves are `draw_cohort`'s.
     """
     base = Cilium() if base is None else base
     variant = population.get_variant(design.variant)
     frames = []
-    for g, c in draw(design, rng, base).items():
+    for g, c in draw_cohort(design, rng, base).items():
         params = {p: design.groups[g][p] for p in variant.parameters}
         mean = np.asarray(population.msd_inf(variant, base, c["length_um"], design.k_T_pN_per_um, params))
         observed = mean * np.exp(c["sigma"] * c["eps_msd"])

@@ -20,6 +20,7 @@ from . import grid as _grid
 from . import laplace
 from . import verdict as _verdict
 from .checks import validate
+from .simulate import draw_cohort
 from .study import Design, labels as _labels
 
 LEVEL = 0.9
@@ -59,28 +60,48 @@ def _cohorts_expected(x: dict, noise, base: Cilium, *, variant_name: str, length
     return jax.vmap(one)(x["lengths"], x["sigma"], noise)
 
 
-def cohort_tables(design: Design, draws: list[dict], base: Cilium | None = None) -> list[pd.DataFrame]:
-    """The design table of given cohorts of the design (`simulate.draw`, one group): the grid
-    posterior of exactly those cohorts — their own true lengths as nodes of weight 1 and their
-    own noise — rather than the average over `grid.COHORTS` cohorts of the expected data; it
-    separates the grid's approximation from the cohort-to-cohort scatter (docs/science.md §9.1)."""
-    base = Cilium() if base is None else base
+def _cohort_moments(design: Design, draws: list[dict], base: Cilium) -> dict:
+    """Stacked `_cohorts_expected` moments of given cohorts of a design whose groups have equal counts."""
     validate(design, base)
-    if len(design.group_names) != 1:
-        raise InputError("cohort_tables: one group per design")
-    g = design.group_names[0]
+    groups, counts = design.group_names, design.counts()
+    if np.any(counts != counts[0]):
+        raise InputError("design of given cohorts: every group needs the same n_per_group")
     x = laplace.inputs(design, base)
     log_nodes = jnp.log(x["lengths"])
     mu = jnp.sum(x["weights"] * log_nodes, axis=1)  # the population's pseudo-true values, as `expansion`'s default
     sd = jnp.sqrt(jnp.sum(x["weights"] * (log_nodes - mu[:, None]) ** 2, axis=1))
-    n = len(draws[0][g]["length_um"])
-    x = dict(x, weights=jnp.full((1, n), 1.0 / n), length_mu=mu, length_sd=sd,
-             lengths=jnp.stack([jnp.asarray(c[g]["length_um"])[None] for c in draws]),
-             sigma=jnp.stack([jnp.asarray(c[g]["sigma"])[None] for c in draws]))
-    noise = jnp.stack([jnp.stack([jnp.asarray(c[g]["eps_length"]), jnp.asarray(c[g]["eps_msd"])]) for c in draws])
-    many = jax.tree.map(np.asarray, _cohorts_expected(x, noise, base, variant_name=design.variant,
+    n = len(draws[0][groups[0]]["length_um"])
+    stack = lambda key: jnp.stack([jnp.stack([jnp.asarray(c[g][key]) for g in groups]) for c in draws])  # (R, G, n)
+    x = dict(x, weights=jnp.full((len(groups), n), 1.0 / n), length_mu=mu, length_sd=sd, lengths=stack("length_um"),
+             sigma=stack("sigma"))
+    noise = jnp.stack([stack("eps_length").reshape(len(draws), -1), stack("eps_msd").reshape(len(draws), -1)], axis=1)
+    return jax.tree.map(np.asarray, _cohorts_expected(x, noise, base, variant_name=design.variant,
                                                       length_sigma_um=float(design.length_sigma_um)))
+
+
+def cohort_tables(design: Design, draws: list[dict], base: Cilium | None = None) -> list[pd.DataFrame]:
+    """The design table of each given cohort of the design (`simulate.draw_cohort`; groups of equal
+    counts): the grid posterior of exactly that cohort — its own true lengths as nodes of weight 1
+    and its own noise — rather than the average over `grid.COHORTS` cohorts of the expected data; it
+    separates the grid's approximation from the cohort-to-cohort scatter (docs/science.md §9.1)."""
+    base = Cilium() if base is None else base
+    many = _cohort_moments(design, draws, base)
     return [_frame(design, _pick(many, i), base) for i in range(len(draws))]
+
+
+def drawn_design(design: Design, cohorts: int = _grid.COHORTS, seed: int = 0, base: Cilium | None = None) -> pd.DataFrame:
+    """The design table averaged over `cohorts` cohorts drawn from the design's generative story
+    (`simulate.draw_cohort`, generator seeded by `seed`): each its own cilia's lengths and noise,
+    each its own grid posterior (`cohort_tables`); `design`'s simulated cohorts keep the lengths at
+    the quadrature nodes, which misses the scatter of a small cohort's lengths (docs/science.md
+    §9.1). The Laplace columns are the design's. Slower: one grid per cohort, compiled per size."""
+    base = Cilium() if base is None else base
+    rng = np.random.default_rng(seed)
+    many = _cohort_moments(design, [draw_cohort(design, rng, base) for _ in range(cohorts)], base)
+    expected = jax.tree.map(np.asarray, _expected(laplace.inputs(design, base), base, variant_name=design.variant,
+                                                  length_sigma_um=float(design.length_sigma_um), grid=False))
+    moments = dict(expected, **{k: [v[:, 0] for v in many[k]] for k in ("grid_mean", "grid_cov", "grid_cdf")})
+    return _frame(design, moments, base)
 
 
 def _blocks(design: Design, moments: dict, S: np.ndarray):
