@@ -41,7 +41,6 @@ from jaxcilia.analysis import FitOptions, fit_axis  # noqa: E402
 from jaxcilia.inference import design as D  # noqa: E402
 from jaxcilia.inference.diagnostics import IDENTIFIED, WEAK, verdict  # noqa: E402
 from jaxcilia.inference.sampler import ModelKey  # noqa: E402
-from jaxcilia.params import Cilium  # noqa: E402
 
 OUT = pathlib.Path(__file__).resolve().parent / "out"
 
@@ -127,24 +126,35 @@ def _save_cache(cache: dict):
     tmp.replace(CACHE)
 
 
+def _ranges(t: pd.DataFrame) -> pd.DataFrame:
+    """A design table's parameter rows with one cohort's contraction range, from its sd range."""
+    t = t[~t.parameter.str.startswith("ratio_vs_")]
+    return t.assign(contraction_q05=1 - (t.posterior_sd_log_q95 / t.prior_sd_log) ** 2,
+                    contraction_q95=1 - (t.posterior_sd_log_q05 / t.prior_sd_log) ** 2)
+
+
 def predictions(names, cache: dict) -> dict:
     """The grid design tables of the named designs (one vmapped call for those not cached), with
-    the 5–95 % range of a single cohort's contraction and posterior sd (log) over the grid's
-    simulated cohorts."""
+    the 5–95 % range of a single cohort's sd (the table's `posterior_sd_log_q05`–`_q95`) and
+    contraction over the grid's simulated cohorts."""
     todo = [n for n in names if f"pred|{n}|{PREDICTOR}" not in cache]
     if todo:
-        designs = [DESIGNS[n] for n in todo]
-        tables = D.evaluate_many(designs)
-        many = D.table._moments_many(designs, Cilium())
-        for i, (n, t) in enumerate(zip(todo, tables)):
-            moments = D.table._pick(many, i)
-            _, var, _ = D.table._marginals(designs[i], moments, np.asarray(moments["S"]))
-            lo, hi = np.quantile(1 - var, [0.05, 0.95], axis=0)
-            t = t.iloc[:len(lo)]
-            sd_lo, sd_hi = t.prior_sd_log.to_numpy() * np.sqrt(np.quantile(var, [0.05, 0.95], axis=0))
-            t = t.assign(contraction_q05=lo, contraction_q95=hi, sd_q05=sd_lo, sd_q95=sd_hi)
-            cache[f"pred|{n}|{PREDICTOR}"] = t.to_dict("records")
+        for n, t in zip(todo, D.evaluate_many([DESIGNS[n] for n in todo])):
+            cache[f"pred|{n}|{PREDICTOR}"] = _ranges(t).to_dict("records")
     return {n: pd.DataFrame(cache[f"pred|{n}|{PREDICTOR}"]).set_index(["group", "parameter"]) for n in names}
+
+
+def drawn_predictions(names, cache: dict) -> dict:
+    """`predictions` by `design.drawn_design` (cohorts drawn from each design with their lengths,
+    seed 0), the ranges over those cohorts; each design cached as soon as it is done."""
+    for n in names:
+        key = f"drawn|{n}|{PREDICTOR}"
+        if key not in cache:
+            t0 = time.perf_counter()
+            cache[key] = _ranges(D.drawn_design(DESIGNS[n])).to_dict("records")
+            _save_cache(cache)
+            print(f"  drawn-cohort prediction of {n}: {time.perf_counter() - t0:.0f} s", flush=True)
+    return {n: pd.DataFrame(cache[f"drawn|{n}|{PREDICTOR}"]).set_index(["group", "parameter"]) for n in names}
 
 
 def _fit_rows(name: str, seed: int, chains: int, warmup: int, samples: int, dense_mass: bool) -> list[dict]:
@@ -185,18 +195,21 @@ def _with_predictions(rows: list[dict], preds: dict) -> list[dict]:
         p = preds[r["design"]].loc[(r["group"], r["parameter"])]
         out.append(dict(r, predicted_sd_log=p.posterior_sd_log, laplace_sd_log=p.laplace_sd_log,
                         predicted_contraction=p.contraction, contraction_q05=p.contraction_q05,
-                        contraction_q95=p.contraction_q95, sd_q05=p.sd_q05, sd_q95=p.sd_q95, predicted_verdict=p.verdict,
+                        contraction_q95=p.contraction_q95, sd_q05=p.posterior_sd_log_q05, sd_q95=p.posterior_sd_log_q95,
+                        predicted_verdict=p.verdict,
                         predicted_coverage=p.coverage_90, covered=bool(r["q05"] <= p.truth <= r["q95"])))
     return out
 
 
 def validate(names, cohorts: int, warmup: int, samples: int, chains: int, retry_warmup: int = 0,
-             dense_mass: bool = False, retry_dense: bool = False, seeds=None) -> pd.DataFrame:
+             dense_mass: bool = False, retry_dense: bool = False, seeds=None, drawn: bool = False):
     """Predictions and NUTS fits of `cohorts` cohorts per named design (or the cohorts `seeds`),
     each cached in `CACHE` as soon as it is done (a rerun fits only what is missing); returns every
     cached fit of the named designs with these sampler settings (`--cohorts 0`: report those
     only). With `retry_warmup` (and `retry_dense`: a dense mass matrix), a cohort whose fit fails
-    the gates is fitted again with that warmup, and that fit replaces it (`retried`)."""
+    the gates is fitted again with that warmup, and that fit replaces it (`retried`). Returns the
+    table joined with `predictions`, and with `drawn` also one joined with `drawn_predictions`
+    (else None); written to out/design_validation.csv and out/design_validation_drawn.csv."""
     cache = _load_cache()
     t0 = time.perf_counter()
     preds = predictions(names, cache)
@@ -223,7 +236,11 @@ def validate(names, cohorts: int, warmup: int, samples: int, chains: int, retry_
             dict(r, retried=True) for name, seed in failed for r in cache[f"fit|{name}|{seed}|{again_key}"]]
     t = pd.DataFrame(_with_predictions(rows, preds))
     t.to_csv(OUT / "design_validation.csv", index=False)
-    return t
+    if drawn:
+        u = pd.DataFrame(_with_predictions(rows, drawn_predictions(names, cache)))
+        u.to_csv(OUT / "design_validation_drawn.csv", index=False)
+        return t, u
+    return t, None
 
 
 def cohorts(names, seeds, sampler: str) -> pd.DataFrame:
@@ -255,7 +272,7 @@ def _word(v: str) -> str:
     return v.split(":")[0]
 
 
-def report_validation(t: pd.DataFrame):
+def report_validation(t: pd.DataFrame, figure=OUT / "design_validation.png"):
     """Per design × parameter predicted against realised, and the agreement rates of issue 27 (converged fits only)."""
     fits = t.groupby(["design", "seed"]).first()
     print(f"converged fits: {int(fits.converged.sum())} of {len(fits)}"
@@ -263,10 +280,10 @@ def report_validation(t: pd.DataFrame):
              "converged)" if "retried" in fits else ""))
     if not t.converged.all():
         print("-- every fit:")
-        _agreement(t)
+        _agreement(t, figure)
         print("-- converged fits only:")
         t = t[t.converged]
-    return _agreement(t)
+    return _agreement(t, figure)
 
 
 MARKS = (WEAK, IDENTIFIED)
@@ -305,15 +322,17 @@ def sd_rules(t: pd.DataFrame) -> pd.DataFrame:
                 q95=("sd_q95", "first"), realised_min=("realised_sd_log", "min"), realised_max=("realised_sd_log", "max"),
                 realised_rms=("realised_sd_log", lambda v: float(np.sqrt(np.mean(v**2)))),
                 contraction=("realised_contraction", "mean"))
-    out["inside"] = g.apply(lambda x: int(((x.sd_q05 <= x.realised_sd_log) & (x.realised_sd_log <= x.sd_q95)).sum()))
-    out["within"] = g.apply(lambda x: int((np.abs(x.predicted_sd_log / x.realised_sd_log - 1) <= 0.25).sum()))
+    out["inside"] = g.apply(lambda x: int(((x.sd_q05 <= x.realised_sd_log) & (x.realised_sd_log <= x.sd_q95)).sum()),
+                            include_groups=False)
+    out["within"] = g.apply(lambda x: int((np.abs(x.predicted_sd_log / x.realised_sd_log - 1) <= 0.25).sum()),
+                            include_groups=False)
     out = out[out.contraction > 0.2].copy()
     out["ratio_rms"] = out.predicted / out.realised_rms
     out["within_rms"] = np.abs(out.ratio_rms - 1) <= 0.25
     return out
 
 
-def _agreement(t: pd.DataFrame) -> pd.DataFrame:
+def _agreement(t: pd.DataFrame, figure) -> pd.DataFrame:
     g = t.groupby(["design", "group", "parameter"], sort=False)
     agg = g.agg(fits=("seed", "size"), predicted_sd_log=("predicted_sd_log", "first"), laplace_sd_log=("laplace_sd_log", "first"),
                 realised_sd_log=("realised_sd_log", "mean"), predicted_contraction=("predicted_contraction", "first"),
@@ -322,9 +341,9 @@ def _agreement(t: pd.DataFrame) -> pd.DataFrame:
                 realised_verdict=("realised_verdict", lambda v: "/".join(sorted(set(map(_word, v))))),
                 converged=("converged", "sum"))
     agg["sd_ratio"] = agg.predicted_sd_log / agg.realised_sd_log
-    sd = sd_rules(t)
+    rules = sd_rules(t)
     with pd.option_context("display.width", 250, "display.max_columns", 20):
-        print(sd.to_string(float_format=lambda x: f"{x:.3g}"))
+        print(rules.to_string(float_format=lambda x: f"{x:.3g}"))
     with pd.option_context("display.width", 250, "display.max_columns", 20):
         print(agg.to_string(float_format=lambda x: f"{x:.3g}"))
     strict = t.predicted_verdict.map(_word) == t.realised_verdict.map(_word)
@@ -340,10 +359,10 @@ def _agreement(t: pd.DataFrame) -> pd.DataFrame:
           f"{agree.mean():.2f} of {len(t)} (target ≥ 0.90); weak or not identified by NUTS: {agree[weak].mean():.2f}"
           f"\npredicted sd within 25 % of realised where realised contraction > 0.2 (issue 27's rule, each fit): "
           f"{within.mean():.2f} of {len(data)} ({int(within.sum())})"
-          f"\n  the same for the rms of each design's realised sds (where every fit's contraction > 0.2): "
-          f"{sd.within_rms.mean():.2f} of {len(sd)} ({int(sd.within_rms.sum())})"
-          f"\n  realised sd inside one cohort's predicted 5–95 % range: {int(sd.inside.sum())} of {int(sd.fits.sum())} fits "
-          f"({sd.inside.sum() / sd.fits.sum():.2f}; 0.90 if the range were right)"
+          f"\n  the same for the rms of each design's realised sds (where their mean contraction > 0.2): "
+          f"{rules.within_rms.mean():.2f} of {len(rules)} ({int(rules.within_rms.sum())})"
+          f"\n  realised sd inside one cohort's predicted 5–95 % range: {int(rules.inside.sum())} of {int(rules.fits.sum())} fits "
+          f"({rules.inside.sum() / rules.fits.sum():.2f}; 0.90 if the range were right)"
           f"\ncoverage: {int(t.covered.sum())} of {len(t)} realised intervals cover the truth; predicted {expected:.1f} ± "
           f"{sd:.1f} (95 % band {expected - 1.96 * sd:.1f}–{expected + 1.96 * sd:.1f})")
     for r, ok in zip(t[~strict].itertuples(), agree[~strict]):
@@ -356,7 +375,7 @@ def _agreement(t: pd.DataFrame) -> pd.DataFrame:
     lim = [0.01, 4]
     ax.plot(lim, lim, "k-", lw=0.8), ax.fill_between(lim, [0.75 * v for v in lim], [1.25 * v for v in lim], color="0.85")
     ax.set_xlabel("realised posterior sd (log), NUTS"), ax.set_ylabel("predicted (jc.design)"), ax.legend(fontsize=7)
-    fig.tight_layout(), fig.savefig(OUT / "design_validation.png", dpi=110), plt.close(fig)
+    fig.tight_layout(), fig.savefig(figure, dpi=110), plt.close(fig)
     return agg
 
 
@@ -413,6 +432,7 @@ def main():
     v.add_argument("--dense-mass", action="store_true",
                    help="NUTS adapts a dense mass matrix (the fits and any retry of this process)")
     v.add_argument("--table", type=pathlib.Path, help="report a saved validation CSV instead of fitting")
+    v.add_argument("--drawn", action="store_true", help="also compare the predictions of design.drawn_design")
     v.add_argument("--cohorts-grid", action="store_true",
                    help="instead: the grid posterior of the very cohorts fitted (--seeds), beside each fit")
     c = sub.add_parser("calibrate", help="the MSD∞ error model on exact OU traces")
@@ -450,10 +470,14 @@ def main():
                     _sampler_key(args.chains, args.warmup, args.samples, args.dense_mass))
             return
         ModelKey.dense_mass = args.dense_mass  # a class attribute the compiled kernels read: set once, before any fit
-        t = validate(names, args.cohorts, args.warmup, args.samples, args.chains, args.retry_warmup,
-                     args.dense_mass, args.dense_mass, args.seeds)
+        t, u = validate(names, args.cohorts, args.warmup, args.samples, args.chains, args.retry_warmup,
+                        args.dense_mass, args.dense_mass, args.seeds, args.drawn)
         if not t.empty:
+            print("== predicted by `design` (cohorts at the quadrature nodes)")
             report_validation(t)
+        if u is not None and not u.empty:
+            print("\n== predicted by `drawn_design` (cohorts drawn with their lengths)")
+            report_validation(u, OUT / "design_validation_drawn.png")
 
 
 if __name__ == "__main__":

@@ -157,8 +157,9 @@ def _contrast(design: Design, moments: dict, S: np.ndarray, weights: dict, truth
     sd_mean = float(np.sqrt(np.mean(sd**2)))
     prior_sd = float(np.sqrt(w @ w))
     grid = "grid_mean" in moments
-    return dict(truth=math.exp(truth_log), prior_sd_log=prior_sd, posterior_sd_log=sd_mean,
-                laplace_sd_log=float(np.sqrt(w @ S @ w)), contraction=1 - sd_mean**2 / prior_sd**2, verdict="",
+    lo, hi = np.quantile(sd, [0.05, 0.95])
+    return dict(truth=math.exp(truth_log), prior_sd_log=prior_sd, posterior_sd_log=sd_mean, posterior_sd_log_q05=lo,
+                posterior_sd_log_q95=hi, laplace_sd_log=float(np.sqrt(w @ S @ w)), contraction=1 - sd_mean**2 / prior_sd**2, verdict="",
                 bias_log=float(np.mean(shift)),
                 coverage_90=float(np.mean(np.abs(m - truth_log) < _Z * sd)) if grid else np.nan,
                 p_detect=float(np.mean(np.abs(m) > _Z * sd)) if grid
@@ -184,8 +185,9 @@ def _frame(design: Design, moments: dict, base: Cilium) -> pd.DataFrame:
         text, note = _verdict.verdict(c, coverage=coverage, sd_ratio=math.sqrt(v / S[i, i]) if "grid_mean" in moments
                                       else math.nan, prior_contraction=1.0 - informative,
                                       data_contraction=1.0 - v / informative, band=band)
-        rows.append(dict(group=group, parameter=p, truth=truth, prior_sd_log=sig,
-                         posterior_sd_log=sig * math.sqrt(v), laplace_sd_log=sig * math.sqrt(S[i, i]),
+        lo, hi = sig * np.sqrt(np.quantile(var[:, i], [0.05, 0.95]))
+        rows.append(dict(group=group, parameter=p, truth=truth, prior_sd_log=sig, posterior_sd_log=sig * math.sqrt(v),
+                         posterior_sd_log_q05=lo, posterior_sd_log_q95=hi, laplace_sd_log=sig * math.sqrt(S[i, i]),
                          contraction=c, verdict=text, bias_log=sig * float(mean[:, i].mean()),
                          coverage_90=coverage, p_detect=np.nan, verdict_note=note))
     ref = design.reference_group
@@ -220,7 +222,9 @@ def design(design: Design | None = None, *, base: Cilium | None = None, method: 
 
     Returns:
         one row per free parameter (`group`, `parameter`, `truth`, `prior_sd_log`,
-        `posterior_sd_log`, `contraction`, `verdict`, `bias_log`, `coverage_90`) and per
+        `posterior_sd_log` (√ of the mean variance over the simulated cohorts),
+        `posterior_sd_log_q05`/`_q95` (the 5–95 % range of one cohort's sd: a pre-data sd is a
+        distribution over cohorts), `contraction`, `verdict`, `bias_log`, `coverage_90`) and per
         contrast `ratio_vs_<ref>:<ratio name>` (named as in `summary.csv`, `quantities.ratio_name`; with `p_detect`, the probability that its 90 %
         interval excludes 1).
 
