@@ -56,8 +56,8 @@ def moments(e: dict, cohort_noise=None) -> dict:
 
     cohort_noise: None (the design's `COHORTS` simulated cohorts of its expected data), or
     (R, 2, N) the standard normal noise of given cohorts' observations (`OBSERVED` order) whose
-    nodes are their own cilia, each of weight 1 (`simulate.draw_cohort`): the posterior of exactly those
-    cohorts, their population score kept (it is their own, not the quadrature's)."""
+    nodes are their own cilia, each of weight 1 (`simulate.draw_cohort`): the posterior of exactly
+    those cohorts, their population score kept (it is their own, not the quadrature's)."""
     flat, latent, terms, locs, scales = e["flat"], e["latent"], e["terms"], e["locs"], e["scales"]
     S, B, d, prec, w, calib, G, variant = (e[k] for k in ("S", "B", "d", "prec", "w", "calib", "G", "variant"))
     loc0 = locs(flat, latent)

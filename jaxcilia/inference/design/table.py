@@ -159,7 +159,8 @@ def _contrast(design: Design, moments: dict, S: np.ndarray, weights: dict, truth
     grid = "grid_mean" in moments
     lo, hi = np.quantile(sd, [0.05, 0.95])
     return dict(truth=math.exp(truth_log), prior_sd_log=prior_sd, posterior_sd_log=sd_mean, posterior_sd_log_q05=lo,
-                posterior_sd_log_q95=hi, laplace_sd_log=float(np.sqrt(w @ S @ w)), contraction=1 - sd_mean**2 / prior_sd**2, verdict="",
+                posterior_sd_log_q95=hi, laplace_sd_log=float(np.sqrt(w @ S @ w)),
+                contraction=1 - sd_mean**2 / prior_sd**2, verdict="",
                 bias_log=float(np.mean(shift)),
                 coverage_90=float(np.mean(np.abs(m - truth_log) < _Z * sd)) if grid else np.nan,
                 p_detect=float(np.mean(np.abs(m) > _Z * sd)) if grid
