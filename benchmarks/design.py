@@ -7,15 +7,17 @@
 2. `validate`: at the boundary set `DESIGNS`, cohorts are simulated (`design.simulate`) and
    fitted with `jaxcilia.fit` (msd_error="se"); per parameter the predicted posterior sd
    (`jc.design`) is compared with the realised one (the mean over cohorts), the verdicts
-   with the realised contractions, and the predicted 90 % coverage with the realised one.
-   Writes out/design_validation.csv and out/design_validation.png.
+   with the realised contractions, and the predicted 90 % coverage with the realised one;
+   three sd rules (`sd_rules`, docs/science.md §9.1). `--drawn` compares `design.drawn_design`
+   too; `--cohorts-grid` instead puts the grid of the very cohorts fitted beside each fit.
+   Writes out/design_validation.csv (and _drawn.csv, out/design_cohorts.csv) and the figures.
 3. `sequential`: simulated campaigns from a pilot cohort, following `next_measurement`'s rule
    against `Design()`'s uniform plan; the ratio of cilia needed for a target precision.
 4. `map`: contraction against k_T × cilia per group at the paper's values, detection limits
    and the recommended design under a budget; out/design_contraction_map.png, out/design_limits.csv.
 
 Usage: python benchmarks/design.py validate [--cohorts 2] [--chains 4] [--warmup 2000] [--samples 1000] [--designs I ...]
-                                           [--retry-warmup 4000]
+                                           [--retry-warmup 4000] [--seeds S ...] [--drawn | --cohorts-grid]
        (resumes from out/design_validation_cache.json; --cohorts 0 reports what is cached)
        python benchmarks/design.py calibrate [--axes 200] | map | sequential [--campaigns 10]
 """
