@@ -20,6 +20,7 @@ from . import grid as _grid
 from . import laplace
 from . import verdict as _verdict
 from .checks import validate
+from .simulate import draw_cohort
 from .study import Design, labels as _labels
 
 LEVEL = 0.9
@@ -45,6 +46,62 @@ def _expected_many(x: dict, base: Cilium, *, variant_name: str, length_sigma_um:
     structure and number of designs, reused by later calls of the same shapes."""
     return jax.vmap(lambda xi: _expected(xi, base, variant_name=variant_name, length_sigma_um=length_sigma_um,
                                          grid=grid))(x)
+
+
+@functools.partial(jax.jit, static_argnames=("variant_name", "length_sigma_um"))
+def _cohorts_expected(x: dict, noise, base: Cilium, *, variant_name: str, length_sigma_um: float) -> dict:
+    """`_expected` of given cohorts (leading axis of `noise` (R, 2, N) and of x's lengths and sigma):
+    each cohort's nodes are its own cilia, its noise its own draws (`grid.moments`' cohort_noise)."""
+    def one(lengths, sigma, eps):
+        e = laplace.expansion(dict(x, lengths=lengths, sigma=sigma), base, variant_name=variant_name,
+                              length_sigma_um=length_sigma_um)
+        m = _grid.moments(e, eps[None])
+        return dict(S=e["S"], I=e["I"], **m)
+    return jax.vmap(one)(x["lengths"], x["sigma"], noise)
+
+
+def _cohort_moments(design: Design, draws: list[dict], base: Cilium) -> dict:
+    """Stacked `_cohorts_expected` moments of given cohorts of a design whose groups have equal counts."""
+    validate(design, base)
+    groups, counts = design.group_names, design.counts()
+    if np.any(counts != counts[0]):
+        raise InputError("design of given cohorts: every group needs the same n_per_group")
+    x = laplace.inputs(design, base)
+    log_nodes = jnp.log(x["lengths"])
+    mu = jnp.sum(x["weights"] * log_nodes, axis=1)  # the population's pseudo-true values, as `expansion`'s default
+    sd = jnp.sqrt(jnp.sum(x["weights"] * (log_nodes - mu[:, None]) ** 2, axis=1))
+    n = len(draws[0][groups[0]]["length_um"])
+    stack = lambda key: jnp.stack([jnp.stack([jnp.asarray(c[g][key]) for g in groups]) for c in draws])  # (R, G, n)
+    x = dict(x, weights=jnp.full((len(groups), n), 1.0 / n), length_mu=mu, length_sd=sd, lengths=stack("length_um"),
+             sigma=stack("sigma"))
+    noise = jnp.stack([stack("eps_length").reshape(len(draws), -1), stack("eps_msd").reshape(len(draws), -1)], axis=1)
+    return jax.tree.map(np.asarray, _cohorts_expected(x, noise, base, variant_name=design.variant,
+                                                      length_sigma_um=float(design.length_sigma_um)))
+
+
+def cohort_tables(design: Design, draws: list[dict], base: Cilium | None = None) -> list[pd.DataFrame]:
+    """The design table of each given cohort of the design (`simulate.draw_cohort`; groups of equal
+    counts): the grid posterior of exactly that cohort — its own true lengths as nodes of weight 1
+    and its own noise — rather than the average over `grid.COHORTS` cohorts of the expected data; it
+    separates the grid's approximation from the cohort-to-cohort scatter (docs/science.md §9.1)."""
+    base = Cilium() if base is None else base
+    many = _cohort_moments(design, draws, base)
+    return [_frame(design, _pick(many, i), base) for i in range(len(draws))]
+
+
+def drawn_design(design: Design, cohorts: int = _grid.COHORTS, seed: int = 0, base: Cilium | None = None) -> pd.DataFrame:
+    """The design table averaged over `cohorts` cohorts drawn from the design's generative story
+    (`simulate.draw_cohort`, generator seeded by `seed`): each its own cilia's lengths and noise,
+    each its own grid posterior (`cohort_tables`); `design`'s simulated cohorts keep the lengths at
+    the quadrature nodes, which misses the scatter of a small cohort's lengths (docs/science.md
+    §9.1). The Laplace columns are the design's. Slower: one grid per cohort, compiled per size."""
+    base = Cilium() if base is None else base
+    rng = np.random.default_rng(seed)
+    many = _cohort_moments(design, [draw_cohort(design, rng, base) for _ in range(cohorts)], base)
+    expected = jax.tree.map(np.asarray, _expected(laplace.inputs(design, base), base, variant_name=design.variant,
+                                                  length_sigma_um=float(design.length_sigma_um), grid=False))
+    moments = dict(expected, **{k: [v[:, 0] for v in many[k]] for k in ("grid_mean", "grid_cov", "grid_cdf")})
+    return _frame(design, moments, base)
 
 
 def _blocks(design: Design, moments: dict, S: np.ndarray):
@@ -100,8 +157,10 @@ def _contrast(design: Design, moments: dict, S: np.ndarray, weights: dict, truth
     sd_mean = float(np.sqrt(np.mean(sd**2)))
     prior_sd = float(np.sqrt(w @ w))
     grid = "grid_mean" in moments
-    return dict(truth=math.exp(truth_log), prior_sd_log=prior_sd, posterior_sd_log=sd_mean,
-                laplace_sd_log=float(np.sqrt(w @ S @ w)), contraction=1 - sd_mean**2 / prior_sd**2, verdict="",
+    lo, hi = np.quantile(sd, [0.05, 0.95])
+    return dict(truth=math.exp(truth_log), prior_sd_log=prior_sd, posterior_sd_log=sd_mean, posterior_sd_log_q05=lo,
+                posterior_sd_log_q95=hi, laplace_sd_log=float(np.sqrt(w @ S @ w)),
+                contraction=1 - sd_mean**2 / prior_sd**2, verdict="",
                 bias_log=float(np.mean(shift)),
                 coverage_90=float(np.mean(np.abs(m - truth_log) < _Z * sd)) if grid else np.nan,
                 p_detect=float(np.mean(np.abs(m) > _Z * sd)) if grid
@@ -127,8 +186,9 @@ def _frame(design: Design, moments: dict, base: Cilium) -> pd.DataFrame:
         text, note = _verdict.verdict(c, coverage=coverage, sd_ratio=math.sqrt(v / S[i, i]) if "grid_mean" in moments
                                       else math.nan, prior_contraction=1.0 - informative,
                                       data_contraction=1.0 - v / informative, band=band)
-        rows.append(dict(group=group, parameter=p, truth=truth, prior_sd_log=sig,
-                         posterior_sd_log=sig * math.sqrt(v), laplace_sd_log=sig * math.sqrt(S[i, i]),
+        lo, hi = sig * np.sqrt(np.quantile(var[:, i], [0.05, 0.95]))
+        rows.append(dict(group=group, parameter=p, truth=truth, prior_sd_log=sig, posterior_sd_log=sig * math.sqrt(v),
+                         posterior_sd_log_q05=lo, posterior_sd_log_q95=hi, laplace_sd_log=sig * math.sqrt(S[i, i]),
                          contraction=c, verdict=text, bias_log=sig * float(mean[:, i].mean()),
                          coverage_90=coverage, p_detect=np.nan, verdict_note=note))
     ref = design.reference_group
@@ -163,7 +223,9 @@ def design(design: Design | None = None, *, base: Cilium | None = None, method: 
 
     Returns:
         one row per free parameter (`group`, `parameter`, `truth`, `prior_sd_log`,
-        `posterior_sd_log`, `contraction`, `verdict`, `bias_log`, `coverage_90`) and per
+        `posterior_sd_log` (√ of the mean variance over the simulated cohorts),
+        `posterior_sd_log_q05`/`_q95` (the 5–95 % range of one cohort's sd: a pre-data sd is a
+        distribution over cohorts), `contraction`, `verdict`, `bias_log`, `coverage_90`) and per
         contrast `ratio_vs_<ref>:<ratio name>` (named as in `summary.csv`, `quantities.ratio_name`; with `p_detect`, the probability that its 90 %
         interval excludes 1).
 
