@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from . import _rank
 from .model import PRIORS
 
 R_HAT_MAX = 1.01
@@ -66,23 +67,23 @@ def _sampled(idata) -> list[str]:
 
 
 def convergence_checks(idata) -> list[Check]:
-    """R̂, bulk/tail ESS, divergences and E-BFMI of every posterior variable."""
+    """R̂, bulk/tail ESS, divergences and E-BFMI of every posterior variable (R̂ and ESS of all
+    elements of a variable at once, `_rank`: ArviZ's numbers, without its per-element loop)."""
     names = _sampled(idata)
     n_chains = idata.posterior.sizes["chain"]
-    rhat = az.rhat(idata, var_names=names, method="rank")
-    bulk = az.ess(idata, var_names=names, method="bulk")
-    tail = az.ess(idata, var_names=names, method="tail")
+    draws = {v: idata.posterior[v].transpose("chain", "draw", ...).values for v in names}
+    flat = {v: x.reshape(*x.shape[:2], -1) for v, x in draws.items()}
 
-    def worst(ds, fn):
-        values = {v: float(fn(ds[v].values)) for v in ds.data_vars if np.all(np.isfinite(ds[v].values))}
+    def worst(statistic, fn):
+        values = {v: float(fn(s)) for v in names if np.all(np.isfinite(s := statistic(flat[v])))}
         if not values:  # no variable has a finite statistic (chains that never moved): the gate fails
             return "every variable", float("nan")
         key = (max if fn is np.max else min)(values, key=values.get)
         return key, values[key]
 
-    rv, r = worst(rhat, np.max)
-    bv, b = worst(bulk, np.min)
-    tv, t = worst(tail, np.min)
+    rv, r = worst(_rank.rank_rhat, np.max)
+    bv, b = worst(_rank.ess_bulk, np.min)
+    tv, t = worst(_rank.ess_tail, np.min)
     divergences = int(idata.sample_stats["diverging"].values.sum())
     bfmi = float(np.min(az.bfmi(idata)))
     ess_min = ESS_PER_CHAIN_MIN * n_chains
