@@ -8,7 +8,8 @@ fresh closure per fit would compile — and keep — new executables each time).
 
 The sampler is numpyro's NUTS kernel (`numpyro.infer.hmc.hmc`, the kernel behind
 `numpyro.infer.NUTS`) with its defaults (diagonal mass matrix and step size adapted during
-warmup), advanced in compiled blocks of `BLOCK` iterations between which the progress bar
+warmup; warmup starts at each chain's nearest mode with the Hessian's diagonal as its metric,
+`warmstart`), advanced in compiled blocks of `BLOCK` iterations between which the progress bar
 moves. The chains are split over the devices with `shard_map` (`sharding.map_batch`), and
 each device runs its own chains (`_each_chain`): a chain's trajectory length is its own
 device's business, so the tree building's while loops never wait on a cross-device reduction
@@ -30,6 +31,7 @@ from tqdm.auto import tqdm
 
 from ..sharding import divisor_mesh, map_batch
 from .model import ModelSettings, cohort_model
+from .warmstart import warm_start
 
 BLOCK = 50
 """NUTS iterations per compiled call (the progress bar's step)."""
@@ -47,6 +49,8 @@ class ModelKey:
     n_sessions: int = 0
     dense_mass = False
     """NUTS adapts a diagonal mass matrix (a dense one where a model's key says so)."""
+    warm_start = True
+    """Warmup starts at each chain's nearest mode with the Hessian's diagonal as its metric (`warmstart`)."""
 
     def bind(self):
         """`cohort_model` with this structure bound (another model's key binds its own model)."""
@@ -126,8 +130,13 @@ def _init(keys, z0, data, *, key, warmup, target_accept):
     def local(chain_inputs, data):
         def one(chain):
             z, rng = chain
-            return init_kernel(z, warmup, target_accept_prob=target_accept, model_kwargs=data, rng_key=rng,
-                               dense_mass=key.dense_mass)
+            inverse_mass = None
+            if key.warm_start:  # each chain from its own nearest mode, with the Hessian's metric (`warmstart`)
+                potential = functools.partial(potential_energy, bound_model(key), (), data)
+                z, inverse_mass = warm_start(potential, z, LENGTH_SITE)
+                inverse_mass = jnp.diag(inverse_mass) if key.dense_mass else inverse_mass
+            return init_kernel(z, warmup, inverse_mass_matrix=inverse_mass, target_accept_prob=target_accept,
+                               model_kwargs=data, rng_key=rng, dense_mass=key.dense_mass)
 
         return _each_chain(one, chain_inputs)
 

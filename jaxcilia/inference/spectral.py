@@ -84,6 +84,9 @@ class SpectralKey:
     dense_mass = True
     """A dense mass matrix: the spectra pin k_eff and γ of every cilium, so k_T, G/E_z, γ₀ and
     the lengths are correlated (94 leapfrog steps per iteration with a diagonal one, 12 cilia)."""
+    warm_start = False
+    """Warmup from the random start with the identity metric (the warm start of `warmstart` is
+    not measured on the spectral model)."""
 
     def bind(self):
         return functools.partial(spectral_model, settings=self.settings, n_groups=self.n_groups,
