@@ -11,8 +11,8 @@ exact NUTS chain of the same posterior after warmup: only where warmup begins ch
 Why: from a random start with the identity metric, the 10,000 per-cilium log lengths (sd
 ≈ σ_L/L ≈ 0.05) and the globals the whole cohort pins (sd ≈ 0.005 in z) force tiny steps for
 most of a short warmup, and the one mass-matrix window of a 100-iteration warmup is estimated
-from chains still travelling (1,000 cilia, 2 × (100 + 100): 255 and 501 leapfrog steps per
-iteration after warmup from a random start, 63 and 127 from the warm start;
+from chains still travelling (2 × (100 + 100): 383 and 767 leapfrog steps per iteration after
+warmup from a random start at 1,000 and 10,000 cilia, 95 and 191 from the warm start;
 `benchmarks/cohort_scale.py`).
 
 The Hessian's diagonal costs one Hessian-vector product per coordinate of every site but the
