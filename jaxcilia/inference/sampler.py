@@ -129,24 +129,47 @@ def _each_chain(fn, xs):
     return jax.vmap(fn)(xs) if jax.default_backend() != "cpu" else jax.lax.map(fn, xs)
 
 
+@functools.partial(exported_jit, static_argnames=("key",))
+def _warm_start(z, data, *, key):
+    """One chain's start moved to its nearest mode, and its initial inverse mass (`warmstart`)."""
+    return warm_start(functools.partial(potential_energy, bound_model(key), (), data), z, LENGTH_SITE)
+
+
+def warm_starts(z0: dict, data: dict, *, key: ModelKey) -> tuple[dict, jnp.ndarray]:
+    """Every chain's warm start (`warmstart`) as ((chains, …) starts, (chains, size) inverse masses).
+
+    Each chain runs the same one-chain, one-device program, on the device of `divisor_mesh`
+    that runs its NUTS chain, all dispatched before any is awaited, so the devices work side
+    by side. The numbers are thus the same for any number of devices or processes: L-BFGS
+    amplifies the last-bit differences between differently compiled programs (one chain alone,
+    a `lax.map` over a device's chains, a `shard_map` over devices) into differences of
+    Monte Carlo size in the chains that follow (measured: a start moved by up to 100 %
+    relative, an inverse mass by 1 %, between one and two CPU devices)."""
+    chains = len(jax.tree.leaves(z0)[0])
+    devices = list(divisor_mesh(chains).devices.flat)
+    per_device = chains // len(devices)
+    local = [jax.device_put(data, device) for device in devices]
+    runs = [_warm_start(jax.device_put(jax.tree.map(lambda v: v[i], z0), devices[i // per_device]),
+                        local[i // per_device], key=key) for i in range(chains)]
+    return jax.tree.map(lambda *parts: np.stack(parts), *jax.device_get(runs))
+
+
 @functools.partial(exported_jit, static_argnames=("key", "warmup", "target_accept"))
-def _init(keys, z0, data, *, key, warmup, target_accept):
+def _init(keys, z0, inverse_mass, data, *, key, warmup, target_accept):
+    """Every chain's NUTS state at its start `z0` with its initial inverse mass (None: the identity)."""
     init_kernel, _ = _kernels(key, warmup, target_accept)
 
     def local(chain_inputs, data):
         def one(chain):
-            z, rng = chain
-            inverse_mass = None
-            if key.warm_start:  # each chain from its own nearest mode, with the Hessian's metric (`warmstart`)
-                potential = functools.partial(potential_energy, bound_model(key), (), data)
-                z, inverse_mass = warm_start(potential, z, LENGTH_SITE)
-                inverse_mass = jnp.diag(inverse_mass) if key.dense_mass else inverse_mass
-            return init_kernel(z, warmup, inverse_mass_matrix=inverse_mass, target_accept_prob=target_accept,
+            z, rng, mass = chain
+            if mass is not None and key.dense_mass:
+                mass = jnp.diag(mass)
+            return init_kernel(z, warmup, inverse_mass_matrix=mass, target_accept_prob=target_accept,
                                model_kwargs=data, rng_key=rng, dense_mass=key.dense_mass)
 
         return _each_chain(one, chain_inputs)
 
-    return map_batch(local, (z0, keys), mesh=divisor_mesh(len(keys)), shared=(data,))
+    return map_batch(local, (z0, keys, inverse_mass), mesh=divisor_mesh(len(keys)), shared=(data,))
 
 
 @functools.partial(exported_jit, static_argnames=("key", "warmup", "target_accept"), donate_argnums=0)
@@ -174,7 +197,10 @@ def run_nuts(keys, z0: dict, data: dict, *, key: ModelKey, warmup: int, samples:
     "accept_prob": (chains, samples)} as NumPy arrays. The run is whole blocks of `BLOCK` iterations; those past
     warmup + samples are discarded. The progress bar (stderr) names `label`."""
     static = dict(key=key, warmup=warmup, target_accept=target_accept)
-    state = _init(keys, z0, data, **static)
+    inverse_mass = None
+    if key.warm_start:  # each chain from its own nearest mode, with the Hessian's metric (`warmstart`)
+        z0, inverse_mass = warm_starts(z0, data, key=key)
+    state = _init(keys, z0, inverse_mass, data, **static)
     total, records = warmup + samples, []
     with tqdm(total=total, unit="it", disable=None if progress_bar else True) as bar:
         for start in range(0, total, BLOCK):
