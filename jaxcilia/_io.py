@@ -137,7 +137,23 @@ class Interrupted(BaseException):
 
 def _raise(signum, frame):
     _signal.append(signum)
-    raise Interrupted(signum)
+    if not _holding:
+        raise Interrupted(signum)
+
+
+_holding: list[None] = []  # one entry per `_signals_held` block being run
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT/SIGTERM's `Interrupted` for the block, one that makes a file and records it
+    for its cleanup: a signal in between would leave the file behind. The signal is remembered;
+    `check_interrupt`, once the cleanup is in place, raises it."""
+    _holding.append(None)
+    try:
+        yield
+    finally:
+        _holding.pop()
 
 
 @contextlib.contextmanager
@@ -354,23 +370,28 @@ def _locked(path: pathlib.Path):
         finally:
             _held[key][1] -= 1
         return
-    made = _make_parents(path.parent)
+    with _signals_held():
+        made = _make_parents(path.parent)
     lock = path.parent / f".{path.name}{_LOCK}"
     try:
         try:
-            fd = _take(path, lock)
+            with _signals_held():  # the lock file made and held as one step
+                fd = _take(path, lock)
+                _held[key] = [fd, 1]
         except OSError as err:  # read-only, no permission, a full disk: name the output, not our lock
             raise type(err)(err.errno, err.strerror, str(path)) from None
-        _held[key] = [fd, 1]
         try:
+            check_interrupt()
             _clean_stale(path)
             yield
         finally:
-            del _held[key]
-            with contextlib.suppress(OSError):
-                if _holder(lock) == (os.getpid(), socket.gethostname()):  # never remove a user's file
-                    lock.unlink()
-            os.close(fd)
+            with _signals_held():  # released and removed as one step
+                del _held[key]
+                with contextlib.suppress(OSError):
+                    if _holder(lock) == (os.getpid(), socket.gethostname()):  # never remove a user's file
+                        lock.unlink()
+                os.close(fd)
+            check_interrupt()
     except BaseException:
         _remove_empty(made)
         raise
@@ -506,9 +527,11 @@ def atomic_file(path: str | os.PathLike, mode: str = "w"):
             yield fh
         return
     with _locked(path):
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP)
-        os.close(fd)
+        with _signals_held():
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP)
+            os.close(fd)
         try:
+            check_interrupt()
             with open(tmp, mode) as fh:
                 yield fh
             os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the user's usual mode
@@ -586,8 +609,10 @@ def atomic_dir(path: str | os.PathLike, force: bool):
         return
     with _locked(path):
         _check_target(path, force, True, agree=not force)
-        tmp = pathlib.Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP))
+        with _signals_held():
+            tmp = pathlib.Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TMP))
         try:  # a write that fails anywhere in here (the commit too) is reported against `path`
+            check_interrupt()
             _write_marker(tmp, [])  # marks the temporary as ours for `_clean_stale`
             yield tmp
             check_interrupt()

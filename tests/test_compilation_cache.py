@@ -156,8 +156,11 @@ def test_the_exported_sampler_draws_the_traced_samplers_bits():
     with jax.numpy_dtype_promotion("standard"):
         z0 = sampler.initial_points(rng, data, key=key, chains=2)
         assert same(z0, sampler.initial_points.traced(rng, data, key=key, chains=2))
-        state = sampler._init(keys, z0, data, **static)
-        assert same(state, sampler._init.traced(keys, z0, data, **static))
+        one = jax.tree.map(lambda v: v[0], z0)
+        assert same(sampler._warm_start(one, data, key=key), sampler._warm_start.traced(one, data, key=key))
+        z0, inverse_mass = sampler.warm_starts(z0, data, key=key)
+        state = sampler._init(keys, z0, inverse_mass, data, **static)
+        assert same(state, sampler._init.traced(keys, z0, inverse_mass, data, **static))
         copy = jax.tree.map(jnp.copy, state)
         exported, traced = sampler._advance(state, data, **static), sampler._advance.traced(copy, data, **static)
     assert same(exported, traced)

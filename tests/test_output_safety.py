@@ -265,6 +265,28 @@ def test_swallowed_ctrl_c_still_stops_the_write(tmp_path, capsys):
     assert capsys.readouterr().err == ""  # not "Exception ignored in ..."
 
 
+@pytest.mark.parametrize("step", ["lock", "file", "folder"])
+def test_a_signal_while_a_file_is_made_leaves_nothing(step, tmp_path, monkeypatch):
+    """SIGTERM arriving just after the lock file, the temporary file or the temporary folder is
+    created, before its cleanup is in place (the race behind a lock left by `analyze` in CI):
+    the signal is held for that step and raised once the cleanup would remove it."""
+    made = {"lock": (_io, "_take"), "file": (tempfile, "mkstemp"), "folder": (tempfile, "mkdtemp")}[step]
+    original = getattr(*made)
+
+    def then_signal(*args, **kwargs):
+        out = original(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return out
+
+    monkeypatch.setattr(*made, then_signal)
+    target = tmp_path / ("plots" if step == "folder" else "cohort.csv")
+    writer = _io.atomic_dir(target, force=False) if step == "folder" else _io.atomic_file(target)
+    with _io.signals_raise(), pytest.raises(_io.Interrupted):
+        with writer:
+            pytest.fail("the block ran after the signal")
+    assert list(tmp_path.iterdir()) == []
+
+
 # --- full and read-only disks --------------------------------------------------------------
 
 
