@@ -18,6 +18,9 @@ Both samplers run NUTS, 4 chains × warmup + samples, target_accept 0.99. PyMC's
 given twice: its NUTS run alone (like for like, though its trace and compilation-cache load
 are included) and the whole `fit` (least squares, NUTS, predictive draws, the LOO integral). A
 second `fit` in the same process (another seed) compiles nothing; its time is reported too.
+The warm-cache run is repeated in `--repeats` fresh processes (the same seeds, so the same
+draws) and the median time is the one compared: on a 2-core VM one fresh process's whole fit
+varied from 4.1 to 7.5 s for identical work.
 
 `report` (issue 31 item 5; target < 15 s each on the demo fit): the wall time, in fresh
 processes with a warm compilation cache, of `jaxcilia report DIR` and of `jaxcilia.report.load(DIR)`
@@ -104,6 +107,8 @@ def main():
     f.add_argument("--samples", type=int, default=1000)
     f.add_argument("--cores-only", action="store_true",
                    help="time only one device per core (the jaxcilia command's default), not also one device")
+    f.add_argument("--repeats", type=int, default=3,
+                   help="fresh warm-cache processes per device count; their median is reported (and the range)")
     r = sub.add_parser("report", help="`jaxcilia report` and `report.load` of a saved fit")
     r.add_argument("--folder", type=pathlib.Path, default=None, help="a fit folder (default: make the demo's)")
     r.add_argument("--repeats", type=int, default=3)
@@ -115,13 +120,18 @@ def bench_fit(args):
     cores = host_cores()
     print(f"bundled cohort ({COHORT.name}, 75 cilia, shell-bb, 4 chains × {args.warmup}+{args.samples}), "
           f"{cores} cores:")
+    print(f"  load average at the start: {os.getloadavg()[0]:.2f}")
     warm = {}
     for devices in [cores] if args.cores_only else sorted({1, cores}):
         with tempfile.TemporaryDirectory() as cache:
             cold = run_child(cache, args.warmup, args.samples, devices)
-            warm[devices] = run_child(cache, args.warmup, args.samples, devices)
+            runs = [run_child(cache, args.warmup, args.samples, devices) for _ in range(max(args.repeats, 1))]
+        # the same seeds, so the same draws: only the times differ between the repeats
+        warm[devices] = {k: statistics.median(r[k] for r in runs) if k.endswith("_s") else runs[0][k] for k in runs[0]}
         default = " (the jaxcilia command's default)" if devices == cores else ""
-        print(f"  {devices} JAX device{'s' if devices > 1 else ''}{default}")
+        print(f"  {devices} JAX device{'s' if devices > 1 else ''}{default}; warm cache: median of {len(runs)} fresh "
+              f"processes, whole fit {min(r['fit_s'] for r in runs):.1f}–{max(r['fit_s'] for r in runs):.1f} s, "
+              f"NUTS {min(r['nuts_s'] for r in runs):.1f}–{max(r['nuts_s'] for r in runs):.1f} s")
         for name, r, target in (("cold cache", cold, 60), ("warm cache", warm[devices], 15)):
             print(f"    {name}: fit {r['fit_s']:.1f} s (target ≤ {target} s; import {r['import_s']:.1f} s), "
                   f"min bulk ESS {r['min_ess_bulk']:.0f}, {r['min_ess_bulk'] / r['fit_s']:.1f} min-ESS/s "
@@ -150,6 +160,7 @@ def bench_fit(args):
               f"{w['min_ess_bulk'] / w['nuts_s'] / theirs:.2f}x, whole fit (with LSQ, LOO, predictive draws) "
               f"{w['min_ess_bulk'] / w['fit_s'] / theirs:.2f}x; refit, whole: "
               f"{w['refit_min_ess_bulk'] / w['refit_s'] / theirs:.2f}x")
+    print(f"  load average at the end: {os.getloadavg()[0]:.2f}")
 
 
 LOAD = "import sys, time; t = time.perf_counter(); import jaxcilia.report as r; r.load(sys.argv[1]); print(time.perf_counter() - t)"
