@@ -61,12 +61,11 @@ def test_trap_stiffness_recovered_and_basal_body_not_identified(result):
 def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
     """The LOO log-likelihood is log ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL (the length population
     times the measurement, normalised), checked by adaptive quadrature (scipy) on the population
-    forward model over the same range, draw by draw, to the trapezoid rule's stated bound (the
-    shortest cilium, whose likelihood is the narrowest in u, included)."""
+    forward model over ±9 measurement sds, draw by draw, to 2e-6 (docs/science.md §8.2: at most
+    8e-7 measured; the shortest cilium, whose integrand is the least Gaussian, included)."""
     from scipy import integrate, stats
 
     from jaxcilia.inference import population
-    from jaxcilia.inference.posterior import LENGTH_GRID_HALF_WIDTH, LENGTH_INTEGRAL_REL_ERROR
     from jaxcilia.params import Cilium
 
     assert result.noise == SEPlusExtra()
@@ -88,11 +87,10 @@ def test_pointwise_log_likelihood_integrates_out_the_latent_length(result):
             mean = float(population.msd_inf(variant, Cilium(), np.exp(v), float(point["k_T_pN_per_um"]), params))
             return weight(v) * stats.norm.pdf(y, mean, np.hypot(se, extra))  # the default se+extra likelihood
 
-        lo, hi = np.log(L_obs) - LENGTH_GRID_HALF_WIDTH * 0.3 / L_obs, np.log(L_obs) + LENGTH_GRID_HALF_WIDTH * 0.3 / L_obs
-        num, _ = integrate.quad(joint, lo, hi, epsabs=0, epsrel=1e-11, limit=200)
-        den, _ = integrate.quad(weight, lo, hi, epsabs=0, epsrel=1e-11, limit=200)
-        np.testing.assert_allclose(float(ll.values[chain, draw, i]), np.log(num / den), rtol=0,
-                                   atol=LENGTH_INTEGRAL_REL_ERROR)
+        lo, hi = np.log(L_obs) - 9 * 0.3 / L_obs, np.log(L_obs) + 9 * 0.3 / L_obs
+        num, _ = integrate.quad(joint, lo, hi, epsabs=0, epsrel=1e-12, limit=400)
+        den, _ = integrate.quad(weight, lo, hi, epsabs=0, epsrel=1e-12, limit=400)
+        np.testing.assert_allclose(float(ll.values[chain, draw, i]), np.log(num / den), rtol=0, atol=2e-6)
 
 
 def test_a_second_fit_of_the_same_shape_compiles_nothing(result):

@@ -88,7 +88,7 @@ def laplace(f, t0, precision0):
         return t, jnp.abs(step) < 0.1 * reach
 
     def searched(t):
-        grid = t0[None] + jnp.asarray(SEARCH)[:, None]
+        grid = t0[None] + jnp.asarray(SEARCH).reshape(-1, *(1,) * t0.ndim)
         return newton(jnp.take_along_axis(grid, jnp.argmax(jax.vmap(f)(grid), axis=0)[None], axis=0)[0])[0]
 
     t, settled = newton(t0)

@@ -2,8 +2,7 @@
 
 An `AbstractNoise` is a small equinox Module that knows everything that differs between the
 likelihoods of MSD∞_obs,i given the model's mean m_i: what it needs from the cohort (`check`,
-`inputs`), its numpyro sites and observation (`sigma`, `observe`), its narrowest relative width
-(`narrowest`, for the length integral of `posterior`), new observations at a typical row
+`inputs`), its numpyro sites and observation (`sigma`, `observe`), new observations at a typical row
 (`replicate`, the report's predictive bands), the relative error of a typical row (`typical`,
 for design advice), the learnt scale it adds (`scale_site`) and its names (`likelihood`,
 `msd_error`, for the CLI, the stored settings and the report).
@@ -88,10 +87,6 @@ class AbstractNoise(eqx.Module):
         numpyro.sample("msd_inf_um2", self.distribution(mean_um2, sigma), obs=msd_obs_um2)
 
     @abc.abstractmethod
-    def narrowest(self, cohort, samples: dict) -> float:
-        """The smallest relative width σ/MSD∞ of any row over the posterior `samples`."""
-
-    @abc.abstractmethod
     def typical(self, posterior, cohort) -> float:
         """The relative MSD∞ error of a typical row at the posterior median."""
 
@@ -129,9 +124,6 @@ class FixedFraction(AbstractNoise):
     def sigma(self, prior, **inputs):
         return float(self.sigma_log)
 
-    def narrowest(self, cohort, samples):
-        return float(self.sigma_log)
-
     def typical(self, posterior, cohort):
         return float(self.sigma_log)
 
@@ -150,9 +142,6 @@ class LearntFraction(AbstractNoise):
         from .model import _log_normal, _positive
 
         return _positive("msd_sigma_log", _log_normal("msd_sigma_log", prior("msd_sigma_log")))
-
-    def narrowest(self, cohort, samples):
-        return float(np.min(samples["msd_sigma_log"]))
 
     def typical(self, posterior, cohort):
         return _median(posterior, "msd_sigma_log")
@@ -176,9 +165,6 @@ class FractionFromSE(AbstractNoise):
 
     def sigma(self, prior, msd_rel_se=None, **inputs):
         return msd_rel_se
-
-    def narrowest(self, cohort, samples):
-        return float(np.min(cohort.msd_inf_se_um2 / cohort.msd_inf_um2))
 
     def typical(self, posterior, cohort):
         return _typical_relative_se(cohort)
@@ -213,10 +199,6 @@ class SEPlusExtra(AbstractNoise):
     def distribution(self, mean_um2, sigma):
         """Normal around the mean with the per-row σ."""
         return dist.Normal(mean_um2, sigma)
-
-    def narrowest(self, cohort, samples):
-        extra = float(np.min(samples["msd_extra_sd_um2"]))
-        return float(np.min(np.sqrt(cohort.msd_inf_se_um2**2 + extra**2) / cohort.msd_inf_um2))
 
     def typical(self, posterior, cohort):
         extra = _median(posterior, "msd_extra_sd_um2")

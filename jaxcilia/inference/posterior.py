@@ -6,7 +6,6 @@ comparison of variants.
 
 import dataclasses
 import functools
-import math
 import warnings
 
 import arviz as az
@@ -108,8 +107,7 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
         flat = {**flat, LENGTH_SITE: log_length, "length_true_um": jnp.exp(log_length)}
     posterior = {k: np.asarray(v).reshape(chains, n, *v.shape[1:]) for k, v in flat.items()}
     post = posterior_predictive(k_post, flat, inputs, key=key)
-    loglik = integrated_log_likelihood({k: flat[k] for k in flat_z}, data, key=key,
-                                       nodes=_length_nodes(_grid_spacing(cohort, settings, flat)))
+    loglik = integrated_log_likelihood({k: flat[k] for k in flat_z}, data, key=key)
     stats = {
         "lp": -np.asarray(run["potential_energy"]), "energy": np.asarray(run["energy"]),
         "diverging": np.asarray(run["diverging"]), "n_steps": np.asarray(run["num_steps"]),
@@ -147,97 +145,49 @@ def sample_posterior(cohort: Cohort, settings: ModelSettings, sampler: SamplerSe
     return idata
 
 
-LENGTH_GRID_HALF_WIDTH = 7.0
-"""The latent length is integrated over ±7 measurement sds of the measured length."""
-MAX_LOG_SLOPE = 7.0
-"""A bound on |d log MSD∞ / d log L| over the variants (3 for 2k_BT/k_eff, 7 for eq 7's active term)."""
-STEP_PER_WIDTH = 1.25
-"""The u-step h of the length integral as a multiple of the narrowest likelihood width w (`_grid_spacing`)."""
-LENGTH_INTEGRAL_REL_ERROR = 2 * math.exp(-2 * math.pi**2 / STEP_PER_WIDTH**2)
-"""The trapezoid rule's relative error on a Gaussian-like integrand of width w at step h,
-≈ 2·exp(−2π²w²/h²) (its aliasing term): 6.5e-6 at h = 1.25 w, and so the bound on the error of
-each pointwise log-likelihood (the weights' integral, at least 7 times wider, is exact to far less)."""
-NODE_QUANTUM = 16
-"""The grid's node count is a multiple of 16: the integral is streamed 16 nodes per loop step."""
-WIDTH_RANGE = (2e-3, 0.1)
-"""The likelihood width w of `_grid_spacing` is clipped to this range (u units)."""
-
-
-def _grid_spacing(cohort: Cohort, settings: ModelSettings, samples: dict) -> float:
-    """The narrowest likelihood width w = σ/|d log MSD∞/du| in the cohort, in u (a lower bound:
-    `MAX_LOG_SLOPE` at the shortest measured length), clipped to `WIDTH_RANGE`."""
-    sigma = settings.noise.narrowest(cohort, samples)
-    slope = MAX_LOG_SLOPE * settings.length_sigma_um / float(np.min(cohort.length_um))
-    return float(np.clip(sigma / slope, *WIDTH_RANGE))
-
-
-def _length_nodes(width: float) -> np.ndarray:
-    """A uniform u-grid over ±`LENGTH_GRID_HALF_WIDTH` with step ≤ `STEP_PER_WIDTH`·`width` and a
-    multiple of `NODE_QUANTUM` nodes (error ≤ `LENGTH_INTEGRAL_REL_ERROR`)."""
-    intervals = 2 * LENGTH_GRID_HALF_WIDTH / (STEP_PER_WIDTH * width)
-    n = NODE_QUANTUM * int(np.ceil((intervals + 1) / NODE_QUANTUM))
-    return np.linspace(-LENGTH_GRID_HALF_WIDTH, LENGTH_GRID_HALF_WIDTH, n)
-
-
-NODE_CAPACITY = _length_nodes(WIDTH_RANGE[0]).size
-"""The most nodes `_length_nodes` makes (the narrowest width): every grid is padded to it."""
-
-
-def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey, nodes) -> dict:
+def integrated_log_likelihood(latent: dict, data: dict, *, key: ModelKey) -> dict:
     """Pointwise log p(MSD∞_i | θ, L_obs,i) with cilium i's true length integrated out, per draw.
 
     PSIS-LOO on the likelihood conditional on the per-cilium latent length is unreliable —
     leaving cilium i out leaves its length latent with nothing but its measurement, so the
-    importance weights are heavy-tailed (Pareto k > 0.7). Instead each draw's marginal
-    ∫ p(MSD∞_i | L) p(L | L_obs,i, µ_L, τ_L) dL is computed on the uniform grid `nodes` in
-    u = (log L − log L_obs,i)·L_obs,i/σ_L (`_length_nodes`) by the trapezoid rule: the weights
-    are the model's own log-length population and measurement densities, read from its trace,
-    and two log-sum-exps are streamed over the nodes, `NODE_QUANTUM` nodes per step of one
-    compiled loop (`_integrate`: the grid is padded to `NODE_CAPACITY` nodes, so one
-    executable serves every grid). The draws are split over as many
-    devices as divide their number (`sharding.divisor_mesh`; each draw's integral is its own).
+    importance weights are heavy-tailed (Pareto k > 0.7). Instead each draw's
+
+        log ∫ p(MSD∞_i | L) p(L_obs,i | L) p(log L | µ_L, τ_L) d log L − log ∫ p(L_obs,i | L) p(log L | µ_L, τ_L) d log L
+
+    is computed by the adaptive Gauss–Hermite rule of the integrated-lengths model (`lengths`:
+    Laplace centre and scale per draw and cilium, `lengths.GH_NODES` nodes; docs/science.md
+    §8.2), whose log integrand is the model's own log-length population, length measurement and
+    plateau densities, read from its trace (`_length_terms`). All draws and cilia are one
+    elementwise problem; the draws are split over as many devices as divide their number
+    (`sharding.divisor_mesh`; each draw's integral is its own).
 
     Arguments:
         latent: posterior draws of the model's latent sample sites, leading axis = draws.
         data: the model's keyword data, `msd_obs_um2` included.
-        key: the model's structure (σ_L from its settings); nodes: the u-grid (a multiple of
-            `NODE_QUANTUM` nodes).
+        key: the model's structure (σ_L from its settings).
 
     Returns:
         {"msd_inf_um2": (draws, N)} log-likelihoods.
     """
-    padded = np.zeros(max(NODE_CAPACITY, len(nodes)))
-    padded[:len(nodes)] = nodes
-    blocks = jnp.asarray(len(nodes) // NODE_QUANTUM)
-    return {"msd_inf_um2": _integrate(latent, data, jnp.asarray(padded), blocks, key=key)}
+    return {"msd_inf_um2": _integrate(latent, data, key=key)}
 
 
 @functools.partial(exported_jit, static_argnames=("key",))
-def _integrate(latent: dict, data: dict, nodes, blocks, *, key: ModelKey):
-    """`integrated_log_likelihood` on the first `blocks` × `NODE_QUANTUM` of the (padded) `nodes`:
-    one compiled loop over blocks of nodes, whatever the grid's size."""
-    log_probs = functools.partial(_length_terms, key)
+def _integrate(latent: dict, data: dict, *, key: ModelKey):
+    """`integrated_log_likelihood` (one compiled program)."""
 
-    def local(latent, data, nodes, blocks):
-        log_obs = jnp.log(data["length_obs_um"])
-        scale = key.settings.length_sigma_um / data["length_obs_um"]
-        shape = (jax.tree.leaves(latent)[0].shape[0], log_obs.shape[0])
-
-        def add(carry, u):
-            point = {**latent, LENGTH_SITE: jnp.broadcast_to(log_obs + u * scale, shape)}
-            pop, meas, ll = jax.vmap(log_probs, in_axes=(0, None))(point, data)
-            w = pop + meas
-            return (LQ.lse_add(carry[0], w), LQ.lse_add(carry[1], w + ll)), None
-
-        def block(b, carry):
-            return jax.lax.scan(add, carry, jax.lax.dynamic_slice(nodes, (b * NODE_QUANTUM,), (NODE_QUANTUM,)))[0]
-
-        empty = tuple((jnp.full(shape, -jnp.inf), jnp.zeros(shape)) for _ in range(2))  # (weights, joint)
-        weights, joint = jax.lax.fori_loop(0, blocks, block, empty)
-        return LQ.lse_value(joint) - LQ.lse_value(weights)
+    def local(latent, data):
+        group = data["group_index"]
+        terms = lambda t: jax.vmap(lambda p, t: _length_terms(key, {**p, LENGTH_SITE: t}, data))(latent, t)
+        joint, weights = (lambda t: sum(terms(t))), (lambda t: sum(terms(t)[:2]))
+        mu, tau = latent["length_mu_log"][:, group], latent["length_sd_log"][:, group]
+        obs = jnp.broadcast_to(data["length_obs_um"], mu.shape)
+        t0, precision0 = LQ.start(mu, tau, obs, key.settings.length_sigma_um)
+        return (LQ.log_integral(joint, *LQ.laplace(joint, t0, precision0))
+                - LQ.log_integral(weights, *LQ.laplace(weights, t0, precision0)))
 
     mesh = sharding.divisor_mesh(jax.tree.leaves(latent)[0].shape[0])
-    return sharding.map_batch(local, latent, mesh=mesh, shared=(data, nodes, blocks))
+    return sharding.map_batch(local, latent, mesh=mesh, shared=(data,))
 
 
 def _length_terms(key: ModelKey, point: dict, data: dict) -> tuple:

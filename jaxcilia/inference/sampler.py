@@ -138,19 +138,19 @@ def _warm_start(z, data, *, key):
 def warm_starts(z0: dict, data: dict, *, key: ModelKey) -> tuple[dict, jnp.ndarray]:
     """Every chain's warm start (`warmstart`) as ((chains, …) starts, (chains, size) inverse masses).
 
-    Each chain runs the same one-chain, one-device program, on the device of `divisor_mesh`
-    that runs its NUTS chain, all dispatched before any is awaited, so the devices work side
-    by side. The numbers are thus the same for any number of devices or processes: L-BFGS
+    Each chain runs the same one-chain, one-device program, one after another on this process's
+    first device, so the numbers are the same for any number of devices or processes: L-BFGS
     amplifies the last-bit differences between differently compiled programs (one chain alone,
     a `lax.map` over a device's chains, a `shard_map` over devices) into differences of
     Monte Carlo size in the chains that follow (measured: a start moved by up to 100 %
-    relative, an inverse mass by 1 %, between one and two CPU devices)."""
-    chains = len(jax.tree.leaves(z0)[0])
-    devices = list(divisor_mesh(chains).devices.flat)
-    per_device = chains // len(devices)
-    local = [jax.device_put(data, device) for device in devices]
-    runs = [_warm_start(jax.device_put(jax.tree.map(lambda v: v[i], z0), devices[i // per_device]),
-                        local[i // per_device], key=key) for i in range(chains)]
+    relative, an inverse mass by 1 %, between one and two CPU devices). One device, not one per
+    NUTS device: each device's copy of the program is loaded on its own (0.4 s on the 2-core
+    VM), more than the bundled cohort's four warm starts cost (5 ms each); at 10,000 cilia they
+    cost 0.8 s each (measured)."""
+    device = jax.local_devices()[0]
+    local = jax.device_put(data, device)
+    runs = [_warm_start(jax.device_put(jax.tree.map(lambda v: v[i], z0), device), local, key=key)
+            for i in range(len(jax.tree.leaves(z0)[0]))]
     return jax.tree.map(lambda *parts: np.stack(parts), *jax.device_get(runs))
 
 
