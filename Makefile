@@ -42,7 +42,7 @@ test: $(STAMP) browser
 BENCH_SHORT := \
 	"msd.py --repeats 3 --batch 16" \
 	"langevin.py --paths 256 --steps 20000" \
-	"inference.py fit --warmup 200 --samples 200 --cores-only" \
+	"inference.py fit --warmup 200 --samples 200 --seeds 2 --cores-only" \
 	"inference.py report --repeats 1" \
 	"lab_day.py" \
 	"calibration.py --quick --sbc-draws 20 --cohorts 1 --n-per-group 10 --tag short" \

@@ -14,13 +14,15 @@ check that its log density equals numpyro's potential at random points (an indep
 implementation of the whole posterior). jaxcilia's fit is given that likelihood (`likelihood=
 "fraction", msd_error=0.1`: fit's default, se+extra, is another model) and min-ESS/s is, for
 both, the smallest rank-normalised bulk ESS of k_T, G/E_z and θ_bb per second (`min_bulk_ess`).
-Both samplers run NUTS, 4 chains × warmup + samples, target_accept 0.99. PyMC's time is `pm.sample` alone after its compilation; jaxcilia's is
-given twice: its NUTS run alone (like for like, though its trace and compilation-cache load
-are included) and the whole `fit` (least squares, NUTS, predictive draws, the LOO integral). A
-second `fit` in the same process (another seed) compiles nothing; its time is reported too.
-The warm-cache run is repeated in `--repeats` fresh processes (the same seeds, so the same
-draws) and the median time is the one compared: on a 2-core VM one fresh process's whole fit
-varied from 4.1 to 7.5 s for identical work.
+Both samplers run NUTS, 4 chains × warmup + samples, target_accept 0.99, once per seed (`--seeds`, default 5:
+one seed's ESS is one draw of a random quantity — over seeds 0–5 jaxcilia's min bulk ESS ranged
+from 1544 to 2248 — so the ratio compared is that of the medians over the seeds of each sampler's
+min-ESS/s, with every seed's figures printed). PyMC's time is `pm.sample` alone after its
+compilation; jaxcilia's is given twice: its NUTS run alone (like for like, though its trace and
+compilation-cache load are included) and the whole `fit` (least squares, NUTS, predictive draws,
+the LOO integral), each seed's in its own fresh process with a warm compilation cache. A second
+`fit` of the same seed in that process compiles nothing and repeats the same draws; its time is
+reported too.
 
 `report` (issue 31 item 5; target < 15 s each on the demo fit): the wall time, in fresh
 processes with a warm compilation cache, of `jaxcilia report DIR` and of `jaxcilia.report.load(DIR)`
@@ -29,7 +31,7 @@ folder), against their peer measured in the same run: the same folder with poste
 record removed (a fit saved before it: the checks, design advice, summary and stiffness are then
 computed again, as every re-render did before).
 
-Usage: python benchmarks/inference.py fit [--warmup 1000] [--samples 1000] [--cores-only]
+Usage: python benchmarks/inference.py fit [--warmup 1000] [--samples 1000] [--seeds 5] [--cores-only]
        python benchmarks/inference.py report [--folder DIR] [--repeats 3]
 """
 
@@ -66,16 +68,16 @@ def timed_nuts(*args, **kwargs):  # the NUTS run alone (its trace and cache load
     return out
 run_nuts, posterior.run_nuts = posterior.run_nuts, timed_nuts
 t1 = time.perf_counter()
-same = dict(likelihood="fraction", msd_error=0.1, compare=False, progress_bar=False)  # PyMC's likelihood
+same = dict(likelihood="fraction", msd_error=0.1, compare=False, progress_bar=False, seed=int(sys.argv[6]))  # PyMC's likelihood
 f = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), **same)
 t2 = time.perf_counter()
-again = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), seed=1, **same)
+again = fit(sys.argv[2], warmup=int(sys.argv[3]), samples=int(sys.argv[4]), **same)  # the same draws, nothing compiled
 t3 = time.perf_counter()
 sys.path.insert(0, sys.argv[5])
 from inference import min_bulk_ess
 print(json.dumps({"import_s": t1 - t0, "fit_s": t2 - t1, "min_ess_bulk": min_bulk_ess(f.idata.posterior),
-                  "converged": f.converged, "refit_s": t3 - t2, "refit_min_ess_bulk": min_bulk_ess(again.idata.posterior),
-                  "nuts_s": nuts_s[0], "refit_nuts_s": nuts_s[1]}))
+                  "converged": f.converged, "divergences": int(f.idata.sample_stats["diverging"].values.sum()),
+                  "refit_s": t3 - t2, "nuts_s": nuts_s[0], "refit_nuts_s": nuts_s[1]}))
 """
 
 
@@ -91,12 +93,17 @@ def min_bulk_ess(posterior) -> float:
     return float(min(ess[v].values.min() for v in ESS_VARIABLES))
 
 
-def run_child(cache: str, warmup: int, samples: int, devices: int) -> dict:
+def run_child(cache: str, warmup: int, samples: int, devices: int, seed: int = 0) -> dict:
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
     out = subprocess.run([sys.executable, "-c", CHILD, cache, str(COHORT), str(warmup), str(samples),
-                          str(pathlib.Path(__file__).parent)],
+                          str(pathlib.Path(__file__).parent), str(seed)],
                          capture_output=True, text=True, check=True, env=env)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _spread(values, fmt: str = ".1f") -> str:
+    """'median (min–max)' of `values`."""
+    return f"{statistics.median(values):{fmt}} ({min(values):{fmt}}–{max(values):{fmt}})"
 
 
 def main():
@@ -107,8 +114,8 @@ def main():
     f.add_argument("--samples", type=int, default=1000)
     f.add_argument("--cores-only", action="store_true",
                    help="time only one device per core (the jaxcilia command's default), not also one device")
-    f.add_argument("--repeats", type=int, default=3,
-                   help="fresh warm-cache processes per device count; their median is reported (and the range)")
+    f.add_argument("--seeds", type=int, default=5,
+                   help="seeds 0..N-1 for each sampler (jaxcilia: one fresh warm-cache process each); medians compared")
     r = sub.add_parser("report", help="`jaxcilia report` and `report.load` of a saved fit")
     r.add_argument("--folder", type=pathlib.Path, default=None, help="a fit folder (default: make the demo's)")
     r.add_argument("--repeats", type=int, default=3)
@@ -117,49 +124,46 @@ def main():
 
 
 def bench_fit(args):
-    cores = host_cores()
+    cores, seeds = host_cores(), range(max(args.seeds, 1))
     print(f"bundled cohort ({COHORT.name}, 75 cilia, shell-bb, 4 chains × {args.warmup}+{args.samples}), "
-          f"{cores} cores:")
+          f"{cores} cores, seeds 0–{seeds[-1]}:")
     print(f"  load average at the start: {os.getloadavg()[0]:.2f}")
     warm = {}
     for devices in [cores] if args.cores_only else sorted({1, cores}):
         with tempfile.TemporaryDirectory() as cache:
             cold = run_child(cache, args.warmup, args.samples, devices)
-            runs = [run_child(cache, args.warmup, args.samples, devices) for _ in range(max(args.repeats, 1))]
-        # the same seeds, so the same draws: only the times differ between the repeats
-        warm[devices] = {k: statistics.median(r[k] for r in runs) if k.endswith("_s") else runs[0][k] for k in runs[0]}
+            warm[devices] = runs = [run_child(cache, args.warmup, args.samples, devices, seed) for seed in seeds]
         default = " (the jaxcilia command's default)" if devices == cores else ""
-        print(f"  {devices} JAX device{'s' if devices > 1 else ''}{default}; warm cache: median of {len(runs)} fresh "
-              f"processes, whole fit {min(r['fit_s'] for r in runs):.1f}–{max(r['fit_s'] for r in runs):.1f} s, "
-              f"NUTS {min(r['nuts_s'] for r in runs):.1f}–{max(r['nuts_s'] for r in runs):.1f} s")
-        for name, r, target in (("cold cache", cold, 60), ("warm cache", warm[devices], 15)):
-            print(f"    {name}: fit {r['fit_s']:.1f} s (target ≤ {target} s; import {r['import_s']:.1f} s), "
-                  f"min bulk ESS {r['min_ess_bulk']:.0f}, {r['min_ess_bulk'] / r['fit_s']:.1f} min-ESS/s "
-                  f"(whole fit incl. LSQ and predictive draws), converged={r['converged']}")
-        r = warm[devices]
-        print(f"    of the warm fit, NUTS alone (trace and cache load included): {r['nuts_s']:.1f} s, "
-              f"{r['min_ess_bulk'] / r['nuts_s']:.1f} min-ESS/s")
-        print(f"    refit in the same process (seed 1, nothing compiled): {r['refit_s']:.1f} s, "
-              f"{r['refit_min_ess_bulk'] / r['refit_s']:.1f} min-ESS/s; its NUTS run {r['refit_nuts_s']:.1f} s")
+        print(f"  {devices} JAX device{'s' if devices > 1 else ''}{default}:")
+        print(f"    cold cache (seed 0): fit {cold['fit_s']:.1f} s (target ≤ 60 s; import {cold['import_s']:.1f} s)")
+        for seed, r in zip(seeds, runs):
+            print(f"    seed {seed}, fresh process, warm cache: fit {r['fit_s']:.1f} s (NUTS {r['nuts_s']:.1f} s), "
+                  f"min bulk ESS {r['min_ess_bulk']:.0f}, {r['min_ess_bulk'] / r['fit_s']:.0f} min-ESS/s, "
+                  f"divergences {r['divergences']}, converged={r['converged']}; refit {r['refit_s']:.1f} s")
+        print(f"    median (range): warm fit {_spread([r['fit_s'] for r in runs])} s (target ≤ 15 s), "
+              f"min bulk ESS {_spread([r['min_ess_bulk'] for r in runs], '.0f')}, whole-fit min-ESS/s "
+              f"{_spread([r['min_ess_bulk'] / r['fit_s'] for r in runs], '.0f')}")
     try:
         import pymc  # noqa: F401
     except ImportError:
         print("  PyMC: not installed — skipped (`make bench` or pip install pymc to compare min-ESS/s)")
         return
-    r = run_pymc(args.warmup, args.samples, sorted(warm))
+    r = run_pymc(args.warmup, args.samples, sorted(warm), seeds)
     print(f"  PyMC {r['version']}: log density equals numpyro's to {r['logp_max_rel_err']:.1e} (relative) at "
           f"{r['logp_points']} random points, up to a constant {r['logp_offset']:.1e}; compile {r['compile_s']:.1f} s")
     print("  min-ESS/s against PyMC's pm.sample on as many processes as jaxcilia has devices (PyMC's compilation "
-          "excluded), target >= 2x:")
-    for devices, w in warm.items():
-        p = r["runs"][devices]
-        theirs = p["min_ess_bulk"] / p["sample_s"]
-        print(f"    PyMC, {devices} process{'es' if devices > 1 else ''}: sample {p['sample_s']:.1f} s, min bulk ESS "
-              f"{p['min_ess_bulk']:.0f}, {theirs:.1f} min-ESS/s, divergences {p['divergences']}")
-        print(f"    jaxcilia, {devices} device{'s' if devices > 1 else ''}, fresh process, warm cache: NUTS run "
-              f"{w['min_ess_bulk'] / w['nuts_s'] / theirs:.2f}x, whole fit (with LSQ, LOO, predictive draws) "
-              f"{w['min_ess_bulk'] / w['fit_s'] / theirs:.2f}x; refit, whole: "
-              f"{w['refit_min_ess_bulk'] / w['refit_s'] / theirs:.2f}x")
+          "excluded), medians over the seeds, target >= 3x for the whole fit:")
+    rate = lambda runs, time_s: statistics.median(p["min_ess_bulk"] / p[time_s] for p in runs)  # noqa: E731
+    for devices, ours in warm.items():
+        theirs = r["runs"][devices]
+        for seed, p in zip(seeds, theirs):
+            print(f"    PyMC, {devices} process{'es' if devices > 1 else ''}, seed {seed}: sample {p['sample_s']:.1f} s, "
+                  f"min bulk ESS {p['min_ess_bulk']:.0f}, {p['min_ess_bulk'] / p['sample_s']:.0f} min-ESS/s, "
+                  f"divergences {p['divergences']}")
+        base = rate(theirs, "sample_s")
+        print(f"    PyMC median {base:.0f} min-ESS/s; jaxcilia, {devices} device{'s' if devices > 1 else ''}, fresh "
+              f"process, warm cache: NUTS run {rate(ours, 'nuts_s') / base:.2f}x, whole fit (with LSQ, LOO, "
+              f"predictive draws) {rate(ours, 'fit_s') / base:.2f}x; refit, whole: {rate(ours, 'refit_s') / base:.2f}x")
     print(f"  load average at the end: {os.getloadavg()[0]:.2f}")
 
 
@@ -271,7 +275,7 @@ def numpyro_potential(cohort, base):
         return lambda point: float(potential_energy(model, (), kwargs, point))
 
 
-def run_pymc(warmup: int, samples: int, cores_list) -> dict:
+def run_pymc(warmup: int, samples: int, cores_list, seeds) -> dict:
     import jax.numpy as jnp
     import numpy as np
     import pymc as pm
@@ -303,12 +307,13 @@ def run_pymc(warmup: int, samples: int, cores_list) -> dict:
         pm.sample(draws=10, tune=10, chains=1, progress_bar=False, random_seed=1, compute_convergence_checks=False)
         t1 = time.perf_counter()
         for cores in cores_list:
-            start = time.perf_counter()
-            idata = pm.sample(draws=samples, tune=warmup, chains=4, cores=cores, target_accept=0.99, random_seed=0,
-                              progress_bar=False, compute_convergence_checks=False)
-            seconds = time.perf_counter() - start
-            runs[cores] = {"sample_s": seconds, "min_ess_bulk": min_bulk_ess(idata.posterior),
-                           "divergences": int(idata.sample_stats["diverging"].values.sum())}
+            runs[cores] = []
+            for seed in seeds:
+                start = time.perf_counter()
+                idata = pm.sample(draws=samples, tune=warmup, chains=4, cores=cores, target_accept=0.99,
+                                  random_seed=seed, progress_bar=False, compute_convergence_checks=False)
+                runs[cores].append({"sample_s": time.perf_counter() - start, "min_ess_bulk": min_bulk_ess(idata.posterior),
+                                    "divergences": int(idata.sample_stats["diverging"].values.sum())})
     return {"version": pm.__version__, "logp_max_rel_err": rel, "logp_offset": offset, "logp_points": len(errors),
             "compile_s": t1 - t0, "runs": runs}
 
