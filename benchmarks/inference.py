@@ -17,7 +17,8 @@ both, the smallest rank-normalised bulk ESS of k_T, G/E_z and θ_bb per second (
 Both samplers run NUTS, 4 chains × warmup + samples, target_accept 0.99, once per seed (`--seeds`, default 5:
 one seed's ESS is one draw of a random quantity — over seeds 0–5 jaxcilia's min bulk ESS ranged
 from 1544 to 2248 — so the ratio compared is that of the medians over the seeds of each sampler's
-min-ESS/s, with every seed's figures printed). PyMC's time is `pm.sample` alone after its
+min-ESS/s, with every seed's figures printed; the two samplers alternate, seed by seed, so that a
+drift in the machine's speed hits both alike). PyMC's time is `pm.sample` alone after its
 compilation; jaxcilia's is given twice: its NUTS run alone (like for like, though its trace and
 compilation-cache load are included) and the whole `fit` (least squares, NUTS, predictive draws,
 the LOO integral), each seed's in its own fresh process with a warm compilation cache. A second
@@ -128,42 +129,47 @@ def bench_fit(args):
     print(f"bundled cohort ({COHORT.name}, 75 cilia, shell-bb, 4 chains × {args.warmup}+{args.samples}), "
           f"{cores} cores, seeds 0–{seeds[-1]}:")
     print(f"  load average at the start: {os.getloadavg()[0]:.2f}")
-    warm = {}
-    for devices in [cores] if args.cores_only else sorted({1, cores}):
-        with tempfile.TemporaryDirectory() as cache:
-            cold = run_child(cache, args.warmup, args.samples, devices)
-            warm[devices] = runs = [run_child(cache, args.warmup, args.samples, devices, seed) for seed in seeds]
-        default = " (the jaxcilia command's default)" if devices == cores else ""
-        print(f"  {devices} JAX device{'s' if devices > 1 else ''}{default}:")
-        print(f"    cold cache (seed 0): fit {cold['fit_s']:.1f} s (target ≤ 60 s; import {cold['import_s']:.1f} s)")
-        for seed, r in zip(seeds, runs):
-            print(f"    seed {seed}, fresh process, warm cache: fit {r['fit_s']:.1f} s (NUTS {r['nuts_s']:.1f} s), "
-                  f"min bulk ESS {r['min_ess_bulk']:.0f}, {r['min_ess_bulk'] / r['fit_s']:.0f} min-ESS/s, "
-                  f"divergences {r['divergences']}, converged={r['converged']}; refit {r['refit_s']:.1f} s")
-        print(f"    median (range): warm fit {_spread([r['fit_s'] for r in runs])} s (target ≤ 15 s), "
-              f"min bulk ESS {_spread([r['min_ess_bulk'] for r in runs], '.0f')}, whole-fit min-ESS/s "
-              f"{_spread([r['min_ess_bulk'] / r['fit_s'] for r in runs], '.0f')}")
     try:
         import pymc  # noqa: F401
     except ImportError:
+        pymc = None
         print("  PyMC: not installed — skipped (`make bench` or pip install pymc to compare min-ESS/s)")
-        return
-    r = run_pymc(args.warmup, args.samples, sorted(warm), seeds)
-    print(f"  PyMC {r['version']}: log density equals numpyro's to {r['logp_max_rel_err']:.1e} (relative) at "
-          f"{r['logp_points']} random points, up to a constant {r['logp_offset']:.1e}; compile {r['compile_s']:.1f} s")
-    print("  min-ESS/s against PyMC's pm.sample on as many processes as jaxcilia has devices (PyMC's compilation "
-          "excluded), medians over the seeds, target >= 3x for the whole fit:")
-    rate = lambda runs, time_s: statistics.median(p["min_ess_bulk"] / p[time_s] for p in runs)  # noqa: E731
-    for devices, ours in warm.items():
-        theirs = r["runs"][devices]
-        for seed, p in zip(seeds, theirs):
-            print(f"    PyMC, {devices} process{'es' if devices > 1 else ''}, seed {seed}: sample {p['sample_s']:.1f} s, "
-                  f"min bulk ESS {p['min_ess_bulk']:.0f}, {p['min_ess_bulk'] / p['sample_s']:.0f} min-ESS/s, "
-                  f"divergences {p['divergences']}")
-        base = rate(theirs, "sample_s")
-        print(f"    PyMC median {base:.0f} min-ESS/s; jaxcilia, {devices} device{'s' if devices > 1 else ''}, fresh "
-              f"process, warm cache: NUTS run {rate(ours, 'nuts_s') / base:.2f}x, whole fit (with LSQ, LOO, "
-              f"predictive draws) {rate(ours, 'fit_s') / base:.2f}x; refit, whole: {rate(ours, 'refit_s') / base:.2f}x")
+    if pymc is not None:
+        peer, info = pymc_setup()
+        print(f"  PyMC {info['version']}: log density equals numpyro's to {info['logp_max_rel_err']:.1e} (relative) at "
+              f"{info['logp_points']} random points, up to a constant {info['logp_offset']:.1e}; compile "
+              f"{info['compile_s']:.1f} s")
+    for devices in [cores] if args.cores_only else sorted({1, cores}):
+        ours, theirs = [], []
+        with tempfile.TemporaryDirectory() as cache:
+            cold = run_child(cache, args.warmup, args.samples, devices)
+            for seed in seeds:  # interleaved, so that the machine's drift hits both samplers alike
+                ours.append(run_child(cache, args.warmup, args.samples, devices, seed))
+                if pymc is not None:
+                    theirs.append(pymc_sample(peer, args.warmup, args.samples, devices, seed))
+        default = " (the jaxcilia command's default)" if devices == cores else ""
+        print(f"  {devices} JAX device{'s' if devices > 1 else ''}{default}, PyMC on {devices} "
+              f"process{'es' if devices > 1 else ''} (its compilation excluded):")
+        print(f"    jaxcilia cold cache (seed 0): fit {cold['fit_s']:.1f} s (target ≤ 60 s; import {cold['import_s']:.1f} s)")
+        for seed, r in zip(seeds, ours):
+            print(f"    seed {seed}: jaxcilia, fresh process, warm cache: fit {r['fit_s']:.1f} s (NUTS {r['nuts_s']:.1f} s), "
+                  f"min bulk ESS {r['min_ess_bulk']:.0f}, {r['min_ess_bulk'] / r['fit_s']:.0f} min-ESS/s, "
+                  f"divergences {r['divergences']}, converged={r['converged']}; refit {r['refit_s']:.1f} s")
+            if theirs:
+                p = theirs[seed]
+                print(f"            PyMC pm.sample {p['sample_s']:.1f} s, min bulk ESS {p['min_ess_bulk']:.0f}, "
+                      f"{p['min_ess_bulk'] / p['sample_s']:.0f} min-ESS/s, divergences {p['divergences']}")
+        print(f"    jaxcilia median (range): warm fit {_spread([r['fit_s'] for r in ours])} s (target ≤ 15 s), "
+              f"min bulk ESS {_spread([r['min_ess_bulk'] for r in ours], '.0f')}, whole-fit min-ESS/s "
+              f"{_spread([r['min_ess_bulk'] / r['fit_s'] for r in ours], '.0f')}")
+        if theirs:
+            rate = lambda runs, time_s: statistics.median(p["min_ess_bulk"] / p[time_s] for p in runs)  # noqa: E731
+            base = rate(theirs, "sample_s")
+            print(f"    PyMC median (range): min bulk ESS {_spread([p['min_ess_bulk'] for p in theirs], '.0f')}, "
+                  f"min-ESS/s {_spread([p['min_ess_bulk'] / p['sample_s'] for p in theirs], '.0f')}")
+            print(f"    ratio of the medians' min-ESS/s to PyMC's (target ≥ 3 for the whole fit): NUTS run "
+                  f"{rate(ours, 'nuts_s') / base:.2f}x, whole fit (with LSQ, LOO, predictive draws) "
+                  f"{rate(ours, 'fit_s') / base:.2f}x; refit, whole: {rate(ours, 'refit_s') / base:.2f}x")
     print(f"  load average at the end: {os.getloadavg()[0]:.2f}")
 
 
@@ -275,7 +281,8 @@ def numpyro_potential(cohort, base):
         return lambda point: float(potential_energy(model, (), kwargs, point))
 
 
-def run_pymc(warmup: int, samples: int, cores_list, seeds) -> dict:
+def pymc_setup():
+    """(the PyMC model of the bundled cohort, compiled and warmed up; its check against numpyro's log density)."""
     import jax.numpy as jnp
     import numpy as np
     import pymc as pm
@@ -302,20 +309,23 @@ def run_pymc(warmup: int, samples: int, cores_list, seeds) -> dict:
     rel = float(np.max(np.abs(theirs - ours - offset)) / np.max(np.abs(ours)))
     if rel > 1e-12:
         raise SystemExit(f"the PyMC and numpyro log densities differ (relative {rel:.1e}): not the same model")
-    runs = {}
     with m:
         pm.sample(draws=10, tune=10, chains=1, progress_bar=False, random_seed=1, compute_convergence_checks=False)
-        t1 = time.perf_counter()
-        for cores in cores_list:
-            runs[cores] = []
-            for seed in seeds:
-                start = time.perf_counter()
-                idata = pm.sample(draws=samples, tune=warmup, chains=4, cores=cores, target_accept=0.99,
-                                  random_seed=seed, progress_bar=False, compute_convergence_checks=False)
-                runs[cores].append({"sample_s": time.perf_counter() - start, "min_ess_bulk": min_bulk_ess(idata.posterior),
-                                    "divergences": int(idata.sample_stats["diverging"].values.sum())})
-    return {"version": pm.__version__, "logp_max_rel_err": rel, "logp_offset": offset, "logp_points": len(errors),
-            "compile_s": t1 - t0, "runs": runs}
+    return m, {"version": pm.__version__, "logp_max_rel_err": rel, "logp_offset": offset, "logp_points": len(errors),
+               "compile_s": time.perf_counter() - t0}
+
+
+def pymc_sample(m, warmup: int, samples: int, cores: int, seed: int) -> dict:
+    """One timed `pm.sample` of 4 chains on `cores` processes: its seconds, min bulk ESS and divergences."""
+    import pymc as pm
+
+    with m:
+        start = time.perf_counter()
+        idata = pm.sample(draws=samples, tune=warmup, chains=4, cores=cores, target_accept=0.99, random_seed=seed,
+                          progress_bar=False, compute_convergence_checks=False)
+        seconds = time.perf_counter() - start
+    return {"sample_s": seconds, "min_ess_bulk": min_bulk_ess(idata.posterior),
+            "divergences": int(idata.sample_stats["diverging"].values.sum())}
 
 
 if __name__ == "__main__":
