@@ -140,3 +140,18 @@ def test_small_cohort_posterior_is_the_same_either_way():
         se = np.sqrt(az.mcse(a.to_dataset(), method="mean")[name].values ** 2
                      + az.mcse(b.to_dataset(), method="mean")[name].values ** 2)
         assert np.all(np.abs(diff) < 4 * se), (name, diff, se)
+
+
+def test_the_search_for_one_centre_leaves_every_other_centre_as_it_is_alone():
+    """`lengths.laplace`'s search is per element: in a batch where one log integrand peaks 2.5
+    log-units below its start (beyond what the capped Newton steps reach) the search finds that
+    peak, and every other element's centre and scale are bit for bit those it gets alone (so the
+    numbers do not depend on how draws and cilia are batched or split over devices)."""
+    peaks, widths = jnp.array([0.0, 0.1, -2.5, 0.2]), jnp.array([0.3, 0.2, 0.05, 0.4])
+    f = lambda t, p=peaks, w=widths: -jnp.cosh((t - p) / w)  # noqa: E731 — mode p, curvature −1/w² there
+    centre, scale = LQ.laplace(f, jnp.zeros(4), jnp.ones(4))
+    np.testing.assert_allclose(centre, peaks, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(scale, widths, rtol=1e-6)
+    for i in (0, 1, 3):
+        alone = LQ.laplace(functools.partial(f, p=peaks[i:i + 1], w=widths[i:i + 1]), jnp.zeros(1), jnp.ones(1))
+        assert (float(centre[i]), float(scale[i])) == (float(alone[0][0]), float(alone[1][0]))

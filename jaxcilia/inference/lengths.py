@@ -68,10 +68,12 @@ def laplace(f, t0, precision0):
     """Centre c (log µm) and scale s of the Laplace approximation of the elementwise log
     integrand `f`: `NEWTON_STEPS` Newton steps from `t0`, each at most one `SEARCH` spacing
     long, with the curvature held below −`precision0`/4 where f is not concave enough; where
-    any cilium's last step is not below a tenth of a spacing, the steps are taken again from
-    the best node of the search grid `t0` + `SEARCH`. (From `t0` alone, a point of the
-    parameter space where the plateaus ask for sub-µm cilia would leave the centre far from
-    the integrand's mass.)
+    an element's last step is not below a tenth of a spacing, its steps are taken again from
+    the best node of its search grid `t0` + `SEARCH` (the search runs only when some element
+    needs it, and each element's centre depends on its own integrand alone, so a batch's
+    split over devices changes no number). (From `t0` alone, a point of the parameter space
+    where the plateaus ask for sub-µm cilia would leave the centre far from the integrand's
+    mass.)
 
     Both are returned under `jax.lax.stop_gradient`: eq (GH) holds for any c, s, so the model's
     value is the quadrature at this c, s, and its gradient is taken with c, s held (its error
@@ -92,7 +94,7 @@ def laplace(f, t0, precision0):
         return newton(jnp.take_along_axis(grid, jnp.argmax(jax.vmap(f)(grid), axis=0)[None], axis=0)[0])[0]
 
     t, settled = newton(t0)
-    t = jax.lax.cond(jnp.all(settled), lambda t: t, searched, t)
+    t = jax.lax.cond(jnp.all(settled), lambda t: t, lambda t: jnp.where(settled, t, searched(t)), t)
     _, _, d2 = _derivatives(f, t)
     return jax.lax.stop_gradient(t), jax.lax.stop_gradient(1.0 / jnp.sqrt(-jnp.minimum(d2, floor)))
 
