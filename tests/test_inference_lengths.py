@@ -155,3 +155,20 @@ def test_the_search_for_one_centre_leaves_every_other_centre_as_it_is_alone():
     for i in (0, 1, 3):
         alone = LQ.laplace(functools.partial(f, p=peaks[i:i + 1], w=widths[i:i + 1]), jnp.zeros(1), jnp.ones(1))
         assert (float(centre[i]), float(scale[i])) == (float(alone[0][0]), float(alone[1][0]))
+
+
+def test_the_loo_integral_in_blocks_equals_each_draw_alone():
+    """`posterior.integrated_log_likelihood` over more draw × cilium elements than one block
+    (`BLOCK_ELEMENTS`: several blocks, the last padded) gives each draw the values it gets in a
+    call of its own (its accuracy: `test_inference_fit`, against scipy's quadrature)."""
+    data, point, key = _point("shell-bb", SEPlusExtra(), {}, 3)
+    draws = 2 * (PO.BLOCK_ELEMENTS // N) + 7  # odd: on one device, three blocks, the last padded
+    rng = np.random.default_rng(5)
+    latent = {k: jnp.broadcast_to(v, (draws, *np.shape(v))) + (0.05 * rng.standard_normal((draws, *np.shape(v)))
+                                                              if k.startswith("z_") else 0.0)
+              for k, v in point.items()}
+    ll = np.asarray(PO.integrated_log_likelihood(latent, data, key=key)["msd_inf_um2"])
+    for i in (0, draws // 2, draws - 1):
+        one = {k: v[i:i + 1] for k, v in latent.items()}
+        alone = np.asarray(PO.integrated_log_likelihood(one, data, key=key)["msd_inf_um2"])[0]
+        np.testing.assert_allclose(ll[i], alone, rtol=1e-12, atol=0)

@@ -90,8 +90,14 @@ def laplace(f, t0, precision0):
         return t, jnp.abs(step) < 0.1 * reach
 
     def searched(t):
-        grid = t0[None] + jnp.asarray(SEARCH).reshape(-1, *(1,) * t0.ndim)
-        return newton(jnp.take_along_axis(grid, jnp.argmax(jax.vmap(f)(grid), axis=0)[None], axis=0)[0])[0]
+        def best(carry, offset):  # the first best node, streamed (memory of one evaluation of f)
+            top, at = carry
+            value = f(t0 + offset)
+            better = value > top
+            return (jnp.where(better, value, top), jnp.where(better, t0 + offset, at)), None
+
+        start = (jnp.full_like(t0, -jnp.inf), t0 + SEARCH[0])
+        return newton(jax.lax.scan(best, start, jnp.asarray(SEARCH))[0][1])[0]
 
     t, settled = newton(t0)
     t = jax.lax.cond(jnp.all(settled), lambda t: t, lambda t: jnp.where(settled, t, searched(t)), t)
