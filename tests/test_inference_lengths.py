@@ -172,3 +172,20 @@ def test_the_loo_integral_in_blocks_equals_each_draw_alone():
         one = {k: v[i:i + 1] for k, v in latent.items()}
         alone = np.asarray(PO.integrated_log_likelihood(one, data, key=key)["msd_inf_um2"])[0]
         np.testing.assert_allclose(ll[i], alone, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("variant,noise,options", CASES, ids=lambda c: getattr(c, "name", None) or repr(c))
+def test_the_loo_integral_is_the_fine_rule_for_every_variant_and_likelihood(variant, noise, options):
+    """`posterior.integrated_log_likelihood` = log ∫ (population × measurement × plateau) − log ∫
+    (population × measurement), both by the fine trapezoid rule, to 2e-6 per cilium, for every
+    variant, likelihood and model option (calibrated and per-session trap stiffness included)."""
+    data, point, key = _point(variant, noise, options, 4)
+    latent = {k: jnp.asarray(v)[None] for k, v in point.items()}
+    got = np.asarray(PO.integrated_log_likelihood(latent, data, key=key)["msd_inf_um2"])[0]
+    t0 = jnp.log(data["length_obs_um"])
+    values = jax.lax.map(lambda g: jnp.stack(PO._length_terms(key, {**point, LENGTH_SITE: t0 + g}, data)),
+                         jnp.asarray(FINE), batch_size=2000)  # (nodes, 3, N)
+    log_fine = lambda v: jax.scipy.special.logsumexp(v, axis=0, b=np.where(  # noqa: E731 — trapezoid weights
+        np.isin(np.arange(FINE.size), [0, FINE.size - 1]), 0.5, 1.0)[:, None])
+    want = np.asarray(log_fine(values.sum(axis=1)) - log_fine(values[:, :2].sum(axis=1)))
+    np.testing.assert_allclose(got, want, rtol=0, atol=2e-6)
