@@ -53,7 +53,7 @@ BENCH_SHORT := \
 	"multiprocess.py --cohorts 2 --processes 1 2 --n-per-group 5" \
 	"cohort_scale.py --sizes 100 1000 --warmup 50 --samples 50" \
 	"dpd.py validate --box 5 --steps 2000" \
-	"dpd.py speed --sizes 3000 --steps 50 --skins 0.3" \
+	"dpd.py speed --sizes 3000 --steps 50 --skins 0.3 --lammps-skins 0.05 0.3" \
 	"dpd.py viscosity --box 4 --steps 2000 --nemd-steps 2000 --blocks 4" \
 	"dpd.py transport --box 4 --steps 2000 --blocks 4 --nemd-boxes 4 5 --nemd-steps 1000 --peer-steps 4000 --peer-blocks 4" \
 	"dpd_cilium_sweep.py bundle --samples 2000" \

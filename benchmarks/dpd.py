@@ -1,7 +1,8 @@
 """DPD engine: Groot–Warren validation at length, and speed against LAMMPS `pair_style dpd`.
 
     python benchmarks/dpd.py validate [--box 8] [--steps 20000]
-    python benchmarks/dpd.py speed [--sizes 3000 32000] [--steps 200] [--skins 0.2 0.3 0.4]
+    python benchmarks/dpd.py speed [--sizes 3000 32000] [--steps 200] [--skins 0.1 0.2 0.3]
+                                   [--lammps-skins 0.02 0.05 0.1 0.2 0.3]
                                    [--policy cells|jax-md] [--device auto|cpu|gpu]
     python benchmarks/dpd.py viscosity [--box 5] [--steps 10000] [--nemd-steps 10000] [--amplitude 0.2]
     python benchmarks/dpd.py transport [--box 5] [--steps 40000] [--nemd-boxes 5 7] [--peer-steps 100000]
@@ -9,12 +10,13 @@
 `validate` prints ⟨T⟩, P (full virial), g(r) first peak and D against Groot & Warren (1997)
 for dt = 0.01 and 0.04 (ρ = 3, a = 25, γ = 4.5, k_BT = 1, λ = 0.5), with block standard errors.
 `speed` prints particle-steps per second of jaxcilia.dpd (float64 and float32) and, when the
-`lammps` Python package imports, of LAMMPS on the same system, thread count and skin in the
-same run, with the ratio, and a breakdown of a step: one list rebuild and one force evaluation
-(each timed as 20 calls in one compiled loop), steps per rebuild, and the rest of the step
-(integration, thermo, loop). Rates are per CPU-second of the process (XLA held to one thread,
-run LAMMPS with OMP_NUM_THREADS=1), which stays meaningful on a shared machine; wall-clock
-rates are printed beside them. On an accelerator (`--device gpu`, detected by default)
+`lammps` Python package imports, of LAMMPS on the same system in the same run (each engine over
+its own skins, the ratio taken best against best), and a breakdown of a step: one list rebuild
+and one pair-force pass (each timed as 20 calls in one compiled loop, `_onecore.step_parts`),
+steps per rebuild, and the rest of the step (integration, thermo, loop). The process pins
+itself to one core before XLA starts (XLA's CPU client otherwise runs threads on every core)
+and LAMMPS runs in it with OMP_NUM_THREADS=1; rates are per CPU-second, which stays meaningful
+on a shared machine, with wall-clock rates beside them. On an accelerator (`--device gpu`, detected by default)
 jaxcilia is rated by wall clock against LAMMPS on one CPU core.
 
 Measured 2026-12-14 (old engine) on the project's 2-core CPU box, load average 8–12, CPU only:
@@ -149,7 +151,6 @@ import os
 import sys
 import time
 
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # LAMMPS on one core (an idle OpenMP team spins on a busy machine)
 
 import jax  # noqa: E402
@@ -157,6 +158,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxcilia.dpd as D  # noqa: E402
+from _onecore import CORE, step_parts, timed  # noqa: E402
 
 GROOT_WARREN = {0.01: {"T": 1.003}, 0.04: {"T": 1.029, "P": 23.85, "D": 0.31}}
 P_LIMIT, GR_PEAK, GR_R = 23.65, 1.16, 0.86
@@ -196,41 +198,6 @@ def validate(box, steps):
             print(f"  LAMMPS pair_style dpd, same box: <T> = {T_l:.4f}, P = {P_l:.3f}", flush=True)
 
 
-def timed(fn):
-    """(wall seconds, CPU seconds of this process) of fn(); CPU time is robust to a busy machine."""
-    w, c = time.perf_counter(), time.process_time()
-    fn()
-    return time.perf_counter() - w, time.process_time() - c
-
-
-def _breakdown(sim, reps=20):
-    """CPU ms of one list rebuild and one force evaluation at the current state, each timed as
-    `reps` calls inside one compiled loop (as in a run, without per-call dispatch)."""
-    from jaxcilia.dpd import _pairlist
-    from jaxcilia.dpd._integrator import force_fn
-
-    st, grid, cap = sim.state, sim._grid, sim._cap
-    force = force_fn(sim.system)
-
-    def rebuild_loop(R):  # every output used, so nothing of the build is dead code
-        def one(k, acc):
-            nl = _pairlist.build(grid, cap, R + 1e-9 * k)
-            return acc + jnp.sum(nl.i + nl.j, dtype=jnp.int32) + jnp.sum(nl.inv, dtype=jnp.int32)
-        return jax.lax.fori_loop(0, reps, one, jnp.zeros((), jnp.int32))
-
-    def force_loop(R, V, nl):  # inputs vary with k, so nothing is hoisted out of the loop
-        return jax.lax.fori_loop(0, reps, lambda k, acc: acc + jnp.sum(force(
-            R + 1e-12 * k, V, st.step + k, st.seed, nl)[0]), jnp.zeros((), R.dtype))
-
-    out = {}
-    for name, fn, args in (("rebuild", jax.jit(rebuild_loop), (st.position,)),
-                           ("force", jax.jit(force_loop), (st.position, st.velocity, sim._neighbors))):
-        jax.block_until_ready(fn(*args))
-        _, cpu = timed(lambda: jax.block_until_ready(fn(*args)))
-        out[name] = 1e3 * cpu / reps
-    return out
-
-
 def jax_rate(n, steps, skin, dtype, policy):
     """(wall, CPU) particle-steps/s, steps per rebuild and the per-step breakdown (CPU ms)."""
     box = (n / 3.0) ** (1 / 3)
@@ -243,9 +210,9 @@ def jax_rate(n, steps, skin, dtype, policy):
     rebuilds = sim.rebuilds
     wall, cpu = timed(lambda: sim.run(steps, thermo_every=steps))
     per = steps / max(sim.rebuilds - rebuilds, 1)
-    parts = _breakdown(sim) if policy == "cells" else {}
+    parts = step_parts(sim) if policy == "cells" else {}
     if parts:
-        parts["integrate+thermo"] = 1e3 * cpu / steps - parts["force"] - parts["rebuild"] / per
+        parts["rest"] = 1e3 * cpu / steps - parts["pair"] - parts["rebuild"] / per
     return n * steps / wall, n * steps / cpu, per, parts
 
 
@@ -299,30 +266,34 @@ def lammps_rate(n, steps, skin):
     return n * steps / wall, n * steps / cpu
 
 
-def speed(sizes, steps, skins, policy, device):
+def speed(sizes, steps, skins, lammps_skins, policy, device):
     have_lammps = importlib.util.find_spec("lammps") is not None
-    print(f"backend={jax.default_backend()} device={jax.devices()[0]} policy={policy}")
+    if device != "gpu":  # before XLA starts its threads, so they (and in-process LAMMPS) share one core
+        os.sched_setaffinity(0, {CORE})
+    print(f"backend={jax.default_backend()} device={jax.devices()[0]} policy={policy} "
+          f"pinned to core {CORE if device != 'gpu' else 'none'} (load {os.getloadavg()[0]:.2f})")
     for n in sizes:
         best = {}
         for skin in skins:
             for name, dtype in (("f64", jnp.float64), ("f32", jnp.float32)):
                 wall, cpu, per, parts = jax_rate(n, steps, skin, dtype, policy)
                 rate = wall if device == "gpu" else cpu
-                best[name] = max(best.get(name, 0.0), rate)
+                best[name] = max(best.get(name, (0.0, None)), (rate, skin))
                 split = ", ".join(f"{k} {v:.2f}" for k, v in parts.items())
                 print(f"N={n} skin={skin} jaxcilia {name}: {cpu / 1e6:.3f} M particle-steps per CPU-s "
-                      f"(wall {wall / 1e6:.3f} M/s, {per:.2f} steps/rebuild; ms per step: {split})",
+                      f"(wall {wall / 1e6:.3f} M/s, {per:.2f} steps/rebuild; CPU ms per step: {split})",
                       flush=True)
-            if have_lammps:
-                wall, cpu = lammps_rate(n, steps, skin)
-                best["lammps"] = max(best.get("lammps", 0.0), cpu)
-                print(f"N={n} skin={skin} LAMMPS: {cpu / 1e6:.3f} M particle-steps per CPU-s "
-                      f"(wall {wall / 1e6:.3f} M/s)", flush=True)
+        for skin in lammps_skins if have_lammps else ():
+            wall, cpu = lammps_rate(n, steps, skin)
+            best["lammps"] = max(best.get("lammps", (0.0, None)), (cpu, skin))
+            print(f"N={n} skin={skin} LAMMPS: {cpu / 1e6:.3f} M particle-steps per CPU-s "
+                  f"(wall {wall / 1e6:.3f} M/s)", flush=True)
         if have_lammps:
             what = "jaxcilia wall on the accelerator vs LAMMPS one core" if device == "gpu" \
                 else "CPU time, one core each"
-            print(f"N={n} best-vs-best ratio jaxcilia/LAMMPS ({what}): f64 "
-                  f"{best['f64'] / best['lammps']:.3f}, f32 {best['f32'] / best['lammps']:.3f}", flush=True)
+            print(f"N={n} best-vs-best ratio jaxcilia/LAMMPS ({what}; skins {best['f64'][1]}, "
+                  f"{best['f32'][1]} / {best['lammps'][1]}): f64 {best['f64'][0] / best['lammps'][0]:.3f}, "
+                  f"f32 {best['f32'][0] / best['lammps'][0]:.3f}", flush=True)
         else:
             print("LAMMPS not importable: pip install 'jaxcilia[bench]'", flush=True)
 
@@ -546,7 +517,8 @@ def main():
     s = sub.add_parser("speed")
     s.add_argument("--sizes", type=int, nargs="+", default=[3000, 32000])
     s.add_argument("--steps", type=int, default=200)
-    s.add_argument("--skins", type=float, nargs="+", default=[0.2, 0.3, 0.4])
+    s.add_argument("--skins", type=float, nargs="+", default=[0.1, 0.2, 0.3], help="ours")
+    s.add_argument("--lammps-skins", type=float, nargs="+", default=[0.02, 0.05, 0.1, 0.2, 0.3])
     s.add_argument("--policy", default="cells", choices=["cells", "jax-md"])
     s.add_argument("--device", default="auto", choices=["auto", "cpu", "gpu"],
                    help="gpu: run jaxcilia on the accelerator (rates by wall clock); auto detects it")
@@ -579,7 +551,7 @@ def main():
         viscosity(a.box, a.dt, a.steps, a.nemd_steps, a.amplitude, a.t_cut, a.blocks)
     else:
         device = a.device if a.device != "auto" else ("gpu" if jax.default_backend() == "gpu" else "cpu")
-        speed(a.sizes, a.steps, a.skins, a.policy, device)
+        speed(a.sizes, a.steps, a.skins, a.lammps_skins, a.policy, device)
 
 
 if __name__ == "__main__":

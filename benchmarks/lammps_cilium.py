@@ -3,16 +3,20 @@
     python benchmarks/lammps_cilium.py validate [--samples-jax 16000] [--samples-lammps 80000]
     python benchmarks/lammps_cilium.py water [--samples-jax 1200] [--samples-lammps 4000]
     python benchmarks/lammps_cilium.py areas [--samples 4000]
-    python benchmarks/lammps_cilium.py scale [--steps 400]
+    python benchmarks/lammps_cilium.py scale [--steps 400] [--skins 0.1 0.2 0.3]
+                                             [--skins-lammps 0.05 0.1 0.2 0.3]
 
 `validate` (implicit solvent, L = 3 µm, 4 segments, whole cell): kinetic temperatures of the bath
 and of the basal body, tip MSD∞ (x, y pooled; block se) and relaxation time τ (eq 13 fit per
 axis, `jaxcilia.analysis.fit_axis`, subsets se) on both engines, with the closed form
 2k_BT/(k_cilium + k_T). `water` does the same in DPD water (a short run; our engine is the slow
 one there). `areas` measures, on our engine, what dropping the triangle-area term (which LAMMPS
-lacks) does to the tip statistics. `scale` times LAMMPS on the default whole-cell system in DPD
-water (L = 5 µm) at 1 and 2 MPI ranks (the parallel efficiency) and our engine on the same
-system, and prints their ratio. The first fifth of every run is discarded (the bath starts with
+lacks) does to the tip statistics. `scale` profiles the default whole-cell system in DPD water
+(L = 5 µm) on both engines, each pinned to one core (`_onecore`) over the same number of timed
+steps at each of its own skins: LAMMPS by the loop time and section split it logs (setup and
+mpiexec start-up outside), ours per CPU-second with the split rebuild / pair / bonded / rest;
+then LAMMPS on 2 ranks at its best skin (the parallel efficiency) and the best-against-best
+ratios in float64 and float32. The first fifth of every run is discarded (the bath starts with
 its kinetic energy only, at rest positions).
 
 Measured 2026-12-16 on the project's 2-core CPU box, heavily shared (load average 11–17), CPU
@@ -61,6 +65,9 @@ thermostat; see `jaxcilia/lammps/_export.py`):
 
 import argparse
 import math
+import os
+import subprocess
+import tempfile
 import time
 
 import jax
@@ -71,6 +78,8 @@ from jaxcilia import cgmodel, lammps
 from jaxcilia.analysis import FitOptions, fit_axis
 from jaxcilia.dpd import TriangleAreas
 from jaxcilia.errors import InputError
+
+from _onecore import CORE, lammps_loop, pinned, step_parts, timed
 
 
 def _model(L, solvent, segments=4, **config):
@@ -192,27 +201,81 @@ def areas(args):
           f"τ {u / t:.4f} ({(u - t) / np.hypot(st, su):+.2f} se)", flush=True)
 
 
+def _lammps_loop(model, skin, steps, ranks, cores, executables):
+    """LAMMPS's own loop time of `steps` steps of the exported model at `skin` (after 100 steps
+    of warm-up): (steps per second, {section: ms per step}). One rank runs `lmp` pinned to one
+    core; more run under the mpich wheel's mpiexec on `cores` (`executables` from
+    `lammps._run._executables`)."""
+    launch, lmp, env = executables
+    ex = lammps.export(model, seed=1)
+    with tempfile.TemporaryDirectory(prefix="jaxcilia-bench-") as tmp:
+        data, script, log = (os.path.join(tmp, f) for f in ("cilium.data", "cilium.in", "cilium.log"))
+        with open(data, "w") as fh:
+            fh.write(ex.data)
+        head = [f"neighbor {skin} bin" if c.startswith("neighbor ") else c
+                for c in ex.setup(f"read_data {data}") + ex.dynamics]
+        with open(script, "w") as fh:
+            fh.write("\n".join(head + ["thermo 0", "run 100", f"run {steps}"]) + "\n")
+        argv = [lmp, "-in", script, "-log", log, "-screen", "none", "-nocite"]
+        cmd = pinned(argv) if ranks == 1 else ["taskset", "-c", cores, *launch, str(ranks), *argv]
+        env = dict(env, OMP_NUM_THREADS="1")
+        subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, timeout=1800)
+        with open(log) as fh:
+            seconds, n, parts = lammps_loop(fh.read())
+    return n / seconds, {k: 1e3 * v / n for k, v in parts.items()}
+
+
+def _ours_rate(model, skin, steps, dtype):
+    """Our engine on one (pinned) core: (steps per CPU-second, steps per wall second, steps per
+    rebuild, {part: CPU ms}) over `steps` steps, once the list has its size (no compiles)."""
+    import jax.numpy as jnp
+
+    from jaxcilia.dpd import DPDSystem, Simulation
+
+    s = model.system
+    system = DPDSystem(s.table, s.box, s.species, s.inv_mass, s.dt, s.lam, s.bonded, s.body,
+                       jnp.float32 if dtype == "f32" else jnp.float64, s.external)
+    sim = Simulation.start(system, jax.random.key(0), model.positions, skin=skin)
+    compiled = -1
+    while compiled != len(sim._compiled):
+        compiled = len(sim._compiled)
+        sim.run(steps, thermo_every=steps)
+    rebuilds = sim.rebuilds
+    wall, cpu = timed(lambda: sim.run(steps, thermo_every=steps))
+    per = steps / max(sim.rebuilds - rebuilds, 1)
+    parts = step_parts(sim)
+    parts["rebuild"] /= per  # per step
+    parts["integrate, body, thermo, loop"] = 1e3 * cpu / steps - sum(parts.values())
+    return steps / cpu, steps / wall, per, parts
+
+
 def scale(args):
-    print("== LAMMPS on the default whole-cell system in DPD water (L = 5 µm, 8 segments)", flush=True)
+    print("== the default whole-cell system in DPD water (L = 5 µm, 8 segments), each engine pinned to "
+          f"core {CORE}, {args.steps} timed steps each (uptime: {os.getloadavg()[0]:.2f})", flush=True)
+    cores = ",".join(map(str, sorted(os.sched_getaffinity(0))))
+    executables = lammps._run._executables(None, 2)
+    os.sched_setaffinity(0, {CORE})  # before XLA starts its threads, so they run on this core too
     model = cgmodel.build(jc.params.Cilium(), cgmodel.CGConfig(solvent="dpd"))
-    print(f"  N = {model.n} particles, box {float(model.system.box):.2f} r_c", flush=True)
-    rates = {}
-    for ranks in (1, 2):
-        lammps.simulate(model, 1, 10, seed=1, ranks=ranks, timeout_s=600)  # start-up and setup
-        t0 = time.perf_counter()
-        lammps.simulate(model, args.steps // 10 + 1, 10, seed=1, ranks=ranks, timeout_s=600)
-        wall = time.perf_counter() - t0
-        rates[ranks] = args.steps / wall
-        print(f"  LAMMPS {ranks} rank(s): {rates[ranks]:.1f} steps/s ({model.n * rates[ranks] / 1e6:.3f} M "
-              f"particle-steps/s, wall clock incl. setup)", flush=True)
-    print(f"  parallel efficiency at 2 ranks: {rates[2] / (2 * rates[1]):.3f}", flush=True)
-    run = cgmodel.TipRun(model, jax.random.key(0))
-    run.sample(2, 10)
-    t0 = time.perf_counter()
-    n = max(args.steps // 40, 1)
-    run.sample(n, 10)
-    ours = n * 10 / (time.perf_counter() - t0)
-    print(f"  our engine: {ours:.1f} steps/s; ratio ours / LAMMPS 1 rank = {ours / rates[1]:.3f}", flush=True)
+    print(f"  N = {model.n} particles, box {float(model.system.box):.2f} r_c, dt {float(model.dt):g} τ", flush=True)
+    best = {}
+    for skin in args.skins_lammps:
+        rate, parts = _lammps_loop(model, skin, args.steps, 1, cores, executables)
+        best["lammps"] = max(best.get("lammps", (0.0, None)), (rate, skin))
+        split = ", ".join(f"{k} {v:.2f}" for k, v in parts.items())
+        print(f"  LAMMPS 1 rank, skin {skin}: {rate:.1f} steps/s (loop time; ms per step: {split})", flush=True)
+    for dtype in ("f64", "f32"):
+        for skin in args.skins:
+            cpu, wall, per, parts = _ours_rate(model, skin, args.steps, dtype)
+            best[dtype] = max(best.get(dtype, (0.0, None)), (cpu, skin))
+            split = ", ".join(f"{k} {v:.2f}" for k, v in parts.items())
+            print(f"  ours {dtype}, skin {skin}: {cpu:.1f} steps per CPU-s (wall {wall:.1f}/s, {per:.2f} "
+                  f"steps/rebuild; CPU ms per step: {split})", flush=True)
+    rate2, _ = _lammps_loop(model, best["lammps"][1], args.steps, 2, cores, executables)
+    print(f"  LAMMPS 2 ranks at its best skin {best['lammps'][1]}: {rate2:.1f} steps/s (loop time), "
+          f"parallel efficiency {rate2 / (2 * best['lammps'][0]):.3f}", flush=True)
+    for dtype in ("f64", "f32"):
+        print(f"  best vs best, one core each: ours {dtype} (skin {best[dtype][1]}) / LAMMPS (skin "
+              f"{best['lammps'][1]}) = {best[dtype][0] / best['lammps'][0]:.3f}", flush=True)
 
 
 def main():
@@ -231,6 +294,8 @@ def main():
     a.add_argument("--samples", type=int, default=4000)
     s = sub.add_parser("scale")
     s.add_argument("--steps", type=int, default=400)
+    s.add_argument("--skins", type=float, nargs="+", default=[0.1, 0.2, 0.3], help="ours")
+    s.add_argument("--skins-lammps", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.3])
     args = p.parse_args()
     steps = {"validate": validate, "water": water, "areas": areas, "scale": scale}
     if args.what is None:  # `make bench`: every part at its defaults

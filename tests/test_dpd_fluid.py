@@ -72,7 +72,7 @@ def test_radial_distribution_first_peak(run04):
     k = int(np.argmax(mean))
     se = g[:, k].std(ddof=1) / np.sqrt(len(frames))
     assert abs(mean[k] - 1.16) < 4 * se + 0.005
-    assert abs(r[k] - 0.86) <= (r[1] - r[0])
+    assert abs(r[k] - 0.86) <= (r[1] - r[0]) * (1 + 1e-9)  # within one bin (round-off of the centres aside)
 
 
 def test_self_diffusion(run04):

@@ -20,7 +20,7 @@ def complete_list(box, cutoff, R):
     cap = _pairlist.estimate_capacity(grid, R.shape[0])
     nl = build(grid, cap, R)
     while bool(nl.overflow):
-        cap = cap.grown(int(nl.need_window), int(nl.need_pairs), 1.05)
+        cap = cap.grown(int(nl.need_candidates), int(nl.need_pairs), 1.05)
         nl = build(grid, cap, R)
     return grid, nl
 
@@ -52,8 +52,32 @@ def test_list_holds_every_pair_once(n, box, cutoff):
 def test_overflow_is_flagged_not_truncated():
     R = jnp.asarray(np.random.default_rng(0).uniform(0, 6.0, (600, 3)))
     grid = _pairlist.Grid.make(6.0, 1.3)
-    nl = build(grid, _pairlist.Capacity(4, 100), R)
-    assert bool(nl.overflow) and int(nl.need_pairs) > 100
+    few_candidates = build(grid, _pairlist.Capacity(16, 10**6), R)
+    assert bool(few_candidates.overflow) and int(few_candidates.need_candidates) > 16
+    full = _pairlist.Capacity(_pairlist.Capacity.fitted(int(few_candidates.need_candidates), 1, 1.0).candidates, 100)
+    few_pairs = build(grid, full, R)
+    assert bool(few_pairs.overflow) and int(few_pairs.need_pairs) > 100
+    assert int(few_pairs.need_candidates) == int(few_candidates.need_candidates)
+    roomy = build(grid, _pairlist.Capacity.fitted(int(few_pairs.need_candidates), int(few_pairs.need_pairs), 1.0), R)
+    assert not bool(roomy.overflow) and int(roomy.n_pairs) == int(few_pairs.need_pairs)
+
+
+def test_grid_stencil_covers_the_half_sphere():
+    """Finer columns where the box allows, a spherical reach in z, and no column twice."""
+    grid = _pairlist.Grid.make(14.7, 1.3)
+    assert grid.n_col == 22 and grid.n_slab == 22
+    offsets = [(dx, dy) for dx, dy, _ in grid.stencil]
+    assert len(set(offsets)) == len(offsets) == 13 and offsets[0] == (0, 0)
+    # with the mirror images, every column within the cut-off once
+    full = set(offsets) | {(-dx, -dy) for dx, dy in offsets}
+    assert full == {(dx, dy) for dx in range(-2, 3) for dy in range(-2, 3)
+                    if (max(abs(dx) - 1, 0) ** 2 + max(abs(dy) - 1, 0) ** 2) * (14.7 / 22) ** 2 < 1.3**2}
+    w = h = 14.7 / 22
+    for dx, dy, k in grid.stencil:  # each column's slab reach: enough, and no more
+        z = (1.3**2 - (max(abs(dx) - 1, 0) ** 2 + max(abs(dy) - 1, 0) ** 2) * w * w) ** 0.5
+        assert (k - 1) * h < z <= k * h
+    assert _pairlist.Grid.make(3.2, 1.3).n_col == 1  # too small for five half-width columns
+    assert _pairlist.Grid.make(2.5, 1.2).stencil == ((0, 0, 0),)  # one column, one slab
 
 
 @pytest.mark.parametrize("box", [4.0, 6.5])
@@ -81,14 +105,15 @@ def test_overflow_mid_run_is_redone_bit_identically():
     """Particles pulled together by a trap: the pair count grows until the list overflows."""
     fluid, R = D.groot_warren_fluid(5.0, dt=0.04, seed=3)
     n = fluid.n
-    trap = D.Tethers(jnp.arange(n), jnp.full((n, 3), 2.5), jnp.asarray(3.0))
+    trap = D.Tethers(jnp.arange(n), jnp.full((n, 3), 2.5), jnp.asarray(8.0))
     system = D.DPDSystem(fluid.table, fluid.box, fluid.species, fluid.inv_mass, fluid.dt,
                          bonded=(trap,))
-    ref = D.Simulation.start(system, jax.random.key(1), R, skin=0.3, capacity=3.0)
+    ref = D.Simulation.start(system, jax.random.key(1), R, skin=0.3, capacity=2.5)
     tight = D.Simulation.start(system, jax.random.key(1), R, skin=0.3, capacity=1.0)
-    first = tight._cap.pairs
+    first, roomy = tight._cap, ref._cap
     ref.run(60, thermo_every=20)
     tight.run(60, thermo_every=20)
-    assert tight._cap.pairs > first and ref._cap.pairs > int(ref._neighbors.n_pairs)
+    assert tight._cap.pairs > first.pairs and tight._cap.candidates > first.candidates
+    assert ref._cap == roomy  # the reference never overflowed
     for name in ("position", "velocity", "force"):
         assert np.array_equal(getattr(tight.state, name), getattr(ref.state, name)), name

@@ -2,22 +2,26 @@
 
 A rebuild (all inside `jit`, no host round trip):
 
-1. Particles are binned into a grid of *columns* (x, y side ≥ the list cut-off r_c + skin) cut
-   into *slabs* along z (thickness ≈ cut-off/2), and sorted by (column, slab): `perm`. Each
+1. Particles are binned into a grid of *columns* in x, y (side ≥ r_list/2, r_list = r_c + skin)
+   cut into *slabs* along z (thickness ≥ r_list/2), and sorted by (column, slab): `perm`. Each
    column's particles are then contiguous and ordered by slab.
 2. A particle's neighbours in a column lie in a window of consecutive slabs (circular in z), a
-   contiguous (circular) range of the sorted order. Each pair is visited once: the particle's
-   own column forward of it (up to `k` slabs), and four of its eight neighbouring columns —
-   (1, −1), (1, 0), (1, 1), (0, 1) — over ±`k` slabs (LAMMPS's half stencil, in columns).
-3. Window candidates are tested against the cut-off and packed into 16-bit masks; the pairs
-   are compacted by *selecting the q-th set bit* of each mask (a gather, not a scatter, which
-   XLA runs an order of magnitude faster on CPU).
+   contiguous (circular) range of the sorted order. Each pair is visited once (LAMMPS's half
+   stencil, in columns): the particle's own column forward of it, and the columns (dx, dy) with
+   dx > 0, or dx = 0 and dy > 0, whose lateral gap is below r_list; each column's window reaches
+   only the slabs within r_list of the particle across that gap (a spherical stencil).
+3. The windows are laid end to end, so the candidates are exactly the particles in them (no
+   padding to the widest window): candidate p belongs to the window whose start is the last one
+   ≤ p. Candidates are tested against r_list and packed into 16-bit masks; the pairs are
+   compacted by *selecting the q-th set bit* of each mask (a gather, not a scatter, which XLA
+   runs an order of magnitude faster on CPU).
 
 The result is a flat list holding each pair once, in the sorted order, sorted by i, sized to the real
-number of pairs plus a margin. Capacities (window width, pair count) are static; a rebuild
-that exceeds one sets `overflow`, and the driver (`_run.Simulation`) reallocates outside jit
-and redoes the steps. Boxes too small for three columns (or five slabs) use one column (or
-one slab), which degrades gracefully to all pairs for tiny systems.
+number of pairs plus a margin. Capacities (candidate and pair counts, both sums over the box, so
+they fluctuate far less than any one window) are static; a rebuild that exceeds one sets
+`overflow`, and the driver (`_run.Simulation`) reallocates outside jit and redoes the steps.
+Boxes too small for five columns (or five slabs) use one column (or one slab),
+which degrades gracefully to all pairs for tiny systems.
 
 The pair noise hashes the particles' *original* indices, so a trajectory does not depend on
 the order the list happens to be in; only the summation order of the forces does (round-off).
@@ -34,60 +38,76 @@ from jaxtyping import Array, Bool, Float, Int
 from ._pair import PairResult, PairTable, minimum_image, pair_force_magnitude, pair_stress
 from ._rng import pair_noise
 
-_HALF_COLUMNS = ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1))
+_COLUMNS_PER_CUTOFF = 2
 _SLABS_PER_CUTOFF = 2
 _BITS = 16  # candidates per mask word
+_SCAN_BLOCK = 32  # `_cumsum` block
 
 
 class Grid(eqx.Module):
-    """Static geometry of the cell grid for a cubic box of side `box` and list cut-off `cutoff`."""
+    """Static geometry of the cell grid for a cubic box of side `box` and list cut-off `cutoff`.
+
+    `stencil` holds the half stencil's column offsets (dx, dy) with each one's slab reach k: the
+    own column (0, 0) first, forward of the particle over k slabs; the others over ±k slabs.
+    """
 
     box: float = eqx.field(static=True)
     cutoff: float = eqx.field(static=True)
     n_col: int = eqx.field(static=True)
     n_slab: int = eqx.field(static=True)
-    reach: int = eqx.field(static=True)
+    stencil: tuple = eqx.field(static=True)
 
     @classmethod
     def make(cls, box: float, cutoff: float):
-        n_col = int(box // cutoff)
-        n_col = n_col if n_col >= 3 else 1
+        per = _COLUMNS_PER_CUTOFF
+        n_col = int(box // (cutoff / per))
+        if n_col < 2 * per + 1:  # too few for the stencil not to meet itself across the box
+            per, n_col = 0, 1
         n_slab = int(box // (cutoff / _SLABS_PER_CUTOFF))
-        reach = math.ceil(cutoff / (box / n_slab) - 1e-12) if n_slab else 0
+        h = box / n_slab if n_slab else box
+        reach = math.ceil(cutoff / h - 1e-12) if n_slab else 0
         if n_slab < 2 * reach + 1:
-            n_slab, reach = 1, 0
-        return cls(float(box), float(cutoff), n_col, n_slab, reach)
-
-    @property
-    def columns(self):
-        """Half-stencil column offsets in use (only the own column when there is one column)."""
-        return _HALF_COLUMNS if self.n_col > 1 else _HALF_COLUMNS[:1]
+            n_slab, h = 1, box
+        def k_of(gap):
+            return 0 if n_slab == 1 else math.ceil(math.sqrt(cutoff**2 - gap**2) / h - 1e-12)
+        stencil = [(0, 0, k_of(0.0))]
+        w = box / n_col
+        for dx in range(per + 1):
+            for dy in range(-per, per + 1):
+                gap = math.hypot(max(abs(dx) - 1, 0) * w, max(abs(dy) - 1, 0) * w)
+                if (dx > 0 or dy > 0) and gap < cutoff:
+                    stencil.append((dx, dy, k_of(gap)))
+        return cls(float(box), float(cutoff), n_col, n_slab, tuple(stencil))
 
 
 class Capacity(eqx.Module):
-    """Static sizes: window width (candidates per particle and column) and pair count."""
+    """Static sizes: candidate count (a multiple of the mask width) and pair count."""
 
-    window: int = eqx.field(static=True)
+    candidates: int = eqx.field(static=True)
     pairs: int = eqx.field(static=True)
 
-    @classmethod
-    def fitted(cls, need_window, need_pairs, margin):
-        """The smallest capacities that hold `need_*` with `margin`."""
-        return cls(math.ceil(margin * need_window) + 2, math.ceil(margin * need_pairs) + 64)
+    def __check_init__(self):
+        if self.candidates % _BITS or self.candidates < _BITS or self.pairs < 1:
+            raise ValueError(f"Capacity: candidates must be a positive multiple of {_BITS}, got "
+                             f"{self.candidates} (pairs {self.pairs})")
 
-    def grown(self, need_window, need_pairs, margin):
+    @classmethod
+    def fitted(cls, need_candidates, need_pairs, margin):
+        """The smallest capacities that hold `need_*` with `margin`."""
+        return cls(_BITS * -(-(math.ceil(margin * need_candidates) + 64) // _BITS),
+                   math.ceil(margin * need_pairs) + 64)
+
+    def grown(self, need_candidates, need_pairs, margin):
         """Capacities that hold `need_*` with 15 % more than `margin` (a list that overflowed is
         filling up), never smaller than now."""
-        fit = Capacity.fitted(need_window, need_pairs, 1.15 * margin)
-        return Capacity(max(self.window, fit.window), max(self.pairs, fit.pairs))
+        fit = Capacity.fitted(need_candidates, need_pairs, 1.15 * margin)
+        return Capacity(max(self.candidates, fit.candidates), max(self.pairs, fit.pairs))
 
-    def oversized(self, need_window, need_pairs, margin):
-        """True when a fitted list would be markedly cheaper: fewer mask words and a 20 % narrower
-        window, or 25 % fewer pairs (beyond what `grown` adds, so growing and shrinking cannot
-        alternate)."""
-        fit = Capacity.fitted(need_window, need_pairs, margin)
-        fewer_words = -(-fit.window // _BITS) < -(-self.window // _BITS)
-        return (fewer_words and fit.window < 0.8 * self.window) or fit.pairs < 0.75 * self.pairs
+    def oversized(self, need_candidates, need_pairs, margin):
+        """True when a fitted list would be markedly cheaper: 25 % fewer candidates or pairs
+        (beyond what `grown` adds, so growing and shrinking cannot alternate)."""
+        fit = Capacity.fitted(need_candidates, need_pairs, margin)
+        return fit.candidates < 0.75 * self.candidates or fit.pairs < 0.75 * self.pairs
 
 
 class PairList(eqx.Module):
@@ -99,7 +119,7 @@ class PairList(eqx.Module):
         i, j: (P,) sorted positions of each pair (each pair once), sorted by i; padding is N.
         n_pairs: number of valid pairs.
         reference: (N, 3) positions (original order) the list was built at.
-        need_window, need_pairs: the widest window and the pair count found (for reallocation).
+        need_candidates, need_pairs: the candidate and pair counts found (for reallocation).
         overflow: True if either exceeded its capacity (the list is then incomplete).
     """
 
@@ -109,7 +129,7 @@ class PairList(eqx.Module):
     j: Int[Array, " P"]
     n_pairs: Int[Array, ""]
     reference: Float[Array, "N 3"]
-    need_window: Int[Array, ""]
+    need_candidates: Int[Array, ""]
     need_pairs: Int[Array, ""]
     overflow: Bool[Array, ""]
 
@@ -133,10 +153,33 @@ def _wrap(t, count):
     return jnp.where(t >= count, t - count, t)
 
 
+def _cumsum(x):
+    """Inclusive cumulative sum of a 1-D int32 array, in blocks of `_SCAN_BLOCK` (running sums
+    within each block, the blocks' totals recursively): about 3× faster than `jnp.cumsum` (an
+    associative scan) on CPU."""
+    n, b = x.shape[0], _SCAN_BLOCK
+    if n <= b:
+        return jnp.cumsum(x, dtype=x.dtype)
+    y = jnp.pad(x, (0, -n % b)).reshape(-1, b)
+    cols = [y[:, 0]]
+    for k in range(1, b):
+        cols.append(cols[-1] + y[:, k])
+    rows = jnp.stack(cols, axis=1)
+    ahead = _cumsum(rows[:, -1]) - rows[:, -1]
+    return (rows + ahead[:, None]).reshape(-1)[:n]
+
+
+def _owner(starts, size):
+    """For each p < size, the index of the last start ≤ p (starts non-decreasing, starts[0] = 0):
+    which of the laid-end-to-end windows (or words) element p belongs to."""
+    marks = jnp.zeros(size, jnp.int32).at[starts].add(1, mode="drop")
+    return _cumsum(marks) - 1
+
+
 def build(grid: Grid, cap: Capacity, R) -> PairList:
     """Build the half list of all pairs closer than `grid.cutoff` at positions R (N, 3)."""
     n = R.shape[0]
-    box, nc, nz, k = grid.box, grid.n_col, grid.n_slab, grid.reach
+    box, nc, nz = grid.box, grid.n_col, grid.n_slab
     X = jnp.mod(R, box)
     cx = jnp.minimum((X[:, 0] * (nc / box)).astype(jnp.int32), nc - 1)
     cy = jnp.minimum((X[:, 1] * (nc / box)).astype(jnp.int32), nc - 1)
@@ -155,7 +198,7 @@ def build(grid: Grid, cap: Capacity, R) -> PairList:
 
     cxs, cys = col_s // nc, col_s % nc
     starts, lengths, columns = [], [], []
-    for dx, dy in grid.columns:
+    for dx, dy, k in grid.stencil:
         if (dx, dy) == (0, 0):
             c = col_s
             first = local + 1
@@ -168,50 +211,47 @@ def build(grid: Grid, cap: Capacity, R) -> PairList:
         starts.append(first)
         lengths.append(end - first)
         columns.append(c)
-    first = jnp.stack(starts, 1)          # (N, C) window start, local to its column
-    length = jnp.stack(lengths, 1)        # (N, C)
-    ccol = jnp.stack(columns, 1)          # (N, C)
+    first = jnp.stack(starts, 1).reshape(-1)   # (N·C,) window start, local to its column
+    length = jnp.stack(lengths, 1).reshape(-1)
+    ccol = jnp.stack(columns, 1).reshape(-1)
     base, cnt = col_start[ccol], jnp.maximum(col_count[ccol], 1)
-    need_window = jnp.max(length)
+    end = _cumsum(length)
+    need_candidates = end[-1]
 
-    # Candidates (N, C, words, B): the t-th particle of each window, t = word·B + bit.
-    n_words = -(-cap.window // _BITS)
-    t = jnp.arange(n_words * _BITS, dtype=jnp.int32).reshape(1, 1, n_words, _BITS)
-    cand = base[..., None, None] + _wrap(first[..., None, None] + t, cnt[..., None, None])
+    # Candidates laid end to end: candidate p is the t-th particle of window w.
+    w = _owner(end - length, cap.candidates)
+    t = jnp.arange(cap.candidates, dtype=jnp.int32) - (end - length)[w]
+    ci = w // len(grid.stencil)
+    cj = base[w] + _wrap(first[w] + t, cnt[w])
     X32 = Xs.astype(jnp.float32)  # the skin absorbs float32 round-off in the list test
-    r2 = sum(minimum_image(x[:, None, None, None] - x[cand], jnp.float32(box)) ** 2 for x in X32.T)
-    ok = (t < length[..., None, None]) & (r2 < jnp.float32((grid.cutoff + 1e-3) ** 2))
-    words = jnp.sum(jnp.where(ok, jnp.uint32(1) << t.astype(jnp.uint32) % _BITS, jnp.uint32(0)),
-                    axis=-1, dtype=jnp.uint32).reshape(-1)          # (N·C·words,)
+    r2 = sum(minimum_image(x[ci] - x[cj], jnp.float32(box)) ** 2 for x in X32.T)
+    ok = (t < length[w]) & (r2 < jnp.float32((grid.cutoff + 1e-3) ** 2))
+    bit = jnp.arange(_BITS, dtype=jnp.uint32)
+    words = jnp.sum(jnp.where(ok.reshape(-1, _BITS), jnp.uint32(1) << bit, jnp.uint32(0)),
+                    axis=-1, dtype=jnp.uint32)
     w_count = jax.lax.population_count(words).astype(jnp.int32)
-    w_offset = jnp.cumsum(w_count, dtype=jnp.int32) - w_count
-    need_pairs = jnp.sum(w_count, dtype=jnp.int32)
+    w_end = _cumsum(w_count)
+    need_pairs = w_end[-1]
 
     # Compaction by gathers: pair p sits in word `word_id` as its q-th set bit.
     p = jnp.arange(cap.pairs, dtype=jnp.int32)
-    word_id = jnp.repeat(jnp.arange(words.size, dtype=jnp.int32), w_count,
-                         total_repeat_length=cap.pairs)
+    word_id = _owner(w_end - w_count, cap.pairs)
     valid = p < need_pairs
-    bit = _select_bit(words[word_id], p - w_offset[word_id])
-    window, word = word_id // n_words, word_id % n_words
-    row = window // first.shape[1]
-    tt = word * _BITS + bit
-    j = base.reshape(-1)[window] + _wrap(first.reshape(-1)[window] + tt, cnt.reshape(-1)[window])
-    pi = jnp.where(valid, row, n)
-    pj = jnp.where(valid, j, n)
-    overflow = (need_window > cap.window) | (need_pairs > cap.pairs)
-    return PairList(perm, inv, pi, pj, need_pairs, jnp.asarray(R), need_window, need_pairs, overflow)
+    q = word_id * _BITS + _select_bit(words[word_id], p - (w_end - w_count)[word_id])
+    pi = jnp.where(valid, ci[q], n)
+    pj = jnp.where(valid, cj[q], n)
+    overflow = (need_candidates > cap.candidates) | (need_pairs > cap.pairs)
+    return PairList(perm, inv, pi, pj, need_pairs, jnp.asarray(R), need_candidates, need_pairs, overflow)
 
 
 def estimate_capacity(grid: Grid, n: int, margin=1.3):
     """Capacities for N particles spread evenly (an ideal gas), with `margin`; overflow grows them."""
     density = n / grid.box**3
-    side = grid.box / grid.n_col
-    height = grid.box if grid.n_slab == 1 else (2 * grid.reach + 1) * grid.box / grid.n_slab
-    window = density * side * side * height
-    window = window + 4.0 * math.sqrt(window) + 8
+    area, h = (grid.box / grid.n_col) ** 2, grid.box / grid.n_slab
+    volume = sum(area * (k + 0.5 if (dx, dy) == (0, 0) else 2 * k + 1) * h for dx, dy, k in grid.stencil)
+    candidates = min(density * volume, n) * n
     pairs = 0.5 * n * density * 4.0 / 3.0 * math.pi * grid.cutoff**3
-    return Capacity(math.ceil(min(window, n)), math.ceil(margin * pairs) + 64)
+    return Capacity.fitted(candidates, pairs, margin)
 
 
 def moved_too_far(nl: PairList, R, box, skin):

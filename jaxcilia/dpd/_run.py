@@ -31,7 +31,7 @@ from ._integrator import DPDState, DPDSystem, dpd, neighbor_list_fns, predict_po
 from ._traj import TrajectoryWriter
 
 _POLICIES = ("cells", "jax-md")
-_PAIRLIST_FIELDS = ("perm", "inv", "i", "j", "n_pairs", "reference", "need_window", "need_pairs",
+_PAIRLIST_FIELDS = ("perm", "inv", "i", "j", "n_pairs", "reference", "need_candidates", "need_pairs",
                     "overflow")
 _FRAME_KEYS = ("step", "time", "position", "velocity")
 _build_list = jax.jit(_pairlist.build, static_argnums=(0, 1))
@@ -120,14 +120,14 @@ class Simulation:
             self._grow(nl)
 
     def _grow(self, nl):
-        self._cap = self._cap.grown(int(nl.need_window), int(nl.need_pairs), self.capacity)
+        self._cap = self._cap.grown(int(nl.need_candidates), int(nl.need_pairs), self.capacity)
 
     def _refit(self):
         """Shrink the list to what the system needs now, when that is markedly cheaper."""
         nl = self._neighbors
-        if self.policy == "cells" and self._cap.oversized(int(nl.need_window), int(nl.need_pairs),
+        if self.policy == "cells" and self._cap.oversized(int(nl.need_candidates), int(nl.need_pairs),
                                                           self.capacity):
-            self._cap = _pairlist.Capacity.fitted(int(nl.need_window), int(nl.need_pairs),
+            self._cap = _pairlist.Capacity.fitted(int(nl.need_candidates), int(nl.need_pairs),
                                                   self.capacity)
             self._neighbors = self._build(nl.reference)
 
@@ -324,7 +324,7 @@ class Simulation:
         nb = self._neighbors
         if self.policy == "cells":
             arrays.update({f"nbr.{k}": np.asarray(getattr(nb, k)) for k in _PAIRLIST_FIELDS})
-            arrays["meta.capacity"] = np.asarray([self._cap.window, self._cap.pairs])
+            arrays["meta.capacity"] = np.asarray([self._cap.candidates, self._cap.pairs])
         else:
             arrays["nbr.idx"] = np.asarray(nb.idx)
             arrays["nbr.reference"] = np.asarray(nb.reference_position)
