@@ -22,6 +22,13 @@ def pinned(cmd):
     return ["taskset", "-c", str(CORE), *cmd]
 
 
+def pin_this_process():
+    """Pin every thread of this process (XLA's CPU client may have started its workers already)
+    and every thread it starts from now on to `CORE`."""
+    for tid in os.listdir("/proc/self/task"):
+        os.sched_setaffinity(int(tid), {CORE})
+
+
 def lammps_loop(log_text):
     """(loop seconds, steps, {section: avg seconds}) of the last `run` in a LAMMPS log."""
     loops = _LOOP.findall(log_text)
@@ -42,13 +49,17 @@ def timed(fn):
 
 
 def step_parts(sim, reps=20):
-    """CPU ms of one list rebuild, one pair-force pass and one bonded pass (forces by autodiff and
-    the virial) at the current state of a `Simulation` ("cells" policy), each timed as `reps`
-    calls inside one compiled loop (as in a run, without per-call dispatch)."""
+    """CPU ms of one list rebuild, one pair-force pass, one bonded pass (forces by autodiff and
+    the virial) and one whole step on a fixed list (forces, integration, body, thermo) at the
+    current state of a `Simulation` ("cells" policy), each the least of three timings of `reps`
+    calls inside one compiled loop (as in a run, without per-call dispatch); "rest" is the step
+    on a fixed list less its pair and bonded passes."""
+    import equinox as eqx
     import jax
     import jax.numpy as jnp
 
-    from jaxcilia.dpd import _pairlist
+    from jaxcilia.dpd import _observables, _pairlist
+    from jaxcilia.dpd._integrator import dpd
     from jaxcilia.dpd._bonded import term_virial
     from jaxcilia.dpd._rng import step_key
 
@@ -70,12 +81,19 @@ def step_parts(sim, reps=20):
         e, g = jax.value_and_grad(lambda R: sum((t(R, disp) for t in system.bonded), jnp.zeros((), R.dtype)))(R)
         return e + jnp.sum(g) + sum(jnp.sum(term_virial(t, R, disp)) for t in system.bonded)
 
+    _, apply = dpd(system)
+
+    def step(k, R):
+        s = apply(eqx.tree_at(lambda s: s.position, st, R + 1e-12 * k), sim._neighbors)
+        return sum(_observables.thermo(system, s).values()) + jnp.sum(s.position)
+
     out = {}
-    for name, fn in (("rebuild", rebuild), ("pair", pair), ("bonded", bonded)):
+    for name, fn in (("rebuild", rebuild), ("pair", pair), ("bonded", bonded), ("step", step)):
         if name == "bonded" and not system.bonded:
             continue
         loop = jax.jit(lambda R, fn=fn: jax.lax.fori_loop(
             0, reps, lambda k, acc: acc + fn(k, R).astype(jnp.float64), jnp.zeros((), jnp.float64)))
         jax.block_until_ready(loop(st.position))
         out[name] = 1e3 * min(timed(lambda: jax.block_until_ready(loop(st.position)))[1] for _ in range(3)) / reps
+    out["rest"] = out.pop("step") - out["pair"] - out.get("bonded", 0.0)
     return out

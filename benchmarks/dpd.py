@@ -158,7 +158,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxcilia.dpd as D  # noqa: E402
-from _onecore import CORE, step_parts, timed  # noqa: E402
+from _onecore import CORE, pin_this_process, step_parts, timed  # noqa: E402
 
 GROOT_WARREN = {0.01: {"T": 1.003}, 0.04: {"T": 1.029, "P": 23.85, "D": 0.31}}
 P_LIMIT, GR_PEAK, GR_R = 23.65, 1.16, 0.86
@@ -212,7 +212,7 @@ def jax_rate(n, steps, skin, dtype, policy):
     per = steps / max(sim.rebuilds - rebuilds, 1)
     parts = step_parts(sim) if policy == "cells" else {}
     if parts:
-        parts["rest"] = 1e3 * cpu / steps - parts["pair"] - parts["rebuild"] / per
+        parts["rebuild"] /= per  # per step
     return n * steps / wall, n * steps / cpu, per, parts
 
 
@@ -268,8 +268,8 @@ def lammps_rate(n, steps, skin):
 
 def speed(sizes, steps, skins, lammps_skins, policy, device):
     have_lammps = importlib.util.find_spec("lammps") is not None
-    if device != "gpu":  # before XLA starts its threads, so they (and in-process LAMMPS) share one core
-        os.sched_setaffinity(0, {CORE})
+    if device != "gpu":  # XLA's threads and in-process LAMMPS on one core
+        pin_this_process()
     print(f"backend={jax.default_backend()} device={jax.devices()[0]} policy={policy} "
           f"pinned to core {CORE if device != 'gpu' else 'none'} (load {os.getloadavg()[0]:.2f})")
     for n in sizes:

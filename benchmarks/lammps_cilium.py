@@ -14,7 +14,7 @@ one there). `areas` measures, on our engine, what dropping the triangle-area ter
 lacks) does to the tip statistics. `scale` profiles the default whole-cell system in DPD water
 (L = 5 µm) on both engines, each pinned to one core (`_onecore`) over the same number of timed
 steps at each of its own skins: LAMMPS by the loop time and section split it logs (setup and
-mpiexec start-up outside), ours per CPU-second with the split rebuild / pair / bonded / rest;
+mpiexec start-up outside), ours per CPU-second with the split rebuild / pair / bonded / rest (`_onecore.step_parts`);
 then LAMMPS on 2 ranks at its best skin (the parallel efficiency) and the best-against-best
 ratios in float64 and float32. The first fifth of every run is discarded (the bath starts with
 its kinetic energy only, at rest positions).
@@ -79,7 +79,7 @@ from jaxcilia.analysis import FitOptions, fit_axis
 from jaxcilia.dpd import TriangleAreas
 from jaxcilia.errors import InputError
 
-from _onecore import CORE, lammps_loop, pinned, step_parts, timed
+from _onecore import CORE, lammps_loop, pin_this_process, pinned, step_parts, timed
 
 
 def _model(L, solvent, segments=4, **config):
@@ -245,7 +245,6 @@ def _ours_rate(model, skin, steps, dtype):
     per = steps / max(sim.rebuilds - rebuilds, 1)
     parts = step_parts(sim)
     parts["rebuild"] /= per  # per step
-    parts["integrate, body, thermo, loop"] = 1e3 * cpu / steps - sum(parts.values())
     return steps / cpu, steps / wall, per, parts
 
 
@@ -254,7 +253,7 @@ def scale(args):
           f"core {CORE}, {args.steps} timed steps each (uptime: {os.getloadavg()[0]:.2f})", flush=True)
     cores = ",".join(map(str, sorted(os.sched_getaffinity(0))))
     executables = lammps._run._executables(None, 2)
-    os.sched_setaffinity(0, {CORE})  # before XLA starts its threads, so they run on this core too
+    pin_this_process()  # XLA's threads included
     model = cgmodel.build(jc.params.Cilium(), cgmodel.CGConfig(solvent="dpd"))
     print(f"  N = {model.n} particles, box {float(model.system.box):.2f} r_c, dt {float(model.dt):g} τ", flush=True)
     best = {}

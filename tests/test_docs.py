@@ -66,7 +66,7 @@ def test_make_bench_runs_every_benchmark():
     block = re.search(r"^BENCH_SHORT := \\\n((?:\t.*\n)+)", text, re.MULTILINE).group(1)
     entries = re.findall(r'"([\w.]+\.py)((?: [^"]*)?)"', block)
     listed = {script for script, _ in entries}
-    scripts = {p.name for p in (ROOT / "benchmarks").glob("*.py")}
+    scripts = {p.name for p in (ROOT / "benchmarks").glob("*.py") if not p.name.startswith("_")}  # _x.py: helpers
     assert scripts - listed == set(), f"benchmarks missing from BENCH_SHORT: {sorted(scripts - listed)}"
     assert listed - scripts == set(), f"BENCH_SHORT names missing scripts: {sorted(listed - scripts)}"
     for script in sorted(listed):
