@@ -209,6 +209,8 @@ def jax_rate(n, steps, skin, dtype, policy):
         sim.run(100, thermo_every=100)
     rebuilds = sim.rebuilds
     wall, cpu = timed(lambda: sim.run(steps, thermo_every=steps))
+    if len(sim._compiled) != compiled:
+        print(f"  (N={n}: the list was reallocated inside the timed run: a compile is in its time)", flush=True)
     per = steps / max(sim.rebuilds - rebuilds, 1)
     parts = step_parts(sim) if policy == "cells" else {}
     if parts:

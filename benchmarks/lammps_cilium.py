@@ -242,6 +242,8 @@ def _ours_rate(model, skin, steps, dtype):
         sim.run(steps, thermo_every=steps)
     rebuilds = sim.rebuilds
     wall, cpu = timed(lambda: sim.run(steps, thermo_every=steps))
+    if len(sim._compiled) != compiled:
+        print("  (the list was reallocated inside the timed run: a compile is in its time)", flush=True)
     per = steps / max(sim.rebuilds - rebuilds, 1)
     parts = step_parts(sim)
     parts["rebuild"] /= per  # per step
