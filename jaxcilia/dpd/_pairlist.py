@@ -63,13 +63,14 @@ class Grid(eqx.Module):
         n_col = int(box // (cutoff / per))
         if n_col < 2 * per + 1:  # too few for the stencil not to meet itself across the box
             per, n_col = 0, 1
-        n_slab = int(box // (cutoff / _SLABS_PER_CUTOFF))
-        h = box / n_slab if n_slab else box
-        reach = math.ceil(cutoff / h - 1e-12) if n_slab else 0
-        if n_slab < 2 * reach + 1:
+        n_slab = max(int(box // (cutoff / _SLABS_PER_CUTOFF)), 1)
+        h = box / n_slab
+        if n_slab < 2 * math.ceil(cutoff / h - 1e-12) + 1:
             n_slab, h = 1, box
+
         def k_of(gap):
             return 0 if n_slab == 1 else math.ceil(math.sqrt(cutoff**2 - gap**2) / h - 1e-12)
+
         stencil = [(0, 0, k_of(0.0))]
         w = box / n_col
         for dx in range(per + 1):

@@ -8,7 +8,7 @@ loop (`lax.while_loop` over steps, `lax.cond` on the skin/2 test), with no host 
   pair once, ±F scattered).
 - "jax-md": `jax_md.partition.neighbor_list` (dense format, each pair twice), for comparison.
 
-Overflow (more pairs, or a wider window, than the list's capacity) stops the loop; the list is
+Overflow (more pairs, or more candidates, than the list's capacity) stops the loop; the list is
 reallocated outside jit with a margin and the steps since the last log row are run again from
 their start, so no step ever uses a truncated list and the trajectory is the same as with a
 list that was large enough from the start.
