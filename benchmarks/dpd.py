@@ -52,11 +52,20 @@ machine (load < 1 at the start), CPU only (no GPU was lent):
       32000  0.4   0.391 (55.2 / 18.2 / 22.8; 1.35) 0.558            0.955
       best vs best: N = 3000 f64 0.50, f32 0.59; N = 32000 f64 0.46, f32 0.59.
 
-Still below the ≥ 1× target. What limits it: the rebuild (about half the step, every step at
+That was still below the ≥ 1× target. What limited it: the rebuild (about half the step, every step at
 dt = 0.04, skin 0.3, as in LAMMPS): ~160 padded window candidates per particle for ~14 real
 pairs (LAMMPS's bins test ~50, unpadded, in C), an XLA-CPU argsort of the cell keys (7–8 ms at
 32k) and the compaction (~12 ns per pair); then the force pass's fused gathers (~24 ns per list
 entry) and scatter (~5 ns per element).
+
+Measured 2026-12-25, the windows laid end to end (no padding to the widest; `_pairlist`):
+
+    speed 2026-12-25 (defaults; the process pinned to one core with XLA's threads, load 1–2;
+    the whole-cell benchmark ran on the other core for part of it), best skin of each:
+      N = 3000:  ours f64 0.905 (skin 0.1), f32 1.276 (0.1); LAMMPS 1.072 (0.02): 0.84 / 1.19
+      N = 32000: ours f64 1.011 (0.1), f32 1.059 (0.1); LAMMPS 0.967 (0.05): 1.05 / 1.10
+    At dt = 0.04 both rebuild every step at every skin; ours is then mostly the rebuild (at
+    32k, skin 0.1: rebuild 22–24 ms, pair 4.5–5.3 ms per step).
 
 `transport` runs every transport estimator at its default against a LAMMPS peer on the same fluid
 (same ρ, a, γ, dt, velocity-Verlet): ours — η from `green_kubo_plateau` (the five traceless

@@ -61,6 +61,18 @@ thermostat; see `jaxcilia/lammps/_export.py`):
     scale again 2026-12-16 on a quiet machine (load ≈ 1), 400 steps incl. setup: LAMMPS 151.1
       steps/s on 1 rank, 212.2 on 2: parallel efficiency 0.70; our engine (in-jit neighbour list)
       43.1 steps/s, ours / LAMMPS 1 rank = 0.285 (was 0.079 with the host-side list, loaded).
+
+    scale 2026-12-25, each engine pinned to one core (`_onecore`), 400 timed steps, LAMMPS by its
+      loop time; steps/s at the best skin of each (load 0.5–2; the VM's speed drifts by up to
+      30 % between runs, so three runs of the new list and one of the old):
+                                  LAMMPS 1 rank     ours f64          ours f32        ratio f64 / f32
+      old list (a3b535a)          156.1 (0.3)       90.0 (0.2)        95.8 (0.2)      0.58 / 0.61
+      new list, run 1             153.5 (0.3)       150.9 (0.2)       138.9 (0.3)     0.98 / 0.91
+      new list, run 2             149.6 (0.3)       132.8 (0.2)       130.4 (0.1)     0.89 / 0.87
+      new list, run 3             110–136 (noisy)   126.7 (0.2)       136.8 (0.2)     1.16 / 1.25
+    The old list overflowed its window inside the timed f32 run at skin 0.1 and recompiled
+    (20.8 steps/s); the new one (capacities are totals, not a widest window) never did.
+    LAMMPS on 2 ranks at its best skin: 250.3 steps/s, parallel efficiency 0.84 (run 2).
 """
 
 import argparse
