@@ -60,7 +60,7 @@ BENCH_SHORT := \
 	"dpd_cilium_sweep.py water --samples 300" \
 	"dpd_cilium_sweep.py sweep -o benchmarks/out/dpd_sweep_short --lengths 2 7 --samples 300" \
 	"lammps_cilium.py validate --samples-jax 2000 --samples-lammps 8000" \
-	"lammps_cilium.py scale --steps 100" \
+	"lammps_cilium.py scale --steps 100 --skins 0.2 --skins-lammps 0.2" \
 	"lammps_cilium.py water --samples-jax 150 --samples-lammps 500" \
 	"lammps_cilium.py areas --samples 300" \
 	"basal_drive.py --cg-steps 4000" \

@@ -1,9 +1,9 @@
 """One pinned core per engine, and LAMMPS's own timing of its loop.
 
-Each engine runs in its own process pinned to one core with `taskset` (XLA's CPU client starts
-worker threads on every core it may use, so an unpinned "one core" run uses both), and LAMMPS is
-timed by the "Loop time" it prints for its `run`, which leaves out its setup and the mpiexec
-start-up.
+Each engine runs on one core: a program under `taskset` (`pinned`), or this process with every
+thread it has and will start (`pin_this_process`; XLA's CPU client starts worker threads on
+every core it may use, so an unpinned "one core" run uses both). LAMMPS is timed by the "Loop
+time" it prints for its `run`, which leaves out its setup and the mpiexec start-up.
 """
 
 import os
