@@ -48,6 +48,21 @@ def timed(fn):
     return time.perf_counter() - w, time.process_time() - c
 
 
+def settled_run(sim, steps, warm_steps):
+    """(wall s, CPU s, steps per rebuild) of `steps` steps of a `Simulation`, after runs of
+    `warm_steps` until one compiles nothing (the list has its size); a reallocation inside the
+    timed run, whose compile is then in its time, is said."""
+    compiled = -1
+    while compiled != len(sim._compiled):
+        compiled = len(sim._compiled)
+        sim.run(warm_steps, thermo_every=warm_steps)
+    rebuilds = sim.rebuilds
+    wall, cpu = timed(lambda: sim.run(steps, thermo_every=steps))
+    if len(sim._compiled) != compiled:
+        print("  (the list was reallocated inside the timed run: a compile is in its time)", flush=True)
+    return wall, cpu, steps / max(sim.rebuilds - rebuilds, 1)
+
+
 def step_parts(sim, reps=20):
     """CPU ms of one list rebuild, one pair-force pass, one bonded pass (forces by autodiff and
     the virial) and one whole step on a fixed list (forces, integration, body, thermo) at the

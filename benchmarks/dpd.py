@@ -167,7 +167,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxcilia.dpd as D  # noqa: E402
-from _onecore import CORE, pin_this_process, step_parts, timed  # noqa: E402
+from _onecore import CORE, pin_this_process, settled_run, step_parts, timed  # noqa: E402
 
 GROOT_WARREN = {0.01: {"T": 1.003}, 0.04: {"T": 1.029, "P": 23.85, "D": 0.31}}
 P_LIMIT, GR_PEAK, GR_R = 23.65, 1.16, 0.86
@@ -212,15 +212,7 @@ def jax_rate(n, steps, skin, dtype, policy):
     box = (n / 3.0) ** (1 / 3)
     system, R = D.groot_warren_fluid(box, dtype=dtype)
     sim = D.Simulation.start(system, jax.random.key(0), R, skin=skin, policy=policy)
-    compiled = -1
-    while compiled != len(sim._compiled):  # equilibrate until the list has its size (no compiles)
-        compiled = len(sim._compiled)
-        sim.run(100, thermo_every=100)
-    rebuilds = sim.rebuilds
-    wall, cpu = timed(lambda: sim.run(steps, thermo_every=steps))
-    if len(sim._compiled) != compiled:
-        print(f"  (N={n}: the list was reallocated inside the timed run: a compile is in its time)", flush=True)
-    per = steps / max(sim.rebuilds - rebuilds, 1)
+    wall, cpu, per = settled_run(sim, steps, 100)
     parts = step_parts(sim) if policy == "cells" else {}
     if parts:
         parts["rebuild"] /= per  # per step

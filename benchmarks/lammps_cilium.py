@@ -91,7 +91,7 @@ from jaxcilia.analysis import FitOptions, fit_axis
 from jaxcilia.dpd import TriangleAreas
 from jaxcilia.errors import InputError
 
-from _onecore import CORE, lammps_loop, pin_this_process, pinned, step_parts, timed
+from _onecore import CORE, lammps_loop, pin_this_process, pinned, settled_run, step_parts
 
 
 def _model(L, solvent, segments=4, **config):
@@ -248,15 +248,7 @@ def _ours_rate(model, skin, steps, dtype):
     system = DPDSystem(s.table, s.box, s.species, s.inv_mass, s.dt, s.lam, s.bonded, s.body,
                        jnp.float32 if dtype == "f32" else jnp.float64, s.external)
     sim = Simulation.start(system, jax.random.key(0), model.positions, skin=skin)
-    compiled = -1
-    while compiled != len(sim._compiled):
-        compiled = len(sim._compiled)
-        sim.run(steps, thermo_every=steps)
-    rebuilds = sim.rebuilds
-    wall, cpu = timed(lambda: sim.run(steps, thermo_every=steps))
-    if len(sim._compiled) != compiled:
-        print("  (the list was reallocated inside the timed run: a compile is in its time)", flush=True)
-    per = steps / max(sim.rebuilds - rebuilds, 1)
+    wall, cpu, per = settled_run(sim, steps, steps)
     parts = step_parts(sim)
     parts["rebuild"] /= per  # per step
     return steps / cpu, steps / wall, per, parts
